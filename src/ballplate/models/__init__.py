@@ -1,0 +1,9 @@
+"""Mathematical models of §IV-B: ball on plate, linkage, DC motor."""
+
+from .ball import ball_acceleration, ball_plant_gain, ball_tf
+from .linkage import LinkageGeometry, linear_platform_angle
+from .motor import identified_motor_tf, motor_first_order, motor_first_order_tf, motor_position_tf, motor_speed_tf
+
+__all__ = ["ball_acceleration", "ball_plant_gain", "ball_tf", "LinkageGeometry", "linear_platform_angle",
+           "identified_motor_tf", "motor_first_order", "motor_first_order_tf", "motor_position_tf",
+           "motor_speed_tf"]

@@ -1,0 +1,310 @@
+"""Physical parameters of the platform: Table I, Table II and the C23 datasheet (appendix).
+
+Everything here is SI (m, kg, s, rad, V, A, ohm, H). Values are frozen dataclasses; a TOML file may
+override any subset (``load_params``). Every field is checked where it enters: a typo'd key, a
+wrong type, NaN or a non-positive length/mass is refused with a message naming the field.
+
+Datasheet presets are kept in the datasheet's own units (oz-in, V/KRPM, g·cm², mH) and converted by
+the functions below, so the conversion is code that is tested, not numbers typed twice.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+
+# --- unit conversions (datasheet units -> SI) -----------------------------------------------------
+OZ_IN_TO_NM = 0.45359237 / 16.0 * 9.80665 * 0.0254  # 1 ounce-force (1/16 lbf, exact) times 1 inch, N·m
+RAD_S_PER_KRPM = 1000.0 * 2.0 * math.pi / 60.0  # 1000 rev/min in rad/s
+
+
+def oz_in_to_nm(torque_oz_in: float) -> float:
+    """Torque in ounce-force·inch to N·m."""
+    return torque_oz_in * OZ_IN_TO_NM
+
+
+def v_per_krpm_to_v_s_per_rad(k_v_krpm: float) -> float:
+    """Back-EMF constant in V per 1000 rpm to V·s/rad."""
+    return k_v_krpm / RAD_S_PER_KRPM
+
+
+def oz_in_per_amp_to_nm_per_amp(k_oz_in: float) -> float:
+    """Torque sensitivity in oz-in/A to N·m/A."""
+    return oz_in_to_nm(k_oz_in)
+
+
+def g_cm2_to_kg_m2(inertia_g_cm2: float) -> float:
+    """Moment of inertia in g·cm² to kg·m²."""
+    return inertia_g_cm2 * 1e-3 * 1e-4
+
+
+def oz_in_per_krpm_to_nm_s_per_rad(damping_oz_in_krpm: float) -> float:
+    """Viscous damping in oz-in per 1000 rpm to N·m·s/rad."""
+    return oz_in_to_nm(damping_oz_in_krpm) / RAD_S_PER_KRPM
+
+
+# --- the C23 datasheet (appendix), in its own units ----------------------------------------------
+# columns: terminal voltage V, torque sensitivity oz-in/A, back EMF V/KRPM, resistance ohm,
+# inductance mH, rotor inertia g·cm², friction torque oz-in, damping oz-in/KRPM, rated current A
+_DATASHEET: dict[str, tuple[float, ...]] = {
+    "C23-L33-10": (12, 2.65, 2.00, 0.60, 0.35, 155.4, 3.0, 0.1, 4.75),
+    "C23-L33-20": (12, 4.25, 3.15, 1.00, 0.94, 155.4, 3.0, 0.1, 4.3),
+    "C23-L33-30": (24, 6.2, 4.6, 1.70, 2.00, 155.4, 3.0, 0.1, 3.0),
+    "C23-L33-40": (36, 10.25, 7.6, 4.00, 5.50, 155.4, 3.0, 0.1, 2.0),
+    "C23-L33-50": (48, 15.75, 11.5, 9.00, 13.00, 155.4, 3.0, 0.1, 1.4),
+    "C23-L40-10": (12, 4.84, 3.58, 0.70, 0.50, 282.5, 3.0, 0.1, 4.9),
+    "C23-L40-20": (24, 7.74, 5.72, 0.96, 1.30, 282.5, 3.0, 0.1, 4.3),
+    "C23-L40-30": (36, 12.0, 8.82, 2.30, 3.10, 282.5, 3.0, 0.1, 2.75),
+    "C23-L40-40": (48, 18.5, 13.82, 5.50, 7.36, 282.5, 3.0, 0.1, 1.8),
+    "C23-L40-50": (60, 28.75, 21.22, 12.00, 18.00, 282.5, 3.0, 0.1, 1.1),
+}
+MOTOR_PRESETS = tuple(_DATASHEET)
+PAPER_MOTOR = "C23-L40-10"
+
+
+def _num(unit: str, doc: str, *, positive: bool = True, minimum: float | None = None,
+         maximum: float | None = None) -> Any:
+    return field(metadata={"unit": unit, "doc": doc, "positive": positive, "min": minimum,
+                           "max": maximum})
+
+
+@dataclass(frozen=True)
+class Ball:
+    """The steel ball (Table I)."""
+    radius: float = _num("m", "ball radius (Table I: r = 10 mm)")
+    mass: float = _num("kg", "ball mass (Table I: 32.882 g, steel)")
+    inertia_factor: float = _num("-", "I_b / (m r^2); 2/5 for a solid sphere, which gives 5/7 in eq. (4)",
+                                 maximum=1.0)
+
+
+@dataclass(frozen=True)
+class Platform:
+    """The glass platform on its universal joint (Table I, §IV-A)."""
+    side: float = _num("m", "edge of the square plate (§IV-A: 200 x 200 mm)")
+    mass: float = _num("kg", "platform mass (Table I: 501.93 g, glass)")
+    lever_arm: float = _num("m", "L: pivot to coupler joint (Table I: L = 100 mm)")
+    thickness: float = _num("m", "plate thickness (501.93 g of glass at 2500 kg/m^3 over 200x200 mm)")
+
+
+@dataclass(frozen=True)
+class Linkage:
+    """Driving link and coupler of each axis (Table I, Fig. 3)."""
+    driving_link: float = _num("m", "d: motor shaft to coupler joint (Table I: d = 25 mm)")
+    coupler: float = _num("m", "l: coupler length (Table I: l = 31 mm)")
+    driving_link_mass: float = _num("kg", "driving link mass (Table I: 1.136 g)")
+    coupler_mass: float = _num("kg", "coupler mass (Table I: 0.733 g)")
+    max_motor_angle: float = _num("rad", "motor working range +/- (limit on the outer loop's output)",
+                                  maximum=math.pi / 2)
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A permanent-magnet DC motor (Table II, datasheet), SI units."""
+    name: str = field(metadata={"unit": "", "doc": "datasheet preset this motor came from"})
+    resistance: float = _num("ohm", "armature resistance R")
+    inductance: float = _num("H", "armature inductance L_a")
+    torque_constant: float = _num("N*m/A", "torque sensitivity K_t")
+    back_emf_constant: float = _num("V*s/rad", "back-EMF constant K_b")
+    rotor_inertia: float = _num("kg*m^2", "rotor inertia J")
+    viscous_damping: float = _num("N*m*s/rad", "viscous damping b", positive=False, minimum=0.0)
+    friction_torque: float = _num("N*m", "Coulomb friction torque", positive=False, minimum=0.0)
+    supply_voltage: float = _num("V", "supply voltage (the saturation of the inner loop's output)")
+    rated_current: float = _num("A", "rated current (datasheet)")
+
+
+@dataclass(frozen=True)
+class IdentifiedMotor:
+    """The paper's identified first-order motor model K/(s + p), eq. (23)/(24)."""
+    gain: float = _num("rad/s^2/V", "numerator K of theta/V = K / (s (s + p)) (eq. 23: 1796)")
+    pole: float = _num("1/s", "pole p (eq. 23: 61.41)")
+
+
+@dataclass(frozen=True)
+class Environment:
+    gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)")
+
+
+@dataclass(frozen=True)
+class Params:
+    """All physical parameters of the platform, SI units."""
+    ball: Ball
+    platform: Platform
+    linkage: Linkage
+    motor: Motor
+    identified_motor: IdentifiedMotor
+    environment: Environment
+
+    def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
+        """A copy with some fields replaced (same validation as the TOML loader)."""
+        return _apply(self, overrides, source="overrides")
+
+
+def motor_preset(name: str, supply_voltage: float | None = None) -> Motor:
+    """A datasheet winding as a :class:`Motor`, converted to SI.
+
+    Parameters
+    ----------
+    name : one of :data:`MOTOR_PRESETS`, e.g. ``"C23-L40-10"`` (the paper's motor).
+    supply_voltage : defaults to the datasheet's terminal voltage of that winding.
+    """
+    if name not in _DATASHEET:
+        raise InputError(f"motor.preset: unknown motor {name!r}; allowed: {', '.join(MOTOR_PRESETS)}")
+    v, kt, kb, r, l_mh, j, fric, damp, i_rated = _DATASHEET[name]
+    return Motor(
+        name=name,
+        resistance=r,
+        inductance=l_mh * 1e-3,
+        torque_constant=oz_in_per_amp_to_nm_per_amp(kt),
+        back_emf_constant=v_per_krpm_to_v_s_per_rad(kb),
+        rotor_inertia=g_cm2_to_kg_m2(j),
+        viscous_damping=oz_in_per_krpm_to_nm_s_per_rad(damp),
+        friction_torque=oz_in_to_nm(fric),
+        supply_voltage=float(v if supply_voltage is None else supply_voltage),
+        rated_current=i_rated,
+    )
+
+
+def default_params() -> Params:
+    """The paper's platform: Table I, Table II / datasheet C23-L40-10 at 12 V, eq. (23)."""
+    return Params(
+        ball=Ball(radius=0.010, mass=0.032882, inertia_factor=2.0 / 5.0),
+        platform=Platform(side=0.200, mass=0.50193, lever_arm=0.100,
+                          thickness=0.50193 / (2500.0 * 0.200 * 0.200)),
+        linkage=Linkage(driving_link=0.025, coupler=0.031, driving_link_mass=0.001136,
+                        coupler_mass=0.000733, max_motor_angle=math.radians(60.0)),
+        motor=motor_preset(PAPER_MOTOR, supply_voltage=12.0),
+        identified_motor=IdentifiedMotor(gain=1796.0, pole=61.41),
+        environment=Environment(gravity=9.80665),
+    )
+
+
+# --- validation -----------------------------------------------------------------------------------
+_SECTIONS = {f.name: f.type for f in fields(Params)}
+
+
+def _section_class(name: str) -> type:
+    return {"ball": Ball, "platform": Platform, "linkage": Linkage, "motor": Motor,
+            "identified_motor": IdentifiedMotor, "environment": Environment}[name]
+
+
+def check_number(where: str, value: Any, *, positive: bool = True, minimum: float | None = None,
+                 maximum: float | None = None, unit: str = "") -> float:
+    """Return ``value`` as float or raise :class:`InputError` naming ``where``."""
+    u = f" {unit}" if unit and unit != "-" else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: expected a number{u}, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InputError(f"{where}: must be a finite number{u}, got {value!r}")
+    if positive and v <= 0:
+        raise InputError(f"{where}: must be > 0{u}, got {value!r}")
+    if minimum is not None and v < minimum:
+        raise InputError(f"{where}: must be >= {minimum:g}{u}, got {value!r}")
+    if maximum is not None and v > maximum:
+        raise InputError(f"{where}: must be <= {maximum:g}{u}, got {value!r}")
+    return v
+
+
+def _validate_section(name: str, obj: Any) -> None:
+    for f in fields(obj):
+        m = f.metadata
+        if f.type == "str" or f.type is str:
+            continue
+        check_number(f"{name}.{f.name}", getattr(obj, f.name), positive=m["positive"],
+                     minimum=m["min"], maximum=m["max"], unit=m["unit"])
+
+
+def validate(p: Params) -> Params:
+    """Check every field of ``p`` and the geometry; return ``p`` or raise :class:`InputError`."""
+    for s in _SECTIONS:
+        _validate_section(s, getattr(p, s))
+    lk, pl = p.linkage, p.platform
+    # the four-bar must close: the coupler has to span the link tip and the platform arm
+    if lk.driving_link >= pl.lever_arm:
+        raise InputError("linkage.driving_link: must be shorter than platform.lever_arm "
+                         f"(d = {lk.driving_link} m, L = {pl.lever_arm} m)")
+    if lk.coupler <= lk.driving_link:
+        raise InputError("linkage.coupler: must be longer than linkage.driving_link so the linkage "
+                         f"closes over the motor range (l = {lk.coupler} m, d = {lk.driving_link} m)")
+    if pl.lever_arm > pl.side / 2 * math.sqrt(2) + 1e-12:
+        raise InputError(f"platform.lever_arm: must lie on the plate (<= {pl.side / 2 * math.sqrt(2):g} m)")
+    if p.ball.radius * 2 >= pl.side:
+        raise InputError("ball.radius: the ball must be smaller than the plate")
+    return p
+
+
+def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
+    if not isinstance(data, dict):
+        raise InputError(f"{source}: expected a table of sections")
+    sections = {}
+    for sname, svalue in data.items():
+        if sname not in _SECTIONS:
+            raise InputError(f"{source}: unknown section [{sname}]; allowed: {', '.join(_SECTIONS)}")
+        if not isinstance(svalue, dict):
+            raise InputError(f"{sname}: expected a table [{sname}], got {type(svalue).__name__}")
+        current = getattr(base, sname)
+        svalue = dict(svalue)
+        if sname == "motor" and "preset" in svalue:
+            preset = svalue.pop("preset")
+            if not isinstance(preset, str):
+                raise InputError(f"motor.preset: expected a string, one of {', '.join(MOTOR_PRESETS)}")
+            current = motor_preset(preset, supply_voltage=svalue.get("supply_voltage"))
+        allowed = {f.name for f in fields(current)} - {"name"}
+        for key in svalue:
+            if key not in allowed:
+                extra = ", preset" if sname == "motor" else ""
+                raise InputError(f"{sname}.{key}: unknown key; allowed: {', '.join(sorted(allowed))}{extra}")
+        for key, value in svalue.items():
+            f = next(f for f in fields(current) if f.name == key)
+            m = f.metadata
+            check_number(f"{sname}.{key}", value, positive=m["positive"], minimum=m["min"],
+                         maximum=m["max"], unit=m["unit"])
+        new = replace(current, **{k: float(v) for k, v in svalue.items()})
+        changed = any(getattr(new, k) != getattr(current, k) for k in svalue if k != "supply_voltage")
+        if sname == "motor" and changed and current.name in MOTOR_PRESETS:
+            new = replace(new, name=f"{current.name} (modified)")
+        sections[sname] = new
+    return validate(replace(base, **sections))
+
+
+def load_params(path: str | Path | None = None) -> Params:
+    """The default parameters, overridden by the TOML file at ``path`` (any subset of keys)."""
+    p = default_params()
+    if path is None:
+        return p
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"--params: cannot read {str(path)!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"--params: {path.name} is not valid TOML: {exc}") from None
+    return _apply(p, data, source=path.name)
+
+
+def params_toml(p: Params | None = None) -> str:
+    """The complete parameter file, commented with units, ready to copy and edit."""
+    p = p or default_params()
+    out = ["# ballplate parameters, SI units. Any subset may be given to --params FILE.",
+           "# Sources: Table I (mechanism), Table II and the C23 datasheet (motor), eq. (23) (identified motor).", ""]
+    for sname in _SECTIONS:
+        sec = getattr(p, sname)
+        out.append(f"[{sname}]")
+        if sname == "motor":
+            out.append(f"# preset = \"{PAPER_MOTOR}\"  # load a datasheet winding first; allowed: "
+                       + ", ".join(MOTOR_PRESETS))
+        for f in fields(sec):
+            if f.name == "name":
+                out.append(f"# this motor: {sec.name}")
+                continue
+            v = getattr(sec, f.name)
+            out.append(f"{f.name} = {v!r}  # [{f.metadata['unit']}] {f.metadata['doc']}")
+        out.append("")
+    return "\n".join(out)
