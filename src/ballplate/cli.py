@@ -116,7 +116,120 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-_EXTRA: list = []  # later command groups register themselves here (see _register_* below)
+def _gains(text: str):
+    from .design import Gains
+    from .params import check_number
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise InputError(f"--gains: expected KP,KI,KD (three numbers), got {text!r}")
+    vals = []
+    for name, part in zip(("KP", "KI", "KD"), parts):
+        try:
+            v = float(part)
+        except ValueError:
+            raise InputError(f"--gains: {name} must be a number, got {part!r}") from None
+        vals.append(check_number(f"--gains {name}", v, positive=False, minimum=0.0, maximum=1e4))
+    return Gains(*vals)
+
+
+def _cmd_scenarios(args) -> int:
+    from .sim.scenario import list_scenarios
+    for sc in list_scenarios():
+        refs = ", ".join(f"({x * 1e3:g}, {y * 1e3:g}) mm from {t:g} s" for t, x, y in sc.references)
+        g = "design gains" if sc.gains is None else f"outer gains {sc.gains.kp:g}, {sc.gains.ki:g}, {sc.gains.kd:g}"
+        print(f"{sc.name:7s} {refs}; {len(sc.pushes)} pushes; {g}; {sc.duration:g} s")
+        print(f"        {sc.description}")
+    return 0
+
+
+def _simulation_options(args, sc):
+    from dataclasses import replace
+    from .control import ControllerOptions
+    kw = {}
+    if getattr(args, "derivative", None):
+        kw["derivative"] = args.derivative
+    if getattr(args, "sample_time", None) is not None:
+        kw["sample_time"] = args.sample_time
+    if getattr(args, "filter_n", None) is not None:
+        kw["filter_n"] = args.filter_n
+    try:
+        return replace(sc.controller, **kw) if kw else sc.controller
+    except InputError as exc:
+        raise InputError(f"--{str(exc).split(':', 1)[0].replace('_', '-')}:{str(exc).split(':', 1)[1]}") from None
+
+
+def _print_metrics(m: dict) -> None:
+    print(f"{m['scenario']} on the {m['plant']} plant: {m['stability']}; ball on plate: {m['ball_on_plate']}")
+    if "left_plate" in m:
+        lp = m["left_plate"]
+        print(f"  ball left the plate at t = {lp['t_s']:.3f} s at ({lp['x_mm']:.1f}, {lp['y_mm']:.1f}) mm")
+    fmt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
+    print("  axis  reference [mm]  final [mm]  rise [s]  settling [s]  overshoot [%]  ss error [mm]")
+    for k, a in m["axes"].items():
+        print(f"  {k:4s}  {a['reference_mm']:14.2f}  {a['final_mm']:10.2f}  {fmt(a['rise_time_s'], '8.3f')}  "
+              f"{fmt(a['settling_time_s'], '12.3f')}  {fmt(a['overshoot_pct'], '13.1f')}  {a['steady_state_error_mm']:13.3f}")
+    for i, d in enumerate(m["disturbances"], 1):
+        print(f"  push {i} at {d['t_s']:g} s ({d['force_n'][0]:+g}, {d['force_n'][1]:+g}) N: peak deviation "
+              f"{d['peak_deviation_mm']:.1f} mm, recovered in {fmt(d['recovery_time_s'], '.2f')} s")
+    print(f"  max tilt {m['max_tilt_deg']:.2f} deg, max motor angle {m['max_motor_angle_deg']:.1f} deg, "
+          f"max voltage {m['max_voltage_v']:.2f} V")
+
+
+def _cmd_simulate(args) -> int:
+    from pathlib import Path
+    from .params import load_params
+    from .sim.runner import simulate, write_outputs
+    from .sim.scenario import load_scenario
+    from .params import check_number
+    p = load_params(args.params)
+    sc = load_scenario(args.scenario)
+    if args.duration is not None:
+        check_number("--duration", args.duration, unit="s", maximum=3600.0)
+    opts = _simulation_options(args, sc)
+    gains = _gains(args.gains) if args.gains else None
+    plant = args.plant or sc.plant
+    if args.video and plant != "multibody":
+        raise InputError("--video: needs --plant multibody (the video renders the MuJoCo model)")
+    res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
+                   disturbances=not args.no_disturbances)
+    m = res.metrics()
+    if args.out:
+        write_outputs(res, Path(args.out), m)
+    if args.video:
+        from .plants.multibody import render_video
+        render_video(res, Path(args.video), p)
+    if args.json:
+        json.dump(m, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        _print_metrics(m)
+        if args.out:
+            print(f"  wrote {args.out}/timeseries.csv, metrics.json, position.png, motor.png, voltage.png, path.png")
+        if args.video:
+            print(f"  wrote {args.video}")
+    return 0
+
+
+def _register_sim(sub) -> None:
+    sp = sub.add_parser("scenarios", help="list the built-in scenarios (tests 1-6 of §V)")
+    sp.set_defaults(func=_cmd_scenarios)
+    sp = sub.add_parser("simulate", help="run a scenario in closed loop")
+    sp.add_argument("scenario", metavar="SCENARIO|FILE", help="test1..test6 or a scenario TOML file")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--plant", choices=("linear", "nonlinear", "multibody"))
+    sp.add_argument("--derivative", choices=("measurement", "error"))
+    sp.add_argument("--sample-time", type=_float("--sample-time"), metavar="S")
+    sp.add_argument("--filter-n", type=_float("--filter-n"), metavar="N", help="derivative filter, rad/s (default: none)")
+    sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains")
+    sp.add_argument("--duration", type=_float("--duration"), metavar="S")
+    sp.add_argument("--no-disturbances", action="store_true")
+    sp.add_argument("--out", metavar="DIR", help="write timeseries.csv, metrics.json and figures")
+    sp.add_argument("--video", metavar="FILE.mp4", help="render the run (multibody plant)")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_simulate)
+
+
+_EXTRA: list = [_register_sim]
 
 
 def main(argv: list[str] | None = None) -> int:

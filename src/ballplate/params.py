@@ -98,8 +98,8 @@ class Linkage:
     coupler: float = _num("m", "l: coupler length (Table I: l = 31 mm)")
     driving_link_mass: float = _num("kg", "driving link mass (Table I: 1.136 g)")
     coupler_mass: float = _num("kg", "coupler mass (Table I: 0.733 g)")
-    max_motor_angle: float = _num("rad", "motor working range +/- (limit on the outer loop's output)",
-                                  maximum=math.pi / 2)
+    max_motor_angle: float = _num("rad", "motor working range +/- (limit on the outer loop's output); "
+                                  "the default linkage folds (dalpha/dtheta = 0) at 65.8 deg", maximum=math.pi / 2)
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,7 @@ def default_params() -> Params:
         platform=Platform(side=0.200, mass=0.50193, lever_arm=0.100,
                           thickness=0.50193 / (2500.0 * 0.200 * 0.200)),
         linkage=Linkage(driving_link=0.025, coupler=0.031, driving_link_mass=0.001136,
-                        coupler_mass=0.000733, max_motor_angle=math.radians(60.0)),
+                        coupler_mass=0.000733, max_motor_angle=math.radians(45.0)),
         motor=motor_preset(PAPER_MOTOR, supply_voltage=12.0),
         identified_motor=IdentifiedMotor(gain=1796.0, pole=61.41),
         environment=Environment(gravity=9.80665),

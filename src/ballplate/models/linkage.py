@@ -73,6 +73,17 @@ class LinkageGeometry:
         g_theta = dax * np.cos(alpha) + daz * np.sin(alpha) - dc
         return -g_theta / g_alpha
 
+    def toggle_angle(self, theta_hi: float = 1.6) -> float:
+        """Smallest motor angle θ > 0 where dα/dθ = 0: the linkage folds and the motor loses its
+        grip on the tilt (65.8° for Table I's d = 25 mm, l = 31 mm, L = 100 mm)."""
+        from scipy.optimize import brentq
+        th = np.linspace(0.0, theta_hi, 321)
+        r = self.ratio(th)
+        i = int(np.argmax(r <= 0))
+        if r[i] > 0:
+            return float("inf")
+        return float(brentq(lambda t: float(self.ratio(t)), th[i - 1], th[i]))
+
     def coupler_points(self, theta):
         """(A, P): both ends of the coupler for motor angle θ, each (x, z) in m."""
         alpha = self.platform_angle(theta)

@@ -1,0 +1,1 @@
+"""Figures and the end-to-end reproduction report."""

@@ -1,0 +1,102 @@
+"""Figures like the paper's (Fig. 24-34), SI data in, mm and degrees on the axes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+DPI = 110
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def _mark_pushes(ax, res):
+    for p in res.scenario.pushes:
+        ax.axvspan(p.t, p.t + p.duration, color="tab:red", alpha=0.25, lw=0)
+        ax.axvline(p.t, color="tab:red", lw=0.6, ls=":")
+
+
+def position_figure(res, path: Path, title: str | None = None) -> Path:
+    """Ball x and y against their references, pushes shaded (Fig. 29-34)."""
+    t = res.t
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True)
+    for ax, axis, color in zip(axs, ("x", "y"), ("tab:blue", "tab:green")):
+        ax.plot(t, res.col(f"{axis}_ref") * 1e3, "k--", lw=1, label=f"{axis} reference")
+        ax.plot(t, res.col(axis) * 1e3, color=color, lw=1.4, label=f"{axis} ball")
+        _mark_pushes(ax, res)
+        ax.set_ylabel(f"{axis} [mm]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    if res.fell_at is not None:
+        for ax in axs:
+            ax.axvline(res.fell_at, color="k", lw=1.5)
+        axs[0].set_title(f"ball left the plate at t = {res.fell_at:.2f} s", fontsize=9, color="tab:red")
+    axs[-1].set_xlabel("time [s]")
+    fig.suptitle(title or f"{res.scenario.name} on the {res.plant} plant: ball position (pushes shaded)", fontsize=10)
+    return _save(fig, path)
+
+
+def motor_figure(res, path: Path) -> Path:
+    """Motor angles and platform tilts (degrees)."""
+    t = res.t
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    for axis, c in (("x", "tab:blue"), ("y", "tab:green")):
+        ax.plot(t, np.degrees(res.col(f"theta_{axis}")), color=c, lw=1.2, label=f"motor θ{axis}")
+        ax.plot(t, np.degrees(res.col(f"alpha_{axis}")), color=c, lw=0.9, ls="--", label=f"platform α{axis}")
+    _mark_pushes(ax, res)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [deg]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=4)
+    ax.set_title(f"{res.scenario.name}: motor angles and platform tilt", fontsize=10)
+    return _save(fig, path)
+
+
+def voltage_figure(res, path: Path) -> Path:
+    t = res.t
+    fig, ax = plt.subplots(figsize=(8, 3.0))
+    ax.plot(t, res.col("volt_x"), lw=1, label="V_x")
+    ax.plot(t, res.col("volt_y"), lw=1, label="V_y")
+    _mark_pushes(ax, res)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("motor voltage [V]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{res.scenario.name}: motor voltages", fontsize=10)
+    return _save(fig, path)
+
+
+def path_figure(res, path: Path, side: float = 0.2) -> Path:
+    """The ball's path on the plate seen from above."""
+    fig, ax = plt.subplots(figsize=(4.6, 4.6))
+    h = side / 2 * 1e3
+    ax.add_patch(plt.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=1.5))
+    x, y = res.col("x") * 1e3, res.col("y") * 1e3
+    ax.plot(x, y, lw=1, color="tab:blue")
+    ax.plot(x[0], y[0], "o", color="k", label="start")
+    refs = np.unique(np.c_[res.col("x_ref"), res.col("y_ref")], axis=0) * 1e3
+    ax.plot(refs[:, 0], refs[:, 1], "x", color="tab:red", ms=10, mew=2, label="reference")
+    ax.set_xlim(-h * 1.05, h * 1.05)
+    ax.set_ylim(-h * 1.05, h * 1.05)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(f"{res.scenario.name}: path on the plate (top view)", fontsize=10)
+    return _save(fig, path)
+
+
+def simulation_figures(res, out: Path) -> list[Path]:
+    return [position_figure(res, out / "position.png"), motor_figure(res, out / "motor.png"),
+            voltage_figure(res, out / "voltage.png"), path_figure(res, out / "path.png")]

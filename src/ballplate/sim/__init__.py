@@ -1,0 +1,1 @@
+"""Scenarios, the closed-loop runner and its metrics (§IV-F, §V)."""

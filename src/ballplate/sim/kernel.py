@@ -1,0 +1,382 @@
+"""The compiled core: plant dynamics, the cascade controller and the closed-loop run, in numba.
+
+Each model is written once here. The Python plants (``ballplate.plants``) and the controller
+(``ballplate.control``) call these same functions step by step, and the fused loop ``run_closed_loop``
+and the parallel ``run_batch`` call them in a compiled loop, so the three paths give the same numbers.
+
+State vector ``s`` (10 floats, SI, plate frame):
+    0 x, 1 ẋ, 2 y, 3 ẏ            ball position/velocity on the plate
+    4 θx, 5 ωx, 6 ix              x motor: angle, speed, armature current
+    7 θy, 8 ωy, 9 iy              y motor
+(the linear plant leaves the currents at zero: its motor is the identified tf (24)).
+
+Record columns (``COLUMNS``): t, x, y, x_ref, y_ref, theta_x, theta_y, alpha_x, alpha_y, volt_x,
+volt_y, force_x, force_y.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+NS = 10
+# fast-math without the no-NaN/no-Inf assumptions: NaN marks "never" in the batch summary
+FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
+COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
+           "force_x", "force_y")
+LINEAR, NONLINEAR = 0, 1
+
+# plant parameter vector (see ballplate.plants.pack_plant_params)
+P_M, P_KI, P_G, P_L, P_D, P_LC, P_IP, P_JM, P_R, P_LA, P_KT, P_KB, P_B, P_TF, P_WS, P_HALF, P_BLIN, \
+    P_KID, P_PID, P_RB, P_CHEB_HALF = range(21)
+CHEB_DEG = 22                 # Chebyshev degree of the linkage tables (alpha, dalpha, d2alpha)
+P_CHEB = 21                   # five blocks of CHEB_DEG + 1 coefficients start here
+N_CHEB = 5                    # α, dα/dθ, d²α/dθ², sin α, cos α as functions of θ
+NPP = P_CHEB + N_CHEB * (CHEB_DEG + 1)
+# controller parameter vector (see ballplate.control.pack_controller_params)
+C_KPO, C_KIO, C_KDO, C_KPI, C_KII, C_KDI, C_DMEAS, C_N, C_TS, C_SAT, C_THMAX, C_VMAX = range(12)
+NCP = 12
+# controller state per axis: outer (integral, previous derivative input, filtered derivative), inner (same)
+NCS_AXIS = 6
+NCS = 2 * NCS_AXIS + 1  # + 'started' flag
+
+
+# --- linkage (models.linkage.LinkageGeometry, compiled) -------------------------------------------
+@nb.njit(cache=True, fastmath=FAST)
+def linkage_alpha(theta, big_l, d, l):
+    """Exact α(θ) of the four-bar (see models.linkage): α = atan2(A_z, A_x) + acos(c/|A|)."""
+    ax = big_l - d + d * math.cos(theta)
+    az = -l + d * math.sin(theta)
+    rho2 = ax * ax + az * az
+    c = (big_l * big_l + rho2 - l * l) / (2.0 * big_l)
+    r = c / math.sqrt(rho2)
+    if r > 1.0:
+        r = 1.0
+    elif r < -1.0:
+        r = -1.0
+    return math.atan2(az, ax) + math.acos(r)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def linkage_kin(theta, big_l, d, l):
+    """(α, dα/dθ, d²α/dθ²) of the exact linkage; the second derivative by a central difference."""
+    alpha = linkage_alpha(theta, big_l, d, l)
+    k = _dalpha(theta, alpha, big_l, d, l)
+    h = 1e-4
+    kp = _dalpha(theta + h, linkage_alpha(theta + h, big_l, d, l), big_l, d, l)
+    km = _dalpha(theta - h, linkage_alpha(theta - h, big_l, d, l), big_l, d, l)
+    return alpha, k, (kp - km) / (2.0 * h)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def _dalpha(theta, alpha, big_l, d, l):
+    st, ct = math.sin(theta), math.cos(theta)
+    ax = big_l - d + d * ct
+    az = -l + d * st
+    dax, daz = -d * st, d * ct
+    dc = (ax * dax + az * daz) / big_l
+    g_alpha = -ax * math.sin(alpha) + az * math.cos(alpha)
+    g_theta = dax * math.cos(alpha) + daz * math.sin(alpha) - dc
+    return -g_theta / g_alpha
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _unit(pp, theta):
+    u = theta / pp[P_CHEB_HALF]
+    return 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def linkage_tables_at(pp, theta):
+    """(α, dα/dθ, d²α/dθ², sin α, cos α) at motor angle θ from the linkage tables (no trig call).
+
+    The tables are polynomials in u = θ/half (power form of a Chebyshev fit), evaluated by Horner's
+    rule as five independent chains, which the CPU overlaps.
+    """
+    u = _unit(pp, theta)
+    n1 = CHEB_DEG + 1
+    o = P_CHEB
+    a = b = c = d = e = 0.0
+    for j in range(CHEB_DEG, -1, -1):
+        a = a * u + pp[o + j]
+        b = b * u + pp[o + n1 + j]
+        c = c * u + pp[o + 2 * n1 + j]
+        d = d * u + pp[o + 3 * n1 + j]
+        e = e * u + pp[o + 4 * n1 + j]
+    return a, b, c, d, e
+
+
+# --- plant dynamics -------------------------------------------------------------------------------
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def rhs(kind, s, vx, vy, fx, fy, pp, ds):
+    """ds/dt of the plant ``kind`` (LINEAR or NONLINEAR) for motor voltages and push forces."""
+    m, kin = pp[P_M], pp[P_KI]
+    m_eff = m * (1.0 + kin)
+    x, xd, y, yd = s[0], s[1], s[2], s[3]
+    if kind == LINEAR:
+        # eq. (21)-(22): ẍ = -b θ (plus the push), eq. (24): θ̈ = -p θ̇ + K V
+        b = pp[P_BLIN]
+        ds[0] = xd
+        ds[1] = -b * s[4] + fx / m_eff
+        ds[2] = yd
+        ds[3] = -b * s[7] + fy / m_eff
+        ds[4] = s[5]
+        ds[5] = -pp[P_PID] * s[5] + pp[P_KID] * vx
+        ds[6] = 0.0
+        ds[7] = s[8]
+        ds[8] = -pp[P_PID] * s[8] + pp[P_KID] * vy
+        ds[9] = 0.0
+        return
+    g = pp[P_G]
+    # the exact linkage through its Chebyshev tables (fitted to linkage_kin, see plants.pack_plant_params)
+    ax, kx, kpx, sax, cax = linkage_tables_at(pp, s[4])
+    ay, ky, kpy, say, cay = linkage_tables_at(pp, s[7])
+    adx = kx * s[5]
+    ady = ky * s[8]
+    # ball on the tilting plate: the equation before (1) on both axes, with the cross term x α̇ β̇
+    xdd = (m * (x * adx * adx + y * adx * ady) - m * g * sax + fx) / m_eff
+    ydd = (m * (y * ady * ady + x * adx * ady) - m * g * say + fy) / m_eff
+    ds[0] = xd
+    ds[1] = xdd
+    ds[2] = yd
+    ds[3] = ydd
+    # motors (eq. 8-11) driving the platform through the linkage: the platform inertia (and the
+    # ball's m x²) reflected by (dα/dθ)², the ball's weight as a load torque, smoothed friction
+    ds[4] = s[5]
+    ds[5] = _motor_accel(pp, s[5], s[6], kx, kpx, x, xd, adx, cax)
+    ds[6] = (vx - pp[P_R] * s[6] - pp[P_KB] * s[5]) / pp[P_LA]
+    ds[7] = s[8]
+    ds[8] = _motor_accel(pp, s[8], s[9], ky, kpy, y, yd, ady, cay)
+    ds[9] = (vy - pp[P_R] * s[9] - pp[P_KB] * s[8]) / pp[P_LA]
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _motor_accel(pp, w, cur, k, kp, q, qd, ad, calpha):
+    """θ̈ from eq. (9)-(10) with the platform load: J_tot θ̈ = K_t i - b ω - T_f tanh(ω/ω_s) - τ_load/ ...
+
+    J_tot = J_motor + k²(I_p + m q²) and τ_load = k[(I_p + m q²) k' ω² + 2 m q q̇ α̇ + m g q cos α],
+    k = dα/dθ (virtual work through the linkage), q the ball coordinate along this axis.
+    """
+    m = pp[P_M]
+    ipl = pp[P_IP] + m * q * q
+    load = k * (ipl * kp * w * w + 2.0 * m * q * qd * ad + m * pp[P_G] * q * calpha)
+    torque = pp[P_KT] * cur - pp[P_B] * w - pp[P_TF] * math.tanh(w / pp[P_WS]) - load
+    return torque / (pp[P_JM] + k * k * ipl)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, pp, work):
+    """Advance ``s`` in place by ``dt`` with the inputs held (zero-order hold), RK4 in ``n_sub`` steps.
+
+    ``work`` is a (5, NS) scratch array, so the hot loop allocates nothing.
+    """
+    h = dt / n_sub
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    for _ in range(n_sub):
+        rhs(kind, s, vx, vy, fx, fy, pp, k1)
+        for i in range(NS):
+            tmp[i] = s[i] + 0.5 * h * k1[i]
+        rhs(kind, tmp, vx, vy, fx, fy, pp, k2)
+        for i in range(NS):
+            tmp[i] = s[i] + 0.5 * h * k2[i]
+        rhs(kind, tmp, vx, vy, fx, fy, pp, k3)
+        for i in range(NS):
+            tmp[i] = s[i] + h * k3[i]
+        rhs(kind, tmp, vx, vy, fx, fy, pp, k4)
+        for i in range(NS):
+            s[i] += h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def platform_angle(kind, theta, pp):
+    """α of one axis: eq. (2) for the linear plant, the exact linkage otherwise."""
+    if kind == LINEAR:
+        return pp[P_D] / pp[P_L] * theta
+    return linkage_tables_at(pp, theta)[0]
+
+
+# --- controller -----------------------------------------------------------------------------------
+@nb.njit(cache=True, fastmath=FAST)
+def pid_update(cs, o, kp, ki, kd, e, meas, dmeas, n_filt, ts, lo, hi, saturate):
+    """One sample of a PID on error ``e``; returns the (limited) output.
+
+    Derivative (ideal unless ``n_filt`` > 0): on the error, or on the measurement (``dmeas``), by a
+    backward difference over the sample time; with a filter it is K_D·N·s/(s + N), backward Euler.
+    Integral: backward Euler, with clamping anti-windup (the update is undone when the output is
+    limited and the error would drive it further into the limit).
+    """
+    dsig = -meas if dmeas else e
+    raw = (dsig - cs[o + 1]) / ts
+    cs[o + 1] = dsig
+    if n_filt > 0.0:
+        cs[o + 2] = (cs[o + 2] + kd * n_filt * ts * raw) / (1.0 + n_filt * ts)
+        dterm = cs[o + 2]
+    else:
+        dterm = kd * raw
+    integ = cs[o] + ki * e * ts
+    u = kp * e + integ + dterm
+    if saturate:
+        if u > hi:
+            if e > 0.0:
+                integ = cs[o]
+            u = hi
+        elif u < lo:
+            if e < 0.0:
+                integ = cs[o]
+            u = lo
+    cs[o] = integ
+    return u
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def controller_reset(cs, cp, x, y, thx, thy):
+    """Start the controller as if the references had been at the start position (0) before t = 0."""
+    for i in range(NCS):
+        cs[i] = 0.0
+    # outer derivative inputs: -x (measurement) or e = 0 - x (error): both are -x before the step
+    cs[1] = -x
+    cs[NCS_AXIS + 1] = -y
+    # inner derivative inputs: -θ (measurement) or e = θ_ref - θ with θ_ref = 0 before t = 0
+    cs[4] = -thx
+    cs[NCS_AXIS + 4] = -thy
+    cs[NCS - 1] = 1.0
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def cascade_step(cs, cp, x, y, thx, thy, xr, yr, out):
+    """One sample of both axes' cascade (Fig. 19): out = [V_x, V_y, θref_x, θref_y].
+
+    Outer: θ_ref = -PID(x_ref - x) (the minus because X/θ = -b/s², eq. 6); inner: V = PID(θ_ref - θ).
+    """
+    dmeas = cp[C_DMEAS] > 0.5
+    sat = cp[C_SAT] > 0.5
+    ts, n = cp[C_TS], cp[C_N]
+    thmax, vmax = cp[C_THMAX], cp[C_VMAX]
+    for axis in range(2):
+        o = axis * NCS_AXIS
+        pos, th, ref = (x, thx, xr) if axis == 0 else (y, thy, yr)
+        # outer loop in the negated output -θ_ref so its limits are symmetric
+        u = pid_update(cs, o, cp[C_KPO], cp[C_KIO], cp[C_KDO], ref - pos, pos, dmeas, n, ts, -thmax, thmax, sat)
+        thref = -u
+        v = pid_update(cs, o + 3, cp[C_KPI], cp[C_KII], cp[C_KDI], thref - th, th, dmeas, n, ts, -vmax, vmax, sat)
+        out[axis] = v
+        out[2 + axis] = thref
+
+
+# --- scenario inputs ------------------------------------------------------------------------------
+@nb.njit(cache=True, fastmath=FAST)
+def reference_at(t, ref_t, ref_x, ref_y):
+    """Piecewise-constant reference: the last entry with ref_t <= t (0 before the first)."""
+    xr, yr = 0.0, 0.0
+    for i in range(ref_t.shape[0]):
+        if ref_t[i] <= t + 1e-12:
+            xr, yr = ref_x[i], ref_y[i]
+    return xr, yr
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def push_at(t, pushes):
+    """Sum of the rectangular pushes (rows: t_start, duration, fx, fy) active at t."""
+    fx, fy = 0.0, 0.0
+    for i in range(pushes.shape[0]):
+        if pushes[i, 0] <= t + 1e-12 and t + 1e-12 < pushes[i, 0] + pushes[i, 1]:
+            fx += pushes[i, 2]
+            fy += pushes[i, 3]
+    return fx, fy
+
+
+# --- the closed loop ------------------------------------------------------------------------------
+@nb.njit(cache=True, fastmath=FAST)
+def run_closed_loop(kind, s0, pp, cp, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, record_every, rec):
+    """Run the cascade against the plant for ``n_steps`` samples; fill ``rec`` (see COLUMNS).
+
+    Returns (number of rows written, index of the sample where the ball left the plate or -1).
+    """
+    s = s0.copy()
+    cs = np.zeros(NCS)
+    out = np.zeros(4)
+    work = np.empty((5, NS))
+    controller_reset(cs, cp, s[0], s[2], s[4], s[7])
+    ts = cp[C_TS]
+    half = pp[P_HALF]
+    row = 0
+    fell = -1
+    for k in range(n_steps + 1):
+        t = k * ts
+        xr, yr = reference_at(t, ref_t, ref_x, ref_y)
+        fx, fy = push_at(t, pushes)
+        cascade_step(cs, cp, s[0], s[2], s[4], s[7], xr, yr, out)
+        if k % record_every == 0 and row < rec.shape[0]:
+            rec[row, 0] = t
+            rec[row, 1] = s[0]
+            rec[row, 2] = s[2]
+            rec[row, 3] = xr
+            rec[row, 4] = yr
+            rec[row, 5] = s[4]
+            rec[row, 6] = s[7]
+            rec[row, 7] = platform_angle(kind, s[4], pp)
+            rec[row, 8] = platform_angle(kind, s[7], pp)
+            rec[row, 9] = out[0]
+            rec[row, 10] = out[1]
+            rec[row, 11] = fx
+            rec[row, 12] = fy
+            row += 1
+        if abs(s[0]) > half or abs(s[2]) > half:
+            fell = k
+            break
+        if k < n_steps:
+            plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp, work)
+    return row, fell
+
+
+@nb.njit(cache=True, parallel=True, fastmath=FAST)
+def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, summary):
+    """Many closed loops in parallel (one per row of ``pp_batch``/``cp_batch``), keeping only a summary.
+
+    summary columns: final x, final y, 2 %-band settling time x, y (time of the last exit from the
+    band around the final reference; NaN if still outside at the end), peak x, peak y (signed max
+    excursion in the direction of the reference), time the ball left the plate (NaN if never).
+    """
+    n = pp_batch.shape[0]
+    ts = cp_batch[0, C_TS]
+    for j in nb.prange(n):
+        pp = pp_batch[j]
+        cp = cp_batch[j]
+        s = s0.copy()
+        cs = np.zeros(NCS)
+        out = np.zeros(4)
+        work = np.empty((5, NS))
+        controller_reset(cs, cp, s[0], s[2], s[4], s[7])
+        last_out_x, last_out_y = 0.0, 0.0
+        peak_x, peak_y = 0.0, 0.0
+        fell = math.nan
+        xr_f, yr_f = reference_at(1e300, ref_t, ref_x, ref_y)
+        bx, by = band * abs(xr_f), band * abs(yr_f)
+        for k in range(n_steps + 1):
+            t = k * ts
+            xr, yr = reference_at(t, ref_t, ref_x, ref_y)
+            fx, fy = push_at(t, pushes)
+            cascade_step(cs, cp, s[0], s[2], s[4], s[7], xr, yr, out)
+            if abs(s[0] - xr_f) > bx:
+                last_out_x = t
+            if abs(s[2] - yr_f) > by:
+                last_out_y = t
+            px = s[0] if xr_f >= 0 else -s[0]
+            py = s[2] if yr_f >= 0 else -s[2]
+            peak_x = max(peak_x, px)
+            peak_y = max(peak_y, py)
+            if abs(s[0]) > pp[P_HALF] or abs(s[2]) > pp[P_HALF]:
+                fell = t
+                break
+            if k < n_steps:
+                plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp, work)
+        t_end = n_steps * ts
+        summary[j, 0] = s[0]
+        summary[j, 1] = s[2]
+        summary[j, 2] = math.nan if (last_out_x >= t_end or not math.isnan(fell)) else last_out_x
+        summary[j, 3] = math.nan if (last_out_y >= t_end or not math.isnan(fell)) else last_out_y
+        summary[j, 4] = peak_x
+        summary[j, 5] = peak_y
+        summary[j, 6] = fell

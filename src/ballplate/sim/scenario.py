@@ -1,0 +1,164 @@
+"""Scenarios are data: reference steps, finger pushes, gains, plant and controller options.
+
+A scenario file is TOML, SI units::
+
+    name = "mytest"
+    description = "..."
+    duration = 25.0            # s
+    plant = "nonlinear"        # linear | nonlinear | multibody
+    [[reference]]              # piecewise-constant reference, from t on
+    t = 0.0                    # s
+    x = 0.050                  # m
+    y = 0.050                  # m
+    [[push]]                   # a finger push: a force on the ball for a while
+    t = 10.0                   # s (start)
+    duration = 0.1             # s
+    fx = 0.0                   # N
+    fy = -0.05                 # N
+    [gains]                    # outer PID gains; omit for the §IV-E design
+    kp = 16.49
+    ki = 0.0
+    kd = 6.5
+    [controller]               # any of: derivative, filter_n, sample_time, saturate
+    derivative = "measurement"
+
+Built in: ``test1`` ... ``test6`` of §V (``ballplate scenarios`` lists them).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..control import ControllerOptions
+from ..design import Gains
+from ..errors import InputError
+from ..params import check_number
+from ..plants import PLANTS
+
+BUILTIN = tuple(f"test{i}" for i in range(1, 7))
+
+
+@dataclass(frozen=True)
+class Push:
+    t: float
+    duration: float
+    fx: float
+    fy: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration: float
+    references: tuple[tuple[float, float, float], ...]  # (t, x, y)
+    pushes: tuple[Push, ...] = ()
+    gains: Gains | None = None  # outer; None = designed
+    plant: str = "nonlinear"
+    controller: ControllerOptions = field(default_factory=ControllerOptions)
+
+    def ref_arrays(self):
+        r = np.array(self.references, dtype=float).reshape(-1, 3)
+        return r[:, 0].copy(), r[:, 1].copy(), r[:, 2].copy()
+
+    def push_array(self) -> np.ndarray:
+        a = np.array([(p.t, p.duration, p.fx, p.fy) for p in self.pushes], dtype=float)
+        return a.reshape(-1, 4)
+
+    def without_pushes(self) -> "Scenario":
+        return replace(self, pushes=())
+
+    @property
+    def first_event_after_start(self) -> float:
+        """End of the reference-step window: the first push or the next reference change."""
+        times = [p.t for p in self.pushes] + [r[0] for r in self.references if r[0] > 0]
+        return min(times) if times else self.duration
+
+
+_TOP = {"name", "description", "duration", "plant", "reference", "push", "gains", "controller"}
+
+
+def _table_keys(where: str, d: dict, allowed: set[str]) -> None:
+    if not isinstance(d, dict):
+        raise InputError(f"{where}: expected a table")
+    for k in d:
+        if k not in allowed:
+            raise InputError(f"{where}.{k}: unknown key; allowed: {', '.join(sorted(allowed))}")
+
+
+def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
+    """Build and validate a :class:`Scenario` from parsed TOML."""
+    _table_keys(source, d, _TOP)
+    name = d.get("name", source)
+    if not isinstance(name, str):
+        raise InputError(f"{source}.name: expected a string")
+    desc = d.get("description", "")
+    duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=3600.0)
+    plant = d.get("plant", "nonlinear")
+    if plant not in PLANTS:
+        raise InputError(f"{source}.plant: must be one of {', '.join(PLANTS)}, got {plant!r}")
+    refs = d.get("reference", [])
+    if not isinstance(refs, list) or not refs:
+        raise InputError(f"{source}.reference: give at least one [[reference]] with t, x, y (s, m)")
+    references = []
+    for i, r in enumerate(refs):
+        w = f"{source}.reference[{i}]"
+        _table_keys(w, r, {"t", "x", "y"})
+        t = check_number(f"{w}.t", r.get("t", 0.0), positive=False, minimum=0.0, unit="s")
+        x = check_number(f"{w}.x", r.get("x", 0.0), positive=False, minimum=-0.1, maximum=0.1, unit="m")
+        y = check_number(f"{w}.y", r.get("y", 0.0), positive=False, minimum=-0.1, maximum=0.1, unit="m")
+        references.append((t, x, y))
+    references.sort(key=lambda r: r[0])
+    pushes = []
+    for i, p in enumerate(d.get("push", [])):
+        w = f"{source}.push[{i}]"
+        _table_keys(w, p, {"t", "duration", "fx", "fy"})
+        pushes.append(Push(check_number(f"{w}.t", p.get("t"), positive=False, minimum=0.0, unit="s"),
+                           check_number(f"{w}.duration", p.get("duration", 0.1), unit="s", maximum=10.0),
+                           check_number(f"{w}.fx", p.get("fx", 0.0), positive=False, minimum=-10, maximum=10, unit="N"),
+                           check_number(f"{w}.fy", p.get("fy", 0.0), positive=False, minimum=-10, maximum=10, unit="N")))
+    gains = None
+    if "gains" in d:
+        g = d["gains"]
+        _table_keys(f"{source}.gains", g, {"kp", "ki", "kd"})
+        gains = Gains(*(check_number(f"{source}.gains.{k}", g.get(k, 0.0), positive=False, minimum=0.0,
+                                     maximum=1e4) for k in ("kp", "ki", "kd")))
+    copts = d.get("controller", {})
+    _table_keys(f"{source}.controller", copts, {"derivative", "filter_n", "sample_time", "saturate"})
+    try:
+        opts = ControllerOptions(**copts)
+    except InputError as exc:
+        raise InputError(f"{source}.controller.{exc}") from None
+    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts)
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name (``test1``...``test6``) or a TOML file by path."""
+    if name_or_path in BUILTIN:
+        text = resources.files("ballplate.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")
+        source = name_or_path
+    else:
+        path = Path(name_or_path)
+        if not path.suffix == ".toml" and not path.exists():
+            raise InputError(f"scenario: unknown scenario {name_or_path!r}; built in: {', '.join(BUILTIN)}, "
+                             "or give a .toml file")
+        try:
+            text = path.read_text("utf-8")
+        except OSError as exc:
+            raise InputError(f"scenario: cannot read {name_or_path!r}: {exc.strerror}") from None
+        source = path.stem
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scenario: {source} is not valid TOML: {exc}") from None
+    return scenario_from_dict(data, source)
+
+
+def list_scenarios() -> list[Scenario]:
+    return [load_scenario(n) for n in BUILTIN]
+
