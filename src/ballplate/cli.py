@@ -229,7 +229,44 @@ def _register_sim(sub) -> None:
     sp.set_defaults(func=_cmd_simulate)
 
 
-_EXTRA: list = [_register_sim]
+def _cmd_bench(args) -> int:
+    from .bench import run_bench
+    from .params import load_params
+    if args.batch_runs < 0:
+        raise InputError(f"--batch-runs: must be >= 0, got {args.batch_runs}")
+    res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
+                    progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True))
+    if args.json:
+        json.dump(res, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"nonlinear closed loop, test 1, {res['simulated_s']:g} s at {res['step_s'] * 1e3:g} ms steps:")
+    print(f"  ballplate (compiled)                {res['nonlinear_run_ms']:9.2f} ms   "
+          f"({res['nonlinear_realtime_factor']:.0f}x real time)")
+    print(f"  python-control, model in Python     {res['python_control_run_s'] * 1e3:9.1f} ms   "
+          f"speedup {res['nonlinear_speedup_vs_python_control']:.0f}x, max deviation "
+          f"{res['max_deviation_vs_python_control_mm']:.2e} mm")
+    print(f"  python-control, compiled model step {res['python_control_compiled_model_run_s'] * 1e3:9.1f} ms   "
+          f"speedup {res['speedup_vs_python_control_compiled_model']:.0f}x")
+    if "batch_runs_per_s" in res:
+        print(f"batch: {res['batch_runs']} x {res['simulated_s']:g} s nonlinear runs in {res['batch_s']:.1f} s "
+              f"on {res['cores']} cores = {res['batch_runs_per_s']:.0f} runs/s")
+    if "multibody_realtime_factor" in res:
+        print(f"multibody closed loop: {res['multibody_realtime_factor']:.1f}x real time; "
+              f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate")
+    return 0
+
+
+def _register_bench(sub) -> None:
+    sp = sub.add_parser("bench", help="speed against python-control (and raw MuJoCo)")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--batch-runs", type=int, default=10000, metavar="N")
+    sp.add_argument("--no-multibody", action="store_true")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_bench)
+
+
+_EXTRA: list = [_register_sim, _register_bench]
 
 
 def main(argv: list[str] | None = None) -> int:

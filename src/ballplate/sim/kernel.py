@@ -332,12 +332,14 @@ def run_closed_loop(kind, s0, pp, cp, ref_t, ref_x, ref_y, pushes, n_steps, n_su
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
-def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, summary):
+def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, t_window,
+              summary):
     """Many closed loops in parallel (one per row of ``pp_batch``/``cp_batch``), keeping only a summary.
 
-    summary columns: final x, final y, 2 %-band settling time x, y (time of the last exit from the
-    band around the final reference; NaN if still outside at the end), peak x, peak y (signed max
-    excursion in the direction of the reference), time the ball left the plate (NaN if never).
+    summary columns: x, y at ``t_window`` (the end of the reference-step window), settling time x, y
+    (last exit from the band around the reference before ``t_window``; NaN if outside at its end),
+    peak x, peak y (max excursion towards the reference, before ``t_window``), time the ball left
+    the plate (NaN if never).
     """
     n = pp_batch.shape[0]
     ts = cp_batch[0, C_TS]
@@ -352,31 +354,34 @@ def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps
         last_out_x, last_out_y = 0.0, 0.0
         peak_x, peak_y = 0.0, 0.0
         fell = math.nan
-        xr_f, yr_f = reference_at(1e300, ref_t, ref_x, ref_y)
-        bx, by = band * abs(xr_f), band * abs(yr_f)
+        xr_f, yr_f = reference_at(t_window, ref_t, ref_x, ref_y)
+        x_w, y_w = math.nan, math.nan
+        bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)  # as runner._band
         for k in range(n_steps + 1):
             t = k * ts
             xr, yr = reference_at(t, ref_t, ref_x, ref_y)
             fx, fy = push_at(t, pushes)
             cascade_step(cs, cp, s[0], s[2], s[4], s[7], xr, yr, out)
-            if abs(s[0] - xr_f) > bx:
-                last_out_x = t
-            if abs(s[2] - yr_f) > by:
-                last_out_y = t
-            px = s[0] if xr_f >= 0 else -s[0]
-            py = s[2] if yr_f >= 0 else -s[2]
-            peak_x = max(peak_x, px)
-            peak_y = max(peak_y, py)
+            if t < t_window:
+                if abs(s[0] - xr_f) > bx:
+                    last_out_x = t
+                if abs(s[2] - yr_f) > by:
+                    last_out_y = t
+                px = s[0] if xr_f >= 0 else -s[0]
+                py = s[2] if yr_f >= 0 else -s[2]
+                peak_x = max(peak_x, px)
+                peak_y = max(peak_y, py)
+                x_w, y_w = s[0], s[2]
             if abs(s[0]) > pp[P_HALF] or abs(s[2]) > pp[P_HALF]:
                 fell = t
                 break
             if k < n_steps:
                 plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp, work)
-        t_end = n_steps * ts
-        summary[j, 0] = s[0]
-        summary[j, 1] = s[2]
-        summary[j, 2] = math.nan if (last_out_x >= t_end or not math.isnan(fell)) else last_out_x
-        summary[j, 3] = math.nan if (last_out_y >= t_end or not math.isnan(fell)) else last_out_y
+        t_last = min(t_window, n_steps * ts) - ts
+        summary[j, 0] = x_w
+        summary[j, 1] = y_w
+        summary[j, 2] = math.nan if (last_out_x >= t_last or not math.isnan(fell)) else last_out_x + ts
+        summary[j, 3] = math.nan if (last_out_y >= t_last or not math.isnan(fell)) else last_out_y + ts
         summary[j, 4] = peak_x
         summary[j, 5] = peak_y
         summary[j, 6] = fell

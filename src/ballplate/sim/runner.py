@@ -196,8 +196,10 @@ def batch_simulate(scenario: Scenario, outer_gains: np.ndarray, *, plant: str = 
                    duration: float | None = None) -> np.ndarray:
     """Run the scenario once per row of ``outer_gains`` (N x 3: kp, ki, kd), in parallel, compiled.
 
-    Returns the kernel's summary (N x 7): final x, final y (m), settling time x, y (s, NaN if not
-    settled), peak x, peak y (m, towards the reference), time the ball left the plate (NaN if never).
+    Returns the kernel's summary (N x 7), taken on the reference step before the first push: x, y
+    at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
+    settled), peak x, peak y (m, towards the reference); and the time the ball left the plate (s,
+    NaN if never).
     """
     p = params or default_params()
     opts = _options_for(plant, options or scenario.controller)
@@ -213,6 +215,7 @@ def batch_simulate(scenario: Scenario, outer_gains: np.ndarray, *, plant: str = 
     ref_t, ref_x, ref_y = scenario.ref_arrays()
     summary = np.zeros((g.shape[0], 7))
     n_sub = max(1, int(np.ceil(opts.sample_time / MAX_SUBSTEP - 1e-9)))
-    K.run_batch(kind, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y, scenario.push_array(), n_steps, n_sub,
-                0.02, summary)
+    sc = replace(scenario, duration=dur)
+    K.run_batch(kind, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y, sc.push_array(), n_steps, n_sub,
+                0.02, min(sc.first_event_after_start, dur + opts.sample_time), summary)
     return summary

@@ -1,0 +1,149 @@
+"""``ballplate bench``: speed, measured side by side against the tool a user would pick otherwise.
+
+- The nonlinear closed loop of test 1 (20 s simulated): our fused compiled loop against
+  python-control's ``input_output_response`` on the identical model: a discrete-time
+  ``NonlinearIOSystem`` whose update function is our own plant and controller step, run as plain
+  Python (a subprocess with ``NUMBA_DISABLE_JIT=1`` executes the very same source), which is how a
+  python-control user writes a model. The trajectories must agree. A second figure gives
+  python-control the compiled step, so only its simulation loop is charged.
+- The batch API: many 20 s nonlinear runs with different outer gains, in parallel.
+- The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from .control import CascadeGains, ControllerOptions, pack_controller_params
+from .params import Params, default_params
+from .plants import NonlinearPlant, pack_plant_params
+from .sim import kernel as K
+from .sim.runner import batch_simulate, simulate
+from .sim.scenario import load_scenario
+
+
+def _best(fn, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def python_control_run(sc, p: Params, duration: float):
+    """The same closed loop through python-control's ``input_output_response`` (discrete time)."""
+    import control as ct
+    opts = sc.controller
+    ts = opts.sample_time
+    cp = pack_controller_params(CascadeGains.designed(p), opts, p)
+    plant = NonlinearPlant(p)
+    pp, n_sub, work = plant.pp, plant.n_sub(ts), plant._work
+    out = np.zeros(4)
+
+    def update(t, x, u, params):
+        s, cs = x[:K.NS].copy(), x[K.NS:].copy()
+        K.cascade_step(cs, cp, s[0], s[2], s[4], s[7], u[0], u[1], out)
+        K.plant_step(K.NONLINEAR, s, out[0], out[1], u[2], u[3], ts, n_sub, pp, work)
+        return np.concatenate([s, cs])
+
+    def output(t, x, u, params):
+        return x[[0, 2]]
+
+    sys = ct.nlsys(update, output, states=K.NS + K.NCS, inputs=4, outputs=2, dt=ts, name="ballplate")
+    n = int(round(duration / ts))
+    t = np.arange(n + 1) * ts
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    pushes = sc.push_array()
+    u = np.array([[*K.reference_at(tk, ref_t, ref_x, ref_y), *K.push_at(tk, pushes)] for tk in t]).T
+    cs0 = np.zeros(K.NCS)
+    K.controller_reset(cs0, cp, 0.0, 0.0, 0.0, 0.0)
+    x0 = np.concatenate([np.zeros(K.NS), cs0])
+    return t, ct.input_output_response(sys, t, u, x0).outputs
+
+
+def _python_control_pure(duration: float) -> tuple[float, np.ndarray]:
+    """Time python_control_run in a subprocess where numba is off: the model runs as Python."""
+    import subprocess
+    import sys
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "y.npy")
+        code = ("import time, numpy as np\n"
+                "from ballplate.bench import python_control_run\n"
+                "from ballplate.params import default_params\n"
+                "from ballplate.sim.scenario import load_scenario\n"
+                "t0 = time.perf_counter()\n"
+                f"t, y = python_control_run(load_scenario('test1'), default_params(), {duration!r})\n"
+                "print(time.perf_counter() - t0)\n"
+                f"np.save({out!r}, np.asarray(y))\n")
+        env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        return float(r.stdout.strip().splitlines()[-1]), np.load(out)
+
+
+def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
+              progress=None) -> dict:
+    p = params or default_params()
+    sc = load_scenario("test1")
+    duration = 20.0
+    say = progress or (lambda msg: None)
+    say("compiling / warming up")
+    simulate(sc, duration=1.0)
+    # ours: the fused loop, timed without the Python set-up around it
+    pp = pack_plant_params(p)
+    cp = pack_controller_params(CascadeGains.designed(p), sc.controller, p)
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    pushes = sc.push_array()
+    n = int(round(duration / sc.controller.sample_time))
+    rec = np.zeros((n + 1, len(K.COLUMNS)))
+    K.run_closed_loop(K.NONLINEAR, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y, pushes, n, 1, 1, rec)
+    t_kernel = _best(lambda: K.run_closed_loop(K.NONLINEAR, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y,
+                                               pushes, n, 1, 1, rec), 7)
+    t_api = _best(lambda: simulate(sc, duration=duration), 3)
+    ours = simulate(sc, duration=duration)
+    say("python-control input_output_response, the same model in plain Python (takes a while)")
+    t_python_control, y_pc = _python_control_pure(duration)
+    dev = max(np.max(np.abs(ours.col("x") - y_pc[0])), np.max(np.abs(ours.col("y") - y_pc[1])))
+    say("python-control input_output_response, the compiled model step")
+    t0 = time.perf_counter()
+    _, y_pc2 = python_control_run(sc, p, duration)
+    t_python_control_compiled = time.perf_counter() - t0
+    dev2 = max(np.max(np.abs(ours.col("x") - y_pc2[0])), np.max(np.abs(ours.col("y") - y_pc2[1])))
+    res = {
+        "scenario": "test1", "simulated_s": duration, "step_s": sc.controller.sample_time,
+        "nonlinear_run_ms": t_kernel * 1e3,
+        "nonlinear_run_with_api_overhead_ms": t_api * 1e3,
+        "python_control_run_s": t_python_control,
+        "nonlinear_speedup_vs_python_control": t_python_control / t_kernel,
+        "max_deviation_vs_python_control_mm": float(dev) * 1e3,
+        "python_control_compiled_model_run_s": t_python_control_compiled,
+        "speedup_vs_python_control_compiled_model": t_python_control_compiled / t_kernel,
+        "max_deviation_vs_python_control_compiled_model_mm": float(dev2) * 1e3,
+        "nonlinear_realtime_factor": duration / t_kernel,
+    }
+    if batch_runs > 0:
+        say(f"batch: {batch_runs} x {duration:g} s nonlinear runs")
+        rng = np.random.default_rng(1)
+        d = CascadeGains.designed(p).outer
+        g = np.c_[rng.uniform(0.8, 1.2, batch_runs) * d.kp, rng.uniform(0.0, 1.2, batch_runs) * d.ki,
+                  rng.uniform(0.5, 1.2, batch_runs) * d.kd]
+        batch_simulate(sc, g[:2], duration=0.5)
+        t0 = time.perf_counter()
+        summary = batch_simulate(sc, g, duration=duration)
+        t_batch = time.perf_counter() - t0
+        res.update({"batch_runs": batch_runs, "batch_s": t_batch, "batch_runs_per_s": batch_runs / t_batch,
+                    "batch_settled_fraction": float(np.mean(np.isfinite(summary[:, 2]))),
+                    "cores": os.cpu_count()})
+    if multibody:
+        try:
+            from .plants.multibody import bench_multibody
+        except ImportError:
+            pass
+        else:
+            say("multibody: closed loop against raw mj_step")
+            res.update(bench_multibody(p))
+    return res

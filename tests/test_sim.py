@@ -1,0 +1,258 @@
+"""Closed-loop simulation against independent truth: python-control's closed-loop transfer functions,
+analytic step responses, and the paper's described behaviour of tests 1-6."""
+
+import json
+import math
+from dataclasses import replace
+
+import control as ct
+import numpy as np
+import pytest
+
+from ballplate.control import CascadeGains, ControllerOptions
+from ballplate.design import Gains, inner_closed_loop, outer_closed_loop
+from ballplate.errors import InputError
+from ballplate.params import default_params
+from ballplate.sim.metrics import step_info
+from ballplate.sim.runner import simulate
+from ballplate.sim.scenario import load_scenario, scenario_from_dict
+
+P = default_params()
+
+
+def _pid_parts(g: Gains, ts: float):
+    """Discrete PI (backward Euler) and D (backward difference) as python-control tfs."""
+    pi = ct.tf([g.kp + g.ki * ts, -g.kp], [1.0, -1.0], ts)
+    d = ct.tf([g.kd, -g.kd], [ts, 0.0], ts)
+    return pi, d
+
+
+def sampled_closed_loop(cg: CascadeGains, ts: float, derivative: str) -> ct.StateSpace:
+    """x/x_ref of the sampled cascade on the linear plant, assembled by python-control."""
+    b = P.environment.gravity * 0.025 / 0.1 / 1.4
+    k, pole = P.identified_motor.gain, P.identified_motor.pole
+    # plant states θ, ω, x, ẋ; input V; outputs θ, x  (eq. 21, 24)
+    a = [[0, 1, 0, 0], [0, -pole, 0, 0], [0, 0, 0, 1], [-b, 0, 0, 0]]
+    plant = ct.c2d(ct.ss(a, [[0], [k], [0], [0]], [[1, 0, 0, 0], [0, 0, 1, 0]], [[0], [0]]), ts, "zoh")
+    plant = ct.ss(plant, inputs="V", outputs=["th", "x"], name="plant")
+    pii, di = _pid_parts(cg.inner, ts)
+    pio, do = _pid_parts(cg.outer, ts)
+    if derivative == "error":
+        inner = ct.append(ct.ss(pii + di), ct.ss(-(pii + di)))
+        outer = ct.append(ct.ss(-(pio + do)), ct.ss(pio + do))
+    else:
+        inner = ct.append(ct.ss(pii), ct.ss(-(pii + di)))
+        outer = ct.append(ct.ss(-pio), ct.ss(pio + do))
+    inner = ct.ss(inner.A, inner.B, np.ones((1, 2)) @ inner.C, np.ones((1, 2)) @ inner.D, ts,
+                  inputs=["thr", "th"], outputs="V", name="inner")
+    outer = ct.ss(outer.A, outer.B, np.ones((1, 2)) @ outer.C, np.ones((1, 2)) @ outer.D, ts,
+                  inputs=["xr", "x"], outputs="thr", name="outer")
+    return ct.interconnect([plant, inner, outer], inplist="xr", outlist="x")
+
+
+@pytest.mark.parametrize("derivative", ["measurement", "error"])
+@pytest.mark.parametrize("scenario", ["test1", "test4"])
+def test_linear_plant_equals_python_control_sampled_loop(derivative, scenario):
+    sc = load_scenario(scenario).without_pushes()
+    opts = ControllerOptions(derivative=derivative, sample_time=1e-3)
+    res = simulate(sc, plant="linear", options=opts, duration=8.0)
+    sys = sampled_closed_loop(res.gains, 1e-3, derivative)
+    t = res.t
+    ref = ct.forced_response(sys, t, np.full_like(t, sc.references[0][1])).outputs
+    # RK4 against python-control's exact zero-order-hold discretisation: the only difference left is
+    # RK4's truncation, largest in the first sample where the error derivative kicks the voltage
+    scale = abs(sc.references[0][1])
+    assert np.max(np.abs(res.col("x") - ref)) < 1e-5 * scale
+
+
+@pytest.mark.parametrize("derivative", ["measurement", "error"])
+def test_linear_plant_converges_to_continuous_closed_loop_tf(derivative):
+    """As the sample time shrinks, the sampled loop tends to the continuous closed loop of design.py."""
+    sc = load_scenario("test1").without_pushes()
+    cg = CascadeGains.designed(P)
+    motor = ct.tf([P.identified_motor.gain], [1, P.identified_motor.pole, 0])
+    cl = outer_closed_loop(cg.outer, 1.7511875, inner_closed_loop(cg.inner, motor, derivative), derivative)
+    errs = []
+    for ts in (1e-3, 2.5e-4):
+        res = simulate(sc, plant="linear", options=ControllerOptions(derivative=derivative, sample_time=ts),
+                       duration=6.0)
+        y = ct.forced_response(cl, res.t, np.full_like(res.t, 0.05)).outputs
+        errs.append(np.max(np.abs(res.col("x") - y)))
+    assert errs[1] < errs[0] / 2.5          # first-order convergence in the sample time
+    assert errs[1] < 0.02 * 0.05             # within 2 % of the step at 0.25 ms
+
+
+def test_compiled_and_python_paths_agree():
+    sc = load_scenario("test2")
+    for plant in ("linear", "nonlinear"):
+        a = simulate(sc, plant=plant, duration=12.0)
+        b = simulate(sc, plant=plant, duration=12.0, compiled=False)
+        assert a.data.shape == b.data.shape
+        assert np.max(np.abs(a.data - b.data)) < 1e-9
+
+
+def test_step_info_first_order_analytic():
+    t = np.linspace(0, 10, 100001)
+    info = step_info(t, 1 - np.exp(-t), y_final=1.0)
+    assert info["rise_time"] == pytest.approx(math.log(9), rel=1e-4)
+    assert info["settling_time"] == pytest.approx(-math.log(0.02), rel=1e-3)
+    assert info["overshoot"] == 0.0
+
+
+def test_step_info_second_order_analytic():
+    zeta, wn = 0.5, 2.0
+    sys = ct.tf([wn**2], [1, 2 * zeta * wn, wn**2])
+    t = np.linspace(0, 15, 150001)
+    y = ct.step_response(sys, t).outputs
+    info = step_info(t, y, y_final=1.0)
+    assert info["overshoot"] == pytest.approx(100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), rel=1e-4)
+    assert info["peak_time"] == pytest.approx(math.pi / (wn * math.sqrt(1 - zeta**2)), rel=1e-3)
+    ref = ct.step_info(sys, T=t)
+    for ours, theirs in (("rise_time", "RiseTime"), ("settling_time", "SettlingTime"), ("peak", "Peak"),
+                         ("settling_min", "SettlingMin"), ("settling_max", "SettlingMax")):
+        assert info[ours] == pytest.approx(ref[theirs], rel=2e-3), ours
+
+
+def test_step_info_negative_step_and_undershoot():
+    t = np.linspace(0, 10, 10001)
+    info = step_info(t, -2 * (1 - np.exp(-t)), y_final=-2.0)
+    assert info["rise_time"] == pytest.approx(math.log(9), rel=1e-3)
+    # a non-minimum-phase response dips first
+    sys = ct.tf([-1, 1], [1, 2, 1])
+    y = ct.step_response(sys, t).outputs
+    assert step_info(t, y)["undershoot"] > 10
+
+
+def test_sign_convention_negative_feedback():
+    """θ_ref = -PID(x_ref - x): a ball short of its reference tilts the plate towards it."""
+    res = simulate(load_scenario("test1").without_pushes(), plant="linear", duration=0.05)
+    assert res.col("theta_x")[-1] < 0 and res.col("x")[-1] > 0
+
+
+def _metrics(name, plant="nonlinear", **kw):
+    return simulate(load_scenario(name), plant=plant, **kw).metrics()
+
+
+@pytest.mark.parametrize("name", ["test1", "test2", "test3"])
+def test_tests_1_to_3_nonlinear(name):
+    m = _metrics(name)
+    assert m["ball_on_plate"] and m["stable"]
+    for a in m["axes"].values():
+        assert abs(a["steady_state_error_mm"]) < 1.0
+        assert a["settling_time_s"] is not None and a["settling_time_s"] < 5.0  # §VI
+    assert len(m["disturbances"]) == 3
+    for d in m["disturbances"]:
+        assert 3.0 < d["peak_deviation_mm"] < 40.0  # a clear excursion, not off the plate
+
+
+def test_test4_no_overshoot():
+    # exact on the linear plant and on the nonlinear one without motor friction; with the datasheet's
+    # Coulomb friction the ball hunts by less than the 1 mm settling band
+    assert _metrics("test4", plant="linear")["axes"]["x"]["overshoot_pct"] < 0.05
+    nofric = P.with_overrides({"motor": {"friction_torque": 0.0}})
+    assert _metrics("test4", params=nofric)["axes"]["x"]["overshoot_pct"] < 0.05
+    m = _metrics("test4")
+    assert m["axes"]["x"]["overshoot_pct"] * 0.5 < 1.0  # percent of 50 mm -> mm
+
+
+@pytest.mark.parametrize("plant", ["linear", "nonlinear"])
+def test_test5_at_the_verge(plant):
+    m = _metrics("test5", plant=plant)
+    assert not m["stable"]
+    assert any(a["settling_time_s"] is None for a in m["axes"].values())
+
+
+def test_test6_faster_than_test4_and_overshoots():
+    m4, m6 = _metrics("test4"), _metrics("test6")
+    assert m6["axes"]["x"]["rise_time_s"] < m4["axes"]["x"]["rise_time_s"]
+    assert m6["axes"]["x"]["overshoot_pct"] > 10
+
+
+def test_ball_leaving_plate_detected():
+    sc = replace(load_scenario("test5"), references=((0.0, 0.05, 0.05),))
+    res = simulate(sc, plant="nonlinear")
+    m = res.metrics()
+    assert res.fell_at is not None and res.fell_at < 2.0
+    assert not m["ball_on_plate"] and not m["stable"]
+    assert abs(m["left_plate"]["x_mm"]) > 100 or abs(m["left_plate"]["y_mm"]) > 100
+
+
+def test_filter_and_sample_time_options_run():
+    sc = load_scenario("test1").without_pushes()
+    a = simulate(sc, options=ControllerOptions(filter_n=200.0), duration=8).metrics()
+    b = simulate(sc, options=ControllerOptions(sample_time=5e-3), duration=8).metrics()
+    assert abs(a["axes"]["x"]["steady_state_error_mm"]) < 1.5 and abs(b["axes"]["x"]["steady_state_error_mm"]) < 1.5
+
+
+@pytest.mark.parametrize("bad, field", [
+    ({"duration": -1, "reference": [{"t": 0, "x": 0, "y": 0}]}, "duration"),
+    ({"reference": []}, "reference"),
+    ({"reference": [{"t": 0, "x": 0.5, "y": 0}]}, "reference[0].x"),
+    ({"reference": [{"t": 0, "x": 0, "z": 0}]}, "reference[0].z"),
+    ({"reference": [{"t": 0, "x": 0, "y": 0}], "push": [{"t": 1, "fx": "big"}]}, "push[0].fx"),
+    ({"reference": [{"t": 0, "x": 0, "y": 0}], "gains": {"kp": -1}}, "gains.kp"),
+    ({"reference": [{"t": 0, "x": 0, "y": 0}], "controller": {"derivative": "both"}}, "derivative"),
+    ({"reference": [{"t": 0, "x": 0, "y": 0}], "plant": "real"}, "plant"),
+    ({"reference": [{"t": 0, "x": 0, "y": 0}], "colour": "red"}, "colour"),
+])
+def test_bad_scenarios_refused(bad, field):
+    with pytest.raises(InputError) as e:
+        scenario_from_dict(bad, "s")
+    assert field in str(e.value)
+
+
+def test_simulate_cli_json_and_out(run_cli, tmp_path):
+    rc, out, err = run_cli("simulate", "test1", "--json", "--out", str(tmp_path), "--duration", "12")
+    assert rc == 0, err
+    m = json.loads(out)
+    for k in ("scenario", "plant", "ball_on_plate", "stable", "axes", "disturbances", "max_tilt_deg", "max_voltage_v"):
+        assert k in m
+    for k in ("reference_mm", "final_mm", "rise_time_s", "settling_time_s", "overshoot_pct", "steady_state_error_mm"):
+        assert k in m["axes"]["x"]
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0]
+    assert header == "t,x,y,x_ref,y_ref,theta_x,theta_y,alpha_x,alpha_y,volt_x,volt_y,force_x,force_y"
+    for f in ("metrics.json", "position.png", "motor.png", "voltage.png", "path.png"):
+        assert (tmp_path / f).stat().st_size > 1000
+
+
+@pytest.mark.parametrize("args, text", [
+    (["simulate", "nope"], "unknown scenario"),
+    (["simulate", "test1", "--gains", "1,2"], "--gains"),
+    (["simulate", "test1", "--gains", "1,-2,3"], "--gains KI"),
+    (["simulate", "test1", "--duration", "0"], "--duration"),
+    (["simulate", "test1", "--plant", "real"], "--plant"),
+    (["simulate", "test1", "--sample-time", "nan"], "sample"),
+])
+def test_simulate_cli_bad_input(run_cli, args, text):
+    rc, out, err = run_cli(*args)
+    assert rc == 2 and text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_bad_scenario_file(run_cli, tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("duration = 'long'\n[[reference]]\nt=0\nx=0\ny=0\n")
+    rc, _, err = run_cli("simulate", str(f))
+    assert rc == 2 and "duration" in err
+
+
+def test_batch_matches_single_runs():
+    from ballplate.sim.runner import batch_simulate
+    sc = load_scenario("test1")
+    gains = np.array([[16.483, 17.898, 7.831], [16.49, 0.0, 6.5], [16.49, 0.0, 2.4]])
+    summary = batch_simulate(sc, gains, duration=12.0)
+    for row, g in zip(summary, gains):
+        res = simulate(sc, gains=Gains(*g), duration=12.0)
+        m = res.metrics()
+        i_end = np.searchsorted(res.t, sc.first_event_after_start) - 1
+        assert row[0] == pytest.approx(res.col("x")[i_end], abs=1e-12)
+        assert row[2] == pytest.approx(m["axes"]["x"]["settling_time_s"], abs=1.5e-3)
+        assert math.isnan(row[6])
+
+
+def test_python_control_comparison_is_the_same_model():
+    """The bench's python-control system reproduces our trajectory (the speed ratio is the bench's)."""
+    from ballplate.bench import python_control_run
+    sc = load_scenario("test1")
+    t, y = python_control_run(sc, P, 2.0)
+    res = simulate(sc, duration=2.0)
+    assert np.max(np.abs(res.col("x") - y[0])) < 1e-10
