@@ -168,13 +168,21 @@ def test_test6_faster_than_test4_and_overshoots():
     assert m6["axes"]["x"]["overshoot_pct"] > 10
 
 
-def test_ball_leaving_plate_detected():
-    sc = replace(load_scenario("test5"), references=((0.0, 0.05, 0.05),))
-    res = simulate(sc, plant="nonlinear")
+@pytest.mark.parametrize("plant, scenario", [("linear", "test5"), ("nonlinear", "test1")])
+def test_ball_leaving_plate_detected(plant, scenario):
+    from ballplate.sim.scenario import Push
+    sc = load_scenario(scenario)
+    if plant == "linear":   # test 5's gains at a 50 mm step overshoot past the edge
+        sc = replace(sc, references=((0.0, 0.05, 0.05),))
+    else:                   # a hard shove outwards at 50 mm
+        sc = replace(sc, pushes=(Push(10.0, 0.3, 1.0, 0.0),))
+    res = simulate(sc, plant=plant)
     m = res.metrics()
-    assert res.fell_at is not None and res.fell_at < 2.0
+    assert res.fell_at is not None
     assert not m["ball_on_plate"] and not m["stable"]
     assert abs(m["left_plate"]["x_mm"]) > 100 or abs(m["left_plate"]["y_mm"]) > 100
+    # the run stops there
+    assert res.t[-1] == pytest.approx(res.fell_at)
 
 
 def test_filter_and_sample_time_options_run():

@@ -46,12 +46,13 @@ def python_control_run(sc, p: Params, duration: float):
 
     def update(t, x, u, params):
         s, cs = x[:K.NS].copy(), x[K.NS:].copy()
-        K.cascade_step(cs, cp, s[0], s[2], s[4], s[7], u[0], u[1], out)
+        xm, ym = K.measure(K.NONLINEAR, s, pp)
+        K.cascade_step(cs, cp, xm, ym, s[4], s[7], u[0], u[1], out)
         K.plant_step(K.NONLINEAR, s, out[0], out[1], u[2], u[3], ts, n_sub, pp, work)
         return np.concatenate([s, cs])
 
     def output(t, x, u, params):
-        return x[[0, 2]]
+        return np.array(K.measure(K.NONLINEAR, x[:K.NS], pp))
 
     sys = ct.nlsys(update, output, states=K.NS + K.NCS, inputs=4, outputs=2, dt=ts, name="ballplate")
     n = int(round(duration / ts))

@@ -89,6 +89,8 @@ class Platform:
     mass: float = _num("kg", "platform mass (Table I: 501.93 g, glass)")
     lever_arm: float = _num("m", "L: pivot to coupler joint (Table I: L = 100 mm)")
     thickness: float = _num("m", "plate thickness (501.93 g of glass at 2500 kg/m^3 over 200x200 mm)")
+    pivot_depth: float = _num("m", "tilt axes below the plate's top surface (the ball centre sits radius + this above them)",
+                              positive=False, minimum=0.0)
 
 
 @dataclass(frozen=True)
@@ -98,8 +100,9 @@ class Linkage:
     coupler: float = _num("m", "l: coupler length (Table I: l = 31 mm)")
     driving_link_mass: float = _num("kg", "driving link mass (Table I: 1.136 g)")
     coupler_mass: float = _num("kg", "coupler mass (Table I: 0.733 g)")
-    max_motor_angle: float = _num("rad", "motor working range +/- (limit on the outer loop's output); "
-                                  "the default linkage folds (dalpha/dtheta = 0) at 65.8 deg", maximum=math.pi / 2)
+    max_motor_angle: float = _num("rad", "limit on the outer loop's output theta_ref; 30 deg keeps the loaded "
+                                  "inner loop's overshoot clear of the linkage's toggle at 65.8 deg",
+                                  maximum=math.pi / 2)
 
 
 @dataclass(frozen=True)
@@ -124,6 +127,19 @@ class IdentifiedMotor:
     pole: float = _num("1/s", "pole p (eq. 23: 61.41)")
 
 
+SENSOR_FRAMES = ("world", "platform")
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The ball-position sensor (the paper's Transform Sensor between platform and ball).
+
+    ``frame = "world"``: the platform-to-ball translation resolved in world axes, Simscape's default
+    measurement frame; ``"platform"``: resolved in the platform's own axes (a touch panel's reading).
+    """
+    frame: str = field(metadata={"unit": "", "doc": "axes the ball position is resolved in: world | platform"})
+
+
 @dataclass(frozen=True)
 class Environment:
     gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)")
@@ -138,6 +154,7 @@ class Params:
     motor: Motor
     identified_motor: IdentifiedMotor
     environment: Environment
+    sensor: Sensor
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
@@ -174,12 +191,14 @@ def default_params() -> Params:
     return Params(
         ball=Ball(radius=0.010, mass=0.032882, inertia_factor=2.0 / 5.0),
         platform=Platform(side=0.200, mass=0.50193, lever_arm=0.100,
-                          thickness=0.50193 / (2500.0 * 0.200 * 0.200)),
+                          thickness=0.50193 / (2500.0 * 0.200 * 0.200),
+                          pivot_depth=0.50193 / (2500.0 * 0.200 * 0.200) / 2),
         linkage=Linkage(driving_link=0.025, coupler=0.031, driving_link_mass=0.001136,
-                        coupler_mass=0.000733, max_motor_angle=math.radians(45.0)),
+                        coupler_mass=0.000733, max_motor_angle=math.radians(30.0)),
         motor=motor_preset(PAPER_MOTOR, supply_voltage=12.0),
         identified_motor=IdentifiedMotor(gain=1796.0, pole=61.41),
         environment=Environment(gravity=9.80665),
+        sensor=Sensor(frame="world"),
     )
 
 
@@ -189,7 +208,7 @@ _SECTIONS = {f.name: f.type for f in fields(Params)}
 
 def _section_class(name: str) -> type:
     return {"ball": Ball, "platform": Platform, "linkage": Linkage, "motor": Motor,
-            "identified_motor": IdentifiedMotor, "environment": Environment}[name]
+            "identified_motor": IdentifiedMotor, "environment": Environment, "sensor": Sensor}[name]
 
 
 def check_number(where: str, value: Any, *, positive: bool = True, minimum: float | None = None,
@@ -222,7 +241,10 @@ def _validate_section(name: str, obj: Any) -> None:
 def validate(p: Params) -> Params:
     """Check every field of ``p`` and the geometry; return ``p`` or raise :class:`InputError`."""
     for s in _SECTIONS:
-        _validate_section(s, getattr(p, s))
+        if s != "sensor":
+            _validate_section(s, getattr(p, s))
+    if p.sensor.frame not in SENSOR_FRAMES:
+        raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {p.sensor.frame!r}")
     lk, pl = p.linkage, p.platform
     # the four-bar must close: the coupler has to span the link tip and the platform arm
     if lk.driving_link >= pl.lever_arm:
@@ -254,6 +276,14 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
             if not isinstance(preset, str):
                 raise InputError(f"motor.preset: expected a string, one of {', '.join(MOTOR_PRESETS)}")
             current = motor_preset(preset, supply_voltage=svalue.get("supply_voltage"))
+        if sname == "sensor":
+            frame = svalue.get("frame", current.frame)
+            if set(svalue) - {"frame"}:
+                raise InputError(f"sensor.{next(iter(set(svalue) - {'frame'}))}: unknown key; allowed: frame")
+            if frame not in SENSOR_FRAMES:
+                raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {frame!r}")
+            sections[sname] = Sensor(frame=frame)
+            continue
         allowed = {f.name for f in fields(current)} - {"name"}
         for key in svalue:
             if key not in allowed:
@@ -301,6 +331,9 @@ def params_toml(p: Params | None = None) -> str:
             out.append(f"# preset = \"{PAPER_MOTOR}\"  # load a datasheet winding first; allowed: "
                        + ", ".join(MOTOR_PRESETS))
         for f in fields(sec):
+            if sname == "sensor":
+                out.append(f'{f.name} = "{getattr(sec, f.name)}"  # {f.metadata["doc"]}')
+                continue
             if f.name == "name":
                 out.append(f"# this motor: {sec.name}")
                 continue

@@ -31,20 +31,24 @@ class ControllerOptions:
     """PID options shared by all four loops.
 
     derivative : 'measurement' or 'error'.
-    filter_n : derivative filter N in rad/s (None: the ideal derivative of §IV-F).
+    filter_n : derivative filter N of the inner (motor) loops, rad/s (None: the ideal derivative of
+        §IV-F).
+    outer_filter_n : derivative filter N of the outer (ball) loops, rad/s (None: ideal).
     sample_time : controller period, s (the plant is integrated between samples, inputs held).
     saturate : clip the voltage to ±supply and θ_ref to ±max motor angle, with anti-windup.
     """
     derivative: str = "measurement"
     filter_n: float | None = None
+    outer_filter_n: float | None = None
     sample_time: float = 1e-3
     saturate: bool = True
 
     def __post_init__(self):
         if self.derivative not in DERIVATIVES:
             raise InputError(f"derivative: must be one of {', '.join(DERIVATIVES)}, got {self.derivative!r}")
-        if self.filter_n is not None:
-            check_number("filter_n", self.filter_n, unit="rad/s")
+        for name in ("filter_n", "outer_filter_n"):
+            if getattr(self, name) is not None:
+                check_number(name, getattr(self, name), unit="rad/s")
         check_number("sample_time", self.sample_time, unit="s", maximum=0.05)
         if not isinstance(self.saturate, bool):
             raise InputError(f"saturate: expected true or false, got {self.saturate!r}")
@@ -69,6 +73,7 @@ def pack_controller_params(g: CascadeGains, opts: ControllerOptions, p: Params) 
     cp[K.C_KPI], cp[K.C_KII], cp[K.C_KDI] = g.inner.as_tuple()
     cp[K.C_DMEAS] = 1.0 if opts.derivative == "measurement" else 0.0
     cp[K.C_N] = opts.filter_n or 0.0
+    cp[K.C_NO] = opts.outer_filter_n or 0.0
     cp[K.C_TS] = opts.sample_time
     cp[K.C_SAT] = 1.0 if opts.saturate else 0.0
     cp[K.C_THMAX] = p.linkage.max_motor_angle

@@ -6,7 +6,10 @@ ball's position on the plate (Transform Sensor) and the two motor angles.
 - :class:`LinearPlant`: exactly the transfer functions (21)-(24) in the loop of Fig. 19.
 - :class:`NonlinearPlant`: both tilt axes with sin α, the x·α̇² and cross-coupling terms, the exact
   linkage, DC motors from the electrical model (8)-(11) driving the platform's reflected inertia,
-  friction, and the ball's weight as a load.
+  friction, and the ball's weight as a load. It also keeps one term the paper's equation drops:
+  the rolling ball is dragged by the plate's angular acceleration (c·α̈, c = m h + I_b/r, h the
+  ball centre's height over the tilt axes). The multibody model has it by construction, and with
+  it the two plants agree; without it they do not (see ``sim.kernel._axis_accel``).
 - ``ballplate.plants.multibody.MultibodyPlant``: the mechanism in MuJoCo (§IV-C).
 """
 
@@ -27,7 +30,8 @@ MAX_SUBSTEP = 1e-3  # s: RK4 substep; the armature pole R/L_a = 1400 1/s needs h
 
 @dataclass(frozen=True)
 class Measurement:
-    """What the controller may see, SI: ball position in the plate frame and motor angles."""
+    """What the controller may see, SI: the ball position as the sensor reports it (``Params.sensor``)
+    and the motor angles."""
     x: float
     y: float
     theta_x: float
@@ -72,6 +76,8 @@ def pack_plant_params(p: Params) -> np.ndarray:
     pp[K.P_KID] = p.identified_motor.gain
     pp[K.P_PID] = p.identified_motor.pole
     pp[K.P_RB] = p.ball.radius
+    pp[K.P_H] = p.ball.radius + p.platform.pivot_depth
+    pp[K.P_WORLD] = 1.0 if p.sensor.frame == "world" else 0.0
     pp[K.P_CHEB_HALF] = half = linkage_table_range(p)
     for block, coef in enumerate(linkage_tables(p, half)):
         o = K.P_CHEB + block * (K.CHEB_DEG + 1)
@@ -134,11 +140,16 @@ class _KernelPlant:
 
     def measure(self) -> Measurement:
         s = self.state
-        return Measurement(s[0], s[2], s[4], s[7])
+        x, y = K.measure(self.kind, s, self.pp)
+        return Measurement(x, y, s[4], s[7])
 
     def platform_angles(self) -> tuple[float, float]:
         return (K.platform_angle(self.kind, self.state[4], self.pp),
                 K.platform_angle(self.kind, self.state[7], self.pp))
+
+    def plate_position(self) -> tuple[float, float]:
+        """The ball centre in plate coordinates (decides whether it is still on the plate), m."""
+        return float(self.state[0]), float(self.state[2])
 
     def ball_on_plate(self) -> bool:
         half = self.params.platform.side / 2.0

@@ -10,7 +10,7 @@ State vector ``s`` (10 floats, SI, plate frame):
     7 θy, 8 ωy, 9 iy              y motor
 (the linear plant leaves the currents at zero: its motor is the identified tf (24)).
 
-Record columns (``COLUMNS``): t, x, y, x_ref, y_ref, theta_x, theta_y, alpha_x, alpha_y, volt_x,
+Record columns (``COLUMNS``): t, x, y (as the sensor reports them, see ``measure``), x_ref, y_ref, theta_x, theta_y, alpha_x, alpha_y, volt_x,
 volt_y, force_x, force_y.
 """
 
@@ -30,14 +30,14 @@ LINEAR, NONLINEAR = 0, 1
 
 # plant parameter vector (see ballplate.plants.pack_plant_params)
 P_M, P_KI, P_G, P_L, P_D, P_LC, P_IP, P_JM, P_R, P_LA, P_KT, P_KB, P_B, P_TF, P_WS, P_HALF, P_BLIN, \
-    P_KID, P_PID, P_RB, P_CHEB_HALF = range(21)
+    P_KID, P_PID, P_RB, P_CHEB_HALF, P_H, P_WORLD = range(23)
 CHEB_DEG = 22                 # Chebyshev degree of the linkage tables (alpha, dalpha, d2alpha)
-P_CHEB = 21                   # five blocks of CHEB_DEG + 1 coefficients start here
+P_CHEB = 23                   # five blocks of CHEB_DEG + 1 coefficients start here
 N_CHEB = 5                    # α, dα/dθ, d²α/dθ², sin α, cos α as functions of θ
 NPP = P_CHEB + N_CHEB * (CHEB_DEG + 1)
 # controller parameter vector (see ballplate.control.pack_controller_params)
-C_KPO, C_KIO, C_KDO, C_KPI, C_KII, C_KDI, C_DMEAS, C_N, C_TS, C_SAT, C_THMAX, C_VMAX = range(12)
-NCP = 12
+C_KPO, C_KIO, C_KDO, C_KPI, C_KII, C_KDI, C_DMEAS, C_N, C_TS, C_SAT, C_THMAX, C_VMAX, C_NO = range(13)
+NCP = 13
 # controller state per axis: outer (integral, previous derivative input, filtered derivative), inner (same)
 NCS_AXIS = 6
 NCS = 2 * NCS_AXIS + 1  # + 'started' flag
@@ -129,41 +129,55 @@ def rhs(kind, s, vx, vy, fx, fy, pp, ds):
         ds[8] = -pp[P_PID] * s[8] + pp[P_KID] * vy
         ds[9] = 0.0
         return
-    g = pp[P_G]
-    # the exact linkage through its Chebyshev tables (fitted to linkage_kin, see plants.pack_plant_params)
+    # the exact linkage through its tables (fitted to models.linkage, see plants.pack_plant_params)
     ax, kx, kpx, sax, cax = linkage_tables_at(pp, s[4])
     ay, ky, kpy, say, cay = linkage_tables_at(pp, s[7])
     adx = kx * s[5]
     ady = ky * s[8]
-    # ball on the tilting plate: the equation before (1) on both axes, with the cross term x α̇ β̇
-    xdd = (m * (x * adx * adx + y * adx * ady) - m * g * sax + fx) / m_eff
-    ydd = (m * (y * ady * ady + x * adx * ady) - m * g * say + fy) / m_eff
     ds[0] = xd
-    ds[1] = xdd
     ds[2] = yd
-    ds[3] = ydd
-    # motors (eq. 8-11) driving the platform through the linkage: the platform inertia (and the
-    # ball's m x²) reflected by (dα/dθ)², the ball's weight as a load torque, smoothed friction
     ds[4] = s[5]
-    ds[5] = _motor_accel(pp, s[5], s[6], kx, kpx, x, xd, adx, cax)
-    ds[6] = (vx - pp[P_R] * s[6] - pp[P_KB] * s[5]) / pp[P_LA]
     ds[7] = s[8]
-    ds[8] = _motor_accel(pp, s[8], s[9], ky, kpy, y, yd, ady, cay)
+    # the cross term of the other tilt axis (x α̇ β̇) enters each ball equation as a force
+    xdd, thdd_x = _axis_accel(pp, x, xd, s[5], s[6], kx, kpx, adx, sax, cax, fx + m * y * adx * ady)
+    ydd, thdd_y = _axis_accel(pp, y, yd, s[8], s[9], ky, kpy, ady, say, cay, fy + m * x * adx * ady)
+    ds[1] = xdd
+    ds[3] = ydd
+    ds[5] = thdd_x
+    ds[8] = thdd_y
+    # armature circuits, eq. (8) with (11)
+    ds[6] = (vx - pp[P_R] * s[6] - pp[P_KB] * s[5]) / pp[P_LA]
     ds[9] = (vy - pp[P_R] * s[9] - pp[P_KB] * s[8]) / pp[P_LA]
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _motor_accel(pp, w, cur, k, kp, q, qd, ad, calpha):
-    """θ̈ from eq. (9)-(10) with the platform load: J_tot θ̈ = K_t i - b ω - T_f tanh(ω/ω_s) - τ_load/ ...
+def _axis_accel(pp, q, qd, w, cur, k, kp, ad, salpha, calpha, force):
+    """(q̈, θ̈) of one axis: the ball on the tilting plate coupled to the motor through the linkage.
 
-    J_tot = J_motor + k²(I_p + m q²) and τ_load = k[(I_p + m q²) k' ω² + 2 m q q̇ α̇ + m g q cos α],
-    k = dα/dθ (virtual work through the linkage), q the ball coordinate along this axis.
+    Lagrange's equations for the ball coordinate q and the motor angle θ (α = α(θ), α̇ = kθ̇,
+    α̈ = kθ̈ + k'θ̇², k = dα/dθ), with the ball centre a height h above the tilt axis:
+
+        m_e q̈ - c α̈ = m q α̇² - m g sin α + F                       (equation before (1), plus c α̈)
+        J_m θ̈ + k [J_a α̈ - c q̈ + 2 m q q̇ α̇ + m g (q cos α - h sin α)] = K_t i - b ω - T_f tanh(ω/ω_s)
+
+    m_e = m + I_b/r² (eq. 1), c = m h + I_b/r (the plate's angular acceleration drags the rolling
+    ball: the term the paper's small-angle model leaves out), J_a = J_p + I_b + m(h² + q²). Motor
+    torque from eq. (9)-(10); friction smoothed so a fixed-step solver stays stable. The 2x2 mass
+    matrix is symmetric and solved directly.
     """
-    m = pp[P_M]
-    ipl = pp[P_IP] + m * q * q
-    load = k * (ipl * kp * w * w + 2.0 * m * q * qd * ad + m * pp[P_G] * q * calpha)
-    torque = pp[P_KT] * cur - pp[P_B] * w - pp[P_TF] * math.tanh(w / pp[P_WS]) - load
-    return torque / (pp[P_JM] + k * k * ipl)
+    m, r, h, g = pp[P_M], pp[P_RB], pp[P_H], pp[P_G]
+    ib = pp[P_KI] * m * r * r
+    m_e = m + ib / (r * r)
+    c = m * h + ib / r
+    j_a = pp[P_IP] + ib + m * (h * h + q * q)
+    a11 = m_e
+    a12 = -c * k
+    a22 = pp[P_JM] + k * k * j_a
+    r1 = m * q * ad * ad - m * g * salpha + force + c * kp * w * w
+    torque = pp[P_KT] * cur - pp[P_B] * w - pp[P_TF] * math.tanh(w / pp[P_WS])
+    r2 = torque - k * (j_a * kp * w * w + 2.0 * m * q * qd * ad + m * g * (q * calpha - h * salpha))
+    det = a11 * a22 - a12 * a12
+    return (r1 * a22 - a12 * r2) / det, (a11 * r2 - a12 * r1) / det
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -187,6 +201,23 @@ def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, pp, work):
         rhs(kind, tmp, vx, vy, fx, fy, pp, k4)
         for i in range(NS):
             s[i] += h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def measure(kind, s, pp):
+    """The ball position the sensor reports, (x, y) in m.
+
+    Plate coordinates (x, y) with the ball centre h above the pivot; with ``P_WORLD`` set, the
+    pivot-to-ball vector R(α, β)·(x, y, h) resolved in world axes (the universal joint turns α
+    about -y outside β about x), which is what a Simscape Transform Sensor reports by default.
+    """
+    if kind == LINEAR or pp[P_WORLD] == 0.0:
+        return s[0], s[2]
+    a = linkage_tables_at(pp, s[4])
+    b = linkage_tables_at(pp, s[7])
+    sa, ca, sb, cb = a[3], a[4], b[3], b[4]
+    h = pp[P_H]
+    return s[0] * ca - (s[2] * sb + h * cb) * sa, s[2] * cb - h * sb
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -252,13 +283,13 @@ def cascade_step(cs, cp, x, y, thx, thy, xr, yr, out):
     """
     dmeas = cp[C_DMEAS] > 0.5
     sat = cp[C_SAT] > 0.5
-    ts, n = cp[C_TS], cp[C_N]
+    ts, n, n_out = cp[C_TS], cp[C_N], cp[C_NO]
     thmax, vmax = cp[C_THMAX], cp[C_VMAX]
     for axis in range(2):
         o = axis * NCS_AXIS
         pos, th, ref = (x, thx, xr) if axis == 0 else (y, thy, yr)
         # outer loop in the negated output -θ_ref so its limits are symmetric
-        u = pid_update(cs, o, cp[C_KPO], cp[C_KIO], cp[C_KDO], ref - pos, pos, dmeas, n, ts, -thmax, thmax, sat)
+        u = pid_update(cs, o, cp[C_KPO], cp[C_KIO], cp[C_KDO], ref - pos, pos, dmeas, n_out, ts, -thmax, thmax, sat)
         thref = -u
         v = pid_update(cs, o + 3, cp[C_KPI], cp[C_KII], cp[C_KDI], thref - th, th, dmeas, n, ts, -vmax, vmax, sat)
         out[axis] = v
@@ -292,13 +323,15 @@ def push_at(t, pushes):
 def run_closed_loop(kind, s0, pp, cp, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, record_every, rec):
     """Run the cascade against the plant for ``n_steps`` samples; fill ``rec`` (see COLUMNS).
 
-    Returns (number of rows written, index of the sample where the ball left the plate or -1).
+    ``s0`` is overwritten with the final state. Returns (number of rows written, index of the
+    sample where the ball left the plate or -1).
     """
-    s = s0.copy()
+    s = s0
     cs = np.zeros(NCS)
     out = np.zeros(4)
     work = np.empty((5, NS))
-    controller_reset(cs, cp, s[0], s[2], s[4], s[7])
+    xm, ym = measure(kind, s, pp)
+    controller_reset(cs, cp, xm, ym, s[4], s[7])
     ts = cp[C_TS]
     half = pp[P_HALF]
     row = 0
@@ -307,11 +340,12 @@ def run_closed_loop(kind, s0, pp, cp, ref_t, ref_x, ref_y, pushes, n_steps, n_su
         t = k * ts
         xr, yr = reference_at(t, ref_t, ref_x, ref_y)
         fx, fy = push_at(t, pushes)
-        cascade_step(cs, cp, s[0], s[2], s[4], s[7], xr, yr, out)
+        xm, ym = measure(kind, s, pp)
+        cascade_step(cs, cp, xm, ym, s[4], s[7], xr, yr, out)
         if k % record_every == 0 and row < rec.shape[0]:
             rec[row, 0] = t
-            rec[row, 1] = s[0]
-            rec[row, 2] = s[2]
+            rec[row, 1] = xm
+            rec[row, 2] = ym
             rec[row, 3] = xr
             rec[row, 4] = yr
             rec[row, 5] = s[4]
@@ -350,7 +384,8 @@ def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps
         cs = np.zeros(NCS)
         out = np.zeros(4)
         work = np.empty((5, NS))
-        controller_reset(cs, cp, s[0], s[2], s[4], s[7])
+        xm, ym = measure(kind, s, pp)
+        controller_reset(cs, cp, xm, ym, s[4], s[7])
         last_out_x, last_out_y = 0.0, 0.0
         peak_x, peak_y = 0.0, 0.0
         fell = math.nan
@@ -361,17 +396,18 @@ def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps
             t = k * ts
             xr, yr = reference_at(t, ref_t, ref_x, ref_y)
             fx, fy = push_at(t, pushes)
-            cascade_step(cs, cp, s[0], s[2], s[4], s[7], xr, yr, out)
+            xm, ym = measure(kind, s, pp)
+            cascade_step(cs, cp, xm, ym, s[4], s[7], xr, yr, out)
             if t < t_window:
-                if abs(s[0] - xr_f) > bx:
+                if abs(xm - xr_f) > bx:
                     last_out_x = t
-                if abs(s[2] - yr_f) > by:
+                if abs(ym - yr_f) > by:
                     last_out_y = t
-                px = s[0] if xr_f >= 0 else -s[0]
-                py = s[2] if yr_f >= 0 else -s[2]
+                px = xm if xr_f >= 0 else -xm
+                py = ym if yr_f >= 0 else -ym
                 peak_x = max(peak_x, px)
                 peak_y = max(peak_y, py)
-                x_w, y_w = s[0], s[2]
+                x_w, y_w = xm, ym
             if abs(s[0]) > pp[P_HALF] or abs(s[2]) > pp[P_HALF]:
                 fell = t
                 break

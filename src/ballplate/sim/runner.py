@@ -30,6 +30,7 @@ class SimResult:
     plant: str
     data: np.ndarray            # rows of K.COLUMNS, SI units
     fell_at: float | None       # time the ball left the plate (None: it stayed on)
+    fell_position: tuple[float, float] | None  # where, in plate coordinates (m)
     gains: CascadeGains
     options: ControllerOptions
 
@@ -88,16 +89,18 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     if compiled and hasattr(plant_obj, "kind") and plant_obj.kind in (K.LINEAR, K.NONLINEAR):
         rec = np.zeros((n_steps // record_every + 1, len(K.COLUMNS)))
         cp = pack_controller_params(cg, opts, p)
-        rows, fell = K.run_closed_loop(plant_obj.kind, plant_obj.state.copy(), plant_obj.pp, cp, ref_t, ref_x,
+        state = plant_obj.state.copy()
+        rows, fell = K.run_closed_loop(plant_obj.kind, state, plant_obj.pp, cp, ref_t, ref_x,
                                        ref_y, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
-        fell_at = None if fell < 0 else fell * ts
-        return SimResult(sc, pname, data, fell_at, cg, opts)
+        if fell < 0:
+            return SimResult(sc, pname, data, None, None, cg, opts)
+        return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts)
     ctrl = CascadeController(cg, opts, p)
     ctrl.reset(m0)
     m = m0
     rows = []
-    fell_at = None
+    fell_at = fell_pos = None
     for k in range(n_steps + 1):
         t = k * ts
         xr, yr = K.reference_at(t, ref_t, ref_x, ref_y)
@@ -107,13 +110,14 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
             ax, ay = plant_obj.platform_angles()
             rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, u[0], u[1], fx, fy))
         if not plant_obj.ball_on_plate():
-            fell_at = t
+            fell_at, fell_pos = t, plant_obj.plate_position()
             break
         if k < n_steps:
             m = plant_obj.step(u[:2], (fx, fy), ts)
         if progress is not None and k % 500 == 0:
             progress(k / n_steps)
-    return SimResult(sc, pname, np.array(rows, dtype=float).reshape(-1, len(K.COLUMNS)), fell_at, cg, opts)
+    data = np.array(rows, dtype=float).reshape(-1, len(K.COLUMNS))
+    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts)
 
 
 def _band(step: float) -> float:
@@ -171,9 +175,8 @@ def run_metrics(res: SimResult) -> dict:
         "duration_s": float(t[-1]) if len(t) else 0.0,
     }
     if not on_plate:
-        i = len(t) - 1
-        out["left_plate"] = {"t_s": res.fell_at, "x_mm": float(res.col("x")[i]) * 1e3,
-                             "y_mm": float(res.col("y")[i]) * 1e3}
+        out["left_plate"] = {"t_s": res.fell_at, "x_mm": res.fell_position[0] * 1e3,
+                             "y_mm": res.fell_position[1] * 1e3}
     return out
 
 

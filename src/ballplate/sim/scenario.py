@@ -19,7 +19,7 @@ A scenario file is TOML, SI units::
     kp = 16.49
     ki = 0.0
     kd = 6.5
-    [controller]               # any of: derivative, filter_n, sample_time, saturate
+    [controller]               # any of: derivative, filter_n, outer_filter_n, sample_time, saturate
     derivative = "measurement"
 
 Built in: ``test1`` ... ``test6`` of §V (``ballplate scenarios`` lists them).
@@ -129,7 +129,7 @@ def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
         gains = Gains(*(check_number(f"{source}.gains.{k}", g.get(k, 0.0), positive=False, minimum=0.0,
                                      maximum=1e4) for k in ("kp", "ki", "kd")))
     copts = d.get("controller", {})
-    _table_keys(f"{source}.controller", copts, {"derivative", "filter_n", "sample_time", "saturate"})
+    _table_keys(f"{source}.controller", copts, {"derivative", "filter_n", "outer_filter_n", "sample_time", "saturate"})
     try:
         opts = ControllerOptions(**copts)
     except InputError as exc:

@@ -1,0 +1,285 @@
+"""The mechanism of §IV-C in MuJoCo (the paper's Simscape Multibody model).
+
+Bodies (world z up, the universal joint's centre at ``PIVOT_HEIGHT``):
+
+- base: fixed; carries the universal-joint peg and both motors;
+- gimbal + platform: the universal joint as two revolutes, α (about -y, lifts the +x edge) and β
+  (about +x, lifts the +y edge); the 200 x 200 mm glass plate of Table I, its centre of mass on the
+  pivot;
+- per axis a driving link (d, Table I) on a motor revolute whose armature is the rotor inertia,
+  with viscous damping and Coulomb friction (frictionloss) from the datasheet;
+- per axis a coupler (l, Table I) on a spherical joint at the link tip, closed onto the platform by
+  a ``connect`` equality (the second spherical joint of the closed loop);
+- the ball: a free body, a solid steel sphere of Table I, in frictional contact with the plate
+  (elliptic cones, impratio 10, sliding friction 1: it rolls without slipping);
+- a ``framepos`` sensor of the ball centre in the platform frame (the Transform Sensor).
+
+Geometry as in ``models.linkage``: the coupler joint on the plate sits at distance L from the pivot,
+the motor shaft at (L - d) along the plate and l below it, so at θ = 0 the link is horizontal and
+the coupler vertical.
+
+The motors are the electrical model of eq. (8)-(11): the armature current is integrated exactly
+over each step (for the step's speed), and K_t·i drives the joint, so voltage is the input and the
+cascade runs unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering on machines with no display
+import mujoco  # noqa: E402
+
+from ..params import Params, default_params  # noqa: E402
+from . import Measurement  # noqa: E402
+
+PIVOT_HEIGHT = 0.08   # m, base to universal-joint centre (not in Table I; it changes nothing dynamic)
+TIMESTEP = 1e-3       # s
+CONTACT = {"friction": "1 0.005 0.0001", "solref": "0.002 1", "solimp": "0.95 0.99 0.0005", "condim": "4"}
+
+
+def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | None = None) -> str:
+    """The MJCF of the mechanism from the parameters (no number copied by hand).
+
+    ``lock_motors=(θx, θy)`` adds equality constraints holding both motor joints at those angles
+    (the plant validation of Fig. 14 holds the x motor at 1°).
+    """
+    p = p or default_params()
+    pl, lk, b, m = p.platform, p.linkage, p.ball, p.motor
+    big_l, d, l, t = pl.lever_arm, lk.driving_link, lk.coupler, pl.thickness
+    half = pl.side / 2
+    z_ball = t / 2 + b.radius
+    frictionloss = m.friction_torque
+    link_r, coup_r = 0.002, 0.0015
+
+    def motor(axis: str) -> str:
+        if axis == "x":
+            shaft, axis_vec, tip, name_j = (big_l - d, 0, -l), "0 -1 0", f"{d} 0 0", "motor_x"
+        else:
+            shaft, axis_vec, tip, name_j = (0, big_l - d, -l), "1 0 0", f"0 {d} 0", "motor_y"
+        sx, sy, sz = shaft
+        return f"""
+    <body name="link_{axis}" pos="{sx} {sy} {PIVOT_HEIGHT + sz}">
+      <joint name="{name_j}" type="hinge" axis="{axis_vec}" armature="{m.rotor_inertia}"
+             damping="{m.viscous_damping}" frictionloss="{frictionloss}"/>
+      <geom name="link_{axis}_geom" type="capsule" fromto="0 0 0 {tip}" size="{link_r}" mass="{lk.driving_link_mass}"
+            rgba="0.75 0.75 0.8 1" contype="0" conaffinity="0"/>
+      <geom type="cylinder" fromto="{'0 -0.006 0 0 0.006 0' if axis == 'x' else '-0.006 0 0 0.006 0 0'}" size="0.006"
+            mass="0.0001" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
+      <body name="coupler_{axis}" pos="{tip}">
+        <joint name="coupler_{axis}_ball" type="ball" damping="1e-6"/>
+        <geom type="capsule" fromto="0 0 0 0 0 {l}" size="{coup_r}" mass="{lk.coupler_mass}"
+              rgba="0.6 0.6 0.65 1" contype="0" conaffinity="0"/>
+      </body>
+    </body>"""
+
+    lock = ""
+    if lock_motors is not None:
+        lock = "".join(f'<joint joint1="motor_{a}" polycoef="{v} 0 0 0 0" solref="0.002 1"/>'
+                       for a, v in zip("xy", lock_motors))
+    c = CONTACT
+    return f"""<mujoco model="ballplate">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{TIMESTEP}" gravity="0 0 {-p.environment.gravity}" integrator="implicitfast"
+          cone="elliptic" impratio="10" jacobian="dense"/>
+  <visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" rgb2="0.75 0.75 0.75" width="256" height="256"/>
+    <material name="floor" texture="grid" texrepeat="8 8"/>
+    <material name="glass" rgba="0.55 0.8 0.95 0.55" specular="0.8" shininess="0.9"/>
+  </asset>
+  <worldbody>
+    <light pos="0.3 -0.3 0.8" dir="-0.3 0.3 -1" diffuse="0.8 0.8 0.8"/>
+    <geom name="floor" type="plane" size="0.4 0.4 0.01" material="floor" contype="0" conaffinity="0"/>
+    <geom name="base" type="box" pos="0 0 0.005" size="0.13 0.13 0.005" rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>
+    <geom name="peg" type="cylinder" fromto="0 0 0.01 0 0 {PIVOT_HEIGHT - 0.008}" size="0.006" rgba="0.4 0.4 0.45 1"
+          contype="0" conaffinity="0"/>
+    <body name="gimbal" pos="0 0 {PIVOT_HEIGHT}">
+      <joint name="tilt_x" type="hinge" axis="0 -1 0" damping="1e-6"/>
+      <geom type="sphere" size="0.004" mass="0.0001" rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
+      <body name="platform">
+        <joint name="tilt_y" type="hinge" axis="1 0 0" damping="1e-6"/>
+        <geom name="plate" type="box" size="{half} {half} {t / 2}" mass="{pl.mass}" material="glass"
+              friction="{c['friction']}" solref="{c['solref']}" solimp="{c['solimp']}" condim="{c['condim']}"/>
+        <site name="ref" pos="0 0 {t / 2 + 0.0002}" type="cylinder" size="0.012 0.0002" rgba="1 0.2 0.2 0.8"/>
+        <site name="attach_x" pos="{big_l} 0 0" size="0.002"/>
+        <site name="attach_y" pos="0 {big_l} 0" size="0.002"/>
+      </body>
+    </body>
+    {motor("x")}
+    {motor("y")}
+    <body name="ball" pos="0 0 {PIVOT_HEIGHT + z_ball}">
+      <freejoint name="ball_free"/>
+      <geom name="ball_geom" type="sphere" size="{b.radius}" mass="{b.mass}" rgba="0.8 0.8 0.85 1"
+            friction="{c['friction']}" solref="{c['solref']}" solimp="{c['solimp']}" condim="{c['condim']}"/>
+    </body>
+  </worldbody>
+  <equality>
+    <connect body1="coupler_x" body2="platform" anchor="0 0 {l}" solref="0.002 1"/>
+    <connect body1="coupler_y" body2="platform" anchor="0 0 {l}" solref="0.002 1"/>
+    {lock}
+  </equality>
+  <actuator>
+    <motor name="torque_x" joint="motor_x" gear="1"/>
+    <motor name="torque_y" joint="motor_y" gear="1"/>
+  </actuator>
+  <sensor>
+    <framepos name="ball_in_platform" objtype="body" objname="ball" reftype="body" refname="platform"/>
+  </sensor>
+</mujoco>"""
+
+
+@dataclass
+class _Ids:
+    motor_x: int
+    motor_y: int
+    tilt_x: int
+    tilt_y: int
+    ball_body: int
+    ball_q: int
+    platform: int
+    sensor: int
+
+
+class MultibodyPlant:
+    """The MuJoCo mechanism behind the plant interface: ``reset``/``step(volts, force, dt)``.
+
+    ``capture_fps`` > 0 keeps qpos snapshots (and the references) for ``render_video``.
+    """
+
+    name = "multibody"
+
+    def __init__(self, params: Params | None = None, *, lock_motors=None, capture_fps: float = 0.0):
+        self.params = params or default_params()
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.params, lock_motors=lock_motors))
+        self.data = mujoco.MjData(self.model)
+        mj = self.model
+        jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
+        self.ids = _Ids(jid("motor_x"), jid("motor_y"), jid("tilt_x"), jid("tilt_y"),
+                        mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "ball"),
+                        int(mj.jnt_qposadr[jid("ball_free")]),
+                        mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "platform"),
+                        int(mj.sensor_adr[mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SENSOR, "ball_in_platform")]))
+        self._qadr = [int(mj.jnt_qposadr[j]) for j in (self.ids.motor_x, self.ids.motor_y, self.ids.tilt_x, self.ids.tilt_y)]
+        self._vadr = [int(mj.jnt_dofadr[j]) for j in (self.ids.motor_x, self.ids.motor_y)]
+        m = self.params.motor
+        self._r, self._la, self._kt, self._kb = m.resistance, m.inductance, m.torque_constant, m.back_emf_constant
+        self._world = self.params.sensor.frame == "world"
+        self.current = np.zeros(2)
+        self.capture_fps = capture_fps
+        self.frames: list[tuple[float, np.ndarray, float, float]] = []
+        self.reference = (0.0, 0.0)
+        self.t = 0.0
+        self._next_frame = 0.0
+
+    # --- plant interface ---------------------------------------------------------------------------
+    def reset(self, state: dict | None = None) -> Measurement:
+        """Level platform, ball at rest on it; ``state`` may set ``x``, ``y`` (m, plate frame) and
+        ``theta_x``, ``theta_y`` (rad: the linkage is assembled at those motor angles)."""
+        mujoco.mj_resetData(self.model, self.data)
+        state = state or {}
+        d = self.data
+        qa = self.ids.ball_q
+        d.qpos[qa] += float(state.get("x", 0.0))
+        d.qpos[qa + 1] += float(state.get("y", 0.0))
+        th = (float(state.get("theta_x", 0.0)), float(state.get("theta_y", 0.0)))
+        if any(th):
+            self._assemble(th)
+        self.current[:] = 0.0
+        self.t = 0.0
+        self.frames = []
+        self._next_frame = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self._capture()
+        return self.measure()
+
+    def _assemble(self, theta) -> None:
+        """Put the mechanism together at motor angles θ: exact linkage tilt, coupler orientations
+        solved by letting the equality constraints pull the loop shut with the motors held."""
+        from ..models.linkage import LinkageGeometry
+        g = LinkageGeometry.from_params(self.params)
+        d = self.data
+        qm_x, qm_y, qt_x, qt_y = self._qadr
+        d.qpos[qm_x], d.qpos[qm_y] = theta
+        d.qpos[qt_x], d.qpos[qt_y] = float(g.platform_angle(theta[0])), float(g.platform_angle(theta[1]))
+        # ball on the tilted plate at the same plate coordinates
+        mujoco.mj_kinematics(self.model, d)
+        qa = self.ids.ball_q
+        xp = np.array([d.qpos[qa], d.qpos[qa + 1], 0.0])
+        xp[2] = self.params.platform.thickness / 2 + self.params.ball.radius
+        pr = d.xmat[self.ids.platform].reshape(3, 3)
+        d.qpos[qa:qa + 3] = d.xpos[self.ids.platform] + pr @ xp
+        saved = self.model.opt.gravity.copy()
+        self.model.opt.gravity[:] = 0.0
+        for _ in range(200):  # relax the couplers onto the platform joints
+            d.qpos[qm_x], d.qpos[qm_y] = theta
+            d.qvel[:] = 0.0
+            mujoco.mj_step(self.model, d)
+        self.model.opt.gravity[:] = saved
+        d.qvel[:] = 0.0
+        d.time = 0.0
+
+    def step(self, volts, force, dt: float) -> Measurement:
+        """Advance ``dt`` (a multiple of the 1 ms MuJoCo step) with voltages and a push held."""
+        d, mj = self.data, self.model
+        n = max(1, int(round(dt / mj.opt.timestep)))
+        h = mj.opt.timestep
+        # the push is a force on the ball, given in the plate frame
+        pr = d.xmat[self.ids.platform].reshape(3, 3)
+        d.xfrc_applied[self.ids.ball_body, :3] = pr @ np.array([force[0], force[1], 0.0])
+        decay = math.exp(-self._r * h / self._la)
+        mean_factor = (1.0 - decay) * self._la / (self._r * h)
+        for _ in range(n):
+            # armature current of eq. (8) over the step, exactly, at this step's speed
+            w = np.array([d.qvel[self._vadr[0]], d.qvel[self._vadr[1]]])
+            i_ss = (np.asarray(volts, dtype=float) - self._kb * w) / self._r
+            i_mean = i_ss + (self.current - i_ss) * mean_factor
+            self.current = i_ss + (self.current - i_ss) * decay
+            d.ctrl[0], d.ctrl[1] = self._kt * i_mean
+            mujoco.mj_step(mj, d)
+        self.t += n * h
+        self._capture()
+        return self.measure()
+
+    def measure(self) -> Measurement:
+        """Ball position per ``Params.sensor.frame`` and the motor angles, from the current state.
+
+        'platform': the ball centre in the platform body's axes (the framepos sensor); 'world':
+        the platform-to-ball vector resolved in world axes (Simscape's default measurement frame).
+        """
+        d = self.data
+        ball, plat = d.xpos[self.ids.ball_body], d.xpos[self.ids.platform]
+        rel = ball - plat
+        if self._world:
+            x, y = rel[0], rel[1]
+        else:
+            r = d.xmat[self.ids.platform].reshape(3, 3)
+            x, y = r[:, 0] @ rel, r[:, 1] @ rel
+        return Measurement(float(x), float(y), float(d.qpos[self._qadr[0]]), float(d.qpos[self._qadr[1]]))
+
+    def platform_angles(self) -> tuple[float, float]:
+        return float(self.data.qpos[self._qadr[2]]), float(self.data.qpos[self._qadr[3]])
+
+    def plate_position(self) -> tuple[float, float]:
+        """The ball centre in the platform's axes (what decides whether it is still on the plate)."""
+        d = self.data
+        rel = d.xpos[self.ids.ball_body] - d.xpos[self.ids.platform]
+        r = d.xmat[self.ids.platform].reshape(3, 3)
+        return float(r[:, 0] @ rel), float(r[:, 1] @ rel)
+
+    def ball_on_plate(self) -> bool:
+        half = self.params.platform.side / 2
+        x, y = self.plate_position()
+        return abs(x) <= half and abs(y) <= half
+
+    def set_reference(self, x: float, y: float) -> None:
+        self.reference = (x, y)
+
+    def _capture(self) -> None:
+        if self.capture_fps > 0 and self.t + 1e-9 >= self._next_frame:
+            self.frames.append((self.t, self.data.qpos.copy(), *self.reference))
+            self._next_frame += 1.0 / self.capture_fps
