@@ -188,8 +188,13 @@ def _cmd_simulate(args) -> int:
     opts = _simulation_options(args, sc)
     gains = _gains(args.gains) if args.gains else None
     plant = args.plant or sc.plant
-    if args.video and plant != "multibody":
-        raise InputError("--video: needs --plant multibody (the video renders the MuJoCo model)")
+    if args.video:
+        if plant != "multibody":
+            raise InputError("--video: needs --plant multibody (the video renders the MuJoCo model)")
+        if not args.video.endswith(".mp4"):
+            raise InputError(f"--video: expected a .mp4 file name, got {args.video!r}")
+        from .plants.multibody import MultibodyPlant
+        plant = MultibodyPlant(p, capture_fps=30.0)
     res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
                    disturbances=not args.no_disturbances)
     m = res.metrics()
@@ -197,7 +202,7 @@ def _cmd_simulate(args) -> int:
         write_outputs(res, Path(args.out), m)
     if args.video:
         from .plants.multibody import render_video
-        render_video(res, Path(args.video), p)
+        render_video(plant, Path(args.video))
     if args.json:
         json.dump(m, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -257,7 +262,53 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_validate(args) -> int:
+    from pathlib import Path
+    from .params import load_params
+    from .validate import strip_series, validate_motor, validate_plant
+    p = load_params(args.params)
+    if args.what == "plant":
+        v = validate_plant(p)
+    else:
+        v = validate_motor(p)
+    if args.out:
+        from .report import figures
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        if args.what == "plant":
+            figures.plant_validation_figure(v, out / "plant_validation.png")
+        else:
+            figures.motor_figures(v, out)
+        (out / f"validate_{args.what}.json").write_text(json.dumps(strip_series(v), indent=2))
+    if args.json:
+        json.dump(strip_series(v), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    elif args.what == "plant":
+        print(f"plant validation (Fig. 24): x motor held at {v['theta_deg']:g} deg for {v['duration_s']:g} s")
+        print(f"  tf (eq. 21) final {v['tf_final_mm']:.2f} mm, multibody final {v['multibody_final_mm']:.2f} mm")
+        print(f"  max |error| {v['max_error_mm']:.3f} mm (paper: about {v['paper_max_error_mm']:g} mm)")
+    else:
+        print("motor validation (Fig. 25-27): 12 V step on the full model, 0.4 s")
+        print(f"  identified {v['gain']:.1f}/(s + {v['pole']:.3f}), fit {v['fit_percent']:.2f} % "
+              f"(paper: 1796/(s + 61.41), 99.13 %)")
+        wf = v["with_coulomb_friction"]
+        print(f"  with the datasheet's Coulomb friction: {wf['gain']:.1f}/(s + {wf['pole']:.3f}), fit {wf['fit_percent']:.2f} %")
+        ld = v["loaded"]
+        print(f"  loaded (driving the platform): {ld['gain']:.1f}/(s + {ld['pole']:.2f}), fit {ld['fit_percent']:.1f} %")
+        a, b = v["inner_loop_on_identified_motor"], v["inner_loop_on_loaded_motor"]
+        print(f"  inner loop, design gains: overshoot {a['overshoot_pct']:.1f} % / settling {a['settling_time_s']:.3f} s "
+              f"on the identified motor; {b['overshoot_pct']:.1f} % / {b['settling_time_s']:.3f} s on the loaded one")
+    return 0
+
+
 def _register_bench(sub) -> None:
+    sp = sub.add_parser("validate", help="model validations: plant (Fig. 24) or motor (Fig. 25-27)")
+    sp.add_argument("what", choices=("plant", "motor"))
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--out", metavar="DIR")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_validate)
+
     sp = sub.add_parser("bench", help="speed against python-control (and raw MuJoCo)")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--batch-runs", type=int, default=10000, metavar="N")

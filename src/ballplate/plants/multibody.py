@@ -29,16 +29,22 @@ import math
 import os
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering on machines with no display
 import mujoco  # noqa: E402
 
 from ..params import Params, default_params  # noqa: E402
+from ..sim import kernel as K  # noqa: E402
 from . import Measurement  # noqa: E402
 
 PIVOT_HEIGHT = 0.08   # m, base to universal-joint centre (not in Table I; it changes nothing dynamic)
 TIMESTEP = 1e-3       # s
+# equality constraints (the closed loops, the validation's locked motor) close to rigid, like
+# Simscape's ideal joints: with MuJoCo's default impedance the linkage gives way by 0.05° under the
+# ball's weight, which alone adds 3 mm to the plant validation's error
+EQUALITY = 'solref="0.002 1" solimp="0.999 0.9999 0.0001"'
 CONTACT = {"friction": "1 0.005 0.0001", "solref": "0.002 1", "solimp": "0.95 0.99 0.0005", "condim": "4"}
 
 
@@ -79,7 +85,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
 
     lock = ""
     if lock_motors is not None:
-        lock = "".join(f'<joint joint1="motor_{a}" polycoef="{v} 0 0 0 0" solref="0.002 1"/>'
+        lock = "".join(f'<joint joint1="motor_{a}" polycoef="{v} 0 0 0 0" {EQUALITY}/>'
                        for a, v in zip("xy", lock_motors))
     c = CONTACT
     return f"""<mujoco model="ballplate">
@@ -119,8 +125,8 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     </body>
   </worldbody>
   <equality>
-    <connect body1="coupler_x" body2="platform" anchor="0 0 {l}" solref="0.002 1"/>
-    <connect body1="coupler_y" body2="platform" anchor="0 0 {l}" solref="0.002 1"/>
+    <connect body1="coupler_x" body2="platform" anchor="0 0 {l}" {EQUALITY}/>
+    <connect body1="coupler_y" body2="platform" anchor="0 0 {l}" {EQUALITY}/>
     {lock}
   </equality>
   <actuator>
@@ -152,6 +158,7 @@ class MultibodyPlant:
     """
 
     name = "multibody"
+    timestep = TIMESTEP
 
     def __init__(self, params: Params | None = None, *, lock_motors=None, capture_fps: float = 0.0):
         self.params = params or default_params()
@@ -169,6 +176,12 @@ class MultibodyPlant:
         m = self.params.motor
         self._r, self._la, self._kt, self._kb = m.resistance, m.inductance, m.torque_constant, m.back_emf_constant
         self._world = self.params.sensor.frame == "world"
+        h = self.model.opt.timestep
+        decay = math.exp(-self._r * h / self._la)
+        # [R, L_a, K_t, K_b, half side, world sensor?, current decay over a step, mean-current factor]
+        self._mb = np.array([self._r, self._la, self._kt, self._kb, self.params.platform.side / 2,
+                             1.0 if self._world else 0.0, decay, (1.0 - decay) * self._la / (self._r * h)])
+        self._idx = np.array([self.ids.ball_body, self.ids.platform, *self._qadr, *self._vadr], dtype=np.int64)
         self.current = np.zeros(2)
         self.capture_fps = capture_fps
         self.frames: list[tuple[float, np.ndarray, float, float]] = []
@@ -224,26 +237,56 @@ class MultibodyPlant:
         d.time = 0.0
 
     def step(self, volts, force, dt: float) -> Measurement:
-        """Advance ``dt`` (a multiple of the 1 ms MuJoCo step) with voltages and a push held."""
+        """Advance ``dt`` (a multiple of the 1 ms MuJoCo step) with voltages and a push held.
+
+        Each MuJoCo step is split: ``mj_step2`` integrates from the kinematics that ``mj_step1`` (or
+        the reset's ``mj_forward``) computed for the current state, then ``mj_step1`` brings the
+        kinematics up to the new state, so a measurement is never a step old.
+        """
         d, mj = self.data, self.model
         n = max(1, int(round(dt / mj.opt.timestep)))
-        h = mj.opt.timestep
-        # the push is a force on the ball, given in the plate frame
-        pr = d.xmat[self.ids.platform].reshape(3, 3)
-        d.xfrc_applied[self.ids.ball_body, :3] = pr @ np.array([force[0], force[1], 0.0])
-        decay = math.exp(-self._r * h / self._la)
-        mean_factor = (1.0 - decay) * self._la / (self._r * h)
         for _ in range(n):
-            # armature current of eq. (8) over the step, exactly, at this step's speed
-            w = np.array([d.qvel[self._vadr[0]], d.qvel[self._vadr[1]]])
-            i_ss = (np.asarray(volts, dtype=float) - self._kb * w) / self._r
-            i_mean = i_ss + (self.current - i_ss) * mean_factor
-            self.current = i_ss + (self.current - i_ss) * decay
-            d.ctrl[0], d.ctrl[1] = self._kt * i_mean
-            mujoco.mj_step(mj, d)
-        self.t += n * h
+            _actuate(self._mb, self._idx, self.current, float(volts[0]), float(volts[1]), float(force[0]),
+                     float(force[1]), d.qvel, d.xmat, d.ctrl, d.xfrc_applied)
+            mujoco.mj_step2(mj, d)
+            mujoco.mj_step1(mj, d)
+        self.t += n * mj.opt.timestep
         self._capture()
         return self.measure()
+
+    def run_closed_loop(self, cp, ref_t, ref_x, ref_y, pushes, n_steps: int, record_every: int = 1):
+        """The cascade on this plant with the per-step arithmetic compiled (``_control_step``),
+        leaving Python only the two MuJoCo calls per step. Same sequence as the runner's generic
+        loop, so the same numbers. Needs the controller's sample time to equal the MuJoCo step.
+
+        Returns (rows of kernel.COLUMNS, fell_at or None, plate position when it fell or None).
+        """
+        d, mj = self.data, self.model
+        if abs(cp[K.C_TS] - mj.opt.timestep) > 1e-12:
+            raise ValueError("run_closed_loop needs sample_time == the MuJoCo step")
+        cs = np.zeros(K.NCS)
+        m0 = self.measure()
+        K.controller_reset(cs, cp, m0.x, m0.y, m0.theta_x, m0.theta_y)
+        rec = np.zeros((n_steps // record_every + 1, len(K.COLUMNS)))
+        io = np.zeros(4)
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        qpos, qvel, xpos, xmat, ctrl, xfrc = d.qpos, d.qvel, d.xpos, d.xmat, d.ctrl, d.xfrc_applied
+        mb, idx, cur = self._mb, self._idx, self.current
+        capture = self.capture_fps > 0
+        for k in range(n_steps + 1):
+            fell = _control_step(k, k < n_steps, record_every, cs, cp, mb, idx, cur, qpos, qvel, xpos, xmat, ctrl,
+                                 xfrc, ref_t, ref_x, ref_y, pushes, rec, io)
+            if capture:
+                self.reference = (io[0], io[1])
+                self._capture()
+            if fell:
+                rows = k // record_every + (1 if k % record_every == 0 else 0)
+                return rec[:rows], k * cp[K.C_TS], (io[2], io[3])
+            if k < n_steps:
+                step2(mj, d)
+                step1(mj, d)
+                self.t += mj.opt.timestep
+        return rec[:n_steps // record_every + 1], None, None
 
     def measure(self) -> Measurement:
         """Ball position per ``Params.sensor.frame`` and the motor angles, from the current state.
@@ -283,3 +326,136 @@ class MultibodyPlant:
         if self.capture_fps > 0 and self.t + 1e-9 >= self._next_frame:
             self.frames.append((self.t, self.data.qpos.copy(), *self.reference))
             self._next_frame += 1.0 / self.capture_fps
+
+
+# --- compiled per-step arithmetic ----------------------------------------------------------------
+@nb.njit(cache=True)
+def _actuate(mb, idx, cur, vx, vy, fx, fy, qvel, xmat, ctrl, xfrc):
+    """Motor torques for one MuJoCo step and the push on the ball.
+
+    The armature current of eq. (8) is integrated exactly over the step at this step's speed
+    (i → i_ss + (i - i_ss)e^(-Rh/L), i_ss = (V - K_b ω)/R), and K_t times its mean over the step
+    drives the joint (eq. 10). The push, given in the plate frame, is turned into world axes.
+    """
+    r, kt, kb, decay, meanf = mb[0], mb[2], mb[3], mb[6], mb[7]
+    for a in range(2):
+        v = vx if a == 0 else vy
+        w = qvel[idx[6 + a]]
+        i_ss = (v - kb * w) / r
+        i_mean = i_ss + (cur[a] - i_ss) * meanf
+        cur[a] = i_ss + (cur[a] - i_ss) * decay
+        ctrl[a] = kt * i_mean
+    bf = idx[0]
+    for j in range(3):
+        xfrc[bf, j] = xmat[idx[1], 3 * j] * fx + xmat[idx[1], 3 * j + 1] * fy
+
+
+@nb.njit(cache=True)
+def _measure(mb, idx, qpos, xpos, xmat):
+    """(sensor x, sensor y, plate x, plate y): the platform-to-ball vector in world axes and in the
+    platform's axes (see ``MultibodyPlant.measure``)."""
+    b, pl = idx[0], idx[1]
+    rx = xpos[b, 0] - xpos[pl, 0]
+    ry = xpos[b, 1] - xpos[pl, 1]
+    rz = xpos[b, 2] - xpos[pl, 2]
+    px = xmat[pl, 0] * rx + xmat[pl, 3] * ry + xmat[pl, 6] * rz
+    py = xmat[pl, 1] * rx + xmat[pl, 4] * ry + xmat[pl, 7] * rz
+    if mb[5] > 0.5:
+        return rx, ry, px, py
+    return px, py, px, py
+
+
+@nb.njit(cache=True)
+def _control_step(k, act, record_every, cs, cp, mb, idx, cur, qpos, qvel, xpos, xmat, ctrl, xfrc,
+                  ref_t, ref_x, ref_y, pushes, rec, io):
+    """Sample k of the closed loop: measure, reference and push, cascade, record, plate check, then
+    (if ``act``) the motor torques and the push for the coming MuJoCo step. Returns True when the
+    ball has left the plate; ``io`` gets the reference and the plate position."""
+    t = k * cp[K.C_TS]
+    xm, ym, px, py = _measure(mb, idx, qpos, xpos, xmat)
+    xr, yr = K.reference_at(t, ref_t, ref_x, ref_y)
+    fx, fy = K.push_at(t, pushes)
+    out = np.empty(4)
+    thx, thy = qpos[idx[2]], qpos[idx[3]]
+    K.cascade_step(cs, cp, xm, ym, thx, thy, xr, yr, out)
+    if k % record_every == 0:
+        row = k // record_every
+        rec[row, 0] = t
+        rec[row, 1] = xm
+        rec[row, 2] = ym
+        rec[row, 3] = xr
+        rec[row, 4] = yr
+        rec[row, 5] = thx
+        rec[row, 6] = thy
+        rec[row, 7] = qpos[idx[4]]
+        rec[row, 8] = qpos[idx[5]]
+        rec[row, 9] = out[0]
+        rec[row, 10] = out[1]
+        rec[row, 11] = fx
+        rec[row, 12] = fy
+    io[0], io[1], io[2], io[3] = xr, yr, px, py
+    if abs(px) > mb[4] or abs(py) > mb[4]:
+        return True
+    if act:
+        _actuate(mb, idx, cur, out[0], out[1], fx, fy, qvel, xmat, ctrl, xfrc)
+    return False
+
+
+# --- video ----------------------------------------------------------------------------------------
+def render_frames(plant: MultibodyPlant, *, width: int = 640, height: int = 480):
+    """Yield RGB frames (height x width x 3, uint8) of the captured snapshots, offscreen."""
+    mj = plant.model
+    data = mujoco.MjData(mj)
+    site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "ref")
+    z_site = float(mj.site_pos[site, 2])
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (0.0, 0.0, PIVOT_HEIGHT)
+    cam.distance, cam.azimuth, cam.elevation = 0.55, 135.0, -35.0
+    with mujoco.Renderer(mj, height=height, width=width) as renderer:
+        for _, qpos, xr, yr in plant.frames:
+            data.qpos[:] = qpos
+            mj.site_pos[site] = (xr, yr, z_site)   # the reference, marked on the plate
+            mujoco.mj_forward(mj, data)
+            renderer.update_scene(data, camera=cam)
+            yield renderer.render()
+
+
+def render_video(plant: MultibodyPlant, path, *, width: int = 640, height: int = 480) -> int:
+    """Write the captured run as an MP4 (H.264 by imageio's bundled ffmpeg); returns the frame count."""
+    import imageio.v2 as imageio
+    from pathlib import Path
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = 0
+    with imageio.get_writer(path, fps=plant.capture_fps, codec="libx264", quality=7,
+                            macro_block_size=8, ffmpeg_log_level="error") as w:
+        for frame in render_frames(plant, width=width, height=height):
+            w.append_data(frame)
+            n += 1
+    return n
+
+
+# --- speed ----------------------------------------------------------------------------------------
+def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
+    """Closed loop at the 1 ms step against raw ``mj_step`` on the same model, same process."""
+    import time
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    p = p or default_params()
+    sc = load_scenario("test1")
+    simulate(sc, plant="multibody", params=p, duration=0.2)
+    t0 = time.perf_counter()
+    simulate(sc, plant="multibody", params=p, duration=duration)
+    t_closed = time.perf_counter() - t0
+    plant = MultibodyPlant(p)
+    plant.reset()
+    n = int(round(duration / TIMESTEP))
+    mj, d = plant.model, plant.data
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(mj, d)
+    t_raw = time.perf_counter() - t0
+    return {"multibody_realtime_factor": duration / t_closed,
+            "multibody_step_rate_ratio_vs_mj_step": t_raw / t_closed,
+            "multibody_closed_loop_step_us": t_closed / n * 1e6, "mj_step_us": t_raw / n * 1e6}

@@ -100,3 +100,78 @@ def path_figure(res, path: Path, side: float = 0.2) -> Path:
 def simulation_figures(res, out: Path) -> list[Path]:
     return [position_figure(res, out / "position.png"), motor_figure(res, out / "motor.png"),
             voltage_figure(res, out / "voltage.png"), path_figure(res, out / "path.png")]
+
+
+def plant_validation_figure(v: dict, path: Path) -> Path:
+    """Fig. 24: (a) multibody and tf positions, (b) their error."""
+    s = v["_series"]
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    axs[0].plot(s["t"], s["x"] * 1e3, lw=1.6, label="multibody (MuJoCo)")
+    axs[0].plot(s["t"], s["x_tf"] * 1e3, "--", lw=1.4, label="tf, eq. (21)")
+    axs[0].set_ylabel("x [mm]")
+    axs[0].legend(fontsize=8)
+    axs[0].set_title(f"a) ball position, x motor held at {v['theta_deg']:g}°", fontsize=9)
+    axs[1].plot(s["t"], (s["x"] - s["x_tf"]) * 1e3, color="tab:red", lw=1.2)
+    axs[1].set_ylabel("error [mm]")
+    axs[1].set_xlabel("time [s]")
+    axs[1].set_title(f"b) multibody - tf: max |error| {v['max_error_mm']:.3f} mm (paper: about 2.5 mm)", fontsize=9)
+    for ax in axs:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def motor_figures(v: dict, out: Path) -> list[Path]:
+    """Fig. 25 (identification), Fig. 27 (speed and angle), the loaded motor, Fig. 28 (inner loop)."""
+    s = v["_series"]
+    paths = []
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    ax.plot(s["t"], s["speed"], lw=2, label="full motor model, eq. (8)-(11)")
+    ax.plot(s["t"], s["tf_speed"], "--", lw=1.4,
+            label=f"identified {v['gain']:.0f}/(s + {v['pole']:.2f}), fit {v['fit_percent']:.2f} %")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [rad/s]")
+    ax.set_title("12 V step: system identification (paper: 1796/(s + 61.41), fit 99.13 %)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out / "motor_identification.png"))
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    axs[0].plot(s["t"], s["speed"], lw=2, label="model")
+    axs[0].plot(s["t"], s["tf_speed"], "--", label="identified tf")
+    axs[0].set_ylabel("speed [rad/s]")
+    axs[0].set_title("a) angular velocity", fontsize=9)
+    axs[1].plot(s["t"], np.degrees(s["angle"]), lw=2, label="model")
+    axs[1].plot(s["t"], np.degrees(s["tf_angle"]), "--", label="identified tf")
+    axs[1].set_ylabel("angle [deg]")
+    axs[1].set_xlabel("time [s]")
+    axs[1].set_title("b) angular position", fontsize=9)
+    for ax in axs:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    paths.append(_save(fig, out / "motor_validation.png"))
+    ld = s["loaded"]
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    ax.plot(ld["t"], ld["speed"], lw=1.6, label="motor driving the platform (nonlinear plant)")
+    ax.plot(ld["t"], s["loaded_hat"], "--", lw=1.4,
+            label=f"identified {v['loaded']['gain']:.0f}/(s + {v['loaded']['pole']:.1f}), "
+                  f"fit {v['loaded']['fit_percent']:.1f} %")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [rad/s]")
+    ax.set_title("loaded motor, ±1 V square wave", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out / "motor_loaded.png"))
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    for key, label in (("step_design", "on the identified motor (the design)"),
+                       ("step_loaded", "on the loaded motor")):
+        st = s[key]
+        ax.plot(st["t"], st["y"] * 100, lw=1.5,
+                label=f"{label}: overshoot {st['overshoot_pct']:.1f} %, settles {st['settling_time_s'] or float('nan'):.3f} s")
+    ax.axhline(100, color="k", ls=":", lw=1)
+    ax.set_xlim(0, 0.6)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("motor angle [% of step]")
+    ax.set_title("inner loop step response, design gains (Fig. 28)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out / "inner_loop_step.png"))
+    return paths

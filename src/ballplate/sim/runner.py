@@ -1,8 +1,9 @@
 """The closed-loop runner: a scenario, a plant, the cascade -> a time series and its metrics.
 
 Two paths give the same numbers: for the linear and nonlinear plants the whole loop runs compiled
-(``kernel.run_closed_loop``); for any other plant (the MuJoCo multibody, or your own object with
-``reset``/``step``) the same compiled controller is stepped from Python.
+(``kernel.run_closed_loop``), and a plant may offer its own ``run_closed_loop`` (the MuJoCo plant
+does: the per-step arithmetic compiled, only MuJoCo's calls left in Python); for any other plant
+(your own object with ``reset``/``step``) the same compiled controller is stepped from Python.
 """
 
 from __future__ import annotations
@@ -96,9 +97,15 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         if fell < 0:
             return SimResult(sc, pname, data, None, None, cg, opts)
         return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts)
+    fast = getattr(plant_obj, "run_closed_loop", None)
+    if compiled and fast is not None and abs(ts - getattr(plant_obj, "timestep", -1.0)) < 1e-12:
+        data, fell_at, fell_pos = fast(pack_controller_params(cg, opts, p), ref_t, ref_x, ref_y, pushes,
+                                       n_steps, record_every)
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts)
     ctrl = CascadeController(cg, opts, p)
     ctrl.reset(m0)
     m = m0
+    show_ref = getattr(plant_obj, "set_reference", None)  # lets a recording plant mark the reference
     rows = []
     fell_at = fell_pos = None
     for k in range(n_steps + 1):
@@ -106,6 +113,8 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         xr, yr = K.reference_at(t, ref_t, ref_x, ref_y)
         fx, fy = K.push_at(t, pushes)
         u = ctrl.step(m, xr, yr)
+        if show_ref is not None:
+            show_ref(xr, yr)
         if k % record_every == 0:
             ax, ay = plant_obj.platform_angles()
             rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, u[0], u[1], fx, fy))
@@ -152,6 +161,8 @@ def run_metrics(res: SimResult) -> dict:
     band = max(_band(float(res.col("x_ref")[-1])), _band(float(res.col("y_ref")[-1])))
     dist = []
     for i, p in enumerate(sc.pushes):
+        if p.t > t[-1]:
+            break  # the run ended (or the ball fell) before this push
         t_end = starts[i + 1] if i + 1 < len(starts) else t[-1] + 1e-9
         pr = push_response(t, radial, p.t, t_end, band)
         dist.append({"t_s": p.t, "duration_s": p.duration, "force_n": [p.fx, p.fy],

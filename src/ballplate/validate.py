@@ -1,0 +1,190 @@
+"""Model validations of §IV-D / §V: the plant against eq. (21) (Fig. 14, 24) and the DC motor with
+its system identification (Fig. 16-18, 25-27), plus the loaded motor and the inner loop it gets.
+
+Identification method (``identify_first_order``): a first-order model K/(s + p) (one pole, no
+zero, as in Fig. 18) is fitted to sampled input/output data. The zero-order-hold discretisation
+y[k+1] = a·y[k] + b·u[k] is first solved by linear least squares (an ARX fit, which gives the
+starting point), then the continuous K and p are refined by output-error nonlinear least squares
+(scipy.optimize.least_squares on the simulated response, as MATLAB's tfest refines its estimate).
+The fit is MATLAB's: 100·(1 - ||y - ŷ|| / ||y - mean(y)||) (normalised root-mean-square error).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import control as ct
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import least_squares
+
+from .design import Gains, design_loop, Spec
+from .models.ball import ball_plant_gain
+from .params import Params, default_params
+from .sim.metrics import step_info
+
+
+# --- identification -------------------------------------------------------------------------------
+def fit_percent(y, y_hat) -> float:
+    """MATLAB's fit: 100·(1 - ||y - ŷ|| / ||y - mean(y)||)."""
+    y, y_hat = np.asarray(y, float), np.asarray(y_hat, float)
+    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - y.mean())))
+
+
+def simulate_first_order(k: float, p: float, u, ts: float, y0: float = 0.0) -> np.ndarray:
+    """Response of K/(s + p) to the zero-order-held input samples ``u`` (exact discretisation)."""
+    a = math.exp(-p * ts)
+    b = k / p * (1.0 - a)
+    y = np.empty(len(u))
+    y[0] = y0
+    for i in range(len(u) - 1):
+        y[i + 1] = a * y[i] + b * u[i]
+    return y
+
+
+def identify_first_order(u, y, ts: float) -> dict:
+    """Fit K/(s + p) to input ``u`` and output ``y`` sampled every ``ts`` s (see module docstring)."""
+    u, y = np.asarray(u, float), np.asarray(y, float)
+    phi = np.c_[y[:-1], u[:-1]]
+    (a, b), *_ = np.linalg.lstsq(phi, y[1:], rcond=None)
+    a = min(max(a, 1e-9), 1 - 1e-12)
+    p0 = -math.log(a) / ts
+    k0 = b * p0 / (1.0 - a)
+
+    def resid(theta):
+        return simulate_first_order(theta[0], theta[1], u, ts, y[0]) - y
+
+    sol = least_squares(resid, [k0, p0], x_scale=[abs(k0), abs(p0)], method="lm")
+    k, p = float(sol.x[0]), float(sol.x[1])
+    y_hat = simulate_first_order(k, p, u, ts, y[0])
+    return {"gain": k, "pole": p, "fit_percent": fit_percent(y, y_hat), "arx_gain": float(k0),
+            "arx_pole": float(p0), "y_hat": y_hat}
+
+
+# --- the motor ------------------------------------------------------------------------------------
+def motor_step_data(p: Params, *, volts: float = 12.0, duration: float = 0.4, ts: float = 1e-3,
+                    coulomb: bool = False) -> dict:
+    """Speed and angle of the full motor model, eq. (8)-(11), for a voltage step (Fig. 16).
+
+    ``coulomb=True`` adds the datasheet's friction torque (smoothed as in the nonlinear plant).
+    """
+    from .plants import FRICTION_SMOOTHING
+    m = p.motor
+
+    def f(t, s):
+        i, w, th = s
+        fr = m.friction_torque * math.tanh(w / FRICTION_SMOOTHING) if coulomb else 0.0
+        return [(volts - m.resistance * i - m.back_emf_constant * w) / m.inductance,
+                (m.torque_constant * i - m.viscous_damping * w - fr) / m.rotor_inertia, w]
+
+    t = np.arange(int(round(duration / ts)) + 1) * ts
+    sol = solve_ivp(f, (0, t[-1]), [0.0, 0.0, 0.0], t_eval=t, method="Radau", rtol=1e-9, atol=1e-9)
+    return {"t": t, "u": np.full_like(t, volts), "speed": sol.y[1], "angle": sol.y[2], "current": sol.y[0]}
+
+
+def loaded_motor_data(p: Params, *, plant: str = "nonlinear", amplitude: float = 1.0, period: float = 0.1,
+                      duration: float = 0.4, ts: float = 1e-3) -> dict:
+    """The x motor driving the platform (ball at the centre): a ±``amplitude`` V square wave keeps
+    the motor within its range while it excites the loaded speed dynamics."""
+    from .plants import make_plant
+    pl = make_plant(plant, p)
+    pl.reset()
+    n = int(round(duration / ts))
+    t = np.arange(n + 1) * ts
+    u = amplitude * np.where((t % period) < period / 2, 1.0, -1.0)
+    theta = np.zeros(n + 1)
+    for k in range(n):
+        theta[k + 1] = pl.step((u[k], 0.0), (0.0, 0.0), ts).theta_x
+    # speed by central differences of the encoder angle (what a user of the real rig would have)
+    speed = np.gradient(theta, ts)
+    return {"t": t, "u": u, "angle": theta, "speed": speed}
+
+
+def inner_loop_report(gains: Gains, k: float, pole: float) -> dict:
+    """The inner loop (derivative on the measurement) on the motor K/(s(s + p)): poles and step."""
+    from .design import inner_closed_loop
+    t_cl = inner_closed_loop(gains, ct.tf([k], [1.0, pole, 0.0]), "measurement")
+    tt = np.linspace(0, 1.0, 10001)
+    y = ct.step_response(t_cl, tt).outputs
+    info = step_info(tt, y, y_final=1.0)
+    poles = np.sort_complex(ct.poles(t_cl))
+    wn = np.abs(poles)
+    zeta = -np.real(poles) / np.where(wn > 0, wn, 1)
+    return {"poles": [[float(z.real), float(z.imag)] for z in poles], "overshoot_pct": info["overshoot"],
+            "settling_time_s": info["settling_time"], "rise_time_s": info["rise_time"],
+            "min_damping_ratio": float(np.min(zeta)), "t": tt, "y": y}
+
+
+def validate_motor(p: Params | None = None) -> dict:
+    """12 V step on the full motor model for 0.4 s, first-order identification, comparison (Fig. 25-27);
+    the same with the datasheet's Coulomb friction; and the motor identified while it drives the
+    platform, with what that does to the inner loop designed on the unloaded motor."""
+    from . import paper
+    from .control import CascadeGains
+    p = p or default_params()
+    data = motor_step_data(p)
+    ts = data["t"][1] - data["t"][0]
+    ident = identify_first_order(data["u"], data["speed"], ts)
+    tf_speed = ident.pop("y_hat")
+    tf_angle = np.concatenate([[0.0], np.cumsum((tf_speed[1:] + tf_speed[:-1]) / 2) * ts])
+    fric = motor_step_data(p, coulomb=True)
+    ident_f = identify_first_order(fric["u"], fric["speed"], ts)
+    ident_f.pop("y_hat")
+    loaded = loaded_motor_data(p)
+    ident_l = identify_first_order(loaded["u"], loaded["speed"], ts)
+    loaded_hat = ident_l.pop("y_hat")
+    design_gains = CascadeGains.designed(p).inner
+    on_design = inner_loop_report(design_gains, p.identified_motor.gain, p.identified_motor.pole)
+    on_loaded = inner_loop_report(design_gains, ident_l["gain"], ident_l["pole"])
+    redesign = design_loop(ct.tf([ident_l["gain"]], [1.0, ident_l["pole"], 0.0]), Spec(5.0, 0.2, 10.0))
+    return {
+        "gain": ident["gain"], "pole": ident["pole"], "fit_percent": ident["fit_percent"],
+        "paper": {"gain": paper.IDENTIFIED_MOTOR_GAIN, "pole": paper.IDENTIFIED_MOTOR_POLE,
+                  "fit_percent": paper.IDENTIFICATION_FIT_PCT},
+        "dc_gain_rad_s_per_v": ident["gain"] / ident["pole"],
+        "max_speed_error_rad_s": float(np.max(np.abs(tf_speed - data["speed"]))),
+        "max_angle_error_rad": float(np.max(np.abs(tf_angle - data["angle"]))),
+        "final_speed_rad_s": float(data["speed"][-1]),
+        "with_coulomb_friction": {k: ident_f[k] for k in ("gain", "pole", "fit_percent")},
+        "loaded": {"gain": ident_l["gain"], "pole": ident_l["pole"], "fit_percent": ident_l["fit_percent"],
+                   "input": "±1 V square wave, 10 Hz, 0.4 s, ball at the centre (nonlinear plant)"},
+        "inner_loop_on_identified_motor": {k: v for k, v in on_design.items() if k not in ("t", "y")},
+        "inner_loop_on_loaded_motor": {k: v for k, v in on_loaded.items() if k not in ("t", "y")},
+        "inner_gains_redesigned_for_loaded_motor": {"kp": redesign.gains.kp, "ki": redesign.gains.ki,
+                                                    "kd": redesign.gains.kd},
+        "_series": {"t": data["t"], "speed": data["speed"], "angle": data["angle"], "tf_speed": tf_speed,
+                    "tf_angle": tf_angle, "loaded": loaded, "loaded_hat": loaded_hat,
+                    "step_design": on_design, "step_loaded": on_loaded},
+    }
+
+
+# --- the plant (Fig. 14, 24) ----------------------------------------------------------------------
+def validate_plant(p: Params | None = None, *, theta_deg: float = 1.0, duration: float = 2.5) -> dict:
+    """Hold the x motor joint at ``theta_deg`` and let the ball roll on the multibody plant; compare
+    with X/θ = -1.7519/s² (eq. 21) driven by the same 1° (Fig. 14, 24)."""
+    from . import paper
+    from .plants.multibody import MultibodyPlant
+    p = p or default_params()
+    th = math.radians(theta_deg)
+    plant = MultibodyPlant(p, lock_motors=(th, 0.0))
+    m0 = plant.reset({"theta_x": th})
+    ts = 1e-3
+    n = int(round(duration / ts))
+    t = np.arange(n + 1) * ts
+    x = np.empty(n + 1)
+    x[0] = m0.x
+    for k in range(n):
+        x[k + 1] = plant.step((0.0, 0.0), (0.0, 0.0), ts).x
+    b = ball_plant_gain(p)
+    x_tf = x[0] - b * th * t**2 / 2.0    # the tf's step response, from the same start
+    err = x - x_tf
+    return {"max_error_mm": float(np.max(np.abs(err))) * 1e3, "tf_final_mm": float(x_tf[-1]) * 1e3,
+            "multibody_final_mm": float(x[-1]) * 1e3, "theta_deg": theta_deg, "duration_s": duration,
+            "sensor_frame": p.sensor.frame, "paper_max_error_mm": paper.VALIDATION_MAX_ERROR_M * 1e3,
+            "platform_tilt_deg": math.degrees(plant.platform_angles()[0]),
+            "_series": {"t": t, "x": x, "x_tf": x_tf}}
+
+
+def strip_series(d: dict) -> dict:
+    return {k: v for k, v in d.items() if not k.startswith("_")}
