@@ -85,8 +85,8 @@ def design_pid_pole_placement(b: float, a: float, spec: Spec) -> tuple[Gains, di
     zeta = damping_ratio(spec.overshoot_pct)
     wn = natural_frequency(spec.settling_time, zeta)
     poly = desired_polynomial(zeta, wn, spec.pole_factor)
-    gains = Gains(kp=poly[2] / b, ki=poly[3] / b, kd=(poly[1] - a) / b)
-    info = {"zeta": zeta, "wn": wn, "poly": poly.tolist(), "quadratic": [1.0, 2 * zeta * wn, wn * wn],
+    gains = Gains(kp=float(poly[2] / b), ki=float(poly[3] / b), kd=float((poly[1] - a) / b))
+    info = {"zeta": zeta, "wn": wn, "poly": [float(c) for c in poly], "quadratic": [1.0, 2 * zeta * wn, wn * wn],
             "extra_pole": -spec.pole_factor * zeta * wn}
     return gains, info
 
@@ -169,7 +169,9 @@ class LoopDesign:
 
     def to_dict(self) -> dict:
         d = {"spec": asdict(self.spec), "plant": {"b": self.plant_b, "a": self.plant_a},
-             "zeta": self.zeta, "wn": self.wn, "poly": self.poly, "poles": self.poles}
+             "zeta": self.zeta, "wn": self.wn, "poly": self.poly, "poles": self.poles,
+             "quadratic": [1.0, 2 * self.zeta * self.wn, self.wn**2],
+             "extra_pole": -self.spec.pole_factor * self.zeta * self.wn}
         d.update(asdict(self.gains))
         return d
 

@@ -92,7 +92,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{TIMESTEP}" gravity="0 0 {-p.environment.gravity}" integrator="implicitfast"
           cone="elliptic" impratio="10" jacobian="dense"/>
-  <visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
+  <visual><global offwidth="1280" offheight="960"/><quality shadowsize="1024"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" rgb2="0.75 0.75 0.75" width="256" height="256"/>
     <material name="floor" texture="grid" texrepeat="8 8"/>
