@@ -301,7 +301,32 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from pathlib import Path
+    from .params import load_params
+    from .report.reproduce import reproduce
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {args.out!r} exists and is not a folder")
+    res = reproduce(out, params=load_params(args.params), quick=args.quick, progress=not args.no_progress)
+    counts = {}
+    for r in res["comparisons"]:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    print(f"wrote {out / 'report.html'} and {out / 'results.json'}: {len(res['comparisons'])} comparisons "
+          f"({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}) in {res['elapsed_s']:.0f} s")
+    for f in res["failed_steps"]:
+        print(f"  step failed: {f['step']}: {f['error']}")
+    return 0
+
+
 def _register_bench(sub) -> None:
+    sp = sub.add_parser("reproduce", help="the whole paper end to end: report.html, results.json, figures, videos")
+    sp.add_argument("--out", metavar="DIR", default="ballplate-report")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--quick", action="store_true", help="shortened runs and small videos (what CI checks)")
+    sp.add_argument("--no-progress", action="store_true")
+    sp.set_defaults(func=_cmd_reproduce)
+
     sp = sub.add_parser("validate", help="model validations: plant (Fig. 24) or motor (Fig. 25-27)")
     sp.add_argument("what", choices=("plant", "motor"))
     sp.add_argument("--params", metavar="FILE")

@@ -160,14 +160,15 @@ def validate_motor(p: Params | None = None) -> dict:
 
 
 # --- the plant (Fig. 14, 24) ----------------------------------------------------------------------
-def validate_plant(p: Params | None = None, *, theta_deg: float = 1.0, duration: float = 2.5) -> dict:
+def validate_plant(p: Params | None = None, *, theta_deg: float = 1.0, duration: float = 2.5,
+                   rigid_joints: bool = True) -> dict:
     """Hold the x motor joint at ``theta_deg`` and let the ball roll on the multibody plant; compare
     with X/θ = -1.7519/s² (eq. 21) driven by the same 1° (Fig. 14, 24)."""
     from . import paper
     from .plants.multibody import MultibodyPlant
     p = p or default_params()
     th = math.radians(theta_deg)
-    plant = MultibodyPlant(p, lock_motors=(th, 0.0))
+    plant = MultibodyPlant(p, lock_motors=(th, 0.0), rigid_joints=rigid_joints)
     m0 = plant.reset({"theta_x": th})
     ts = 1e-3
     n = int(round(duration / ts))

@@ -45,15 +45,19 @@ TIMESTEP = 1e-3       # s
 # Simscape's ideal joints: with MuJoCo's default impedance the linkage gives way by 0.05° under the
 # ball's weight, which alone adds 3 mm to the plant validation's error
 EQUALITY = 'solref="0.002 1" solimp="0.999 0.9999 0.0001"'
+EQUALITY_MUJOCO_DEFAULT = 'solref="0.002 1"'
 CONTACT = {"friction": "1 0.005 0.0001", "solref": "0.002 1", "solimp": "0.95 0.99 0.0005", "condim": "4"}
 
 
-def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | None = None) -> str:
+def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | None = None,
+               rigid_joints: bool = True) -> str:
     """The MJCF of the mechanism from the parameters (no number copied by hand).
 
     ``lock_motors=(θx, θy)`` adds equality constraints holding both motor joints at those angles
-    (the plant validation of Fig. 14 holds the x motor at 1°).
+    (the plant validation of Fig. 14 holds the x motor at 1°). ``rigid_joints=False`` keeps MuJoCo's
+    default constraint impedance (to show what joint compliance does).
     """
+    eq = EQUALITY if rigid_joints else EQUALITY_MUJOCO_DEFAULT
     p = p or default_params()
     pl, lk, b, m = p.platform, p.linkage, p.ball, p.motor
     big_l, d, l, t = pl.lever_arm, lk.driving_link, lk.coupler, pl.thickness
@@ -85,7 +89,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
 
     lock = ""
     if lock_motors is not None:
-        lock = "".join(f'<joint joint1="motor_{a}" polycoef="{v} 0 0 0 0" {EQUALITY}/>'
+        lock = "".join(f'<joint joint1="motor_{a}" polycoef="{v} 0 0 0 0" {eq}/>'
                        for a, v in zip("xy", lock_motors))
     c = CONTACT
     return f"""<mujoco model="ballplate">
@@ -125,8 +129,8 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     </body>
   </worldbody>
   <equality>
-    <connect body1="coupler_x" body2="platform" anchor="0 0 {l}" {EQUALITY}/>
-    <connect body1="coupler_y" body2="platform" anchor="0 0 {l}" {EQUALITY}/>
+    <connect body1="coupler_x" body2="platform" anchor="0 0 {l}" {eq}/>
+    <connect body1="coupler_y" body2="platform" anchor="0 0 {l}" {eq}/>
     {lock}
   </equality>
   <actuator>
@@ -160,9 +164,11 @@ class MultibodyPlant:
     name = "multibody"
     timestep = TIMESTEP
 
-    def __init__(self, params: Params | None = None, *, lock_motors=None, capture_fps: float = 0.0):
+    def __init__(self, params: Params | None = None, *, lock_motors=None, capture_fps: float = 0.0,
+                 rigid_joints: bool = True):
         self.params = params or default_params()
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.params, lock_motors=lock_motors))
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.params, lock_motors=lock_motors,
+                                                                  rigid_joints=rigid_joints))
         self.data = mujoco.MjData(self.model)
         mj = self.model
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731

@@ -1,0 +1,597 @@
+"""``ballplate reproduce``: §IV-§V end to end, every printed number beside ours.
+
+Each step runs guarded: a failing step is recorded (and shown in the report) and the run goes on.
+Rows of ``results.json`` are built from whatever the steps produced; a row whose step failed says
+so (status ``error``). Nothing here types in a measured value: every ``measured`` comes from a run.
+
+Status values: ``match`` (a number within its tolerance), ``differs`` (a number outside it: the
+note says why), ``holds`` / ``fails`` (a claim in words, checked), ``error`` (its step failed).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from .. import paper
+from ..params import Params, default_params
+
+TESTS = tuple(f"test{i}" for i in range(1, 7))
+
+
+@dataclass
+class Row:
+    quantity: str
+    paper: object
+    measured: object
+    unit: str
+    status: str
+    note: str = ""
+
+
+def _rel(a, b) -> float:
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+def num_row(quantity, paper_value, measured, unit, tol, note="", *, abs_tol: bool = False) -> Row:
+    """A number: ``match`` within ``tol`` (relative, or absolute with abs_tol), else ``differs``."""
+    if isinstance(paper_value, (list, tuple)):
+        err = max((abs(m - q) if abs_tol else _rel(m, q)) for m, q in zip(measured, paper_value))
+    else:
+        err = abs(measured - paper_value) if abs_tol else _rel(measured, paper_value)
+    return Row(quantity, paper_value, measured, unit, "match" if err <= tol else "differs", note)
+
+
+def claim_row(quantity, paper_text, measured, unit, holds: bool, note="") -> Row:
+    return Row(quantity, paper_text, measured, unit, "holds" if holds else "fails", note)
+
+
+# --- the steps ------------------------------------------------------------------------------------
+def _step_models(ctx):
+    from ..models.ball import ball_plant_gain
+    from ..models.linkage import LinkageGeometry
+    from ..models.motor import motor_first_order
+    p = ctx["params"]
+    geom = LinkageGeometry.from_params(p)
+    k, tau = motor_first_order(p.motor)
+    ctx["models"] = {"plant_gain": ball_plant_gain(p), "motor_k": k, "motor_tau": tau,
+                     "linkage_error": geom.linear_error(p.linkage.max_motor_angle),
+                     "toggle_deg": math.degrees(geom.toggle_angle()), "motor": asdict(p.motor)}
+
+
+def _step_plant(ctx):
+    from ..validate import validate_plant
+    from .figures import plant_validation_figure
+    v = validate_plant(ctx["params"])
+    ctx["figures"]["plant"] = [plant_validation_figure(v, ctx["out"] / "fig24_plant_validation.png")]
+    v["soft_joints_max_error_mm"] = validate_plant(ctx["params"], rigid_joints=False)["max_error_mm"]
+    ctx["plant_validation"] = v
+
+
+def _step_motor(ctx):
+    from ..validate import validate_motor
+    from .figures import motor_figures
+    v = validate_motor(ctx["params"])
+    paths = motor_figures(v, ctx["out"])
+    names = ["fig25_motor_identification.png", "fig27_motor_validation.png", "motor_loaded.png",
+             "fig28_inner_loop_step.png"]
+    renamed = []
+    for src, name in zip(paths, names):
+        dst = ctx["out"] / name
+        src.replace(dst)
+        renamed.append(dst)
+    ctx["figures"]["motor"] = renamed
+    import control as ct
+    import numpy as np
+    from ..models.motor import motor_speed_tf
+    from ..plants import motor_side_inertia, platform_inertia
+    p = ctx["params"]
+    poles = np.sort(np.real(ct.poles(motor_speed_tf(p.motor))))
+    k = p.linkage.driving_link / p.platform.lever_arm
+    v["extras"] = {"poles": [float(poles[-1]), float(poles[0])], "tau_e_ms": p.motor.inductance / p.motor.resistance * 1e3,
+                   "paper_dc_gain": paper.IDENTIFIED_MOTOR_GAIN / paper.IDENTIFIED_MOTOR_POLE,
+                   "one_over_kb": 1.0 / 0.0342,
+                   "inertia_ratio": k * k * platform_inertia(p) / motor_side_inertia(p)}
+    ctx["motor_validation"] = v
+
+
+def _step_design(ctx):
+    from ..analysis import cascade_max_real_part, tilt_zeros
+    from ..control import CascadeGains
+    from ..design import Gains, analyse_outer_gains, design_cascade
+    p = ctx["params"]
+    d = design_cascade(p)
+    d["inner_error"] = design_cascade(p, derivative="error")["outer_with_actual_inner"]
+    cg = CascadeGains.designed(p)
+    d["tuned"] = {name: analyse_outer_gains(Gains(*g), p) for name, g in paper.TUNED_GAINS.items()}
+    d["coupled"] = {
+        sensor: {name: cascade_max_real_part(Gains(*g), cg.inner, p, sensor=sensor)
+                 for name, g in {"design": cg.outer.as_tuple(), **paper.TUNED_GAINS}.items()}
+        for sensor in ("world", "platform")}
+    d["tilt_zeros"] = tilt_zeros(p)
+    d["pi_zero"] = -cg.outer.ki / cg.outer.kp
+    kp4, _, kd4 = paper.TUNED_GAINS["test4"]
+    d["test4_error_zero"] = -kp4 / kd4
+    ctx["design"] = d
+
+
+def _run_tests(ctx, plant: str):
+    from ..sim.runner import simulate
+    from .figures import position_figure
+    res = {}
+    figs = []
+    for name in TESTS:
+        from ..sim.scenario import load_scenario
+        sc = load_scenario(name)
+        if ctx["quick"]:
+            sc = replace(sc, duration=15.0, pushes=sc.pushes[:1])
+        r = simulate(sc, plant=plant, params=ctx["params"])
+        res[name] = r.metrics()
+        fig_no = 28 + int(name[-1])
+        figs.append(position_figure(r, ctx["out"] / f"fig{fig_no}_{name}_{plant}.png",
+                                    title=f"Fig. {fig_no}: {name} on the {plant} plant ({sc.description.split(':')[0]})"))
+        ctx["tick"]()
+    ctx["tests"][plant] = res
+    ctx["figures"][f"tests_{plant}"] = figs
+
+
+def _step_tests_multibody(ctx):
+    _run_tests(ctx, "multibody")
+    # measured what-ifs for the discussion: the platform-axes sensor, and test 5 at a 50 mm step
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    p = ctx["params"]
+    plat = replace(p, sensor=replace(p.sensor, frame="platform"))
+    r = simulate(load_scenario("test1").without_pushes(), plant="multibody", params=plat, duration=8.0)
+    r5 = simulate(replace(load_scenario("test5"), references=((0.0, 0.05, 0.05),)), plant="multibody", params=p,
+                  duration=8.0)
+    ctx.setdefault("whatif", {}).update({"platform_sensor_fell_at_s": r.fell_at, "test5_50mm_fell_at_s": r5.fell_at})
+
+
+def _step_tests_nonlinear(ctx):
+    _run_tests(ctx, "nonlinear")
+    # two what-ifs the discussion leans on, measured: test 4 without motor friction, test 3 at ±40°
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    p = ctx["params"]
+    nofric = p.with_overrides({"motor": {"friction_torque": 0.0}})
+    m4 = simulate(load_scenario("test4"), plant="nonlinear", params=nofric).metrics()
+    wide = p.with_overrides({"linkage": {"max_motor_angle": math.radians(40.0)}})
+    r3 = simulate(load_scenario("test3"), plant="nonlinear", params=wide)
+    from ..control import ControllerOptions
+    lin = {dp: simulate(load_scenario("test4"), plant="linear", params=p,
+                        options=ControllerOptions(derivative=dp)).metrics()["axes"]["x"]["overshoot_pct"]
+           for dp in ("measurement", "error")}
+    ctx.setdefault("whatif", {}).update({
+        "test4_no_friction_overshoot_pct": max(a["overshoot_pct"] or 0.0 for a in m4["axes"].values()),
+        "test4_linear_overshoot_pct": lin,
+        "test3_at_40deg_left_plate": r3.fell_at is not None, "test3_at_40deg_fell_at_s": r3.fell_at})
+
+
+def _render_video(args) -> str:
+    """Worker: simulate tests on the multibody plant with capture, render them into one MP4."""
+    names, path, quick, fps, size = args
+    import imageio.v2 as imageio
+    from ..plants.multibody import MultibodyPlant, render_frames
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    with imageio.get_writer(path, fps=fps, codec="libx264", quality=6, macro_block_size=8,
+                            ffmpeg_log_level="error") as w:
+        for name in names:
+            plant = MultibodyPlant(capture_fps=fps)
+            sc = load_scenario(name)
+            simulate(sc, plant=plant, duration=3.0 if quick else None)
+            for frame in render_frames(plant, width=size[0], height=size[1]):
+                w.append_data(frame)
+    return path
+
+
+def _step_videos(ctx):
+    jobs = [(("test1", "test2", "test3"), str(ctx["out"] / "video_tests_1-3.mp4")),
+            (("test4", "test5", "test6"), str(ctx["out"] / "video_tests_4-6.mp4"))]
+    fps, size = (10, (320, 240)) if ctx["quick"] else (20, (480, 360))
+    with ProcessPoolExecutor(max_workers=2) as ex:
+        done = list(ex.map(_render_video, [(n, p, ctx["quick"], fps, size) for n, p in jobs]))
+    ctx["videos"] = [Path(p) for p in done]
+
+
+STEPS = [
+    ("parameters and models (§IV-B)", _step_models),
+    ("plant validation (Fig. 24)", _step_plant),
+    ("motor validation and identification (Fig. 25-28)", _step_motor),
+    ("control design (eq. 25-35) and loop analysis", _step_design),
+    ("tests 1-6 on the multibody plant (Fig. 29-34)", _step_tests_multibody),
+    ("tests 1-6 on the nonlinear plant", _step_tests_nonlinear),
+    ("videos of tests 1-3 and 4-6", _step_videos),
+]
+
+
+# --- the comparison rows --------------------------------------------------------------------------
+def _guard(rows, what, fn):
+    try:
+        rows.extend(fn())
+    except Exception as exc:  # a row group whose step failed: say so, keep going
+        rows.append(Row(what, None, None, "", "error", f"{type(exc).__name__}: {exc}"))
+
+
+def build_rows(ctx) -> list[Row]:
+    rows: list[Row] = []
+
+    def design_rows():
+        d = ctx["design"]
+        out = []
+        for loop, ref, eqs in (("inner", paper.INNER, ("25", "27", "28", "30")),
+                               ("outer", paper.OUTER, ("31", "32", "33", "35"))):
+            x = d[loop]
+            out += [num_row(f"{loop} loop ζ (eq. {eqs[0]})", ref["zeta"], x["zeta"], "-", 2e-3),
+                    num_row(f"{loop} loop ω_n (eq. {eqs[0]})", ref["wn"], x["wn"], "rad/s", 2e-3),
+                    num_row(f"{loop} loop quadratic (eq. {eqs[1]})", ref["quadratic"], x["quadratic"], "-", 2e-3),
+                    num_row(f"{loop} loop desired polynomial (eq. {eqs[2]})", ref["poly"], x["poly"], "-", 2e-3,
+                            "the paper rounds ζω_n before multiplying out" if loop == "outer" else "")]
+            for k in ("kp", "ki", "kd"):
+                out.append(num_row(f"{loop} loop {k.upper()} (eq. {eqs[3]})", ref[k], x[k], "-", 2e-3))
+        out.append(num_row("outer loop non-dominant pole (s + 11.43)", paper.OUTER["extra_pole"],
+                           -d["outer"]["extra_pole"], "rad/s", 2e-3))
+        out.append(num_row("ball plant gain 5gd/(7L), eq. (34)-(35)", paper.BALL_PLANT_GAIN_EQ34,
+                           d["plant_gain"], "m/s²/rad", 1e-4, "standard gravity 9.80665 m/s²"))
+        out.append(num_row("ball plant gain, eq. (21)-(22)", paper.BALL_PLANT_GAIN_EQ21, d["plant_gain"],
+                           "m/s²/rad", 2e-4,
+                           "eq. (21) prints 1.7519, eq. (34) 1.75119: the same quantity, 0.04 % apart; we "
+                           "compute 1.75119 (g = 9.81 would give 1.7518)"))
+        t5 = d["tuned"]["test5"]
+        out.append(claim_row("test 5 gains (16.49, 17.6, 0.6) at the verge of instability (§V)", "at the verge",
+                             {"max_re_ideal_inner": t5["ideal_inner"]["max_real_part"],
+                              "max_re_actual_inner": t5["actual_inner"]["max_real_part"],
+                              "critical_ki": t5["critical_ki_ideal_inner"]}, "1/s",
+                             0 < t5["ideal_inner"]["max_real_part"] < 0.05,
+                             f"Routh: K_I beyond {t5['critical_ki_ideal_inner']:.2f} is unstable with the ideal "
+                             f"inner loop; 17.6 is {100 * (17.6 / t5['critical_ki_ideal_inner'] - 1):.1f} % past it"))
+        return out
+
+    def motor_rows():
+        v = ctx["motor_validation"]
+        m = ctx["models"]["motor"]
+        e = v["extras"]
+        note = (f"the paper's DC gain 1796/61.41 = {e['paper_dc_gain']:.3f} rad/s/V equals 1/K_b = "
+                f"{e['one_over_kb']:.3f}: its Simscape motor had no viscous damping; ours keeps the datasheet's, "
+                f"and the armature's {e['tau_e_ms']:.2f} ms lag makes the true response second order (poles "
+                f"{e['poles'][0]:.1f} and {e['poles'][1]:.0f} 1/s), which a one-pole fit absorbs by a slower pole")
+        return [
+            num_row("back-EMF constant (Table II)", 0.0342, m["back_emf_constant"], "V/(rad/s)", 2e-3,
+                    "from the datasheet's 3.58 V/KRPM"),
+            num_row("rotor inertia (Table II)", 282.5e-7, m["rotor_inertia"], "kg·m²", 1e-9),
+            num_row("armature resistance (Table II)", 0.7, m["resistance"], "Ω", 1e-9),
+            num_row("armature inductance (Table II)", 0.5e-3, m["inductance"], "H", 1e-9),
+            num_row("identified motor gain (eq. 23)", paper.IDENTIFIED_MOTOR_GAIN, v["gain"], "rad/s²/V", 0.01, note),
+            num_row("identified motor pole (eq. 23)", paper.IDENTIFIED_MOTOR_POLE, v["pole"], "1/s", 0.01, note),
+            num_row("identification best fit (Fig. 25)", paper.IDENTIFICATION_FIT_PCT, v["fit_percent"], "%", 0.5,
+                    "NRMSE fit of a one-pole model to the 12 V step of eq. (8)-(11) over 0.4 s; "
+                    "the unmodelled armature lag costs the few percent", abs_tol=True),
+            claim_row("the motor tf reproduces the motor's speed and angle (Fig. 27)", "almost non-existent difference",
+                      {"max_speed_error_rad_s": v["max_speed_error_rad_s"], "max_angle_error_deg":
+                       math.degrees(v["max_angle_error_rad"])}, "", v["max_speed_error_rad_s"] < 0.05 * v["final_speed_rad_s"],
+                      "largest in the first milliseconds (the armature lag)"),
+            claim_row("inner loop meets its spec Mp 5 %, ts 0.2 s (Fig. 28)", "performs according to what was planned",
+                      {"overshoot_pct": v["inner_loop_on_identified_motor"]["overshoot_pct"],
+                       "settling_time_s": v["inner_loop_on_identified_motor"]["settling_time_s"],
+                       "overshoot_on_loaded_motor_pct": v["inner_loop_on_loaded_motor"]["overshoot_pct"]}, "",
+                      v["inner_loop_on_identified_motor"]["overshoot_pct"] <= 5.5
+                      and (v["inner_loop_on_identified_motor"]["settling_time_s"] or 9) <= 0.2,
+                      "the poles are where eq. (28) puts them, but the PID's zeros are not in the "
+                      "spec's second-order model: the step overshoots; on the motor loaded by the "
+                      "platform the overshoot grows further"),
+        ]
+
+    def plant_rows():
+        v = ctx["plant_validation"]
+        return [num_row("plant validation max error, multibody vs eq. (21) (Fig. 24b)", paper.VALIDATION_MAX_ERROR_M * 1e3,
+                        v["max_error_mm"], "mm", 0.5,
+                        "our joints are near-rigid and the ball rolls without slipping; with MuJoCo's default "
+                        "(soft) equality constraints the linkage gives way under the ball and the error is "
+                        f"{v['soft_joints_max_error_mm']:.2f} mm - a compliant joint or contact in the paper's "
+                        "Simscape model would explain its 2.5 mm",
+                        abs_tol=True)]
+
+    def test_rows(plant):
+        def rows_():
+            t = ctx["tests"][plant]
+            out = []
+            for name in ("test1", "test2", "test3"):
+                m = t[name]
+                ts_ = [a["settling_time_s"] for a in m["axes"].values()]
+                worst = None if None in ts_ else max(ts_)
+                out.append(claim_row(f"{name} ({plant}): settles in less than 5 s (§VI)", "< 5 s", worst, "s",
+                                     worst is not None and worst < paper.SETTLING_CLAIM_S,
+                                     "2 % band (at least 1 mm) around the reference, before the first push"))
+                sse = max(abs(a["steady_state_error_mm"]) for a in m["axes"].values())
+                out.append(claim_row(f"{name} ({plant}): reaches its reference (§VI)", "stationary error reached",
+                                     sse, "mm", sse < 1.0))
+                peaks = [round(d["peak_deviation_mm"], 1) for d in m["disturbances"]]
+                out.append(claim_row(f"{name} ({plant}): rejects the pushes, ball stays on (§VI)",
+                                     "reacts promptly to disturbances", peaks, "mm",
+                                     m["ball_on_plate"] and m["stable"], "peak deviation per push"))
+            m1, m4, m5, m6 = t["test1"], t["test4"], t["test5"], t["test6"]
+            st1 = max(a["settling_time_s"] or math.inf for a in m1["axes"].values())
+            pi_zero = ctx["design"]["pi_zero"] if "design" in ctx else float("nan")
+            out.append(claim_row(f"test1 ({plant}): settling near the designed 3.5 s (§VI-VII)", "3.5 s achieved",
+                                 st1, "s", st1 <= 3.5 * 1.1,
+                                 f"the design's poles assume no zeros; the PI zero at -K_I/K_P = {pi_zero:.2f} 1/s "
+                                 "sits by the dominant poles and slows the tail"))
+            os1 = m1["axes"]["x"]["overshoot_pct"]
+            out.append(num_row(f"test1 ({plant}): overshoot against the 5 % spec", 5.0, os1, "%", 1.0,
+                               "same reason: the PID's zeros (derivative on the measurement leaves K_P s + K_I)",
+                               abs_tol=True))
+            os4 = max(a["overshoot_pct"] or 0.0 for a in m4["axes"].values())
+            nofric = ctx.get("whatif", {}).get("test4_no_friction_overshoot_pct", float("nan"))
+            out.append(claim_row(f"test4 ({plant}): no overshoot at all (Fig. 32)", "0 %", os4, "%", os4 < 0.1,
+                                 f"{os4 * abs(m4['axes']['x']['reference_mm']) / 100:.2f} mm, inside the 1 mm band: "
+                                 "the motors' Coulomb friction (datasheet) makes the loop hunt; "
+                                 f"{nofric:.2f} % on the nonlinear plant without friction"))
+            st4 = max(a["settling_time_s"] or math.inf for a in m4["axes"].values())
+            out.append(claim_row(f"test4 ({plant}): much faster than the design gains", "faster", st4, "s", st4 < st1))
+            out.append(claim_row(f"test5 ({plant}): at the verge of destabilising (Fig. 33)", "verge", m5["stability"], "",
+                                 not m5["stable"], "reference 20 mm: a 50 mm step throws the ball off"))
+            r6, r4 = m6["axes"]["x"]["rise_time_s"], m4["axes"]["x"]["rise_time_s"]
+            out.append(claim_row(f"test6 ({plant}): fast underdamped, overshoots (Fig. 34)", "fast, with overshoot",
+                                 {"rise_time_s": r6, "overshoot_pct": m6["axes"]["x"]["overshoot_pct"]}, "",
+                                 r6 < r4 and m6["axes"]["x"]["overshoot_pct"] > 5))
+            st6 = max(a["settling_time_s"] or math.inf for a in m6["axes"].values())
+            re6, im6 = max(ctx["design"]["tuned"]["test6"]["ideal_inner"]["poles"]) if "design" in ctx else (math.nan, 0)
+            zeta6 = -re6 / math.hypot(re6, im6)
+            out.append(claim_row(f"test6 ({plant}): settling time of around 3 s (§VI)", "about 3 s", st6, "s",
+                                 2.0 <= st6 <= 4.0,
+                                 f"the ideal loop's poles {re6:.2f} ± {abs(im6):.2f}j predict 4/|Re| = {4 / -re6:.1f} s; "
+                                 "nothing in the model makes it slower"))
+            os6 = m6["axes"]["x"]["overshoot_pct"]
+            out.append(claim_row(f"test6 ({plant}): overshoot slightly smaller than the original (§VI)",
+                                 "smaller than test 1", {"test6_pct": os6, "test1_pct": os1}, "%", os6 < os1,
+                                 f"K_D = 2.4 leaves the loop with ζ = {zeta6:.2f} "
+                                 f"({100 * math.exp(-zeta6 * math.pi / math.sqrt(1 - zeta6**2)):.0f} % for a pure "
+                                 "second-order loop); the design gains overshoot through their PI zero instead"))
+            return out
+        return rows_
+
+    _guard(rows, "control design", design_rows)
+    _guard(rows, "motor validation", motor_rows)
+    _guard(rows, "plant validation", plant_rows)
+    _guard(rows, "tests on the multibody plant", test_rows("multibody"))
+    _guard(rows, "tests on the nonlinear plant", test_rows("nonlinear"))
+    return rows
+
+
+# --- the report -----------------------------------------------------------------------------------
+def _img(path: Path) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode()
+    return f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(path.name)}"><figcaption>{html.escape(path.name)}</figcaption></figure>'
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.5g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return ", ".join(f"{k}: {_fmt(x)}" for k, x in v.items())
+    return html.escape(str(v))
+
+
+def discussion(ctx) -> list[str]:
+    """Plain-words discussion; every number in it comes from this run."""
+    out = []
+    d, mv, pv = ctx.get("design"), ctx.get("motor_validation"), ctx.get("plant_validation")
+    if d:
+        out.append(
+            "<b>Design.</b> The pole-placement design of §IV-E is reproduced: ζ, ω<sub>n</sub>, both polynomials and all "
+            f"six gains agree with the paper within 0.2 % (outer K<sub>P</sub> {d['outer']['kp']:.3f} against 16.486). "
+            "The small differences are the paper's rounding of ζω<sub>n</sub> and of 5gd/(7L) before multiplying out. "
+            "Standard gravity gives 5gd/(7L) = 1.75119, the value of eq. (34); eq. (21)'s 1.7519 is 0.04 % off it.")
+    if pv:
+        out.append(
+            f"<b>Plant validation.</b> With the x motor held at 1° the multibody ball follows eq. (21) to within "
+            f"{pv['max_error_mm']:.3f} mm over 2.5 s (paper: about 2.5 mm). We made MuJoCo's equality constraints "
+            "near-rigid, like Simscape's ideal joints; with MuJoCo's default impedance the linkage gives way under "
+            f"the ball's weight, and that alone brings the error to {pv['soft_joints_max_error_mm']:.2f} mm. A compliant "
+            "element in the paper's model (its penalty contact, say) would account for its larger error; we cannot "
+            "check which.")
+    if mv:
+        out.append(
+            f"<b>Motor identification.</b> From a 12 V step of the full motor model we identify "
+            f"{mv['gain']:.0f}/(s + {mv['pole']:.2f}) with a {mv['fit_percent']:.2f} % fit (paper: 1796/(s + 61.41), "
+            f"99.13 %). The paper's DC gain, 1796/61.41 = {mv['extras']['paper_dc_gain']:.3f} rad/s/V, equals "
+            f"1/K<sub>b</sub> = {mv['extras']['one_over_kb']:.3f}: its simulated motor had "
+            f"no viscous damping. Ours keeps the datasheet's damping (DC gain {mv['dc_gain_rad_s_per_v']:.2f}). The "
+            f"armature's {mv['extras']['tau_e_ms']:.2f} ms time constant makes the real response second order (poles "
+            f"{mv['extras']['poles'][0]:.1f} and {mv['extras']['poles'][1]:.0f} 1/s); a one-pole fit trades the initial "
+            "lag against the slope, which explains both the slower pole and the lower fit. Our estimator (ARX start, "
+            "output-error refinement) recovers a true first-order system exactly (a test checks it).")
+        out.append(
+            f"<b>The loaded motor.</b> Driving the platform, the motor sees the plate's inertia through the linkage, "
+            f"(d/L)² times it, {mv['extras']['inertia_ratio']:.1f} times the rotor's and links'. Identified under load "
+            f"(with the datasheet's friction) it is {mv['loaded']['gain']:.0f}/(s + "
+            f"{mv['loaded']['pole']:.1f}), and the inner loop designed on the unloaded motor overshoots "
+            f"{mv['inner_loop_on_loaded_motor']['overshoot_pct']:.0f} % instead of "
+            f"{mv['inner_loop_on_identified_motor']['overshoot_pct']:.0f} %, settling in "
+            f"{mv['inner_loop_on_loaded_motor']['settling_time_s']:.2f} s instead of "
+            f"{mv['inner_loop_on_identified_motor']['settling_time_s']:.2f} s. Even on the design motor the step "
+            "overshoots more than the 5 % spec: the poles are placed, but the PID's zeros are not part of the "
+            "second-order spec.")
+    if d and "coupled" in d:
+        c = d["coupled"]
+        out.append(
+            "<b>Why the sensor frame matters.</b> A rolling ball on a plate that pivots below it is pushed by the "
+            "plate's angular acceleration (a term c·α̈ that the paper's equation drops). Measured in the platform's "
+            f"own axes, the ball's response to the tilt has zeros at ±{d['tilt_zeros']:.1f} rad/s, and the ideal outer "
+            "derivative, whose gain rises without bound, makes the paper's cascade unstable: the linearised loop's "
+            f"largest real part is {c['platform']['design']:+.2f} 1/s with the design gains. Measured in world axes, "
+            "which is what a Simscape Transform Sensor reports unless told otherwise, most of that term cancels: "
+            f"{c['world']['design']:+.3f} 1/s (the designed -1.143), and test 5's gains sit at {c['world']['test5']:+.3f} "
+            "1/s, the verge the paper describes. The multibody plant behaves so: with the platform-axes sensor "
+            + (f"the ball of test 1 leaves the plate at {ctx['whatif']['platform_sensor_fell_at_s']:.2f} s. "
+               if ctx.get("whatif", {}).get("platform_sensor_fell_at_s") is not None
+               else "test 1 (run without pushes) keeps the ball on the plate, against the analysis. ")
+            + "We therefore measure in world axes, as the paper most "
+            "likely did; `[sensor] frame = \"platform\"` gives the other reading, and a derivative filter on the outer "
+            "loop (`--outer-filter-n`) is then needed. Our nonlinear plant keeps the c·α̈ term, so it and the "
+            "multibody plant agree.")
+    if ctx.get("tests"):
+        t = ctx["tests"]
+        mb = t.get("multibody", {})
+        if mb:
+            st = [max(a["settling_time_s"] or math.inf for a in mb[n]["axes"].values()) for n in ("test1", "test2", "test3")]
+            os1 = mb["test1"]["axes"]["x"]["overshoot_pct"]
+            pz = d["pi_zero"] if d else float("nan")
+            out.append(
+                f"<b>Tests 1-3.</b> On the multibody plant the ball reaches all three references and settles in "
+                f"{min(st):.1f}-{max(st):.1f} s (paper: less than 5 s), through three pushes each. Test 1 does not "
+                f"settle in the designed 3.5 s, and it overshoots {os1:.0f} %, not 5 %: the design places the poles of "
+                "an ideal inner loop and ignores the zeros that the PID puts into the closed loop (the PI zero at "
+                f"-K<sub>I</sub>/K<sub>P</sub> = {pz:.2f} 1/s lies right beside the dominant poles).")
+            os4 = max(a["overshoot_pct"] or 0.0 for a in mb["test4"]["axes"].values())
+            wi = ctx.get("whatif", {})
+            st6 = max(a["settling_time_s"] or math.inf for a in mb["test6"]["axes"].values())
+            out.append(
+                f"<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is overdamped; the {os4:.1f} % overshoot that remains is "
+                "inside the 1 mm band and comes from the motors' Coulomb friction (datasheet), which makes the loops "
+                f"hunt by a fraction of a millimetre: without friction it is {wi.get('test4_no_friction_overshoot_pct', float('nan')):.2f} %. "
+                "The paper's simulated motor had none. Test 5 oscillates without settling; "
+                + (f"with a 50 mm step the ball leaves the plate at {wi['test5_50mm_fell_at_s']:.2f} s, so it runs at "
+                   "20 mm. " if wi.get("test5_50mm_fell_at_s") is not None else "it runs at 20 mm. ")
+                + "Test 6 rises fastest and overshoots, as in the paper, "
+                f"but it settles in {st6:.1f} s rather than 'around 3 s', and overshoots "
+                f"{mb['test6']['axes']['x']['overshoot_pct']:.0f} % against the design gains' {os1:.0f} %.")
+        out.append(
+            "<b>Choices the paper leaves open.</b> The derivative acts on the measurement (the default; `--derivative "
+            "error` is kept): on the linear plant test 4 overshoots "
+            f"{ctx.get('whatif', {}).get('test4_linear_overshoot_pct', {}).get('measurement', float('nan')):.2f} % so and "
+            f"{ctx.get('whatif', {}).get('test4_linear_overshoot_pct', {}).get('error', float('nan')):.1f} % with the "
+            "derivative on the error, whose zero at -K<sub>P</sub>/K<sub>D</sub> = "
+            f"{(d or {}).get('test4_error_zero', float('nan')):.2f} 1/s overshoots even an overdamped loop. "
+            "The paper says test 4 has no overshoot at all, so the measurement it is. The outer loop's output is "
+            f"limited to ±{math.degrees(ctx['params'].linkage.max_motor_angle):.0f}° of motor angle: the linkage of "
+            f"Table I folds at {ctx['models']['toggle_deg']:.1f}°" if ctx.get("models") else "")
+        if ctx.get("models"):
+            wi = ctx.get("whatif", {})
+            fell = wi.get("test3_at_40deg_left_plate")
+            out[-1] += (", and the loaded inner loop overshoots its reference, so a wider limit lets the motor run "
+                        "past the fold, where tilting it further tilts the plate back"
+                        + (f" (test 3 with ±40° loses the ball at {wi['test3_at_40deg_fell_at_s']:.1f} s)" if fell else "")
+                        + ". Pushes: " + _push_summary() + ". The paper gives none of these numbers.")
+    return out
+
+
+def _push_summary() -> str:
+    from ..sim.scenario import load_scenario
+    parts = []
+    for name in TESTS:
+        sc = load_scenario(name)
+        f = max(math.hypot(p.fx, p.fy) for p in sc.pushes)
+        parts.append(f"{name} {len(sc.pushes)} x {f:.2g} N for {sc.pushes[0].duration:g} s")
+    return "; ".join(parts)
+
+
+def write_report(ctx, rows: list[Row]) -> Path:
+    out = ctx["out"]
+    counts = {}
+    for r in rows:
+        counts[r.status] = counts.get(r.status, 0) + 1
+    colour = {"match": "#d8f5d8", "holds": "#d8f5d8", "differs": "#fde9c8", "fails": "#f9d0d0", "error": "#e0e0e0"}
+    table = "".join(
+        f'<tr style="background:{colour.get(r.status, "#fff")}"><td>{html.escape(r.quantity)}</td><td>{_fmt(r.paper)}</td>'
+        f"<td>{_fmt(r.measured)}</td><td>{html.escape(r.unit)}</td><td><b>{r.status}</b></td><td>{html.escape(r.note)}</td></tr>"
+        for r in rows)
+    figs = ctx["figures"]
+    sections = [("Plant validation (Fig. 24)", figs.get("plant", [])),
+                ("Motor validation, identification and the inner loop (Fig. 25-28)", figs.get("motor", [])),
+                ("Tests 1-6 on the multibody plant (Fig. 29-34)", figs.get("tests_multibody", [])),
+                ("Tests 1-6 on the nonlinear plant", figs.get("tests_nonlinear", []))]
+    body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p) for p in ps) for t, ps in sections if ps)
+    videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="480" src="{html.escape(v.name)}"></video>'
+                     for v in ctx.get("videos", []))
+    fails = "".join(f"<li><b>{html.escape(n)}</b>: <pre>{html.escape(e)}</pre></li>" for n, e in ctx["failures"])
+    disc = "".join(f"<p>{p}</p>" for p in discussion(ctx) if p)
+    doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>ballplate reproduction report</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}}table{{border-collapse:collapse;font-size:13px}}
+td,th{{border:1px solid #bbb;padding:3px 6px;vertical-align:top}}figure{{display:inline-block;margin:6px}}img{{max-width:520px}}
+figcaption{{font-size:11px;color:#555}}</style></head><body>
+<h1>ballplate: "Control Design and Simulation of a Ball Balancing Platform System", reproduced</h1>
+<p>Run {time.strftime('%Y-%m-%d %H:%M')}, {ctx['elapsed']:.0f} s{', quick mode (shortened runs)' if ctx['quick'] else ''}.
+Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}.</p>
+{'<h2>Steps that failed</h2><ul>' + fails + '</ul>' if fails else ''}
+<h2>Every printed number beside ours</h2>
+<table><tr><th>quantity</th><th>paper</th><th>ballplate</th><th>unit</th><th>status</th><th>note</th></tr>{table}</table>
+<h2>Discussion</h2>{disc}
+{body}
+<h2>Videos</h2>{videos or '<p>none</p>'}
+</body></html>"""
+    path = out / "report.html"
+    path.write_text(doc, encoding="utf-8")
+    return path
+
+
+def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = None, quick: bool = False,
+              progress: bool = True, steps: list | None = None) -> dict:
+    """Run every step, write report.html, results.json, the figures and the videos into ``out``."""
+    from tqdm import tqdm
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    steps = steps if steps is not None else STEPS
+    # one tick per step, and one per simulated test inside the two test steps
+    total = len(steps) + len(TESTS) * sum(fn in (_step_tests_multibody, _step_tests_nonlinear) for _, fn in steps)
+    bar = tqdm(total=total, desc="reproduce", unit="step", disable=not progress, leave=True)
+    ctx = {"params": params or default_params(), "out": out, "quick": quick, "figures": {}, "tests": {},
+           "failures": [], "tick": lambda: bar.update(1)}
+    t0 = time.perf_counter()
+    for name, fn in steps:
+        bar.set_postfix_str(name[:40])
+        try:
+            fn(ctx)
+        except Exception as exc:  # report it, go on with the rest
+            ctx["failures"].append((name, "".join(traceback.format_exception_only(type(exc), exc)).strip()))
+        bar.update(1)
+    bar.close()
+    rows = build_rows(ctx)
+    ctx["elapsed"] = time.perf_counter() - t0
+    results = _finite({"comparisons": [asdict(r) for r in rows],
+                       "failed_steps": [{"step": n, "error": e} for n, e in ctx["failures"]],
+                       "elapsed_s": ctx["elapsed"], "quick": quick})
+    (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
+    write_report(ctx, rows)
+    return results
+
+
+def _finite(o):
+    """JSON has no inf or NaN: 'never settled' and the like become null."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    try:
+        import numpy as np
+        if isinstance(o, np.generic):
+            return _finite(o.item())
+    except ImportError:
+        pass
+    return o
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+        if isinstance(o, np.generic):
+            return o.item()
+    except ImportError:
+        pass
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return str(o)

@@ -1,0 +1,78 @@
+"""A reduced `ballplate reproduce` (shortened runs, small videos), its results.json checked row by row."""
+
+import json
+import re
+
+import pytest
+
+from ballplate import paper
+from ballplate.report.reproduce import reproduce
+
+STATUSES = {"match", "differs", "holds", "fails", "error"}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    res = reproduce(out, quick=True, progress=False)
+    return out, res, {r["quantity"]: r for r in res["comparisons"]}
+
+
+def test_no_step_failed(run):
+    _, res, _ = run
+    assert res["failed_steps"] == []
+
+
+def test_every_row_has_paper_measured_status(run):
+    _, res, rows = run
+    assert len(res["comparisons"]) >= 25
+    for r in res["comparisons"]:
+        assert set(r) == {"quantity", "paper", "measured", "unit", "status", "note"}
+        assert r["status"] in STATUSES and r["status"] != "error", r
+        assert r["paper"] is not None and r["measured"] is not None, r
+        if r["status"] in ("differs", "fails"):
+            assert r["note"], f"a mismatch needs its explanation: {r['quantity']}"
+
+
+def test_design_rows_match_the_paper(run):
+    _, _, rows = run
+    for loop in ("inner", "outer"):
+        for k in ("KP", "KI", "KD"):
+            r = rows[f"{loop} loop {k} (eq. {'30' if loop == 'inner' else '35'})"]
+            assert r["status"] == "match"
+            assert r["measured"] == pytest.approx(r["paper"], rel=2e-3)
+    assert rows["outer loop desired polynomial (eq. 33)"]["measured"] == pytest.approx(paper.OUTER["poly"], rel=2e-3)
+    assert rows["ball plant gain 5gd/(7L), eq. (34)-(35)"]["status"] == "match"
+
+
+def test_validation_rows(run):
+    _, _, rows = run
+    r = rows["plant validation max error, multibody vs eq. (21) (Fig. 24b)"]
+    assert r["paper"] == 2.5 and 0 < r["measured"] < 0.5
+    g = rows["identified motor gain (eq. 23)"]
+    p = rows["identified motor pole (eq. 23)"]
+    assert g["paper"] == 1796.0 and p["paper"] == 61.41
+    assert 55 < p["measured"] < 65 and 1600 < g["measured"] < 1900
+    assert 95 < rows["identification best fit (Fig. 25)"]["measured"] <= 100
+
+
+def test_test_claim_rows(run):
+    _, _, rows = run
+    for plant in ("multibody", "nonlinear"):
+        for name in ("test1", "test2", "test3"):
+            r = rows[f"{name} ({plant}): settles in less than 5 s (§VI)"]
+            assert r["status"] == "holds" and r["measured"] < 5.0
+            assert rows[f"{name} ({plant}): reaches its reference (§VI)"]["measured"] < 1.0
+        assert rows[f"test5 ({plant}): at the verge of destabilising (Fig. 33)"]["status"] == "holds"
+        assert rows[f"test6 ({plant}): fast underdamped, overshoots (Fig. 34)"]["status"] == "holds"
+
+
+def test_report_is_self_contained(run):
+    out, _, _ = run
+    html = (out / "report.html").read_text()
+    assert "Discussion" in html and html.count("data:image/png;base64,") >= 10
+    assert not re.search(r'src="https?://', html)   # nothing fetched from the network
+    assert json.loads((out / "results.json").read_text())["comparisons"]
+    for f in ("fig24_plant_validation.png", "fig25_motor_identification.png", "fig29_test1_multibody.png",
+              "video_tests_1-3.mp4", "video_tests_4-6.mp4"):
+        assert (out / f).stat().st_size > 1000
