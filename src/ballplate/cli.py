@@ -342,7 +342,40 @@ def _register_bench(sub) -> None:
     sp.set_defaults(func=_cmd_bench)
 
 
-_EXTRA: list = [_register_sim, _register_bench]
+def _cmd_hmi(args) -> int:
+    from .hmi.app import is_loopback, serve
+    from .hmi.live import LiveSim
+    from .params import load_params
+    from .sim.scenario import load_scenario
+    if not 1 <= args.port <= 65535:
+        raise InputError(f"--port: must be 1..65535, got {args.port}")
+    p = load_params(args.params)
+    kw = {}
+    if args.scenario:
+        sc = load_scenario(args.scenario)
+        _, x, y = sc.references[0]
+        kw = {"x_ref": x, "y_ref": y, "gains": sc.gains}
+    sim = LiveSim(p, plant=args.plant, **kw)
+    if not is_loopback(args.host):
+        print(f"warning: serving on {args.host}: anyone who can reach this machine can control the simulation",
+              file=sys.stderr)
+    print(f"ballplate HMI: http://{'localhost' if args.host in ('127.0.0.1', '::1') else args.host}:{args.port}/ "
+          f"(plant {args.plant}; Ctrl-C stops it)", flush=True)
+    serve(sim, host=args.host, port=args.port)
+    return 0
+
+
+def _register_hmi(sub) -> None:
+    sp = sub.add_parser("hmi", help="the live dashboard in the browser (Fig. 23)")
+    sp.add_argument("--host", default="127.0.0.1")
+    sp.add_argument("--port", type=int, default=8080)
+    sp.add_argument("--plant", choices=("nonlinear", "multibody"), default="nonlinear")
+    sp.add_argument("--scenario", metavar="NAME", help="start from a scenario's reference and gains")
+    sp.add_argument("--params", metavar="FILE")
+    sp.set_defaults(func=_cmd_hmi)
+
+
+_EXTRA: list = [_register_sim, _register_bench, _register_hmi]
 
 
 def main(argv: list[str] | None = None) -> int:

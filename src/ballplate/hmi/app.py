@@ -1,0 +1,224 @@
+"""The browser HMI (Fig. 23, and more) and its JSON API, on NiceGUI.
+
+- ``GET /api/state``: the live state (SI units).
+- ``POST /api/control``: any of ``x_ref, y_ref, kp, ki, kd, disturbances, push: {fx, fy}, pause,
+  reset, plant``. A bad body is answered 422 with ``{"error": ...}`` and changes nothing.
+
+No endpoint evaluates or opens anything the request names. Every control of the page has a
+``data-testid``: x-ref, y-ref, kp, ki, kd, disturbances, push, plant, scope, scene.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+
+from fastapi import Request  # at module level: the route's annotation is resolved from here
+from fastapi.responses import JSONResponse
+
+from ..errors import InputError
+from .live import LIVE_PLANTS, PUSH_FORCE, LiveSim
+
+UPDATE_S = 0.05  # page refresh: 20 Hz
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def register(sim: LiveSim) -> None:
+    """Add the API routes and the page for ``sim`` to NiceGUI's app."""
+    from nicegui import app, ui
+
+    @app.get("/api/state")
+    def api_state():
+        return sim.state()
+
+    @app.post("/api/control")
+    async def api_control(request: Request):
+        try:
+            body = await request.json()
+        except Exception:
+            return JSONResponse({"error": "body: not valid JSON"}, status_code=422)
+        try:
+            return sim.control(body)
+        except InputError as exc:
+            return JSONResponse({"error": str(exc)}, status_code=422)
+
+    @ui.page("/")
+    def index():
+        _page(sim, ui)
+
+    app.on_startup(sim.start)
+    app.on_shutdown(sim.stop)
+
+
+def _testid(el, name: str):
+    return el.props(f'data-testid="{name}"')
+
+
+def _page(sim: LiveSim, ui) -> None:
+    p = sim.params
+    half_mm = (p.platform.side / 2 - p.ball.radius) * 1e3
+    st = sim.state()
+    ui.page_title("ballplate HMI")
+    with ui.header().classes("items-center gap-4 bg-slate-800"):
+        ui.label("ballplate - ball-balancing platform").classes("text-lg font-bold")
+        plant = _testid(ui.select(list(LIVE_PLANTS), value=st["plant"], label="plant"), "plant")
+        plant.classes("w-40").props("dark dense options-dense")
+        pause = _testid(ui.button("pause"), "pause")
+        _testid(ui.button("reset", on_click=lambda: sim.control({"reset": True})), "reset")
+        status = ui.label().classes("text-base")
+
+    def control(**kw):
+        try:
+            sim.control(kw)
+        except InputError as exc:
+            ui.notify(str(exc), type="negative")
+
+    def on_plant(e):
+        if e.value != sim.state()["plant"]:
+            control(plant=e.value)
+    plant.on_value_change(on_plant)
+
+    def on_pause():
+        control(pause=not sim.state()["paused"])
+    pause.on_click(on_pause)
+
+    knobs = {}
+    with ui.row().classes("w-full gap-4 items-start"):
+        with ui.card().classes("items-center w-72"):
+            ui.label("reference [mm]").classes("font-bold")
+            with ui.row():
+                for key, label in (("x_ref", "x"), ("y_ref", "y")):
+                    with ui.column().classes("items-center"):
+                        k = ui.knob(st[key] * 1e3, min=-half_mm, max=half_mm, step=1.0, show_value=True,
+                                    size="90px", track_color="grey-3")
+                        _testid(k, key.replace("_", "-"))
+                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value * 1e-3, control))
+                        ui.label(label)
+                        knobs[key] = (k, 1e3, 1.0)
+            ui.label("outer PID gains").classes("font-bold mt-2")
+            with ui.row():
+                for key, top, step in (("kp", 40.0, 0.01), ("ki", 40.0, 0.01), ("kd", 15.0, 0.01)):
+                    with ui.column().classes("items-center"):
+                        k = ui.knob(round(st[key], 2), min=0.0, max=top, step=step, show_value=True, size="70px",
+                                    color="teal", track_color="grey-3")
+                        _testid(k, key)
+                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value, control))
+                        ui.label(key.upper())
+                        knobs[key] = (k, 1.0, step)
+            ui.separator()
+            dist = _testid(ui.switch("periodic disturbances", value=st["disturbances"]), "disturbances")
+            dist.on_value_change(lambda e: control(disturbances=bool(e.value)))
+            with ui.row().classes("items-center"):
+                direction = ui.select({0: "+x", 90: "+y", 180: "-x", 270: "-y", 45: "+x +y"}, value=180,
+                                      label="push towards").classes("w-32")
+                push = _testid(ui.button("push"), "push")
+
+                def on_push():
+                    a = math.radians(direction.value)
+                    control(push={"fx": PUSH_FORCE * math.cos(a), "fy": PUSH_FORCE * math.sin(a)})
+                push.on_click(on_push)
+            metrics = ui.label().classes("text-xs whitespace-pre font-mono")
+        with ui.card():
+            scene = _testid(ui.scene(width=420, height=350, grid=False, background_color="#f4f6fa"), "scene")
+            with scene:
+                plate = scene.box(p.platform.side * 1e3, p.platform.side * 1e3, p.platform.thickness * 1e3)
+                plate.material("#7fb8e6", opacity=0.8)
+                ball = scene.sphere(p.ball.radius * 1e3).material("#b8b8c8")
+                ref = scene.cylinder(6, 6, 1).material("#e53935").rotate(math.pi / 2, 0, 0)
+                scene.box(240, 240, 8).move(0, 0, -80).material("#444a55")
+            scene.move_camera(x=-170, y=-210, z=170, look_at_x=0, look_at_y=0, look_at_z=-25)
+        with _testid(ui.column().classes("grow min-w-[420px] max-w-[600px]"), "scope"):
+            charts = [_chart(ui, "ball position [mm]", ["x", "x ref", "y", "y ref"]),
+                      _chart(ui, "motor angle [deg]", ["θx", "θy"]),
+                      _chart(ui, "motor voltage [V]", ["Vx", "Vy"])]
+
+    h_ball = (p.platform.thickness / 2 + p.ball.radius) * 1e3
+
+    def update():
+        s = sim.state()
+        status.set_text(
+            (f"t = {s['t']:.2f} s" + ("  (paused)" if s["paused"] else "")) if s["ball_on_plate"]
+            else f"THE BALL LEFT THE PLATE at t = {s['fell_at']:.2f} s - press reset")
+        status.classes(replace="text-base text-red-300 font-bold" if not s["ball_on_plate"] else "text-base")
+        pause.set_text("resume" if s["paused"] else "pause")
+        for key, (k, scale, step) in knobs.items():   # another tab or the API may have changed it
+            if abs(k.value - s[key] * scale) > 0.5 * step:
+                k.set_value(round(s[key] * scale, 2))
+        if dist.value != s["disturbances"]:
+            dist.set_value(s["disturbances"])
+        if plant.value != s["plant"]:
+            plant.set_value(s["plant"])
+        ax, ay = s["alpha_x"], s["alpha_y"]
+        plate.rotate(ay, -ax, 0)
+        # the ball and the reference ride on the tilted plate
+        for obj, px, py, z in ((ball, s["x"] * 1e3, s["y"] * 1e3, h_ball),
+                               (ref, s["x_ref"] * 1e3, s["y_ref"] * 1e3, p.platform.thickness * 500 + 0.6)):
+            obj.move(*plate_to_world(px, py, z, ax, ay))
+        ball.visible(s["ball_on_plate"])
+        h = sim.scope()[::2]
+        t = h[:, 0]
+        t_rel = (t - t[-1]).round(3).tolist() if len(t) else []
+        _set(charts[0], t_rel, [h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3])
+        _set(charts[1], t_rel, [h[:, 5] * 180 / math.pi, h[:, 6] * 180 / math.pi])
+        _set(charts[2], t_rel, [h[:, 9], h[:, 10]])
+        m = sim.step_metrics()
+        lines = []
+        for axis in ("x", "y"):
+            a = m[axis]
+            lines.append(f"{axis}  error {a['error_mm']:+6.2f} mm")
+            if "settling_time_s" in a:
+                ts_ = "-" if a["settling_time_s"] is None else f"{a['settling_time_s']:.2f} s"
+                lines.append(f"   rise {a['rise_time_s']:.2f} s, settling {ts_}")
+                lines.append(f"   overshoot {a['overshoot_pct']:.1f} %")
+        metrics.set_text("step since the last reference change\n" + "\n".join(lines))
+
+    ui.timer(UPDATE_S, update)
+
+
+def plate_to_world(px: float, py: float, pz: float, ax: float, ay: float) -> tuple[float, float, float]:
+    """A point given in plate coordinates, in world axes: R = Ry(-α_x)·Rx(α_y) (the universal joint
+    turns α_x about -y outside α_y about x, as in the multibody model)."""
+    y1 = py * math.cos(ay) - pz * math.sin(ay)
+    z1 = py * math.sin(ay) + pz * math.cos(ay)
+    return (px * math.cos(ax) - z1 * math.sin(ax), y1, px * math.sin(ax) + z1 * math.cos(ax))
+
+
+def _knob_to_sim(sim: LiveSim, key: str, value: float, control) -> None:
+    if abs(sim.state()[key] - value) > 1e-9:
+        control(**{key: value})
+
+
+def _chart(ui, title: str, names: list[str]):
+    colors = ["#1f77b4", "#1f77b4", "#2ca02c", "#2ca02c"]
+    series = [{"name": n, "type": "line", "showSymbol": False, "data": [],
+               "lineStyle": {"type": "dashed" if "ref" in n else "solid", "width": 1.5},
+               "color": colors[i] if len(names) == 4 else None} for i, n in enumerate(names)]
+    return ui.echart({
+        "animation": False, "title": {"text": title, "textStyle": {"fontSize": 12}},
+        "legend": {"top": 0, "right": 0, "itemWidth": 14, "textStyle": {"fontSize": 10}},
+        "grid": {"left": 45, "right": 10, "top": 30, "bottom": 25},
+        "xAxis": {"type": "value", "min": -10, "max": 0, "name": "s"},
+        "yAxis": {"type": "value", "scale": True},
+        "series": series}).classes("w-full h-44")
+
+
+def _set(chart, t, columns) -> None:
+    for s, col in zip(chart.options["series"], columns):
+        s["data"] = [[a, round(float(b), 4)] for a, b in zip(t, col)]
+    chart.update()
+
+
+def serve(sim: LiveSim, host: str = "127.0.0.1", port: int = 8080) -> None:
+    """Run the HMI until interrupted."""
+    from nicegui import ui
+    register(sim)
+    ui.run(host=host, port=port, reload=False, show=False, title="ballplate HMI", show_welcome_message=False,
+           uvicorn_logging_level="warning")

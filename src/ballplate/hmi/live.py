@@ -1,0 +1,259 @@
+"""A simulation that runs in real time on the server, controlled while it runs.
+
+:class:`LiveSim` owns a plant and the cascade and advances them in a background thread so that
+simulated time follows the wall clock. Everything a user may change goes through
+:meth:`LiveSim.control`, which validates the whole request first and changes nothing when any part
+is bad (:class:`~ballplate.errors.InputError` names the field). The browser page and the JSON API
+are thin layers over it (``ballplate.hmi.app``).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import CascadeController, CascadeGains, ControllerOptions
+from ..design import Gains
+from ..errors import InputError
+from ..params import Params, default_params
+from ..plants import make_plant
+from ..sim.metrics import step_info
+
+LIVE_PLANTS = ("nonlinear", "multibody")
+STEP = 1e-3              # s, the control and plant step
+HISTORY_S = 10.0         # s of scope history kept
+HISTORY_EVERY = 20       # steps between history samples (50 Hz)
+PUSH_FORCE = 0.1         # N, a finger push
+PUSH_DURATION = 0.1      # s
+DISTURBANCE_PERIOD = 5.0  # s between periodic pushes
+MAX_GAIN = 200.0         # anything larger is refused as absurd
+MAX_PUSH = 2.0           # N
+
+CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant")
+
+
+@dataclass
+class _Push:
+    t_end: float
+    fx: float
+    fy: float
+
+
+class LiveSim:
+    """The simulation behind the HMI. Thread-safe: the stepping thread and any number of clients."""
+
+    def __init__(self, params: Params | None = None, plant: str = "nonlinear", x_ref: float = 0.0,
+                 y_ref: float = 0.0, gains: Gains | None = None, disturbances: bool = False):
+        self.params = params or default_params()
+        if plant not in LIVE_PLANTS:
+            raise InputError(f"--plant: must be one of {', '.join(LIVE_PLANTS)}, got {plant!r}")
+        self._lock = threading.RLock()
+        self._designed = CascadeGains.designed(self.params)
+        self._gains = gains or self._designed.outer
+        self._x_ref, self._y_ref = x_ref, y_ref
+        self.disturbances = disturbances
+        self.paused = False
+        self._plant_name = plant
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._build()
+
+    # --- model ------------------------------------------------------------------------------------
+    def _build(self) -> None:
+        self.plant = make_plant(self._plant_name, self.params)
+        self.ctrl = CascadeController(CascadeGains(self._gains, self._designed.inner),
+                                      ControllerOptions(sample_time=STEP), self.params)
+        self.m = self.plant.reset()
+        self.ctrl.reset(self.m)
+        self.t = 0.0
+        self.u = np.zeros(4)
+        self.on_plate = True
+        self.fell_at: float | None = None
+        self._pushes: list[_Push] = []
+        self._next_disturbance = DISTURBANCE_PERIOD
+        self._disturbance_count = 0
+        self.history: deque = deque(maxlen=int(HISTORY_S / (STEP * HISTORY_EVERY)))
+        self._k = 0
+        self._ref_changed_at = 0.0
+        self._ref_start = (self.m.x, self.m.y)
+        self._record()
+
+    def _record(self) -> None:
+        ax, ay = self.plant.platform_angles()
+        self.history.append((self.t, self.m.x, self.m.y, self._x_ref, self._y_ref, self.m.theta_x,
+                             self.m.theta_y, ax, ay, float(self.u[0]), float(self.u[1])))
+
+    def _force(self) -> tuple[float, float]:
+        self._pushes = [p for p in self._pushes if p.t_end > self.t]
+        return sum(p.fx for p in self._pushes), sum(p.fy for p in self._pushes)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n steps of 1 ms (unless paused or the ball is off the plate)."""
+        with self._lock:
+            for _ in range(n):
+                if self.paused or not self.on_plate:
+                    return
+                if self.disturbances and self.t >= self._next_disturbance:
+                    ang = (self._disturbance_count % 4) * math.pi / 2
+                    self._pushes.append(_Push(self.t + PUSH_DURATION, PUSH_FORCE * math.cos(ang),
+                                              PUSH_FORCE * math.sin(ang)))
+                    self._disturbance_count += 1
+                    self._next_disturbance = self.t + DISTURBANCE_PERIOD
+                fx, fy = self._force()
+                self.u = self.ctrl.step(self.m, self._x_ref, self._y_ref)
+                self.m = self.plant.step(self.u[:2], (fx, fy), STEP)
+                self.t += STEP
+                self._k += 1
+                if not self.plant.ball_on_plate():
+                    self.on_plate = False
+                    self.fell_at = self.t
+                if self._k % HISTORY_EVERY == 0 or not self.on_plate:
+                    self._record()
+
+    # --- real time --------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Step in a background thread so that simulated time follows wall time."""
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="ballplate-live", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        wall0 = time.perf_counter()
+        sim0 = self.t
+        while not self._stop.is_set():
+            with self._lock:
+                if self.paused or not self.on_plate:
+                    # the clock stops with the simulation; it restarts from here
+                    wall0, sim0 = time.perf_counter(), self.t
+                    behind = 0
+                else:
+                    if self.t < sim0:   # a reset went back in time
+                        wall0, sim0 = time.perf_counter(), self.t
+                    behind = int((time.perf_counter() - wall0 - (self.t - sim0)) / STEP)
+                    if behind > 500:   # cannot keep up (a slow machine): drop time, stay live
+                        wall0 = time.perf_counter() - (self.t - sim0)
+                        behind = 500
+                    self.step(behind)
+            time.sleep(0.004)
+
+    # --- control ----------------------------------------------------------------------------------
+    def control(self, body) -> dict:
+        """Apply a control request (any of CONTROL_FIELDS); all or nothing. Returns the new state."""
+        changes = self.validate(body)
+        with self._lock:
+            if changes.get("reset"):
+                self._build()
+            if "plant" in changes and changes["plant"] != self._plant_name:
+                self._plant_name = changes["plant"]
+                self._build()
+            if "x_ref" in changes or "y_ref" in changes:
+                self._x_ref = changes.get("x_ref", self._x_ref)
+                self._y_ref = changes.get("y_ref", self._y_ref)
+                self._ref_changed_at = self.t
+                self._ref_start = (self.m.x, self.m.y)
+            if any(k in changes for k in ("kp", "ki", "kd")):
+                g = self._gains
+                self._gains = Gains(changes.get("kp", g.kp), changes.get("ki", g.ki), changes.get("kd", g.kd))
+                self.ctrl.set_outer_gains(self._gains)
+            if "disturbances" in changes:
+                self.disturbances = changes["disturbances"]
+                self._next_disturbance = self.t + 1.0
+            if "push" in changes:
+                fx, fy = changes["push"]
+                self._pushes.append(_Push(self.t + PUSH_DURATION, fx, fy))
+            if "pause" in changes:
+                self.paused = changes["pause"]
+            return self.state()
+
+    def validate(self, body) -> dict:
+        """Check a control request without applying it; raise InputError naming the first bad field."""
+        if not isinstance(body, dict):
+            raise InputError(f"body: expected a JSON object with any of {', '.join(CONTROL_FIELDS)}")
+        unknown = [k for k in body if k not in CONTROL_FIELDS]
+        if unknown:
+            raise InputError(f"{unknown[0]}: unknown field; allowed: {', '.join(CONTROL_FIELDS)}")
+        half = self.params.platform.side / 2 - self.params.ball.radius
+        out: dict = {}
+        for key in ("x_ref", "y_ref"):
+            if key in body:
+                out[key] = _number(key, body[key], -half, half, "m (on the plate)")
+        for key in ("kp", "ki", "kd"):
+            if key in body:
+                out[key] = _number(key, body[key], 0.0, MAX_GAIN, "")
+        for key in ("disturbances", "pause", "reset"):
+            if key in body:
+                if not isinstance(body[key], bool):
+                    raise InputError(f"{key}: expected true or false, got {body[key]!r}")
+                out[key] = body[key]
+        if "push" in body:
+            push = body["push"]
+            if not isinstance(push, dict) or set(push) - {"fx", "fy"} or not push:
+                raise InputError("push: expected an object {fx, fy} in N")
+            fx = _number("push.fx", push.get("fx", 0.0), -MAX_PUSH, MAX_PUSH, "N")
+            fy = _number("push.fy", push.get("fy", 0.0), -MAX_PUSH, MAX_PUSH, "N")
+            out["push"] = (fx, fy)
+        if "plant" in body:
+            if body["plant"] not in LIVE_PLANTS:
+                raise InputError(f"plant: must be one of {', '.join(LIVE_PLANTS)}, got {body['plant']!r}")
+            out["plant"] = body["plant"]
+        return out
+
+    # --- reading ----------------------------------------------------------------------------------
+    def state(self) -> dict:
+        with self._lock:
+            ax, ay = self.plant.platform_angles()
+            g = self._gains
+            return {"t": float(self.t), "x": float(self.m.x), "y": float(self.m.y), "x_ref": self._x_ref,
+                    "y_ref": self._y_ref, "theta_x": float(self.m.theta_x), "theta_y": float(self.m.theta_y),
+                    "alpha_x": float(ax), "alpha_y": float(ay), "volt_x": float(self.u[0]), "volt_y": float(self.u[1]),
+                    "kp": float(g.kp), "ki": float(g.ki), "kd": float(g.kd),
+                    "disturbances": self.disturbances, "plant": self._plant_name, "ball_on_plate": self.on_plate,
+                    "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes)}
+
+    def scope(self) -> np.ndarray:
+        """The history: rows (t, x, y, x_ref, y_ref, θx, θy, αx, αy, V_x, V_y), SI."""
+        with self._lock:
+            return np.array(self.history, dtype=float).reshape(-1, 11)
+
+    def step_metrics(self) -> dict:
+        """Step metrics of the response since the last reference change, per axis (mm, s, %)."""
+        with self._lock:
+            h = np.array(self.history, dtype=float).reshape(-1, 11)
+            t0, start = self._ref_changed_at, self._ref_start
+        sel = h[:, 0] >= t0
+        out = {}
+        for i, axis in ((1, "x"), (2, "y")):
+            ref = h[-1, i + 2] if len(h) else 0.0
+            s0 = start[i - 1]
+            if sel.sum() < 3 or abs(ref - s0) < 1e-4:
+                out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3 if len(h) else 0.0}
+                continue
+            info = step_info(h[sel, 0] - t0, h[sel, i], y_final=ref, y_initial=s0)
+            out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3, "rise_time_s": info["rise_time"],
+                         "settling_time_s": info["settling_time"], "overshoot_pct": info["overshoot"]}
+        return out
+
+
+def _number(where: str, value, lo: float, hi: float, unit: str) -> float:
+    u = f" {unit}" if unit else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: expected a number{u}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InputError(f"{where}: must be finite, got {value!r}")
+    if not lo <= v <= hi:
+        raise InputError(f"{where}: must be within [{lo:g}, {hi:g}]{u}, got {value!r}")
+    return v

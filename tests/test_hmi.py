@@ -1,0 +1,226 @@
+"""The HMI: the live simulation and its validation (no server), the JSON API on a real server, and
+the page in a real browser (Playwright driving Debian's chromium)."""
+
+import json
+import math
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from ballplate.errors import InputError
+from ballplate.hmi.app import is_loopback, plate_to_world
+from ballplate.hmi.live import LiveSim
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+
+
+# --- the live simulation, no server ---------------------------------------------------------------
+def test_reference_change_reaches_the_ball():
+    sim = LiveSim()
+    sim.control({"x_ref": 0.04, "y_ref": -0.02})
+    sim.step(6000)
+    s = sim.state()
+    assert abs(s["x"] - 0.04) < 1.5e-3 and abs(s["y"] + 0.02) < 1.5e-3
+    m = sim.step_metrics()
+    assert m["x"]["settling_time_s"] is not None and m["x"]["overshoot_pct"] > 0
+
+
+def test_control_is_all_or_nothing():
+    sim = LiveSim()
+    before = sim.state()
+    for bad in ([1, 2], "x", {"x_ref": 0.5}, {"x_ref": 0.01, "kp": -1}, {"kd": float("nan")}, {"kp": 1e6},
+                {"ki": "7"}, {"nope": 1}, {"push": {"fx": 0.1, "fz": 1}}, {"push": 3}, {"plant": "real"},
+                {"pause": "yes"}, {"x_ref": 0.01, "disturbances": 1}):
+        with pytest.raises(InputError):
+            sim.control(bad)
+    assert sim.state() == before
+
+
+def test_push_and_disturbances_perturb_the_ball():
+    sim = LiveSim()
+    sim.step(500)
+    sim.control({"push": {"fx": 0.1, "fy": 0.0}})
+    sim.step(400)
+    assert abs(sim.state()["x"]) > 2e-3
+    sim = LiveSim()
+    sim.control({"disturbances": True})
+    peak = 0.0
+    for _ in range(30):
+        sim.step(100)
+        peak = max(peak, math.hypot(sim.state()["x"], sim.state()["y"]))
+    assert peak > 2e-3
+
+
+def test_gains_reach_the_controller_and_pause_stops_time():
+    sim = LiveSim()
+    sim.control({"kp": 16.49, "ki": 0.0, "kd": 6.5})
+    assert sim.ctrl.gains.outer.kd == 6.5
+    sim.control({"pause": True})
+    t = sim.state()["t"]
+    sim.step(100)
+    assert sim.state()["t"] == t
+
+
+def test_ball_off_the_plate_and_reset():
+    sim = LiveSim()
+    sim.control({"push": {"fx": 2.0, "fy": 0.0}})
+    sim.step(3000)
+    s = sim.state()
+    assert not s["ball_on_plate"] and s["fell_at"] is not None
+    sim.control({"reset": True})
+    s = sim.state()
+    assert s["ball_on_plate"] and s["t"] == 0.0
+
+
+def test_plant_switch_to_multibody():
+    sim = LiveSim()
+    sim.control({"plant": "multibody", "x_ref": 0.03})
+    sim.step(5000)
+    s = sim.state()
+    assert s["plant"] == "multibody" and abs(s["x"] - 0.03) < 1.5e-3
+
+
+def test_loopback_and_plate_geometry():
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
+    assert not is_loopback("0.0.0.0")
+    x, y, z = plate_to_world(0.0, 0.0, 10.0, 0.1, 0.0)   # tilting +x up leans the normal towards -x
+    assert x < 0 and z == pytest.approx(10 * math.cos(0.1))
+
+
+# --- a real server ---------------------------------------------------------------------------------
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = _free_port()
+    # a plain environment: NiceGUI switches to its own test mode when it sees pytest's variables
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
+    proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            if httpx.get(url + "/api/state", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            time.sleep(0.3)
+    else:
+        proc.kill()
+        pytest.fail("the HMI server did not come up: " + (proc.stdout.read() if proc.stdout else ""))
+    yield url
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_api_state_fields(server):
+    s = httpx.get(server + "/api/state").json()
+    for k in ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
+              "kp", "ki", "kd", "disturbances", "plant", "ball_on_plate"):
+        assert k in s
+
+
+def test_api_control_and_refusals(server):
+    r = httpx.post(server + "/api/control", json={"x_ref": 0.02})
+    assert r.status_code == 200 and r.json()["x_ref"] == 0.02
+    for body in ([1], {"x_ref": 1.0}, {"kp": -3}, {"kp": 1e9}, {"unknown": 1}, {"push": {"fx": "hard"}},
+                 {"disturbances": "on"}):
+        r = httpx.post(server + "/api/control", json=body)
+        assert r.status_code == 422 and "error" in r.json()
+    r = httpx.post(server + "/api/control", content=b"{not json", headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    r = httpx.post(server + "/api/control", content=b"NaN", headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    s = httpx.get(server + "/api/state").json()   # the server lives on, nothing changed
+    assert s["x_ref"] == 0.02 and s["kp"] > 0
+
+
+def test_simulated_time_follows_the_clock(server):
+    t0, w0 = httpx.get(server + "/api/state").json()["t"], time.perf_counter()
+    time.sleep(3.0)
+    t1, w1 = httpx.get(server + "/api/state").json()["t"], time.perf_counter()
+    assert 0.8 < (t1 - t0) / (w1 - w0) < 1.2
+
+
+# --- the page in a real browser --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def browser():
+    if not os.path.exists(CHROMIUM):
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--no-first-run"])
+        yield b
+        b.close()
+
+
+def _wait(pred, timeout=15.0, every=0.25):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(every)
+    return pred()
+
+
+def test_page_knob_moves_the_ball(server, browser):
+    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    for tid in ("x-ref", "y-ref", "kp", "ki", "kd", "disturbances", "push", "plant", "scope", "scene"):
+        assert page.get_by_test_id(tid).count() == 1, tid
+    # turn the x-reference knob: a click at 9 o'clock sets three quarters of its range
+    box = page.get_by_test_id("x-ref").bounding_box()
+    page.mouse.click(box["x"] + 0.12 * box["width"], box["y"] + 0.5 * box["height"])
+    x_ref = _wait(lambda: (lambda v: v if abs(v) > 0.01 else None)(httpx.get(server + "/api/state").json()["x_ref"]), 5)
+    assert x_ref is not None and 0.02 < x_ref < 0.09
+    # the ball gets there, in the state and on the page's scope
+    assert _wait(lambda: abs(httpx.get(server + "/api/state").json()["x"] - x_ref) < 2e-3, 12)
+    last = page.evaluate("""() => {
+        const el = document.querySelector('[data-testid="scope"] .nicegui-echart');
+        const chart = getElement(el.id.slice(1)).chart;   // NiceGUI's handle on the ECharts instance
+        const d = chart.getOption().series[0].data;
+        return d[d.length - 1][1];
+    }""")
+    assert abs(last - x_ref * 1e3) < 3.0
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "hmi.png"))
+    # the disturbance switch perturbs it
+    page.get_by_test_id("disturbances").click()
+    assert _wait(lambda: httpx.get(server + "/api/state").json()["disturbances"], 3)
+    assert _wait(lambda: abs(httpx.get(server + "/api/state").json()["x"] - x_ref) > 2e-3, 8)
+    page.get_by_test_id("disturbances").click()
+    assert _wait(lambda: not httpx.get(server + "/api/state").json()["disturbances"], 3)
+    # a bad body from the page's origin is refused too
+    r = page.request.post(server + "/api/control", data=json.dumps({"y_ref": 5}),
+                          headers={"content-type": "application/json"})
+    assert r.status == 422
+    page.close()
+
+
+def test_two_tabs_see_the_same_simulation(server, browser):
+    a, b = browser.new_page(), browser.new_page()
+    a.goto(server + "/")
+    b.goto(server + "/")
+    httpx.post(server + "/api/control", json={"y_ref": -0.03})
+    for page in (a, b):
+        page.wait_for_timeout(1000)
+        val = page.get_by_test_id("y-ref").inner_text()
+        assert "-30" in val
+    a.close()
+    b.close()
