@@ -1,5 +1,9 @@
+import os
 import subprocess
 import sys
+
+# offscreen rendering, decided before anything imports mujoco (a test module may import it first)
+os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 import pytest
 

@@ -197,7 +197,9 @@ def _step_videos(ctx):
     jobs = [(("test1", "test2", "test3"), str(ctx["out"] / "video_tests_1-3.mp4")),
             (("test4", "test5", "test6"), str(ctx["out"] / "video_tests_4-6.mp4"))]
     fps, size = (10, (320, 240)) if ctx["quick"] else (20, (480, 360))
-    with ProcessPoolExecutor(max_workers=2) as ex:
+    import multiprocessing
+    # fresh interpreters: a forked child would inherit this process's OpenGL and thread state
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
         done = list(ex.map(_render_video, [(n, p, ctx["quick"], fps, size) for n, p in jobs]))
     ctx["videos"] = [Path(p) for p in done]
 
