@@ -189,15 +189,20 @@ def test_page_knob_moves_the_ball(server, browser):
     page.mouse.click(box["x"] + 0.12 * box["width"], box["y"] + 0.5 * box["height"])
     x_ref = _wait(lambda: (lambda v: v if abs(v) > 0.01 else None)(httpx.get(server + "/api/state").json()["x_ref"]), 5)
     assert x_ref is not None and 0.02 < x_ref < 0.09
-    # the ball gets there, in the state and on the page's scope
-    assert _wait(lambda: abs(httpx.get(server + "/api/state").json()["x"] - x_ref) < 2e-3, 12)
+    # the ball gets there and stays (the step settles in about 4 s), in the state and on the page's scope
+    t_set = httpx.get(server + "/api/state").json()["t"]
+
+    def settled():
+        s = httpx.get(server + "/api/state").json()
+        return s["t"] - t_set > 6.0 and abs(s["x"] - x_ref) < 2e-3
+    assert _wait(settled, 15)
     last = page.evaluate("""() => {
         const el = document.querySelector('[data-testid="scope"] .nicegui-echart');
         const chart = getElement(el.id.slice(1)).chart;   // NiceGUI's handle on the ECharts instance
         const d = chart.getOption().series[0].data;
         return d[d.length - 1][1];
     }""")
-    assert abs(last - x_ref * 1e3) < 3.0
+    assert abs(last - x_ref * 1e3) < 2.5   # mm: the scope's newest sample, 20 Hz behind the state
     ARTIFACTS.mkdir(exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "hmi.png"))
     # the disturbance switch perturbs it

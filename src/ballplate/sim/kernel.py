@@ -43,45 +43,7 @@ NCS_AXIS = 6
 NCS = 2 * NCS_AXIS + 1  # + 'started' flag
 
 
-# --- linkage (models.linkage.LinkageGeometry, compiled) -------------------------------------------
-@nb.njit(cache=True, fastmath=FAST)
-def linkage_alpha(theta, big_l, d, l):
-    """Exact α(θ) of the four-bar (see models.linkage): α = atan2(A_z, A_x) + acos(c/|A|)."""
-    ax = big_l - d + d * math.cos(theta)
-    az = -l + d * math.sin(theta)
-    rho2 = ax * ax + az * az
-    c = (big_l * big_l + rho2 - l * l) / (2.0 * big_l)
-    r = c / math.sqrt(rho2)
-    if r > 1.0:
-        r = 1.0
-    elif r < -1.0:
-        r = -1.0
-    return math.atan2(az, ax) + math.acos(r)
-
-
-@nb.njit(cache=True, fastmath=FAST)
-def linkage_kin(theta, big_l, d, l):
-    """(α, dα/dθ, d²α/dθ²) of the exact linkage; the second derivative by a central difference."""
-    alpha = linkage_alpha(theta, big_l, d, l)
-    k = _dalpha(theta, alpha, big_l, d, l)
-    h = 1e-4
-    kp = _dalpha(theta + h, linkage_alpha(theta + h, big_l, d, l), big_l, d, l)
-    km = _dalpha(theta - h, linkage_alpha(theta - h, big_l, d, l), big_l, d, l)
-    return alpha, k, (kp - km) / (2.0 * h)
-
-
-@nb.njit(cache=True, fastmath=FAST)
-def _dalpha(theta, alpha, big_l, d, l):
-    st, ct = math.sin(theta), math.cos(theta)
-    ax = big_l - d + d * ct
-    az = -l + d * st
-    dax, daz = -d * st, d * ct
-    dc = (ax * dax + az * daz) / big_l
-    g_alpha = -ax * math.sin(alpha) + az * math.cos(alpha)
-    g_theta = dax * math.cos(alpha) + daz * math.sin(alpha) - dc
-    return -g_theta / g_alpha
-
-
+# --- linkage: tables of models.linkage.LinkageGeometry (see plants.linkage_tables) ------------------
 @nb.njit(cache=True, fastmath=FAST, inline="always")
 def _unit(pp, theta):
     u = theta / pp[P_CHEB_HALF]
