@@ -120,20 +120,26 @@ def plant_validation_figure(v: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _fit_figure(t, data, fit, data_label: str, fit_label: str, title: str, path: Path) -> Path:
+    """Measured speed against an identified model's."""
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    ax.plot(t, data, lw=2, label=data_label)
+    ax.plot(t, fit, "--", lw=1.4, label=fit_label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [rad/s]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
 def motor_figures(v: dict, out: Path) -> list[Path]:
     """Fig. 25 (identification), Fig. 27 (speed and angle), the loaded motor, Fig. 28 (inner loop)."""
     s = v["_series"]
-    paths = []
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    ax.plot(s["t"], s["speed"], lw=2, label="full motor model, eq. (8)-(11)")
-    ax.plot(s["t"], s["tf_speed"], "--", lw=1.4,
-            label=f"identified {v['gain']:.0f}/(s + {v['pole']:.2f}), fit {v['fit_percent']:.2f} %")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("speed [rad/s]")
-    ax.set_title("12 V step: system identification (paper: 1796/(s + 61.41), fit 99.13 %)", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    paths.append(_save(fig, out / "motor_identification.png"))
+    paths = [_fit_figure(s["t"], s["speed"], s["tf_speed"], "full motor model, eq. (8)-(11)",
+                         f"identified {v['gain']:.0f}/(s + {v['pole']:.2f}), fit {v['fit_percent']:.2f} %",
+                         "12 V step: system identification (paper: 1796/(s + 61.41), fit 99.13 %)",
+                         out / "motor_identification.png")]
     fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     axs[0].plot(s["t"], s["speed"], lw=2, label="model")
     axs[0].plot(s["t"], s["tf_speed"], "--", label="identified tf")
@@ -149,17 +155,10 @@ def motor_figures(v: dict, out: Path) -> list[Path]:
         ax.legend(fontsize=8)
     paths.append(_save(fig, out / "motor_validation.png"))
     ld = s["loaded"]
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    ax.plot(ld["t"], ld["speed"], lw=1.6, label="motor driving the platform (nonlinear plant)")
-    ax.plot(ld["t"], s["loaded_hat"], "--", lw=1.4,
-            label=f"identified {v['loaded']['gain']:.0f}/(s + {v['loaded']['pole']:.1f}), "
-                  f"fit {v['loaded']['fit_percent']:.1f} %")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("speed [rad/s]")
-    ax.set_title("loaded motor, ±1 V square wave", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    paths.append(_save(fig, out / "motor_loaded.png"))
+    paths.append(_fit_figure(ld["t"], ld["speed"], s["loaded_hat"], "motor driving the platform (nonlinear plant)",
+                             f"identified {v['loaded']['gain']:.0f}/(s + {v['loaded']['pole']:.1f}), "
+                             f"fit {v['loaded']['fit_percent']:.1f} %", "loaded motor, ±1 V square wave",
+                             out / "motor_loaded.png"))
     fig, ax = plt.subplots(figsize=(7, 3.4))
     for key, label in (("step_design", "on the identified motor (the design)"),
                        ("step_loaded", "on the loaded motor")):
