@@ -41,14 +41,14 @@ def python_control_run(sc, p: Params, duration: float):
     ts = opts.sample_time
     cp = pack_controller_params(CascadeGains.designed(p), opts, p)
     plant = NonlinearPlant(p)
-    pp, n_sub, work = plant.pp, plant.n_sub(ts), plant._work
+    pp, n_sub = plant.pp, plant.n_sub(ts)
     out = np.zeros(4)
 
     def update(t, x, u, params):
         s, cs = x[:K.NS].copy(), x[K.NS:].copy()
         xm, ym = K.measure(K.NONLINEAR, s, pp)
         K.cascade_step(cs, cp, xm, ym, s[4], s[7], u[0], u[1], out)
-        K.plant_step(K.NONLINEAR, s, out[0], out[1], u[2], u[3], ts, n_sub, pp, work)
+        K.plant_step(K.NONLINEAR, s, out[0], out[1], u[2], u[3], ts, n_sub, pp)
         return np.concatenate([s, cs])
 
     def output(t, x, u, params):

@@ -86,9 +86,18 @@ def pack_plant_params(p: Params) -> np.ndarray:
 
 
 def linkage_table_range(p: Params) -> float:
-    """Motor angles the linkage tables cover (rad): beyond the ±60° working range, which the inner loop
-    can overshoot, and inside the angles where the default linkage still closes."""
-    return 1.5
+    """Motor angles the linkage tables cover (rad): ±86°, well past the outer loop's limit (which
+    the loaded inner loop overshoots) and past the linkage's fold at 65.8°, where Table I's linkage
+    still closes. A linkage that cannot close there is refused."""
+    half = 1.5
+    geom = LinkageGeometry.from_params(p)
+    try:
+        geom.platform_angle(np.array([-half, half]))
+    except ValueError:
+        from ..errors import InputError
+        raise InputError("linkage: the coupler cannot close the loop over ±86° of motor angle "
+                         "(make linkage.coupler longer or linkage.driving_link shorter)") from None
+    return half
 
 
 def linkage_tables(p: Params, half: float) -> list[np.ndarray]:
@@ -116,7 +125,6 @@ class _KernelPlant:
         self.params = params or default_params()
         self.pp = pack_plant_params(self.params)
         self.state = np.zeros(K.NS)
-        self._work = np.empty((5, K.NS))
         self.t = 0.0
 
     def reset(self, state: dict | None = None) -> Measurement:
@@ -134,7 +142,7 @@ class _KernelPlant:
     def step(self, volts, force, dt: float) -> Measurement:
         """Advance ``dt`` s with motor voltages ``volts`` (V) and push ``force`` (N) on the ball held."""
         K.plant_step(self.kind, self.state, float(volts[0]), float(volts[1]), float(force[0]),
-                     float(force[1]), float(dt), self.n_sub(dt), self.pp, self._work)
+                     float(force[1]), float(dt), self.n_sub(dt), self.pp)
         self.t += dt
         return self.measure()
 

@@ -72,44 +72,50 @@ def linkage_tables_at(pp, theta):
 
 # --- plant dynamics -------------------------------------------------------------------------------
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def rhs(kind, s, vx, vy, fx, fy, pp, ds):
-    """ds/dt of the plant ``kind`` (LINEAR or NONLINEAR) for motor voltages and push forces."""
+def derivatives(kind, s, vx, vy, fx, fy, pp):
+    """ds/dt of the plant ``kind`` (LINEAR or NONLINEAR) for motor voltages and push forces; ``s``
+    and the result are 10-tuples (values in registers: the integrator makes no arrays)."""
     m, kin = pp[P_M], pp[P_KI]
-    m_eff = m * (1.0 + kin)
     x, xd, y, yd = s[0], s[1], s[2], s[3]
     if kind == LINEAR:
         # eq. (21)-(22): ẍ = -b θ (plus the push), eq. (24): θ̈ = -p θ̇ + K V
+        m_eff = m * (1.0 + kin)
         b = pp[P_BLIN]
-        ds[0] = xd
-        ds[1] = -b * s[4] + fx / m_eff
-        ds[2] = yd
-        ds[3] = -b * s[7] + fy / m_eff
-        ds[4] = s[5]
-        ds[5] = -pp[P_PID] * s[5] + pp[P_KID] * vx
-        ds[6] = 0.0
-        ds[7] = s[8]
-        ds[8] = -pp[P_PID] * s[8] + pp[P_KID] * vy
-        ds[9] = 0.0
-        return
+        return (xd, -b * s[4] + fx / m_eff, yd, -b * s[7] + fy / m_eff,
+                s[5], -pp[P_PID] * s[5] + pp[P_KID] * vx, 0.0,
+                s[8], -pp[P_PID] * s[8] + pp[P_KID] * vy, 0.0)
     # the exact linkage through its tables (fitted to models.linkage, see plants.pack_plant_params)
     ax, kx, kpx, sax, cax = linkage_tables_at(pp, s[4])
     ay, ky, kpy, say, cay = linkage_tables_at(pp, s[7])
     adx = kx * s[5]
     ady = ky * s[8]
-    ds[0] = xd
-    ds[2] = yd
-    ds[4] = s[5]
-    ds[7] = s[8]
     # the cross term of the other tilt axis (x α̇ β̇) enters each ball equation as a force
     xdd, thdd_x = _axis_accel(pp, x, xd, s[5], s[6], kx, kpx, adx, sax, cax, fx + m * y * adx * ady)
     ydd, thdd_y = _axis_accel(pp, y, yd, s[8], s[9], ky, kpy, ady, say, cay, fy + m * x * adx * ady)
-    ds[1] = xdd
-    ds[3] = ydd
-    ds[5] = thdd_x
-    ds[8] = thdd_y
     # armature circuits, eq. (8) with (11)
-    ds[6] = (vx - pp[P_R] * s[6] - pp[P_KB] * s[5]) / pp[P_LA]
-    ds[9] = (vy - pp[P_R] * s[9] - pp[P_KB] * s[8]) / pp[P_LA]
+    did_x = (vx - pp[P_R] * s[6] - pp[P_KB] * s[5]) / pp[P_LA]
+    did_y = (vy - pp[P_R] * s[9] - pp[P_KB] * s[8]) / pp[P_LA]
+    return (xd, xdd, yd, ydd, s[5], thdd_x, did_x, s[8], thdd_y, did_y)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def rhs(kind, s, vx, vy, fx, fy, pp, ds):
+    """``derivatives`` for an array state, written into ``ds`` (for callers outside the loop)."""
+    d = derivatives(kind, _tup(s), vx, vy, fx, fy, pp)
+    for i in range(NS):
+        ds[i] = d[i]
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _tup(s):
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _axpy(a, c, b):
+    """a + c·b for 10-tuples."""
+    return (a[0] + c * b[0], a[1] + c * b[1], a[2] + c * b[2], a[3] + c * b[3], a[4] + c * b[4],
+            a[5] + c * b[5], a[6] + c * b[6], a[7] + c * b[7], a[8] + c * b[8], a[9] + c * b[9])
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
@@ -143,26 +149,21 @@ def _axis_accel(pp, q, qd, w, cur, k, kp, ad, salpha, calpha, force):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, pp, work):
+def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, pp):
     """Advance ``s`` in place by ``dt`` with the inputs held (zero-order hold), RK4 in ``n_sub`` steps.
 
-    ``work`` is a (5, NS) scratch array, so the hot loop allocates nothing.
+    The stages are tuples, not arrays, so the hot loop allocates nothing.
     """
     h = dt / n_sub
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    st = _tup(s)
     for _ in range(n_sub):
-        rhs(kind, s, vx, vy, fx, fy, pp, k1)
-        for i in range(NS):
-            tmp[i] = s[i] + 0.5 * h * k1[i]
-        rhs(kind, tmp, vx, vy, fx, fy, pp, k2)
-        for i in range(NS):
-            tmp[i] = s[i] + 0.5 * h * k2[i]
-        rhs(kind, tmp, vx, vy, fx, fy, pp, k3)
-        for i in range(NS):
-            tmp[i] = s[i] + h * k3[i]
-        rhs(kind, tmp, vx, vy, fx, fy, pp, k4)
-        for i in range(NS):
-            s[i] += h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
+        k1 = derivatives(kind, st, vx, vy, fx, fy, pp)
+        k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, pp)
+        k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, pp)
+        k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, pp)
+        st = _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+    for i in range(NS):
+        s[i] = st[i]
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -291,7 +292,6 @@ def run_closed_loop(kind, s0, pp, cp, ref_t, ref_x, ref_y, pushes, n_steps, n_su
     s = s0
     cs = np.zeros(NCS)
     out = np.zeros(4)
-    work = np.empty((5, NS))
     xm, ym = measure(kind, s, pp)
     controller_reset(cs, cp, xm, ym, s[4], s[7])
     ts = cp[C_TS]
@@ -323,7 +323,7 @@ def run_closed_loop(kind, s0, pp, cp, ref_t, ref_x, ref_y, pushes, n_steps, n_su
             fell = k
             break
         if k < n_steps:
-            plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp, work)
+            plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp)
     return row, fell
 
 
@@ -345,7 +345,6 @@ def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps
         s = s0.copy()
         cs = np.zeros(NCS)
         out = np.zeros(4)
-        work = np.empty((5, NS))
         xm, ym = measure(kind, s, pp)
         controller_reset(cs, cp, xm, ym, s[4], s[7])
         last_out_x, last_out_y = 0.0, 0.0
@@ -374,7 +373,7 @@ def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps
                 fell = t
                 break
             if k < n_steps:
-                plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp, work)
+                plant_step(kind, s, out[0], out[1], fx, fy, ts, n_sub, pp)
         t_last = min(t_window, n_steps * ts) - ts
         summary[j, 0] = x_w
         summary[j, 1] = y_w
