@@ -13,13 +13,15 @@ from __future__ import annotations
 import ipaddress
 import math
 
+import numpy as np
+
 from fastapi import Request  # at module level: the route's annotation is resolved from here
 from fastapi.responses import JSONResponse
 
 from ..errors import InputError
 from .live import LIVE_PLANTS, PUSH_FORCE, LiveSim
 
-UPDATE_S = 0.05  # page refresh: 20 Hz
+UPDATE_S = 0.04  # page refresh: 25 Hz asked, so that at least 20 Hz arrive
 
 
 def is_loopback(host: str) -> bool:
@@ -163,9 +165,8 @@ def _page(sim: LiveSim, ui) -> None:
                                (ref, s["x_ref"] * 1e3, s["y_ref"] * 1e3, p.platform.thickness * 500 + 0.6)):
             obj.move(*plate_to_world(px, py, z, ax, ay))
         ball.visible(s["ball_on_plate"])
-        h = sim.scope()[::2]
-        t = h[:, 0]
-        t_rel = (t - t[-1]).round(3).tolist() if len(t) else []
+        h = sim.scope()[::3]   # 60 ms between scope points is finer than the eye follows
+        t_rel = h[:, 0] - h[-1, 0] if len(h) else h[:, 0]
         _set(charts[0], t_rel, [h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3])
         _set(charts[1], t_rel, [h[:, 5] * 180 / math.pi, h[:, 6] * 180 / math.pi])
         _set(charts[2], t_rel, [h[:, 9], h[:, 10]])
@@ -212,7 +213,7 @@ def _chart(ui, title: str, names: list[str]):
 
 def _set(chart, t, columns) -> None:
     for s, col in zip(chart.options["series"], columns):
-        s["data"] = [[a, round(float(b), 4)] for a, b in zip(t, col)]
+        s["data"] = np.column_stack((t, col)).round(3).tolist()
     chart.update()
 
 
