@@ -84,6 +84,8 @@ def test_subset_override(tmp_path):
     ("[linkage]\ndriving_link = 0.2\n", "linkage.driving_link"),
     ("[motor]\nviscous_damping = -1e-6\n", "motor.viscous_damping"),
     ("[ball]\nmass = true\n", "ball.mass"),
+    ("[motor]\npreset = 'C23-L33-20'\nsupply_voltage = 'twelve'\n", "motor.supply_voltage"),
+    ("[sensor]\nframe = 'camera'\n", "sensor.frame"),
 ])
 def test_bad_params_refused(tmp_path, body, field):
     f = tmp_path / "bad.toml"

@@ -275,7 +275,7 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
             preset = svalue.pop("preset")
             if not isinstance(preset, str):
                 raise InputError(f"motor.preset: expected a string, one of {', '.join(MOTOR_PRESETS)}")
-            current = motor_preset(preset, supply_voltage=svalue.get("supply_voltage"))
+            current = motor_preset(preset)  # a supply_voltage given beside it is applied (and checked) below
         if sname == "sensor":
             frame = svalue.get("frame", current.frame)
             if set(svalue) - {"frame"}:
