@@ -76,3 +76,19 @@ def test_report_is_self_contained(run):
     for f in ("fig24_plant_validation.png", "fig25_motor_identification.png", "fig29_test1_multibody.png",
               "video_tests_1-3.mp4", "video_tests_4-6.mp4"):
         assert (out / f).stat().st_size > 1000
+
+
+def test_a_failing_step_is_reported_and_the_rest_runs(tmp_path):
+    from ballplate.report import reproduce as R
+
+    def broken(ctx):
+        raise RuntimeError("simulated failure")
+    steps = [("parameters and models (§IV-B)", R._step_models), ("plant validation (Fig. 24)", broken),
+             ("control design (eq. 25-35) and loop analysis", R._step_design)]
+    res = R.reproduce(tmp_path, quick=True, progress=False, steps=steps)
+    assert res["failed_steps"] == [{"step": "plant validation (Fig. 24)", "error": "RuntimeError: simulated failure"}]
+    rows = {r["quantity"]: r for r in res["comparisons"]}
+    assert rows["outer loop KP (eq. 35)"]["status"] == "match"          # the steps after it ran
+    assert rows["plant validation"]["status"] == "error"               # its rows say why they are missing
+    html = (tmp_path / "report.html").read_text()
+    assert "Steps that failed" in html and "simulated failure" in html
