@@ -152,6 +152,8 @@ def _simulation_options(args, sc):
         kw["sample_time"] = args.sample_time
     if getattr(args, "filter_n", None) is not None:
         kw["filter_n"] = args.filter_n
+    if getattr(args, "outer_filter_n", None) is not None:
+        kw["outer_filter_n"] = args.outer_filter_n
     try:
         return replace(sc.controller, **kw) if kw else sc.controller
     except InputError as exc:
@@ -163,7 +165,9 @@ def _print_metrics(m: dict) -> None:
     if "left_plate" in m:
         lp = m["left_plate"]
         print(f"  ball left the plate at t = {lp['t_s']:.3f} s at ({lp['x_mm']:.1f}, {lp['y_mm']:.1f}) mm")
-    fmt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
+    def fmt(v, f):
+        width = int(f.split(".")[0] or 0)
+        return "-".rjust(width) if v is None else format(v, f)
     print("  axis  reference [mm]  final [mm]  rise [s]  settling [s]  overshoot [%]  ss error [mm]")
     for k, a in m["axes"].items():
         print(f"  {k:4s}  {a['reference_mm']:14.2f}  {a['final_mm']:10.2f}  {fmt(a['rise_time_s'], '8.3f')}  "
@@ -224,7 +228,10 @@ def _register_sim(sub) -> None:
     sp.add_argument("--plant", choices=("linear", "nonlinear", "multibody"))
     sp.add_argument("--derivative", choices=("measurement", "error"))
     sp.add_argument("--sample-time", type=_float("--sample-time"), metavar="S")
-    sp.add_argument("--filter-n", type=_float("--filter-n"), metavar="N", help="derivative filter, rad/s (default: none)")
+    sp.add_argument("--filter-n", type=_float("--filter-n"), metavar="N",
+                    help="inner loops' derivative filter, rad/s (default: none, the ideal derivative)")
+    sp.add_argument("--outer-filter-n", type=_float("--outer-filter-n"), metavar="N",
+                    help="outer loops' derivative filter, rad/s (default: none)")
     sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains")
     sp.add_argument("--duration", type=_float("--duration"), metavar="S")
     sp.add_argument("--no-disturbances", action="store_true")
