@@ -264,3 +264,11 @@ def test_python_control_comparison_is_the_same_model():
     t, y = python_control_run(sc, P, 2.0)
     res = simulate(sc, duration=2.0)
     assert np.max(np.abs(res.col("x") - y[0])) < 1e-10
+
+
+def test_stability_is_judged_after_the_pushes_the_run_saw():
+    # cut before its second push, test 5 must still be judged: it oscillates, so not stable
+    m = simulate(load_scenario("test5"), duration=12.0).metrics()
+    assert not m["stable"] and len(m["disturbances"]) == 1
+    m = simulate(load_scenario("test1"), duration=13.5).metrics()   # 3.4 s after its first push: recovered
+    assert m["stable"]

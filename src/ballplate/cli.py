@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 from . import __version__
@@ -386,6 +387,8 @@ _EXTRA: list = [_register_sim, _register_bench, _register_hmi]
 
 
 def main(argv: list[str] | None = None) -> int:
+    if hasattr(signal, "SIGPIPE"):  # `ballplate ... | head` ends quietly, like any other command line tool
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     ap = build_parser()
     args = ap.parse_args(argv)
     try:

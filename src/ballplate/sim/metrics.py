@@ -105,7 +105,7 @@ def oscillation_verdict(t, e, t_from: float, band: float) -> dict:
     sel = t >= t_from
     es = e[sel]
     if es.size < 9:
-        return {"stable": True, "kind": "too short to judge"}
+        return {"stable": False, "kind": "too short to judge"}
     tail = es[-max(3, es.size // 10):]
     if np.all(np.isfinite(tail)) and float(np.max(np.abs(tail))) <= band:
         return {"stable": True, "kind": "settled"}

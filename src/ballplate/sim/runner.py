@@ -168,7 +168,9 @@ def run_metrics(res: SimResult) -> dict:
         dist.append({"t_s": p.t, "duration_s": p.duration, "force_n": [p.fx, p.fy],
                      "peak_deviation_mm": pr["peak_deviation"] * 1e3,
                      "recovery_time_s": pr["recovery_time"]})
-    t_from = (sc.pushes[-1].t + sc.pushes[-1].duration) if sc.pushes else min(win_end, t[-1]) / 2
+    # judge stability after the last push the run saw (or over its second half, without one)
+    seen = [p for p in sc.pushes if p.t <= t[-1]]
+    t_from = (seen[-1].t + seen[-1].duration) if seen else min(win_end, t[-1]) / 2
     verdicts = [oscillation_verdict(t, e, t_from, band) for e in (ex, ey)]
     on_plate = res.fell_at is None
     stable = on_plate and all(v["stable"] for v in verdicts)
