@@ -354,6 +354,8 @@ def run_batch(kind, s0, pp_batch, cp_batch, ref_t, ref_x, ref_y, pushes, n_steps
         x_w, y_w = math.nan, math.nan
         bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)  # as runner._band
         for k in range(n_steps + 1):
+            # the same sample as in run_closed_loop, written out again on purpose: as a shared
+            # helper (inlined or not) numba's code measured 11-30 % slower per step
             t = k * ts
             xr, yr = reference_at(t, ref_t, ref_x, ref_y)
             fx, fy = push_at(t, pushes)
