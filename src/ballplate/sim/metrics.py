@@ -22,8 +22,8 @@ def step_info(t, y, y_final: float | None = None, y_initial: float = 0.0, *, set
     dict with ``rise_time`` (10 % to 90 % of the step), ``settling_time`` (the error
     |y - y_final| stays within ``settling_threshold`` of the step from then on; None if it never
     does before the end), ``settling_min``/``settling_max`` (extremes after the rise),
-    ``overshoot``/``undershoot`` (percent of the step), ``peak`` (max |y - y_initial| ... as |y|),
-    ``peak_time`` and ``steady_state_value``.
+    ``overshoot``/``undershoot`` (percent of the step), ``peak`` (the largest |y|), ``peak_time``
+    and ``steady_state_value``.
 
     Examples
     --------

@@ -149,7 +149,7 @@ def run_metrics(res: SimResult) -> dict:
         axes[axis] = {
             "reference_mm": r * 1e3, "final_mm": final * 1e3,
             "rise_time_s": _nan_none(info["rise_time"]),
-            "settling_time_s": info["settling_time"] if res.fell_at is None or info["settling_time"] is not None else None,
+            "settling_time_s": info["settling_time"],
             "overshoot_pct": _nan_none(info["overshoot"]),
             "undershoot_pct": _nan_none(info["undershoot"]),
             "peak_time_s": _nan_none(info["peak_time"]),
