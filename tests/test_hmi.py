@@ -229,3 +229,16 @@ def test_two_tabs_see_the_same_simulation(server, browser):
         assert "-30" in val
     a.close()
     b.close()
+
+
+def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    httpx.post(server + "/api/control", json={"reset": True})
+    httpx.post(server + "/api/control", json={"push": {"fx": 2.0, "fy": 0.0}})
+    page.get_by_text("THE BALL LEFT THE PLATE").wait_for(timeout=8000)
+    assert not httpx.get(server + "/api/state").json()["ball_on_plate"]
+    page.get_by_test_id("reset").click()
+    assert _wait(lambda: httpx.get(server + "/api/state").json()["ball_on_plate"], 3)
+    page.get_by_text("t = ").wait_for(timeout=3000)
+    page.close()
