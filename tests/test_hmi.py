@@ -88,6 +88,28 @@ def test_plant_switch_to_multibody():
     assert s["plant"] == "multibody" and abs(s["x"] - 0.03) < 1.5e-3
 
 
+def test_simulated_time_follows_the_wall_clock():
+    # a synthetic clock, so the pacing logic is checked without timing anything
+    sim = LiveSim()
+    assert sim.catch_up(100.0) == 0                 # the clock starts here
+    for now in (100.3, 100.6, 101.0):
+        sim.catch_up(now)
+    assert sim.state()["t"] == pytest.approx(1.0)
+    sim.catch_up(101.25)
+    assert sim.state()["t"] == pytest.approx(1.25)
+    sim.control({"pause": True})
+    sim.catch_up(105.0)
+    assert sim.state()["t"] == pytest.approx(1.25)   # paused: time stands still
+    sim.control({"pause": False})
+    sim.catch_up(106.0)
+    sim.catch_up(106.5)
+    assert sim.state()["t"] == pytest.approx(1.75)   # and goes on from where it stopped
+    sim.catch_up(200.0)                              # far behind: at most 0.5 s is made up, then live
+    assert sim.state()["t"] == pytest.approx(2.25)
+    sim.catch_up(200.1)
+    assert sim.state()["t"] == pytest.approx(2.35)
+
+
 def test_loopback_and_plate_geometry():
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0")
@@ -145,13 +167,6 @@ def test_api_control_and_refusals(server):
     assert r.status_code == 422
     s = httpx.get(server + "/api/state").json()   # the server lives on, nothing changed
     assert s["x_ref"] == 0.02 and s["kp"] > 0
-
-
-def test_simulated_time_follows_the_clock(server):
-    t0, w0 = httpx.get(server + "/api/state").json()["t"], time.perf_counter()
-    time.sleep(3.0)
-    t1, w1 = httpx.get(server + "/api/state").json()["t"], time.perf_counter()
-    assert 0.8 < (t1 - t0) / (w1 - w0) < 1.2
 
 
 # --- the page in a real browser --------------------------------------------------------------------

@@ -86,8 +86,23 @@ def _python_control_pure(duration: float) -> tuple[float, np.ndarray]:
         return float(r.stdout.strip().splitlines()[-1]), np.load(out)
 
 
+def hmi_realtime(p: Params, seconds: float) -> dict:
+    """The HMI's simulation thread left to run for ``seconds``: simulated over wall time."""
+    from .hmi.live import LiveSim
+    sim = LiveSim(p, x_ref=0.05, y_ref=-0.03)
+    sim.start()
+    try:
+        time.sleep(0.5)
+        t0, w0 = sim.state()["t"], time.perf_counter()
+        time.sleep(seconds)
+        t1, w1 = sim.state()["t"], time.perf_counter()
+    finally:
+        sim.stop()
+    return {"hmi_seconds": w1 - w0, "hmi_realtime_ratio": (t1 - t0) / (w1 - w0)}
+
+
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
-              progress=None) -> dict:
+              hmi_seconds: float = 0.0, progress=None) -> dict:
     p = params or default_params()
     sc = load_scenario("test1")
     duration = 20.0
@@ -139,6 +154,9 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
         res.update({"batch_runs": batch_runs, "batch_s": t_batch, "batch_runs_per_s": batch_runs / t_batch,
                     "batch_settled_fraction": float(np.mean(np.isfinite(summary[:, 2]))),
                     "cores": os.cpu_count()})
+    if hmi_seconds > 0:
+        say(f"HMI simulation thread for {hmi_seconds:g} s of wall time")
+        res.update(hmi_realtime(p, hmi_seconds))
     if multibody:
         try:
             from .plants.multibody import bench_multibody

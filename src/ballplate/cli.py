@@ -247,7 +247,10 @@ def _cmd_bench(args) -> int:
     from .params import load_params
     if args.batch_runs < 0:
         raise InputError(f"--batch-runs: must be >= 0, got {args.batch_runs}")
+    if args.hmi_seconds < 0:
+        raise InputError(f"--hmi-seconds: must be >= 0, got {args.hmi_seconds}")
     res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
+                    hmi_seconds=args.hmi_seconds,
                     progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True))
     if args.json:
         json.dump(res, sys.stdout, indent=2)
@@ -264,6 +267,8 @@ def _cmd_bench(args) -> int:
     if "batch_runs_per_s" in res:
         print(f"batch: {res['batch_runs']} x {res['simulated_s']:g} s nonlinear runs in {res['batch_s']:.1f} s "
               f"on {res['cores']} cores = {res['batch_runs_per_s']:.0f} runs/s")
+    if "hmi_realtime_ratio" in res:
+        print(f"HMI: simulated time / wall time = {res['hmi_realtime_ratio']:.4f} over {res['hmi_seconds']:.0f} s")
     if "multibody_realtime_factor" in res:
         print(f"multibody closed loop: {res['multibody_realtime_factor']:.1f}x real time; "
               f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate")
@@ -346,6 +351,8 @@ def _register_bench(sub) -> None:
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--batch-runs", type=int, default=10000, metavar="N")
     sp.add_argument("--no-multibody", action="store_true")
+    sp.add_argument("--hmi-seconds", type=_float("--hmi-seconds"), default=0.0, metavar="S",
+                    help="also let the HMI's real-time loop run S s and compare its clock (default: skip)")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_bench)
 

@@ -61,10 +61,12 @@ class LiveSim:
         self._plant_name = plant
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._clock: tuple[float, float] | None = None
         self._build()
 
     # --- model ------------------------------------------------------------------------------------
     def _build(self) -> None:
+        self._clock = None
         self.plant = make_plant(self._plant_name, self.params)
         self.ctrl = CascadeController(CascadeGains(self._gains, self._designed.inner),
                                       ControllerOptions(sample_time=STEP), self.params)
@@ -131,23 +133,26 @@ class LiveSim:
             self._thread = None
 
     def _run(self) -> None:
-        wall0 = time.perf_counter()
-        sim0 = self.t
         while not self._stop.is_set():
-            with self._lock:
-                if self.paused or not self.on_plate:
-                    # the clock stops with the simulation; it restarts from here
-                    wall0, sim0 = time.perf_counter(), self.t
-                    behind = 0
-                else:
-                    if self.t < sim0:   # a reset went back in time
-                        wall0, sim0 = time.perf_counter(), self.t
-                    behind = int((time.perf_counter() - wall0 - (self.t - sim0)) / STEP)
-                    if behind > 500:   # cannot keep up (a slow machine): drop time, stay live
-                        wall0 = time.perf_counter() - (self.t - sim0)
-                        behind = 500
-                    self.step(behind)
+            self.catch_up(time.perf_counter())
             time.sleep(0.004)
+
+    def catch_up(self, now: float) -> int:
+        """Step until simulated time has caught up with the wall clock ``now`` (s); returns the steps
+        taken. The clock stops while paused or off the plate and restarts from there; more than
+        0.5 s behind (a slow machine), the lag is dropped so the simulation stays live."""
+        with self._lock:
+            if self._clock is None or self.paused or not self.on_plate or self.t < self._clock[1]:
+                self._clock = (now, self.t)   # (wall, sim) at the last restart of the clock
+                return 0
+            wall0, sim0 = self._clock
+            behind = int(round((now - wall0 - (self.t - sim0)) / STEP))
+            if behind > 500:
+                self._clock = (now - (self.t - sim0) - 500 * STEP, sim0)
+                behind = 500
+            if behind > 0:
+                self.step(behind)
+            return max(behind, 0)
 
     # --- control ----------------------------------------------------------------------------------
     def control(self, body) -> dict:
@@ -176,6 +181,7 @@ class LiveSim:
                 self._pushes.append(_Push(self.t + PUSH_DURATION, fx, fy))
             if "pause" in changes:
                 self.paused = changes["pause"]
+                self._clock = None   # the wall clock restarts from the next look at it
             return self.state()
 
     def validate(self, body) -> dict:
