@@ -272,3 +272,16 @@ def test_stability_is_judged_after_the_pushes_the_run_saw():
     assert not m["stable"] and len(m["disturbances"]) == 1
     m = simulate(load_scenario("test1"), duration=13.5).metrics()   # 3.4 s after its first push: recovered
     assert m["stable"]
+
+
+def test_batch_over_parameter_sets():
+    from ballplate.sim.runner import batch_simulate
+    sc = load_scenario("test1").without_pushes()
+    sets = [P, P.with_overrides({"ball": {"mass": 0.05}}), P.with_overrides({"platform": {"mass": 0.8}})]
+    summary = batch_simulate(sc, param_sets=sets, duration=6.0)
+    for row, q in zip(summary, sets):
+        res = simulate(sc, params=q, duration=6.0)
+        i_end = np.searchsorted(res.t, 6.0) - 1   # the summary is taken before the window's end
+        assert row[0] == pytest.approx(res.col("x")[i_end], abs=1e-12)
+    with pytest.raises(InputError):
+        batch_simulate(sc, np.ones((2, 3)), param_sets=sets, duration=1.0)

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..control import CascadeController, CascadeGains, ControllerOptions, pack_controller_params
 from ..design import Gains
+from ..errors import InputError
 from ..params import Params, default_params
 from ..plants import MAX_SUBSTEP, make_plant, pack_plant_params
 from . import kernel as K
@@ -207,10 +208,16 @@ def write_outputs(res: SimResult, out: Path, metrics: dict | None = None) -> lis
     return [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]
 
 
-def batch_simulate(scenario: Scenario, outer_gains: np.ndarray, *, plant: str = "nonlinear",
-                   params: Params | None = None, options: ControllerOptions | None = None,
-                   duration: float | None = None) -> np.ndarray:
-    """Run the scenario once per row of ``outer_gains`` (N x 3: kp, ki, kd), in parallel, compiled.
+def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
+                   params: Params | None = None, param_sets: list[Params] | None = None,
+                   options: ControllerOptions | None = None, duration: float | None = None) -> np.ndarray:
+    """Run the scenario once per gain set and/or parameter set, in parallel, compiled.
+
+    Parameters
+    ----------
+    outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the §IV-E design.
+    param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
+        The inner loop keeps the design computed from ``params`` (the controller a user would build).
 
     Returns the kernel's summary (N x 7), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
@@ -220,16 +227,22 @@ def batch_simulate(scenario: Scenario, outer_gains: np.ndarray, *, plant: str = 
     p = params or default_params()
     opts = _options_for(plant, options or scenario.controller)
     designed = CascadeGains.designed(p)
-    g = np.atleast_2d(np.asarray(outer_gains, dtype=float))
+    g = np.atleast_2d(np.asarray(designed.outer.as_tuple() if outer_gains is None else outer_gains, dtype=float))
+    pps = np.atleast_2d(np.array([pack_plant_params(q) for q in (param_sets or [p])]))
+    n = max(g.shape[0], pps.shape[0])
+    for name, rows in (("outer_gains", g), ("param_sets", pps)):
+        if rows.shape[0] not in (1, n):
+            raise InputError(f"{name}: {rows.shape[0]} rows; give 1 or {n}")
+    g = np.broadcast_to(g, (n, 3))
+    pp = np.ascontiguousarray(np.broadcast_to(pps, (n, pps.shape[1])))
     base_cp = pack_controller_params(designed, opts, p)
-    cp = np.repeat(base_cp[None, :], g.shape[0], axis=0)
+    cp = np.repeat(base_cp[None, :], n, axis=0)
     cp[:, K.C_KPO], cp[:, K.C_KIO], cp[:, K.C_KDO] = g[:, 0], g[:, 1], g[:, 2]
-    pp = np.repeat(pack_plant_params(p)[None, :], g.shape[0], axis=0)
     kind = K.LINEAR if plant == "linear" else K.NONLINEAR
     dur = duration or scenario.duration
     n_steps = int(round(dur / opts.sample_time))
     ref_t, ref_x, ref_y = scenario.ref_arrays()
-    summary = np.zeros((g.shape[0], 7))
+    summary = np.zeros((n, 7))
     n_sub = max(1, int(np.ceil(opts.sample_time / MAX_SUBSTEP - 1e-9)))
     sc = replace(scenario, duration=dur)
     K.run_batch(kind, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y, sc.push_array(), n_steps, n_sub,
