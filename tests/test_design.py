@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ballplate import paper
-from ballplate.design import (Gains, Spec, analyse_outer_gains, critical_ki, damping_ratio, design_cascade,
-                              design_pid_pole_placement, desired_polynomial, inner_closed_loop, natural_frequency,
+from ballplate.design import (Gains, Spec, analyse_outer_gains, damping_ratio, design_cascade,
+                              design_pid_pole_placement, inner_closed_loop, natural_frequency,
                               outer_closed_loop)
 from ballplate.errors import InputError
 

@@ -1,4 +1,3 @@
-import math
 
 import control as ct
 import numpy as np

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .control import CascadeGains, ControllerOptions, pack_controller_params
+from .control import CascadeGains, pack_controller_params
 from .params import Params, default_params
 from .plants import NonlinearPlant, pack_plant_params
 from .sim import kernel as K

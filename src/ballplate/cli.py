@@ -57,7 +57,7 @@ def _spec(loop: str, mp: float, ts: float, pole_factor: float):
 
 def _cmd_design(args) -> int:
     from . import paper
-    from .design import Spec, design_cascade
+    from .design import design_cascade
     from .params import load_params
     p = load_params(args.params)
     res = design_cascade(p, _spec("inner", args.inner_mp, args.inner_ts, args.pole_factor),
@@ -145,7 +145,6 @@ def _cmd_scenarios(args) -> int:
 
 def _simulation_options(args, sc):
     from dataclasses import replace
-    from .control import ControllerOptions
     kw = {}
     if getattr(args, "derivative", None):
         kw["derivative"] = args.derivative

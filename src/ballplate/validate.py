@@ -12,7 +12,6 @@ The fit is MATLAB's: 100·(1 - ||y - ŷ|| / ||y - mean(y)||) (normalised root-me
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import control as ct
 import numpy as np
