@@ -331,7 +331,7 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
-def _register_bench(sub) -> None:
+def _register_validate_reproduce_bench(sub) -> None:
     sp = sub.add_parser("reproduce", help="the whole paper end to end: report.html, results.json, figures, videos")
     sp.add_argument("--out", metavar="DIR", default="ballplate-report")
     sp.add_argument("--params", metavar="FILE")
@@ -389,7 +389,7 @@ def _register_hmi(sub) -> None:
     sp.set_defaults(func=_cmd_hmi)
 
 
-_EXTRA: list = [_register_sim, _register_bench, _register_hmi]
+_EXTRA: list = [_register_sim, _register_validate_reproduce_bench, _register_hmi]
 
 
 def main(argv: list[str] | None = None) -> int:
