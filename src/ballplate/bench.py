@@ -149,7 +149,7 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
                   rng.uniform(0.5, 1.2, batch_runs) * d.kd]
         batch_simulate(sc, g[:2], duration=0.5)
         t0 = time.perf_counter()
-        summary = batch_simulate(sc, g, duration=duration)
+        summary = batch_simulate(sc, g, duration=duration, progress=progress is not None)
         t_batch = time.perf_counter() - t0
         res.update({"batch_runs": batch_runs, "batch_s": t_batch, "batch_runs_per_s": batch_runs / t_batch,
                     "batch_settled_fraction": float(np.mean(np.isfinite(summary[:, 2]))),

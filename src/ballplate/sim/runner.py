@@ -210,7 +210,8 @@ def write_outputs(res: SimResult, out: Path, metrics: dict | None = None) -> lis
 
 def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
                    params: Params | None = None, param_sets: list[Params] | None = None,
-                   options: ControllerOptions | None = None, duration: float | None = None) -> np.ndarray:
+                   options: ControllerOptions | None = None, duration: float | None = None,
+                   progress: bool = False) -> np.ndarray:
     """Run the scenario once per gain set and/or parameter set, in parallel, compiled.
 
     Parameters
@@ -218,6 +219,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the §IV-E design.
     param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
+    progress : show a progress bar (the runs go in chunks; the numbers are the same).
 
     Returns the kernel's summary (N x 7), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
@@ -245,6 +247,13 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     summary = np.zeros((n, 7))
     n_sub = max(1, int(np.ceil(opts.sample_time / MAX_SUBSTEP - 1e-9)))
     sc = replace(scenario, duration=dur)
-    K.run_batch(kind, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y, sc.push_array(), n_steps, n_sub,
-                0.02, min(sc.first_event_after_start, dur + opts.sample_time), summary)
+    t_window = min(sc.first_event_after_start, dur + opts.sample_time)
+    chunk = max(64, n // 40) if progress else n
+    from tqdm import tqdm
+    with tqdm(total=n, desc="batch", unit="run", disable=not progress) as bar:
+        for i in range(0, n, chunk):
+            j = min(n, i + chunk)
+            K.run_batch(kind, np.zeros(K.NS), pp[i:j], cp[i:j], ref_t, ref_x, ref_y, sc.push_array(), n_steps,
+                        n_sub, 0.02, t_window, summary[i:j])
+            bar.update(j - i)
     return summary
