@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
 import math
 import time
 import traceback
@@ -473,7 +474,7 @@ def discussion(ctx) -> list[str]:
         out.append(
             "<b>Choices the paper leaves open.</b> The derivative acts on the measurement (the default; `--derivative "
             "error` is kept): on the linear plant test 4 overshoots "
-            f"{ctx.get('whatif', {}).get('test4_linear_overshoot_pct', {}).get('measurement', float('nan')):.2f} % so and "
+            f"{ctx.get('whatif', {}).get('test4_linear_overshoot_pct', {}).get('measurement', float('nan')):.2f} % that way, and "
             f"{ctx.get('whatif', {}).get('test4_linear_overshoot_pct', {}).get('error', float('nan')):.1f} % with the "
             "derivative on the error, whose zero at -K<sub>P</sub>/K<sub>D</sub> = "
             f"{(d or {}).get('test4_error_zero', float('nan')):.2f} 1/s overshoots even an overdamped loop. "
@@ -519,7 +520,7 @@ def write_report(ctx, rows: list[Row]) -> Path:
     videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="480" src="{html.escape(v.name)}"></video>'
                      for v in ctx.get("videos", []))
     fails = "".join(f"<li><b>{html.escape(n)}</b>: <pre>{html.escape(e)}</pre></li>" for n, e in ctx["failures"])
-    disc = "".join(f"<p>{p}</p>" for p in discussion(ctx) if p)
+    disc = "".join("<p>" + re.sub(r"`([^`]+)`", r"<code>\1</code>", p) + "</p>" for p in discussion(ctx) if p)
     doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>ballplate reproduction report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}}table{{border-collapse:collapse;font-size:13px}}
 td,th{{border:1px solid #bbb;padding:3px 6px;vertical-align:top}}figure{{display:inline-block;margin:6px}}img{{max-width:520px}}
