@@ -19,9 +19,6 @@ from .models.ball import ball_plant_gain
 from .models.motor import identified_motor_tf
 from .params import Params, check_number, default_params
 
-OUTER_SIGN = -1.0  # θ_ref = OUTER_SIGN * PID(x_ref - x); see module docstring
-
-
 @dataclass(frozen=True)
 class Spec:
     """A time-domain spec for one loop: overshoot (percent), 2 % settling time (s), pole factor."""
@@ -68,7 +65,7 @@ def desired_polynomial(zeta: float, wn: float, pole_factor: float) -> np.ndarray
 
 def double_integrator_plant(tf: ct.TransferFunction) -> tuple[float, float]:
     """(b, a) of a plant written b/(s² + a s), the form the coefficient matching of eq. (29)-(30)
-    and (34)-(35) needs; a negative b (eq. 6) is returned as its magnitude (see OUTER_SIGN)."""
+    and (34)-(35) needs; a negative b (eq. 6) is returned as its magnitude (see the module docstring)."""
     num = np.trim_zeros(np.atleast_1d(np.squeeze(tf.num[0][0])), "f")
     den = np.atleast_1d(np.squeeze(tf.den[0][0]))
     if len(num) != 1 or len(den) != 3 or abs(den[2]) > 1e-12 * max(1.0, abs(den[1])):
@@ -116,7 +113,7 @@ def inner_closed_loop(g: Gains, motor: ct.TransferFunction, derivative: str = "m
 def outer_closed_loop(g_out: Gains, ball_gain: float, inner: ct.TransferFunction | None = None,
                       derivative: str = "measurement") -> ct.TransferFunction:
     """x/x_ref of the outer loop around ``inner`` (θ/θ_ref); ``inner=None`` is the ideal inner loop of
-    Fig. 20 (θ = θ_ref). The negative ball gain and OUTER_SIGN cancel, so the loop is built with +b."""
+    Fig. 20 (θ = θ_ref). The negative ball gain and the outer loop's sign cancel, so the loop is built with +b."""
     plant = ct.tf([ball_gain], [1.0, 0.0, 0.0])
     if inner is not None:
         plant = inner * plant

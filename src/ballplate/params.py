@@ -206,11 +206,6 @@ def default_params() -> Params:
 _SECTIONS = {f.name: f.type for f in fields(Params)}
 
 
-def _section_class(name: str) -> type:
-    return {"ball": Ball, "platform": Platform, "linkage": Linkage, "motor": Motor,
-            "identified_motor": IdentifiedMotor, "environment": Environment, "sensor": Sensor}[name]
-
-
 def check_number(where: str, value: Any, *, positive: bool = True, minimum: float | None = None,
                  maximum: float | None = None, unit: str = "") -> float:
     """Return ``value`` as float or raise :class:`InputError` naming ``where``."""

@@ -324,7 +324,7 @@ def build_rows(ctx) -> list[Row]:
             st1 = max(a["settling_time_s"] or math.inf for a in m1["axes"].values())
             pi_zero = ctx["design"]["pi_zero"] if "design" in ctx else float("nan")
             out.append(claim_row(f"test1 ({plant}): settling near the designed 3.5 s (§VI-VII)", "3.5 s achieved",
-                                 st1, "s", st1 <= 3.5 * 1.1,
+                                 st1, "s", st1 <= paper.DESIGN_SETTLING_OUTER_S * 1.1,
                                  f"the design's poles assume no zeros; the PI zero at -K_I/K_P = {pi_zero:.2f} 1/s "
                                  "sits by the dominant poles and slows the tail"))
             os1 = m1["axes"]["x"]["overshoot_pct"]

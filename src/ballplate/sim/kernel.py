@@ -98,14 +98,6 @@ def derivatives(kind, s, vx, vy, fx, fy, pp):
     return (xd, xdd, yd, ydd, s[5], thdd_x, did_x, s[8], thdd_y, did_y)
 
 
-@nb.njit(cache=True, fastmath=FAST)
-def rhs(kind, s, vx, vy, fx, fy, pp, ds):
-    """``derivatives`` for an array state, written into ``ds`` (for callers outside the loop)."""
-    d = derivatives(kind, _tup(s), vx, vy, fx, fy, pp)
-    for i in range(NS):
-        ds[i] = d[i]
-
-
 @nb.njit(cache=True, fastmath=FAST, inline="always")
 def _tup(s):
     return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
