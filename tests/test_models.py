@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ballplate import paper
-from ballplate.models import (LinkageGeometry, ball_acceleration, ball_plant_gain, ball_tf, identified_motor_tf,
+from ballplate.models import (LinkageGeometry, ball_plant_gain, ball_tf, identified_motor_tf,
                               linear_platform_angle, motor_first_order, motor_first_order_tf, motor_speed_tf)
 from ballplate.params import default_params
 
@@ -25,14 +25,6 @@ def test_ball_tf_is_negative_double_integrator():
     t = np.linspace(0, 1, 11)
     r = ct.step_response(g, t)
     assert r.outputs == pytest.approx(-ball_plant_gain(P) * t**2 / 2, abs=1e-9)
-
-
-def test_nonlinear_reduces_to_linearization():
-    # small angle, no rotation rate: eq. (1) ẍ = -m g α / (I/r² + m)
-    a = 1e-4
-    assert ball_acceleration(0.05, a, 0.0, P) == pytest.approx(-9.80665 * a / 1.4, rel=1e-7)
-    # centripetal term m x α̇² / (m + I/r²)
-    assert ball_acceleration(0.05, 0.0, 2.0, P) == pytest.approx(0.05 * 4 / 1.4)
 
 
 def test_linkage_small_angle_is_eq2():

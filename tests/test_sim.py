@@ -147,12 +147,14 @@ def test_tests_1_to_3_nonlinear(name):
 
 def test_test4_no_overshoot():
     # exact on the linear plant and on the nonlinear one without motor friction; with the datasheet's
-    # Coulomb friction the ball hunts by less than the 1 mm settling band
+    # dry friction the loop hunts (a stick-slip limit cycle, see test_plants_agree_with_friction)
     assert _metrics("test4", plant="linear")["axes"]["x"]["overshoot_pct"] < 0.05
     nofric = P.with_overrides({"motor": {"friction_torque": 0.0}})
-    assert _metrics("test4", params=nofric)["axes"]["x"]["overshoot_pct"] < 0.05
-    m = _metrics("test4")
-    assert m["axes"]["x"]["overshoot_pct"] * 0.5 < 1.0  # percent of 50 mm -> mm
+    m = _metrics("test4", params=nofric)
+    assert m["axes"]["x"]["overshoot_pct"] < 0.05
+    assert m["axes"]["x"]["ball_ripple_mm"] < 0.01
+    hunting = _metrics("test4")
+    assert hunting["axes"]["x"]["motor_ripple_deg"] > 5.0
 
 
 @pytest.mark.parametrize("plant", ["linear", "nonlinear"])
@@ -218,7 +220,7 @@ def test_simulate_cli_json_and_out(run_cli, tmp_path):
     for k in ("reference_mm", "final_mm", "rise_time_s", "settling_time_s", "overshoot_pct", "steady_state_error_mm"):
         assert k in m["axes"]["x"]
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0]
-    assert header == "t,x,y,x_ref,y_ref,theta_x,theta_y,alpha_x,alpha_y,volt_x,volt_y,force_x,force_y"
+    assert header == "t,x,y,x_ref,y_ref,theta_x,theta_y,alpha_x,alpha_y,volt_x,volt_y,force_x,force_y,normal_force"
     for f in ("metrics.json", "position.png", "motor.png", "voltage.png", "path.png"):
         assert (tmp_path / f).stat().st_size > 1000
 
@@ -253,7 +255,11 @@ def test_batch_matches_single_runs():
         m = res.metrics()
         i_end = np.searchsorted(res.t, sc.first_event_after_start) - 1
         assert row[0] == pytest.approx(res.col("x")[i_end], abs=1e-12)
-        assert row[2] == pytest.approx(m["axes"]["x"]["settling_time_s"], abs=1.5e-3)
+        st = m["axes"]["x"]["settling_time_s"]
+        if st is None:
+            assert np.isnan(row[2])      # both say: never settled
+        else:
+            assert row[2] == pytest.approx(st, abs=1.5e-3)
         assert math.isnan(row[6])
 
 

@@ -1,5 +1,5 @@
 """Linear analysis of the cascade on the *coupled* plant: the ball on the tilting plate with the
-plate's angular acceleration acting on the rolling ball (c·α̈, see ``sim.kernel._axis_accel``), the
+plate's angular acceleration acting on the rolling ball (c·α̈, derived in ``models.derivation``), the
 platform's inertia on the motor, and the armature circuit, linearised at the centre.
 
 This explains what the multibody plant shows: measured in the platform's axes, the ball's
@@ -17,7 +17,7 @@ from scipy.linalg import block_diag
 
 from .design import Gains
 from .params import Params, default_params
-from .plants import motor_side_inertia, platform_inertia
+from .models.constants import motor_side_inertia, platform_inertia
 
 
 def coupled_axis_plant(p: Params | None = None, *, sensor: str | None = None) -> ct.StateSpace:

@@ -17,10 +17,11 @@ import time
 
 import numpy as np
 
-from .control import CascadeGains, pack_controller_params
+from .control import CascadeGains, controller_record, pid
 from .params import Params, default_params
-from .plants import NonlinearPlant, pack_plant_params
-from .sim import kernel as K
+from .plants import NonlinearPlant
+from .plants import compiled as pc
+from .sim import loop
 from .sim.runner import batch_simulate, simulate
 from .sim.scenario import load_scenario
 
@@ -39,30 +40,30 @@ def python_control_run(sc, p: Params, duration: float):
     import control as ct
     opts = sc.controller
     ts = opts.sample_time
-    cp = pack_controller_params(CascadeGains.designed(p), opts, p)
+    c = controller_record(CascadeGains.designed(p), opts, p)[0]
     plant = NonlinearPlant(p)
-    pp, n_sub = plant.pp, plant.n_sub(ts)
-    out = np.zeros(4)
+    rec, n_sub = plant.record, plant.n_sub(ts)
+    n_cs = pid.new_state().size
 
     def update(t, x, u, params):
-        s, cs = x[:K.NS].copy(), x[K.NS:].copy()
-        xm, ym = K.measure(K.NONLINEAR, s, pp)
-        K.cascade_step(cs, cp, xm, ym, s[4], s[7], u[0], u[1], out)
-        K.plant_step(K.NONLINEAR, s, out[0], out[1], u[2], u[3], ts, n_sub, pp)
-        return np.concatenate([s, cs])
+        s, cs = x[:pc.NS].copy(), x[pc.NS:].reshape(4, 3).copy()
+        xm, ym = pc.measure(pc.NONLINEAR, s, rec)
+        vx, vy, _, _ = pid.cascade_step(cs, c, xm, ym, s[4], s[7], u[0], u[1])
+        pc.plant_step(pc.NONLINEAR, s, vx, vy, u[2], u[3], ts, n_sub, rec)
+        return np.concatenate([s, cs.ravel()])
 
     def output(t, x, u, params):
-        return np.array(K.measure(K.NONLINEAR, x[:K.NS], pp))
+        return np.array(pc.measure(pc.NONLINEAR, x[:pc.NS], rec))
 
-    sys = ct.nlsys(update, output, states=K.NS + K.NCS, inputs=4, outputs=2, dt=ts, name="ballplate")
+    sys = ct.nlsys(update, output, states=pc.NS + n_cs, inputs=4, outputs=2, dt=ts, name="ballplate")
     n = int(round(duration / ts))
     t = np.arange(n + 1) * ts
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
-    u = np.array([[*K.reference_at(tk, ref_t, ref_x, ref_y), *K.push_at(tk, pushes)] for tk in t]).T
-    cs0 = np.zeros(K.NCS)
-    K.controller_reset(cs0, cp, 0.0, 0.0, 0.0, 0.0)
-    x0 = np.concatenate([np.zeros(K.NS), cs0])
+    u = np.array([[*loop.reference_at(tk, ref_t, ref_x, ref_y), *loop.push_at(tk, pushes)] for tk in t]).T
+    cs0 = pid.new_state()
+    pid.controller_reset(cs0, 0.0, 0.0, 0.0, 0.0)
+    x0 = np.concatenate([np.zeros(pc.NS), cs0.ravel()])
     return t, ct.input_output_response(sys, t, u, x0).outputs
 
 
@@ -110,15 +111,19 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     say("compiling / warming up")
     simulate(sc, duration=1.0)
     # ours: the fused loop, timed without the Python set-up around it
-    pp = pack_plant_params(p)
-    cp = pack_controller_params(CascadeGains.designed(p), sc.controller, p)
+    prec = NonlinearPlant(p).record
+    c = controller_record(CascadeGains.designed(p), sc.controller, p)[0]
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
     n = int(round(duration / sc.controller.sample_time))
-    rec = np.zeros((n + 1, len(K.COLUMNS)))
-    K.run_closed_loop(K.NONLINEAR, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y, pushes, n, 1, 1, rec)
-    t_kernel = _best(lambda: K.run_closed_loop(K.NONLINEAR, np.zeros(K.NS), pp, cp, ref_t, ref_x, ref_y,
-                                               pushes, n, 1, 1, rec), 7)
+    n_sub = pc.substeps(sc.controller.sample_time)
+    rec = np.zeros((n + 1, len(loop.COLUMNS)))
+
+    def fused():
+        loop.run_compiled(pc.NONLINEAR, np.zeros(pc.NS), prec, c, ref_t, ref_x, ref_y, pushes, n, n_sub, 1, rec)
+
+    fused()
+    t_kernel = _best(fused, 7)
     t_api = _best(lambda: simulate(sc, duration=duration), 3)
     ours = simulate(sc, duration=duration)
     say("python-control input_output_response, the same model in plain Python (takes a while)")
@@ -158,11 +163,30 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
         say(f"HMI simulation thread for {hmi_seconds:g} s of wall time")
         res.update(hmi_realtime(p, hmi_seconds))
     if multibody:
-        try:
-            from .plants.multibody import bench_multibody
-        except ImportError:
-            pass
-        else:
-            say("multibody: closed loop against raw mj_step")
-            res.update(bench_multibody(p))
+        say("multibody: closed loop against raw mj_step")
+        res.update(bench_multibody(p))
     return res
+
+
+def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
+    """Closed loop on the MuJoCo plant against raw ``mj_step`` on the same model, same process."""
+    import mujoco
+    from .plants.multibody import MultibodyPlant
+    p = p or default_params()
+    sc = load_scenario("test1")
+    simulate(sc, plant="multibody", params=p, duration=0.2)
+    t0 = time.perf_counter()
+    simulate(sc, plant="multibody", params=p, duration=duration)
+    t_closed = time.perf_counter() - t0
+    plant = MultibodyPlant(p)
+    plant.reset()
+    n = int(round(duration / plant.timestep))
+    mj, d = plant.model, plant.data
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(mj, d)
+    t_raw = time.perf_counter() - t0
+    return {"multibody_realtime_factor": duration / t_closed,
+            "multibody_step_rate_ratio_vs_mj_step": t_raw / t_closed,
+            "multibody_closed_loop_step_us": t_closed / n * 1e6, "mj_step_us": t_raw / n * 1e6,
+            "multibody_timestep_s": plant.timestep}

@@ -182,7 +182,8 @@ def _print_metrics(m: dict) -> None:
 def _cmd_simulate(args) -> int:
     from pathlib import Path
     from .params import load_params
-    from .sim.runner import simulate, write_outputs
+    from .report.figures import write_outputs
+    from .sim.runner import simulate
     from .sim.scenario import load_scenario
     from .params import check_number
     p = load_params(args.params)

@@ -66,16 +66,20 @@ def motor_step_data(p: Params, *, volts: float = 12.0, duration: float = 0.4, ts
                     coulomb: bool = False) -> dict:
     """Speed and angle of the full motor model, eq. (8)-(11), for a voltage step (Fig. 16).
 
-    ``coulomb=True`` adds the datasheet's friction torque (smoothed as in the nonlinear plant).
+    ``coulomb=True`` adds the datasheet's dry friction (``models.friction``): the rotor stays still
+    until K_t·i exceeds T_f, then feels T_f against its motion (a step of ``volts`` >= 0 never
+    reverses it).
     """
-    from .plants import FRICTION_SMOOTHING
+    if volts < 0:
+        raise ValueError("volts: the step must be >= 0")
     m = p.motor
+    tf = m.friction_torque if coulomb else 0.0
 
     def f(t, s):
         i, w, th = s
-        fr = m.friction_torque * math.tanh(w / FRICTION_SMOOTHING) if coulomb else 0.0
-        return [(volts - m.resistance * i - m.back_emf_constant * w) / m.inductance,
-                (m.torque_constant * i - m.viscous_damping * w - fr) / m.rotor_inertia, w]
+        drive = m.torque_constant * i - m.viscous_damping * w
+        acc = (drive - tf) / m.rotor_inertia if (w > 0.0 or drive > tf) else 0.0
+        return [(volts - m.resistance * i - m.back_emf_constant * w) / m.inductance, acc, w]
 
     t = np.arange(int(round(duration / ts)) + 1) * ts
     sol = solve_ivp(f, (0, t[-1]), [0.0, 0.0, 0.0], t_eval=t, method="Radau", rtol=1e-9, atol=1e-9)

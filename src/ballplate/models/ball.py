@@ -1,26 +1,13 @@
-"""Ball on the plate (§IV-B): the nonlinear equation before (1), its linearization (1)-(5) and the
-transfer functions (6)-(7), (21)-(22)."""
+"""Ball on the plate (§IV-B): the linearization (1)-(5) and the transfer functions (6)-(7), (21)-(22).
+
+The nonlinear equations of the ball on the two-axis plate are derived with the rest of the mechanism
+in ``models.derivation``."""
 
 from __future__ import annotations
-
-import math
 
 import control as ct
 
 from ..params import Params
-
-
-def ball_acceleration(x: float, alpha: float, alpha_dot: float, p: Params, *, y: float = 0.0,
-                      beta_dot: float = 0.0, force: float = 0.0) -> float:
-    """Ball acceleration along one plate axis, in the plate frame (equation before (1)).
-
-    ``(I_b/r² + m) ẍ = m (x α̇² + y α̇ β̇) - m g sin α + F``; the ``y α̇ β̇`` term is the coupling to the
-    other tilt axis (zero in the paper's 2-D reduction, Fig. 2) and ``F`` an external push on the ball.
-    """
-    b = p.ball
-    m_eff = b.mass * (1.0 + b.inertia_factor)
-    return (b.mass * (x * alpha_dot**2 + y * alpha_dot * beta_dot)
-            - b.mass * p.environment.gravity * math.sin(alpha) + force) / m_eff
 
 
 def ball_plant_gain(p: Params) -> float:

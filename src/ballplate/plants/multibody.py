@@ -35,34 +35,42 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering on machines with no display
 import mujoco  # noqa: E402
 
+from ..errors import InputError  # noqa: E402
 from ..params import Params, default_params  # noqa: E402
-from ..sim import kernel as K  # noqa: E402
-from . import Measurement  # noqa: E402
+from .base import Measurement  # noqa: E402
 
 PIVOT_HEIGHT = 0.08   # m, base to universal-joint centre (not in Table I; it changes nothing dynamic)
-TIMESTEP = 1e-3       # s
+TIMESTEP = 2.5e-4     # s: MuJoCo integrates to first order; at 1 ms its error reaches 0.2 mm on test 3 (0.25 ms: 0.06)
 # equality constraints (the closed loops, the validation's locked motor) close to rigid, like
 # Simscape's ideal joints: with MuJoCo's default impedance the linkage gives way by 0.05° under the
 # ball's weight, which alone adds 3 mm to the plant validation's error
-EQUALITY = 'solref="0.002 1" solimp="0.999 0.9999 0.0001"'
+# Every constraint is made as stiff as MuJoCo allows at the step (time constant 2 steps, critically
+# damped; impedance near 1): the paper's Simscape joints and contact are ideal.
+RIGID_IMP = "0.999 0.9999 0.0001"
 EQUALITY_MUJOCO_DEFAULT = 'solref="0.002 1"'
-CONTACT = {"friction": "1 0.005 0.0001", "solref": "0.002 1", "solimp": "0.95 0.99 0.0005", "condim": "4"}
+# the motors' dry friction (frictionloss) as stiff as the equality constraints, so that a stuck motor
+# stays stuck (``models.friction``): with MuJoCo's default (solreffriction 0.02) it creeps under load
+CONTACT = {"friction": "1 0.005 0.0001", "solimp": "0.95 0.99 0.0005", "condim": "4"}
 
 
 def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | None = None,
-               rigid_joints: bool = True) -> str:
+               rigid_joints: bool = True, timestep: float = TIMESTEP, integrator: str = "implicitfast") -> str:
     """The MJCF of the mechanism from the parameters (no number copied by hand).
 
     ``lock_motors=(θx, θy)`` adds equality constraints holding both motor joints at those angles
     (the plant validation of Fig. 14 holds the x motor at 1°). ``rigid_joints=False`` keeps MuJoCo's
     default constraint impedance (to show what joint compliance does).
     """
-    eq = EQUALITY if rigid_joints else EQUALITY_MUJOCO_DEFAULT
+    tc = 2.0 * timestep
+    eq = f'solref="{tc} 1" solimp="{RIGID_IMP}"' if rigid_joints else EQUALITY_MUJOCO_DEFAULT
+    friction = f'solreffriction="{tc} 1" solimpfriction="{RIGID_IMP}"'
     p = p or default_params()
     pl, lk, b, m = p.platform, p.linkage, p.ball, p.motor
     big_l, d, l, t = pl.lever_arm, lk.driving_link, lk.coupler, pl.thickness
     half = pl.side / 2
-    z_ball = t / 2 + b.radius
+    top = pl.pivot_depth           # the plate's top surface above the tilt axes
+    z_ball = top + b.radius
+    i_ball = b.inertia_factor * b.mass * b.radius**2
     frictionloss = m.friction_torque
     link_r, coup_r = 0.002, 0.0015
 
@@ -75,7 +83,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
         return f"""
     <body name="link_{axis}" pos="{sx} {sy} {PIVOT_HEIGHT + sz}">
       <joint name="{name_j}" type="hinge" axis="{axis_vec}" armature="{m.rotor_inertia}"
-             damping="{m.viscous_damping}" frictionloss="{frictionloss}"/>
+             damping="{m.viscous_damping}" frictionloss="{frictionloss}" {friction}/>
       <geom name="link_{axis}_geom" type="capsule" fromto="0 0 0 {tip}" size="{link_r}" mass="{lk.driving_link_mass}"
             rgba="0.75 0.75 0.8 1" contype="0" conaffinity="0"/>
       <geom type="cylinder" fromto="{'0 -0.006 0 0 0.006 0' if axis == 'x' else '-0.006 0 0 0.006 0 0'}" size="0.006"
@@ -94,7 +102,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     c = CONTACT
     return f"""<mujoco model="ballplate">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{TIMESTEP}" gravity="0 0 {-p.environment.gravity}" integrator="implicitfast"
+  <option timestep="{timestep}" gravity="0 0 {-p.environment.gravity}" integrator="{integrator}"
           cone="elliptic" impratio="10" jacobian="dense"/>
   <visual><global offwidth="1280" offheight="960"/><quality shadowsize="1024"/></visual>
   <asset>
@@ -113,9 +121,9 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
       <geom type="sphere" size="0.004" mass="0.0001" rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
       <body name="platform">
         <joint name="tilt_y" type="hinge" axis="1 0 0" damping="1e-6"/>
-        <geom name="plate" type="box" size="{half} {half} {t / 2}" mass="{pl.mass}" material="glass"
-              friction="{c['friction']}" solref="{c['solref']}" solimp="{c['solimp']}" condim="{c['condim']}"/>
-        <site name="ref" pos="0 0 {t / 2 + 0.0002}" type="cylinder" size="0.012 0.0002" rgba="1 0.2 0.2 0.8"/>
+        <geom name="plate" type="box" pos="0 0 {top - t / 2}" size="{half} {half} {t / 2}" mass="{pl.mass}" material="glass"
+              friction="{c['friction']}" solref="{tc} 1" solimp="{c['solimp']}" condim="{c['condim']}"/>
+        <site name="ref" pos="0 0 {top + 0.0002}" type="cylinder" size="0.012 0.0002" rgba="1 0.2 0.2 0.8"/>
         <site name="attach_x" pos="{big_l} 0 0" size="0.002"/>
         <site name="attach_y" pos="0 {big_l} 0" size="0.002"/>
       </body>
@@ -124,8 +132,9 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     {motor("y")}
     <body name="ball" pos="0 0 {PIVOT_HEIGHT + z_ball}">
       <freejoint name="ball_free"/>
+      <inertial pos="0 0 0" mass="{b.mass}" diaginertia="{i_ball} {i_ball} {i_ball}"/>
       <geom name="ball_geom" type="sphere" size="{b.radius}" mass="{b.mass}" rgba="0.8 0.8 0.85 1"
-            friction="{c['friction']}" solref="{c['solref']}" solimp="{c['solimp']}" condim="{c['condim']}"/>
+            friction="{c['friction']}" solref="{tc} 1" solimp="{c['solimp']}" condim="{c['condim']}"/>
     </body>
   </worldbody>
   <equality>
@@ -162,13 +171,16 @@ class MultibodyPlant:
     """
 
     name = "multibody"
+    kind = "multibody"
     timestep = TIMESTEP
 
     def __init__(self, params: Params | None = None, *, lock_motors=None, capture_fps: float = 0.0,
-                 rigid_joints: bool = True):
+                 rigid_joints: bool = True, timestep: float = TIMESTEP, integrator: str = "implicitfast"):
         self.params = params or default_params()
+        self.timestep = float(timestep)
         self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.params, lock_motors=lock_motors,
-                                                                  rigid_joints=rigid_joints))
+                                                                  rigid_joints=rigid_joints, timestep=timestep,
+                                                                  integrator=integrator))
         self.data = mujoco.MjData(self.model)
         mj = self.model
         jid = lambda n: mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
@@ -185,9 +197,15 @@ class MultibodyPlant:
         h = self.model.opt.timestep
         decay = math.exp(-self._r * h / self._la)
         # [R, L_a, K_t, K_b, half side, world sensor?, current decay over a step, mean-current factor]
+        # [R, L_a, K_t, K_b, half side, world sensor?, current decay over a step, mean-current factor,
+        #  ball mass, gravity]
         self._mb = np.array([self._r, self._la, self._kt, self._kb, self.params.platform.side / 2,
-                             1.0 if self._world else 0.0, decay, (1.0 - decay) * self._la / (self._r * h)])
-        self._idx = np.array([self.ids.ball_body, self.ids.platform, *self._qadr, *self._vadr], dtype=np.int64)
+                             1.0 if self._world else 0.0, decay, (1.0 - decay) * self._la / (self._r * h),
+                             self.params.ball.mass, self.params.environment.gravity])
+        ball_dof = int(mj.jnt_dofadr[jid("ball_free")])
+        # [ball body, platform body, qpos of motor x, motor y, tilt x, tilt y, dof of motor x, motor y, ball dof]
+        self._idx = np.array([self.ids.ball_body, self.ids.platform, *self._qadr, *self._vadr, ball_dof],
+                             dtype=np.int64)
         self.current = np.zeros(2)
         self.capture_fps = capture_fps
         self.frames: list[tuple[float, np.ndarray, float, float]] = []
@@ -229,7 +247,7 @@ class MultibodyPlant:
         mujoco.mj_kinematics(self.model, d)
         qa = self.ids.ball_q
         xp = np.array([d.qpos[qa], d.qpos[qa + 1], 0.0])
-        xp[2] = self.params.platform.thickness / 2 + self.params.ball.radius
+        xp[2] = self.params.platform.pivot_depth + self.params.ball.radius
         pr = d.xmat[self.ids.platform].reshape(3, 3)
         d.qpos[qa:qa + 3] = d.xpos[self.ids.platform] + pr @ xp
         saved = self.model.opt.gravity.copy()
@@ -242,57 +260,32 @@ class MultibodyPlant:
         d.qvel[:] = 0.0
         d.time = 0.0
 
+    def steps_per_sample(self, dt: float) -> int:
+        """MuJoCo steps in ``dt`` s; a ``dt`` that is not a whole number of them is refused."""
+        h = self.model.opt.timestep
+        n = int(round(dt / h))
+        if n < 1 or abs(n * h - dt) > 1e-9 * max(1.0, dt):
+            raise InputError(f"sample_time: the multibody plant steps {h * 1e3:g} ms at a time; give a whole "
+                             f"multiple of {h:g} s, got {dt:g} s")
+        return n
+
     def step(self, volts, force, dt: float) -> Measurement:
-        """Advance ``dt`` (a multiple of the 1 ms MuJoCo step) with voltages and a push held.
+        """Advance ``dt`` (a whole multiple of the 1 ms MuJoCo step) with voltages and a push held.
 
         Each MuJoCo step is split: ``mj_step2`` integrates from the kinematics that ``mj_step1`` (or
         the reset's ``mj_forward``) computed for the current state, then ``mj_step1`` brings the
         kinematics up to the new state, so a measurement is never a step old.
         """
         d, mj = self.data, self.model
-        n = max(1, int(round(dt / mj.opt.timestep)))
+        n = self.steps_per_sample(dt)
         for _ in range(n):
-            _actuate(self._mb, self._idx, self.current, float(volts[0]), float(volts[1]), float(force[0]),
+            actuate(self._mb, self._idx, self.current, float(volts[0]), float(volts[1]), float(force[0]),
                      float(force[1]), d.qvel, d.xmat, d.ctrl, d.xfrc_applied)
             mujoco.mj_step2(mj, d)
             mujoco.mj_step1(mj, d)
         self.t += n * mj.opt.timestep
         self._capture()
         return self.measure()
-
-    def run_closed_loop(self, cp, ref_t, ref_x, ref_y, pushes, n_steps: int, record_every: int = 1):
-        """The cascade on this plant with the per-step arithmetic compiled (``_control_step``),
-        leaving Python only the two MuJoCo calls per step. Same sequence as the runner's generic
-        loop, so the same numbers. Needs the controller's sample time to equal the MuJoCo step.
-
-        Returns (rows of kernel.COLUMNS, fell_at or None, plate position when it fell or None).
-        """
-        d, mj = self.data, self.model
-        if abs(cp[K.C_TS] - mj.opt.timestep) > 1e-12:
-            raise ValueError("run_closed_loop needs sample_time == the MuJoCo step")
-        cs = np.zeros(K.NCS)
-        m0 = self.measure()
-        K.controller_reset(cs, cp, m0.x, m0.y, m0.theta_x, m0.theta_y)
-        rec = np.zeros((n_steps // record_every + 1, len(K.COLUMNS)))
-        io = np.zeros(4)
-        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
-        qpos, qvel, xpos, xmat, ctrl, xfrc = d.qpos, d.qvel, d.xpos, d.xmat, d.ctrl, d.xfrc_applied
-        mb, idx, cur = self._mb, self._idx, self.current
-        capture = self.capture_fps > 0
-        for k in range(n_steps + 1):
-            fell = _control_step(k, k < n_steps, record_every, cs, cp, mb, idx, cur, qpos, qvel, xpos, xmat, ctrl,
-                                 xfrc, ref_t, ref_x, ref_y, pushes, rec, io)
-            if capture:
-                self.reference = (io[0], io[1])
-                self._capture()
-            if fell:
-                rows = k // record_every + (1 if k % record_every == 0 else 0)
-                return rec[:rows], k * cp[K.C_TS], (io[2], io[3])
-            if k < n_steps:
-                step2(mj, d)
-                step1(mj, d)
-                self.t += mj.opt.timestep
-        return rec[:n_steps // record_every + 1], None, None
 
     def measure(self) -> Measurement:
         """Ball position per ``Params.sensor.frame`` and the motor angles, from the current state.
@@ -325,6 +318,10 @@ class MultibodyPlant:
         x, y = self.plate_position()
         return abs(x) <= half and abs(y) <= half
 
+    def normal_force(self, volts=None, force=None, dt: float = 0.0) -> float:
+        """The contact's normal force on the ball (N), from the ball's last acceleration."""
+        return float(normal_force_state(self._mb, self._idx, self.data.qacc, self.data.xmat))
+
     def set_reference(self, x: float, y: float) -> None:
         self.reference = (x, y)
 
@@ -336,7 +333,7 @@ class MultibodyPlant:
 
 # --- compiled per-step arithmetic ----------------------------------------------------------------
 @nb.njit(cache=True)
-def _actuate(mb, idx, cur, vx, vy, fx, fy, qvel, xmat, ctrl, xfrc):
+def actuate(mb, idx, cur, vx, vy, fx, fy, qvel, xmat, ctrl, xfrc):
     """Motor torques for one MuJoCo step and the push on the ball.
 
     The armature current of eq. (8) is integrated exactly over the step at this step's speed
@@ -357,7 +354,16 @@ def _actuate(mb, idx, cur, vx, vy, fx, fy, qvel, xmat, ctrl, xfrc):
 
 
 @nb.njit(cache=True)
-def _measure(mb, idx, qpos, xpos, xmat):
+def normal_force_state(mb, idx, qacc, xmat):
+    """The plate's normal force on the ball (N) from the ball's acceleration: m (a + g ẑ)·n, n the
+    plate's normal (the push lies in the plate). Zero or below: the ball has left the surface."""
+    pl, dof = idx[1], idx[8]
+    m, g = mb[8], mb[9]
+    return m * (qacc[dof] * xmat[pl, 2] + qacc[dof + 1] * xmat[pl, 5] + (qacc[dof + 2] + g) * xmat[pl, 8])
+
+
+@nb.njit(cache=True)
+def measure_state(mb, idx, xpos, xmat):
     """(sensor x, sensor y, plate x, plate y): the platform-to-ball vector in world axes and in the
     platform's axes (see ``MultibodyPlant.measure``)."""
     b, pl = idx[0], idx[1]
@@ -369,42 +375,6 @@ def _measure(mb, idx, qpos, xpos, xmat):
     if mb[5] > 0.5:
         return rx, ry, px, py
     return px, py, px, py
-
-
-@nb.njit(cache=True)
-def _control_step(k, act, record_every, cs, cp, mb, idx, cur, qpos, qvel, xpos, xmat, ctrl, xfrc,
-                  ref_t, ref_x, ref_y, pushes, rec, io):
-    """Sample k of the closed loop: measure, reference and push, cascade, record, plate check, then
-    (if ``act``) the motor torques and the push for the coming MuJoCo step. Returns True when the
-    ball has left the plate; ``io`` gets the reference and the plate position."""
-    t = k * cp[K.C_TS]
-    xm, ym, px, py = _measure(mb, idx, qpos, xpos, xmat)
-    xr, yr = K.reference_at(t, ref_t, ref_x, ref_y)
-    fx, fy = K.push_at(t, pushes)
-    out = np.empty(4)
-    thx, thy = qpos[idx[2]], qpos[idx[3]]
-    K.cascade_step(cs, cp, xm, ym, thx, thy, xr, yr, out)
-    if k % record_every == 0:
-        row = k // record_every
-        rec[row, 0] = t
-        rec[row, 1] = xm
-        rec[row, 2] = ym
-        rec[row, 3] = xr
-        rec[row, 4] = yr
-        rec[row, 5] = thx
-        rec[row, 6] = thy
-        rec[row, 7] = qpos[idx[4]]
-        rec[row, 8] = qpos[idx[5]]
-        rec[row, 9] = out[0]
-        rec[row, 10] = out[1]
-        rec[row, 11] = fx
-        rec[row, 12] = fy
-    io[0], io[1], io[2], io[3] = xr, yr, px, py
-    if abs(px) > mb[4] or abs(py) > mb[4]:
-        return True
-    if act:
-        _actuate(mb, idx, cur, out[0], out[1], fx, fy, qvel, xmat, ctrl, xfrc)
-    return False
 
 
 # --- video ----------------------------------------------------------------------------------------
@@ -440,28 +410,3 @@ def render_video(plant: MultibodyPlant, path, *, width: int = 640, height: int =
             w.append_data(frame)
             n += 1
     return n
-
-
-# --- speed ----------------------------------------------------------------------------------------
-def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
-    """Closed loop at the 1 ms step against raw ``mj_step`` on the same model, same process."""
-    import time
-    from ..sim.runner import simulate
-    from ..sim.scenario import load_scenario
-    p = p or default_params()
-    sc = load_scenario("test1")
-    simulate(sc, plant="multibody", params=p, duration=0.2)
-    t0 = time.perf_counter()
-    simulate(sc, plant="multibody", params=p, duration=duration)
-    t_closed = time.perf_counter() - t0
-    plant = MultibodyPlant(p)
-    plant.reset()
-    n = int(round(duration / TIMESTEP))
-    mj, d = plant.model, plant.data
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(mj, d)
-    t_raw = time.perf_counter() - t0
-    return {"multibody_realtime_factor": duration / t_closed,
-            "multibody_step_rate_ratio_vs_mj_step": t_raw / t_closed,
-            "multibody_closed_loop_step_us": t_closed / n * 1e6, "mj_step_us": t_raw / n * 1e6}

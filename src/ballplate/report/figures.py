@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+if TYPE_CHECKING:
+    from ..sim.runner import SimResult
 
 DPI = 110
 
@@ -174,3 +179,12 @@ def motor_figures(v: dict, out: Path) -> list[Path]:
     ax.legend(fontsize=8)
     paths.append(_save(fig, out / "inner_loop_step.png"))
     return paths
+
+
+def write_outputs(res: SimResult, out: Path, metrics: dict | None = None) -> list[Path]:
+    """timeseries.csv, metrics.json and the figures into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    res.write_csv(out / "timeseries.csv")
+    metrics = metrics or res.metrics()
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]

@@ -92,7 +92,7 @@ def _step_motor(ctx):
     import control as ct
     import numpy as np
     from ..models.motor import motor_speed_tf
-    from ..plants import motor_side_inertia, platform_inertia
+    from ..models.constants import motor_side_inertia, platform_inertia
     p = ctx["params"]
     poles = np.sort(np.real(ct.poles(motor_speed_tf(p.motor))))
     k = p.linkage.driving_link / p.platform.lever_arm
@@ -338,7 +338,13 @@ def build_rows(ctx) -> list[Row]:
                                  "the motors' Coulomb friction (datasheet) makes the loop hunt; "
                                  f"{nofric:.2f} % on the nonlinear plant without friction"))
             st4 = max(a["settling_time_s"] or math.inf for a in m4["axes"].values())
-            out.append(claim_row(f"test4 ({plant}): much faster than the design gains", "faster", st4, "s", st4 < st1))
+            rip4 = max(a["ball_ripple_mm"] or 0.0 for a in m4["axes"].values())
+            mrip4 = max(a["motor_ripple_deg"] or 0.0 for a in m4["axes"].values())
+            out.append(claim_row(f"test4 ({plant}): much faster than the design gains", "faster", st4, "s", st4 < st1,
+                                 "" if st4 < st1 else
+                                 f"the motors' dry friction (datasheet) makes this loop hunt: {rip4:.2f} mm of ball "
+                                 f"and {mrip4:.1f}° of motor ripple (peak to peak) before the first push, so the ball "
+                                 "leaves the 1 mm band again and again"))
             out.append(claim_row(f"test5 ({plant}): at the verge of destabilising (Fig. 33)", "verge", m5["stability"], "",
                                  not m5["stable"], "reference 20 mm: a 50 mm step throws the ball off"))
             r6, r4 = m6["axes"]["x"]["rise_time_s"], m4["axes"]["x"]["rise_time_s"]
@@ -348,10 +354,15 @@ def build_rows(ctx) -> list[Row]:
             st6 = max(a["settling_time_s"] or math.inf for a in m6["axes"].values())
             re6, im6 = max(ctx["design"]["tuned"]["test6"]["ideal_inner"]["poles"]) if "design" in ctx else (math.nan, 0)
             zeta6 = -re6 / math.hypot(re6, im6)
-            out.append(claim_row(f"test6 ({plant}): settling time of around 3 s (§VI)", "about 3 s", st6, "s",
-                                 2.0 <= st6 <= 4.0,
-                                 f"the ideal loop's poles {re6:.2f} ± {abs(im6):.2f}j predict 4/|Re| = {4 / -re6:.1f} s; "
-                                 "nothing in the model makes it slower"))
+            rip6 = max(a["ball_ripple_mm"] or 0.0 for a in m6["axes"].values())
+            mrip6 = max(a["motor_ripple_deg"] or 0.0 for a in m6["axes"].values())
+            why6 = (f"the ideal loop's poles {re6:.2f} ± {abs(im6):.2f}j predict 4/|Re| = {4 / -re6:.1f} s"
+                    + ("" if math.isfinite(st6) else
+                       f"; here the motors' dry friction makes the loop hunt ({rip6:.2f} mm of ball and "
+                       f"{mrip6:.1f}° of motor ripple, peak to peak, before the first push) and the ball never "
+                       "stays inside the 1 mm band"))
+            out.append(claim_row(f"test6 ({plant}): settling time of around 3 s (§VI)", "about 3 s",
+                                 st6 if math.isfinite(st6) else "never settles", "s", 2.0 <= st6 <= 4.0, why6))
             os6 = m6["axes"]["x"]["overshoot_pct"]
             out.append(claim_row(f"test6 ({plant}): overshoot slightly smaller than the original (§VI)",
                                  "smaller than test 1", {"test6_pct": os6, "test1_pct": os1}, "%", os6 < os1,

@@ -1,27 +1,29 @@
 """The closed-loop runner: a scenario, a plant, the cascade -> a time series and its metrics.
 
-Two paths give the same numbers: for the linear and nonlinear plants the whole loop runs compiled
-(``kernel.run_closed_loop``), and a plant may offer its own ``run_closed_loop`` (the MuJoCo plant
-does: the per-step arithmetic compiled, only MuJoCo's calls left in Python); for any other plant
-(your own object with ``reset``/``step``) the same compiled controller is stepped from Python.
+Every path takes the same samples (``sim.loop.sample``), so they give the same numbers: for the
+linear and nonlinear plants the whole loop runs compiled (``loop.run_compiled``); for the MuJoCo plant
+the samples are compiled and MuJoCo's calls stay in Python (``multibody_loop.run_multibody``); any
+other object satisfying ``plants.Plant`` is stepped from Python (the generic loop below).
 """
 
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from ..control import CascadeController, CascadeGains, ControllerOptions, pack_controller_params
+from ..control import CascadeGains, ControllerOptions, controller_record, controller_records
+from ..control import pid
 from ..design import Gains
 from ..errors import InputError
+from ..models.constants import plant_records
 from ..params import Params, default_params
-from ..plants import MAX_SUBSTEP, make_plant, pack_plant_params
-from . import kernel as K
+from ..plants import BATCH_PLANTS, check_plant_name, make_plant
+from ..plants import compiled as pc
+from . import loop
 from .metrics import oscillation_verdict, push_response, step_info
 from .scenario import Scenario
 
@@ -30,14 +32,14 @@ from .scenario import Scenario
 class SimResult:
     scenario: Scenario
     plant: str
-    data: np.ndarray            # rows of K.COLUMNS, SI units
+    data: np.ndarray            # rows of loop.COLUMNS, SI units
     fell_at: float | None       # time the ball left the plate (None: it stayed on)
     fell_position: tuple[float, float] | None  # where, in plate coordinates (m)
     gains: CascadeGains
     options: ControllerOptions
 
     def col(self, name: str) -> np.ndarray:
-        return self.data[:, K.COLUMNS.index(name)]
+        return self.data[:, loop.COLUMNS.index(name)]
 
     @property
     def t(self) -> np.ndarray:
@@ -49,7 +51,7 @@ class SimResult:
     def write_csv(self, path: Path) -> None:
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
-            w.writerow(K.COLUMNS)
+            w.writerow(loop.COLUMNS)
             for row in self.data:
                 w.writerow([f"{v:.9g}" for v in row])
 
@@ -67,7 +69,8 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
 
     Parameters
     ----------
-    plant : 'linear', 'nonlinear', 'multibody' or a plant object; default the scenario's.
+    plant : a registered name (``plants.PLANTS``) or any object satisfying ``plants.Plant``;
+        default the scenario's.
     gains : outer PID gains; default the scenario's, else the §IV-E design.
     options : controller options; default the scenario's.
     compiled : use the fused compiled loop where the plant allows it (same result, faster).
@@ -84,49 +87,52 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     designed = CascadeGains.designed(p)
     cg = CascadeGains(gains or sc.gains or designed.outer, designed.inner)
     ts = opts.sample_time
+    step = getattr(plant_obj, "timestep", None)
+    if step is not None and hasattr(plant_obj, "steps_per_sample"):
+        plant_obj.steps_per_sample(ts)  # refuses a sample time the plant cannot keep
     n_steps = int(round(sc.duration / ts))
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
+    crec = controller_record(cg, opts, p)
     m0 = plant_obj.reset(initial_state)
-    if compiled and hasattr(plant_obj, "kind") and plant_obj.kind in (K.LINEAR, K.NONLINEAR):
-        rec = np.zeros((n_steps // record_every + 1, len(K.COLUMNS)))
-        cp = pack_controller_params(cg, opts, p)
+    kind = getattr(plant_obj, "kind", None)
+    if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, pc.CompiledPlant):
+        rec = np.zeros((n_steps // record_every + 1, len(loop.COLUMNS)))
         state = plant_obj.state.copy()
-        rows, fell = K.run_closed_loop(plant_obj.kind, state, plant_obj.pp, cp, ref_t, ref_x,
+        rows, fell = loop.run_compiled(plant_obj.kind_code, state, plant_obj.record, crec[0], ref_t, ref_x,
                                        ref_y, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
         if fell < 0:
             return SimResult(sc, pname, data, None, None, cg, opts)
         return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts)
-    fast = getattr(plant_obj, "run_closed_loop", None)
-    if compiled and fast is not None and abs(ts - getattr(plant_obj, "timestep", -1.0)) < 1e-12:
-        data, fell_at, fell_pos = fast(pack_controller_params(cg, opts, p), ref_t, ref_x, ref_y, pushes,
-                                       n_steps, record_every)
+    if compiled and kind == "multibody":
+        from .multibody_loop import run_multibody
+        data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, pushes, n_steps,
+                                                record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts)
-    ctrl = CascadeController(cg, opts, p)
-    ctrl.reset(m0)
+    cs = pid.new_state()
+    pid.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
     m = m0
     show_ref = getattr(plant_obj, "set_reference", None)  # lets a recording plant mark the reference
     rows = []
     fell_at = fell_pos = None
     for k in range(n_steps + 1):
-        t = k * ts
-        xr, yr = K.reference_at(t, ref_t, ref_x, ref_y)
-        fx, fy = K.push_at(t, pushes)
-        u = ctrl.step(m, xr, yr)
+        t, xr, yr, fx, fy, vx, vy = loop.sample(k, cs, crec[0], m.x, m.y, m.theta_x, m.theta_y, ref_t, ref_x,
+                                                ref_y, pushes)
         if show_ref is not None:
             show_ref(xr, yr)
         if k % record_every == 0:
             ax, ay = plant_obj.platform_angles()
-            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, u[0], u[1], fx, fy))
+            fn = plant_obj.normal_force((vx, vy), (fx, fy), ts)
+            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, vx, vy, fx, fy, fn))
         if not plant_obj.ball_on_plate():
             fell_at, fell_pos = t, plant_obj.plate_position()
             break
         if k < n_steps:
-            m = plant_obj.step(u[:2], (fx, fy), ts)
+            m = plant_obj.step((vx, vy), (fx, fy), ts)
         if progress is not None and k % 500 == 0:
             progress(k / n_steps)
-    data = np.array(rows, dtype=float).reshape(-1, len(K.COLUMNS))
+    data = np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS))
     return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts)
 
 
@@ -155,6 +161,7 @@ def run_metrics(res: SimResult) -> dict:
             "undershoot_pct": _nan_none(info["undershoot"]),
             "peak_time_s": _nan_none(info["peak_time"]),
             "steady_state_error_mm": (final - r) * 1e3,
+            **_ripple(res, axis, win_end),
         }
     ex, ey = res.col("x") - res.col("x_ref"), res.col("y") - res.col("y_ref")
     radial = np.hypot(ex, ey)
@@ -188,24 +195,32 @@ def run_metrics(res: SimResult) -> dict:
         "derivative": res.options.derivative,
         "duration_s": float(t[-1]) if len(t) else 0.0,
     }
+    fn = res.col("normal_force")
+    lost = np.flatnonzero(fn <= 0.0)
+    out["contact"] = {"min_normal_force_n": float(np.nanmin(fn)) if len(fn) and np.isfinite(fn).any() else None,
+                      "lost_at_s": float(t[lost[0]]) if len(lost) else None}
     if not on_plate:
         out["left_plate"] = {"t_s": res.fell_at, "x_mm": res.fell_position[0] * 1e3,
                              "y_mm": res.fell_position[1] * 1e3}
     return out
 
 
+RIPPLE_WINDOW = 2.0  # s
+
+
+def _ripple(res: SimResult, axis: str, win_end: float) -> dict:
+    """Peak-to-peak of the motor angle and the ball over the last ``RIPPLE_WINDOW`` s before the first
+    push (or the run's end): what is left moving once the step has settled (a limit cycle shows here)."""
+    t = res.t
+    sel = (t >= win_end - RIPPLE_WINDOW - 1e-12) & (t < win_end - 1e-12)
+    if not sel.any() or t[sel][0] > win_end - RIPPLE_WINDOW + 0.01:
+        return {"motor_ripple_deg": None, "ball_ripple_mm": None}
+    return {"motor_ripple_deg": math.degrees(float(np.ptp(res.col(f"theta_{axis}")[sel]))),
+            "ball_ripple_mm": float(np.ptp(res.col(axis)[sel])) * 1e3}
+
+
 def _nan_none(v):
     return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
-
-
-def write_outputs(res: SimResult, out: Path, metrics: dict | None = None) -> list[Path]:
-    """timeseries.csv, metrics.json and the figures into ``out``."""
-    from ..report.figures import simulation_figures
-    out.mkdir(parents=True, exist_ok=True)
-    res.write_csv(out / "timeseries.csv")
-    metrics = metrics or res.metrics()
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    return [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]
 
 
 def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
@@ -221,31 +236,33 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
 
-    Returns the kernel's summary (N x 7), taken on the reference step before the first push: x, y
+    Returns the summary (N x 7, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
     settled), peak x, peak y (m, towards the reference); and the time the ball left the plate (s,
     NaN if never).
     """
     p = params or default_params()
+    check_plant_name(plant, "plant", BATCH_PLANTS)
     opts = _options_for(plant, options or scenario.controller)
     designed = CascadeGains.designed(p)
     g = np.atleast_2d(np.asarray(designed.outer.as_tuple() if outer_gains is None else outer_gains, dtype=float))
-    pps = np.atleast_2d(np.array([pack_plant_params(q) for q in (param_sets or [p])]))
-    n = max(g.shape[0], pps.shape[0])
-    for name, rows in (("outer_gains", g), ("param_sets", pps)):
+    if g.ndim != 2 or g.shape[1] != 3 or not np.all(np.isfinite(g)):
+        raise InputError("outer_gains: give finite (kp, ki, kd) rows")
+    prec = plant_records(param_sets or [p])
+    n = max(g.shape[0], prec.shape[0])
+    for name, rows in (("outer_gains", g), ("param_sets", prec)):
         if rows.shape[0] not in (1, n):
             raise InputError(f"{name}: {rows.shape[0]} rows; give 1 or {n}")
     g = np.broadcast_to(g, (n, 3))
-    pp = np.ascontiguousarray(np.broadcast_to(pps, (n, pps.shape[1])))
-    base_cp = pack_controller_params(designed, opts, p)
-    cp = np.repeat(base_cp[None, :], n, axis=0)
-    cp[:, K.C_KPO], cp[:, K.C_KIO], cp[:, K.C_KDO] = g[:, 0], g[:, 1], g[:, 2]
-    kind = K.LINEAR if plant == "linear" else K.NONLINEAR
+    prec = np.ascontiguousarray(np.broadcast_to(prec, (n,)))
+    crec = controller_records([(designed, opts)] * n, p)
+    crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
+    kind = pc.KIND_NAMES[plant]
     dur = duration or scenario.duration
     n_steps = int(round(dur / opts.sample_time))
     ref_t, ref_x, ref_y = scenario.ref_arrays()
-    summary = np.zeros((n, 7))
-    n_sub = max(1, int(np.ceil(opts.sample_time / MAX_SUBSTEP - 1e-9)))
+    summary = np.zeros((n, len(loop.SUMMARY)))
+    n_sub = pc.substeps(opts.sample_time)
     sc = replace(scenario, duration=dur)
     t_window = min(sc.first_event_after_start, dur + opts.sample_time)
     chunk = max(64, n // 40) if progress else n
@@ -253,7 +270,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     with tqdm(total=n, desc="batch", unit="run", disable=not progress) as bar:
         for i in range(0, n, chunk):
             j = min(n, i + chunk)
-            K.run_batch(kind, np.zeros(K.NS), pp[i:j], cp[i:j], ref_t, ref_x, ref_y, sc.push_array(), n_steps,
-                        n_sub, 0.02, t_window, summary[i:j])
+            loop.run_batch(kind, np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, sc.push_array(),
+                           n_steps, n_sub, 0.02, t_window, summary[i:j])
             bar.update(j - i)
     return summary

@@ -1,0 +1,117 @@
+"""The cascade PID of Fig. 19/22, per axis, for both axes (§IV-E, §IV-F): options, gains, the object.
+
+Outer: ball position -> motor-angle reference; inner: motor angle -> voltage. Sign convention:
+X/θ = -5gd/(7L)/s² is negative (eq. 6), so θ_ref = -PID_outer(x_ref - x); a ball short of its
+reference (x < x_ref) asks for θ < 0, which tilts the plate so that ẍ = -bθ > 0.
+
+Derivative placement: ``measurement`` (default) or ``error``. On the measurement, a reference step
+gives no derivative kick, and the closed loop keeps the poles of the design without the PID's zeros
+K_D s² + K_P s + K_I. With the tuned gains of test 4 (16.49, 0, 6.5) the ideal loop's poles are real
+(-3.82, -7.57): with the derivative on the measurement there is no zero, so no overshoot, as the
+paper reports (Fig. 32); on the error, the zero at -K_P/K_D = -2.54 lies right of both poles and
+overshoots anyway. That is why the measurement placement is the default; ``error`` is kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..design import Gains, design_cascade
+from ..errors import InputError
+from ..params import Params, check_number, default_params
+from . import pid
+
+DERIVATIVES = ("measurement", "error")
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """PID options shared by all four loops.
+
+    derivative : 'measurement' or 'error'.
+    filter_n : derivative filter N of the inner (motor) loops, rad/s (None: the ideal derivative of
+        §IV-F).
+    outer_filter_n : derivative filter N of the outer (ball) loops, rad/s (None: ideal).
+    sample_time : controller period, s (the plant is integrated between samples, inputs held).
+    saturate : clip the voltage to ±supply and θ_ref to ±max motor angle, with anti-windup.
+    """
+    derivative: str = "measurement"
+    filter_n: float | None = None
+    outer_filter_n: float | None = None
+    sample_time: float = 1e-3
+    saturate: bool = True
+
+    def __post_init__(self):
+        if self.derivative not in DERIVATIVES:
+            raise InputError(f"derivative: must be one of {', '.join(DERIVATIVES)}, got {self.derivative!r}")
+        for name in ("filter_n", "outer_filter_n"):
+            if getattr(self, name) is not None:
+                check_number(name, getattr(self, name), unit="rad/s")
+        check_number("sample_time", self.sample_time, unit="s", maximum=0.05)
+        if not isinstance(self.saturate, bool):
+            raise InputError(f"saturate: expected true or false, got {self.saturate!r}")
+
+
+@dataclass(frozen=True)
+class CascadeGains:
+    outer: Gains
+    inner: Gains
+
+    @classmethod
+    def designed(cls, p: Params | None = None) -> "CascadeGains":
+        """The gains of §IV-E (pole placement with the paper's specs)."""
+        d = design_cascade(p)
+        return cls(Gains(d["outer"]["kp"], d["outer"]["ki"], d["outer"]["kd"]),
+                   Gains(d["inner"]["kp"], d["inner"]["ki"], d["inner"]["kd"]))
+
+
+def controller_records(rows: list[tuple["CascadeGains", "ControllerOptions"]], p: Params) -> np.ndarray:
+    """One record of ``control.pid.CONTROLLER_DTYPE`` per (gains, options); limits from ``p``."""
+    rec = np.zeros(len(rows), dtype=pid.CONTROLLER_DTYPE)
+    for i, (g, opts) in enumerate(rows):
+        r = rec[i]
+        r["outer_kp"], r["outer_ki"], r["outer_kd"] = g.outer.as_tuple()
+        r["inner_kp"], r["inner_ki"], r["inner_kd"] = g.inner.as_tuple()
+        r["derivative_on_measurement"] = 1.0 if opts.derivative == "measurement" else 0.0
+        r["inner_filter_n"] = opts.filter_n or 0.0
+        r["outer_filter_n"] = opts.outer_filter_n or 0.0
+        r["sample_time"] = opts.sample_time
+        r["saturate"] = 1.0 if opts.saturate else 0.0
+        r["max_motor_angle"] = p.linkage.max_motor_angle
+        r["max_voltage"] = p.motor.supply_voltage
+    return rec
+
+
+def controller_record(g: "CascadeGains", opts: "ControllerOptions", p: Params) -> np.ndarray:
+    """A one-row array of ``control.pid.CONTROLLER_DTYPE`` (index [0] for the record itself)."""
+    return controller_records([(g, opts)], p)
+
+
+@dataclass
+class CascadeController:
+    """Both axes' cascade, sampled every ``options.sample_time``; the compiled ``cascade_step`` inside."""
+    gains: CascadeGains
+    options: ControllerOptions = field(default_factory=ControllerOptions)
+    params: Params = field(default_factory=default_params)
+
+    def __post_init__(self):
+        self._rec = controller_record(self.gains, self.options, self.params)
+        self.cs = pid.new_state()
+
+    @property
+    def record(self):
+        return self._rec[0]
+
+    def set_outer_gains(self, g: Gains) -> None:
+        """Change the outer gains on the fly (the HMI knobs); integrator state is kept."""
+        self.gains = CascadeGains(g, self.gains.inner)
+        self._rec[0]["outer_kp"], self._rec[0]["outer_ki"], self._rec[0]["outer_kd"] = g.as_tuple()
+
+    def reset(self, m) -> None:
+        pid.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
+
+    def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
+        """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
+        return np.array(pid.cascade_step(self.cs, self._rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))

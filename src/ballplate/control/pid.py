@@ -1,0 +1,101 @@
+"""The compiled cascade PID of Fig. 19/22 (§IV-E, §IV-F), both axes, read from a named record.
+
+``c`` is a record of :data:`CONTROLLER_DTYPE`; the controller's memory ``cs`` is a 4 x 3 array: one
+row per PID (:data:`OUTER_X`, :data:`INNER_X`, :data:`OUTER_Y`, :data:`INNER_Y`), columns
+:data:`INTEGRAL`, :data:`PREVIOUS` (the derivative's last input), :data:`FILTERED` (the filtered
+derivative).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+CONTROLLER_FIELDS = (
+    ("outer_kp", "rad/m", "outer (ball) loop K_P"),
+    ("outer_ki", "rad/(m*s)", "outer K_I"),
+    ("outer_kd", "rad*s/m", "outer K_D"),
+    ("inner_kp", "V/rad", "inner (motor) loop K_P"),
+    ("inner_ki", "V/(rad*s)", "inner K_I"),
+    ("inner_kd", "V*s/rad", "inner K_D"),
+    ("derivative_on_measurement", "-", "1: D acts on the measurement; 0: on the error"),
+    ("inner_filter_n", "rad/s", "inner derivative filter N (0: ideal)"),
+    ("outer_filter_n", "rad/s", "outer derivative filter N (0: ideal)"),
+    ("sample_time", "s", "controller period"),
+    ("saturate", "-", "1: limit V and θ_ref, with clamping anti-windup"),
+    ("max_motor_angle", "rad", "limit of θ_ref"),
+    ("max_voltage", "V", "limit of V (the supply)"),
+)
+CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in CONTROLLER_FIELDS])
+OUTER_X, INNER_X, OUTER_Y, INNER_Y = range(4)
+INTEGRAL, PREVIOUS, FILTERED = range(3)
+FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
+
+
+def new_state() -> np.ndarray:
+    """The controller's memory (see the module docstring)."""
+    return np.zeros((4, 3))
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def pid_update(cs, k, kp, ki, kd, e, meas, dmeas, n_filt, ts, lo, hi, saturate):
+    """One sample of PID ``k`` on error ``e``; returns the (limited) output.
+
+    Derivative (ideal unless ``n_filt`` > 0): on the error, or on the measurement (``dmeas``), by a
+    backward difference over the sample time; with a filter it is K_D·N·s/(s + N), backward Euler.
+    Integral: backward Euler, with clamping anti-windup (the update is undone when the output is
+    limited and the error would drive it further into the limit).
+    """
+    dsig = -meas if dmeas else e
+    raw = (dsig - cs[k, PREVIOUS]) / ts
+    cs[k, PREVIOUS] = dsig
+    if n_filt > 0.0:
+        cs[k, FILTERED] = (cs[k, FILTERED] + kd * n_filt * ts * raw) / (1.0 + n_filt * ts)
+        dterm = cs[k, FILTERED]
+    else:
+        dterm = kd * raw
+    integ = cs[k, INTEGRAL] + ki * e * ts
+    u = kp * e + integ + dterm
+    if saturate:
+        if u > hi:
+            if e > 0.0:
+                integ = cs[k, INTEGRAL]
+            u = hi
+        elif u < lo:
+            if e < 0.0:
+                integ = cs[k, INTEGRAL]
+            u = lo
+    cs[k, INTEGRAL] = integ
+    return u
+
+
+@nb.njit(cache=True)
+def controller_reset(cs, x, y, thx, thy):
+    """Start as if the references had been at the start position (0) before t = 0: the derivative
+    inputs are -x, -θ on the measurement and 0 - x, 0 - θ on the error alike."""
+    cs[:, :] = 0.0
+    cs[OUTER_X, PREVIOUS] = -x
+    cs[OUTER_Y, PREVIOUS] = -y
+    cs[INNER_X, PREVIOUS] = -thx
+    cs[INNER_Y, PREVIOUS] = -thy
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def cascade_step(cs, c, x, y, thx, thy, xr, yr):
+    """One sample of both axes' cascade (Fig. 19): returns (V_x, V_y, θref_x, θref_y).
+
+    Outer: θ_ref = -PID(x_ref - x) (the minus because X/θ = -b/s², eq. 6); inner: V = PID(θ_ref - θ).
+    The outer PID runs on the negated output -θ_ref so that its limits are symmetric.
+    """
+    dmeas = c.derivative_on_measurement > 0.5
+    sat = c.saturate > 0.5
+    ts, thmax, vmax = c.sample_time, c.max_motor_angle, c.max_voltage
+    ux = pid_update(cs, OUTER_X, c.outer_kp, c.outer_ki, c.outer_kd, xr - x, x, dmeas, c.outer_filter_n, ts,
+                    -thmax, thmax, sat)
+    vx = pid_update(cs, INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, -ux - thx, thx, dmeas, c.inner_filter_n,
+                    ts, -vmax, vmax, sat)
+    uy = pid_update(cs, OUTER_Y, c.outer_kp, c.outer_ki, c.outer_kd, yr - y, y, dmeas, c.outer_filter_n, ts,
+                    -thmax, thmax, sat)
+    vy = pid_update(cs, INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, -uy - thy, thy, dmeas, c.inner_filter_n,
+                    ts, -vmax, vmax, sat)
+    return vx, vy, -ux, -uy

@@ -1,0 +1,335 @@
+"""The equations of motion of the whole mechanism, derived once by Kane's method (sympy.physics.mechanics).
+
+This file is the model's documentation and its source: ``python -m ballplate.models.derivation``
+derives the equations and writes the compiled code ``ballplate/models/eom.py`` from them (numba,
+straight-line, common subexpressions shared). Tests check that file against this derivation at
+random states.
+
+The mechanism (§IV-A, §IV-C, Fig. 3, 6-13; the same bodies as ``plants.multibody.build_mjcf``):
+
+- N: the world, z up, origin O at the universal joint's centre.
+- The universal joint: a gimbal G turned by α about -N.y (lifts the +x edge), the platform P turned
+  by β about G.x (lifts the +y edge): R = R₋ᵧ(α)·Rₓ(β). The plate is a box (side S, thickness T,
+  mass M_p) whose centre of mass lies ``plate_com_height`` above O along P.z.
+- Per axis a motor at the shaft S_x = (L - d, 0, -l) (turning about -N.y by θ_x) or S_y = (0, L - d,
+  -l) (about +N.x by θ_y); rotor inertia J and a driving link (thin rod, mass m_l, length d) to the tip
+  A. A coupler (thin rod, mass m_c, length l) joins A to the platform point Q = L·P.x (or L·P.y) through
+  two spherical joints: the closure |Q - A| = l is a configuration constraint, so α and β are
+  dependent coordinates of θ_x, θ_y. The y coupler's top moves with α as well as β (a 3-D chain). A
+  thin rod is represented exactly (mass, centre, inertia about any axis across it) by m_c/6 at each end
+  and 2m_c/3 at its middle.
+- The ball: a homogeneous sphere (mass m, radius r, I_b = k m r²) with its centre C at (x, y, h) in P.
+  It rolls without slipping and without spinning relative to the plate about the contact normal
+  (MuJoCo's condim 4 torsional friction holds that spin): with the contact point at C - r·P.z,
+  no slip gives ω_B = ω_P + (-ẏ/r)·P.x + (ẋ/r)·P.y. This is a nonholonomic constraint, which Kane's
+  method handles directly (the ball's orientation never enters).
+
+Coordinates q = (θ_x, θ_y, x, y) independent, (α, β) dependent; speeds u = (ω_x, ω_y, v_x, v_y)
+independent, (u_α, u_β) dependent. Loads: gravity on every mass, the push F (in the plate's axes) on
+the ball's centre, the motor torques τ_x, τ_y (armature torque K_t·i less friction: the plants add
+them, see ``models.friction``). The result is M(q)·u̇ = f(q, u, F, τ), six rows: four of Kane's
+equations and the two acceleration constraints.
+
+For small angles this reduces to the paper's eq. (1)-(5): ẍ = -(m g / (I_b/r² + m))·α, α = (d/L)·θ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import sympy as sm
+import sympy.physics.mechanics as me
+
+from .constants import PLANT_FIELDS
+
+P_NAMES = tuple(name for name, _, _ in PLANT_FIELDS)
+Q_NAMES = ("th_x", "th_y", "x", "y")
+U_NAMES = ("w_x", "w_y", "v_x", "v_y")
+DEP_Q, DEP_U = ("al", "be"), ("u_al", "u_be")
+INPUT_NAMES = ("F_x", "F_y", "tau_x", "tau_y")
+
+
+@dataclass
+class Derivation:
+    """The symbolic result: M·u̇ = f (rows: Kane's four, then the two acceleration constraints)."""
+    mass_matrix: sm.Matrix      # 6 x 6, columns (ω̇_x, ω̇_y, v̇_x, v̇_y, u̇_α, u̇_β)
+    forcing: sm.Matrix          # 6 x 1
+    closure: tuple[sm.Expr, sm.Expr]          # |Q - A|² - l² for x and y (zero when assembled)
+    dependent_speeds: tuple[sm.Expr, sm.Expr]  # u_α, u_β in terms of the independent speeds
+    energy: sm.Expr             # kinetic plus potential energy
+    ball_world: tuple[sm.Expr, sm.Expr]        # the ball centre in world axes (x, y)
+    normal_force: sm.Expr       # the plate's push on the ball along P.z, N (in terms of u̇: ud_* symbols)
+    symbols: dict[str, sm.Symbol]
+
+
+def derive(*, ablate: str | None = None) -> Derivation:
+    """Derive the equations of motion (see the module docstring).
+
+    ``ablate`` derives a deliberately wrong model, for tests that must tell it apart from the right
+    one: ``"ball_rotation"`` (the ball's spin ignores the plate's rotation: ω_B = (-ẏ/r, ẋ/r, 0), the
+    paper's 2-D picture, which drops the c·α̈ drag of the plate on the ball), ``"planar_y"`` (the y
+    coupler's top taken in the y-z plane only, ignoring α).
+    """
+    t = me.dynamicsymbols._t
+    th_x, th_y, x, y, al, be = me.dynamicsymbols("th_x th_y x y al be")
+    w_x, w_y, v_x, v_y, u_al, u_be = me.dynamicsymbols("w_x w_y v_x v_y u_al u_be")
+    p = {n: sm.Symbol(n, real=True) for n in P_NAMES}
+    F_x, F_y, tau_x, tau_y = sm.symbols(INPUT_NAMES, real=True)
+    m, r, k_i, h = p["ball_mass"], p["ball_radius"], p["ball_inertia_factor"], p["ball_height"]
+    big_l, d, l, g = p["lever_arm"], p["driving_link"], p["coupler"], p["gravity"]
+    m_l, m_c, j_r = p["link_mass"], p["coupler_mass"], p["rotor_inertia"]
+    m_p, side, thick, z_p = p["plate_mass"], p["plate_side"], p["plate_thickness"], p["plate_com_height"]
+
+    n_frame = me.ReferenceFrame("N")
+    gim = n_frame.orientnew("G", "Axis", (al, -n_frame.y))
+    pf = gim.orientnew("P", "Axis", (be, gim.x))
+    gim.set_ang_vel(n_frame, -u_al * n_frame.y)
+    pf.set_ang_vel(gim, u_be * gim.x)
+    o = me.Point("O")
+    o.set_vel(n_frame, 0)
+    speeds = {th_x.diff(t): w_x, th_y.diff(t): w_y, x.diff(t): v_x, y.diff(t): v_y,
+              al.diff(t): u_al, be.diff(t): u_be}
+
+    # the ball: centre C at (x, y, h) in P, rolling without slip or spin relative to the plate
+    c = o.locatenew("C", x * pf.x + y * pf.y + h * pf.z)
+    c.set_vel(n_frame, c.pos_from(o).dt(n_frame).subs(speeds))
+    ball_frame = me.ReferenceFrame("B")
+    rolling = (-v_y / r) * pf.x + (v_x / r) * pf.y
+    ball_frame.set_ang_vel(n_frame, rolling if ablate == "ball_rotation" else pf.ang_vel_in(n_frame) + rolling)
+    i_b = k_i * m * r**2
+    unit = me.outer(pf.x, pf.x) + me.outer(pf.y, pf.y) + me.outer(pf.z, pf.z)  # isotropic sphere
+    ball = me.RigidBody("ball", c, ball_frame, m, (i_b * unit, c))
+
+    # the plate: a box with its centre of mass z_p above O
+    pc = o.locatenew("Pc", z_p * pf.z)
+    pc.v2pt_theory(o, n_frame, pf)
+    i_xx = m_p * (side**2 + thick**2) / 12
+    plate = me.RigidBody("plate", pc, pf, m_p, (me.inertia(pf, i_xx, i_xx, m_p * side**2 / 6), pc))
+
+    # motors: rotor + driving link (thin rod) on a fixed shaft
+    lx = n_frame.orientnew("Lx", "Axis", (th_x, -n_frame.y))
+    lx.set_ang_vel(n_frame, -w_x * n_frame.y)
+    ly = n_frame.orientnew("Ly", "Axis", (th_y, n_frame.x))
+    ly.set_ang_vel(n_frame, w_y * n_frame.x)
+    s_x = o.locatenew("Sx", (big_l - d) * n_frame.x - l * n_frame.z)
+    s_y = o.locatenew("Sy", (big_l - d) * n_frame.y - l * n_frame.z)
+    for s in (s_x, s_y):
+        s.set_vel(n_frame, 0)
+    a_x = s_x.locatenew("Ax", d * lx.x)
+    a_y = s_y.locatenew("Ay", d * ly.y)
+    gx = s_x.locatenew("Gx", d / 2 * lx.x)
+    gy = s_y.locatenew("Gy", d / 2 * ly.y)
+    for pt, s, fr in ((a_x, s_x, lx), (a_y, s_y, ly), (gx, s_x, lx), (gy, s_y, ly)):
+        pt.v2pt_theory(s, n_frame, fr)
+    j_link = j_r + m_l * d**2 / 12  # rotor plus the rod's own inertia about its centre
+    link_x = me.RigidBody("link_x", gx, lx, m_l, (j_link * me.outer(n_frame.y, n_frame.y), gx))
+    link_y = me.RigidBody("link_y", gy, ly, m_l, (j_link * me.outer(n_frame.x, n_frame.x), gy))
+
+    # couplers: from A to the platform point Q, thin rods as three equivalent particles
+    q_x = o.locatenew("Qx", big_l * pf.x)
+    q_x.v2pt_theory(o, n_frame, pf)
+    if ablate == "planar_y":
+        q_y = o.locatenew("Qy", big_l * sm.cos(be) * n_frame.y + big_l * sm.sin(be) * n_frame.z)
+        q_y.set_vel(n_frame, q_y.pos_from(o).dt(n_frame).subs(speeds))
+    else:
+        q_y = o.locatenew("Qy", big_l * pf.y)
+        q_y.v2pt_theory(o, n_frame, pf)
+    bodies = [ball, plate, link_x, link_y]
+    for name, a, q in (("x", a_x, q_x), ("y", a_y, q_y)):
+        mid = a.locatenew("M" + name, q.pos_from(a) / 2)
+        mid.set_vel(n_frame, (a.vel(n_frame) + q.vel(n_frame)) / 2)
+        bodies += [me.Particle("ca" + name, a, m_c / 6), me.Particle("cm" + name, mid, 2 * m_c / 3),
+                   me.Particle("cq" + name, q, m_c / 6)]
+
+    loads = [(c, F_x * pf.x + F_y * pf.y), (lx, -tau_x * n_frame.y), (ly, tau_y * n_frame.x)]
+    for b in bodies:
+        loads.append((b.masscenter if isinstance(b, me.RigidBody) else b.point, -b.mass * g * n_frame.z))
+
+    closure = [sm.expand(sm.expand_trig(q.pos_from(a).magnitude()**2 - l**2)) for a, q in ((a_x, q_x), (a_y, q_y))]
+    vel_cons = [sm.diff(cl, t).subs(speeds) for cl in closure]
+    kd = [qq.diff(t) - uu for qq, uu in zip((th_x, th_y, x, y, al, be), (w_x, w_y, v_x, v_y, u_al, u_be))]
+    kane = me.KanesMethod(n_frame, q_ind=[th_x, th_y, x, y], u_ind=[w_x, w_y, v_x, v_y], kd_eqs=kd,
+                          q_dependent=[al, be], configuration_constraints=closure,
+                          u_dependent=[u_al, u_be], velocity_constraints=vel_cons)
+    kane.kanes_equations(bodies, loads)
+    dep = sm.solve(vel_cons, [u_al, u_be], dict=True)[0]
+
+    energy = sum((b.kinetic_energy(n_frame) for b in bodies), sm.Integer(0))
+    for b in bodies:
+        pt = b.masscenter if isinstance(b, me.RigidBody) else b.point
+        energy += b.mass * g * pt.pos_from(o).dot(n_frame.z)
+    cw = c.pos_from(o)
+    # the contact's normal force N: m a_C = N P.z + (tangential contact force) + F - m g N.z, along P.z
+    # (the paper assumes the ball always touches the plate; N < 0 says when that stops being true)
+    ud = {uu.diff(t): sm.Symbol("ud_" + str(uu.func), real=True) for uu in (w_x, w_y, v_x, v_y, u_al, u_be)}
+    acc_c = c.acc(n_frame).subs(ud).subs(speeds)
+    normal = m * acc_c.dot(pf.z) + m * g * n_frame.z.dot(pf.z)
+
+    # dynamic symbols -> plain symbols for code generation and numeric evaluation
+    plain = {f: sm.Symbol(str(f.func), real=True) for f in (th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be)}
+    rep = lambda e: me.msubs(e, plain)  # noqa: E731
+    syms = {**{str(k.func): v for k, v in plain.items()}, **p, "F_x": F_x, "F_y": F_y, "tau_x": tau_x,
+            "tau_y": tau_y}
+    return Derivation(mass_matrix=rep(kane.mass_matrix), forcing=rep(kane.forcing),
+                      closure=(rep(closure[0]), rep(closure[1])),
+                      dependent_speeds=(rep(dep[u_al]), rep(dep[u_be])), energy=rep(energy),
+                      ball_world=(rep(cw.dot(n_frame.x)), rep(cw.dot(n_frame.y))),
+                      normal_force=rep(normal), symbols={**syms, **{str(v): v for v in ud.values()}})
+
+
+# --- code generation ------------------------------------------------------------------------------
+def _angle_solution(expr: sm.Expr, ang: sm.Symbol) -> tuple[sm.Expr, sm.Expr, sm.Expr]:
+    """A, B, C of the closure written as A cos φ + B sin φ + C = 0 (it is exactly of that form)."""
+    e = sm.expand(expr)
+    cs, sn = sm.Symbol("_c"), sm.Symbol("_s")
+    e = e.subs({sm.cos(ang): cs, sm.sin(ang): sn})
+    poly = sm.Poly(e, cs, sn)
+    if poly.total_degree() > 1:
+        raise ValueError("closure is not linear in cos/sin of the dependent angle")
+    a_, b_, c_ = poly.coeff_monomial(cs), poly.coeff_monomial(sn), poly.coeff_monomial(1)
+    return a_, b_, c_
+
+
+def _printer():
+    from sympy.printing.pycode import PythonCodePrinter
+    return PythonCodePrinter({"fully_qualified_modules": True})
+
+
+def _emit(assignments, printer, indent="    "):
+    return [f"{indent}{str(name)} = {printer.doprint(expr)}" for name, expr in assignments]
+
+
+def _elimination(n: int, nz: set[tuple[int, int]], rhs: list[str], indent="    ") -> list[str]:
+    """Straight-line Gaussian elimination (no pivoting: the pivots are inertias, never zero) on the
+    n x n matrix named m_i_j (entries absent from ``nz`` are structural zeros) for each right-hand side
+    named rhs_i; leaves the solutions in ``{rhs}_i``."""
+    lines = []
+    nz = set(nz)
+    for k in range(n):
+        for i in range(k + 1, n):
+            if (i, k) not in nz:
+                continue
+            lines.append(f"{indent}f_{i}_{k} = m_{i}_{k} / m_{k}_{k}")
+            for j in range(k + 1, n):
+                if (k, j) in nz:
+                    lines.append(f"{indent}m_{i}_{j} = {'m_%d_%d - ' % (i, j) if (i, j) in nz else '-'}f_{i}_{k} * m_{k}_{j}")
+                    nz.add((i, j))
+            for r_ in rhs:
+                lines.append(f"{indent}{r_}_{i} = {r_}_{i} - f_{i}_{k} * {r_}_{k}")
+    for i in reversed(range(n)):
+        for r_ in rhs:
+            terms = "".join(f" - m_{i}_{j} * {r_}_{j}" for j in range(i + 1, n) if (i, j) in nz)
+            lines.append(f"{indent}{r_}_{i} = ({r_}_{i}{terms}) / m_{i}_{i}")
+    return lines
+
+
+HEADER = '''"""GENERATED by ``python -m ballplate.models.derivation`` -- do not edit; edit the derivation.
+
+The equations of motion of ``models.derivation`` (Kane's method) as compiled straight-line code.
+State: motor angles th_x, th_y (rad), ball position x, y on the plate (m), their speeds w_x, w_y
+(rad/s), v_x, v_y (m/s); inputs: push F_x, F_y on the ball in plate axes (N), motor torques tau_x,
+tau_y (N*m); ``p`` a record of ``models.constants.PLANT_DTYPE``.
+"""
+
+import math
+
+import numba as nb
+
+JIT = dict(cache=True, fastmath={"contract", "afn", "reassoc", "nsz", "arcp"}, inline="always")
+'''
+
+
+def generate_source(dv: Derivation | None = None) -> str:
+    """The source of ``models/eom.py`` from the derivation."""
+    dv = dv or derive()
+    s = dv.symbols
+    pr = _printer()
+    out = [HEADER]
+    # names of the plain symbols as the code reads them
+    param_sub = {s[n]: sm.Symbol(f"p.{n}") for n in P_NAMES}
+
+    def prep(e):
+        return e.xreplace(param_sub)
+
+    # closure: α from θ_x, β from (α, θ_y): A cos φ + B sin φ + C = 0 -> φ = atan2(B, A) - acos(-C/√(A²+B²))
+    # (the branch through φ = 0 at θ = 0, see models.linkage)
+    ax_, bx_, cx_ = _angle_solution(dv.closure[0], s["al"])
+    ay_, by_, cy_ = _angle_solution(dv.closure[1], s["be"])
+    out.append("@nb.njit(**JIT)\ndef platform_angles(th_x, th_y, p):")
+    out.append('    """(α, β): the universal joint\'s angles that close both couplers at motor angles θ (rad).\n\n'
+               '    NaN where a coupler cannot close (the linkage is past its range)."""')
+    for name, (a_, b_, c_) in (("al", (ax_, bx_, cx_)), ("be", (ay_, by_, cy_))):
+        repl, red = sm.cse([prep(a_), prep(b_), prep(c_)], symbols=sm.numbered_symbols(f"c{name}_"))
+        out += _emit(repl, pr)
+        out.append(f"    a_, b_, c_ = {pr.doprint(red[0])}, {pr.doprint(red[1])}, {pr.doprint(red[2])}")
+        out.append("    rho = math.sqrt(a_ * a_ + b_ * b_)")
+        out.append("    cq = -c_ / rho")
+        out.append(f"    {name} = math.atan2(b_, a_) - (math.acos(cq) if -1.0 <= cq <= 1.0 else math.nan)")
+    out.append("    return al, be\n\n")
+
+    # dependent speeds
+    repl, red = sm.cse([prep(e) for e in dv.dependent_speeds], symbols=sm.numbered_symbols("d_"))
+    out.append("@nb.njit(**JIT)\ndef platform_rates(th_x, th_y, al, be, w_x, w_y, p):")
+    out.append('    """(α̇, β̇) from the motor speeds (the velocity constraints), rad/s."""')
+    out += _emit(repl, pr)
+    out.append(f"    return {pr.doprint(red[0])}, {pr.doprint(red[1])}\n\n")
+
+    # mass matrix and forcing, then the solve
+    mm, ff = dv.mass_matrix, dv.forcing
+    n = mm.shape[0]
+    entries, names, nz = [], [], set()
+    for i in range(n):
+        for j in range(n):
+            if mm[i, j] != 0:
+                entries.append(prep(mm[i, j]))
+                names.append(f"m_{i}_{j}")
+                nz.add((i, j))
+    fnames = [f"f_{i}" for i in range(n)]
+    repl, red = sm.cse(entries + [prep(ff[i]) for i in range(n)], symbols=sm.numbered_symbols("k_"))
+    body = _emit(repl, pr) + [f"    {nm} = {pr.doprint(e)}" for nm, e in zip(names + fnames, red)]
+    args = "th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, F_x, F_y, tau_x, tau_y, p"
+    out.append(f"@nb.njit(**JIT)\ndef accelerations({args}):")
+    out.append('    """u̇ = (ω̇_x, ω̇_y, v̇_x, v̇_y, u̇_α, u̇_β): M(q)·u̇ = f(q, u, F, τ) solved (see the derivation)."""')
+    out += body
+    out += _elimination(n, nz, ["f"])
+    out.append("    return " + ", ".join(f"f_{i}" for i in range(n)) + "\n\n")
+    # the response to unit motor torques (what friction needs): same matrix, unit right-hand sides
+    out.append(f"@nb.njit(**JIT)\ndef accelerations_and_mobility({args}):")
+    out.append('    """As ``accelerations``, plus the motors\' mobility: ∂(ω̇_x, ω̇_y)/∂(τ_x, τ_y) (2 x 2, row-major)."""')
+    out += body
+    out += [f"    e_{i} = {1.0 if i == 0 else 0.0}" for i in range(n)]
+    out += [f"    g_{i} = {1.0 if i == 1 else 0.0}" for i in range(n)]
+    out += _elimination(n, nz, ["f", "e", "g"])
+    out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), (e_0, g_0, e_1, g_1)\n\n")
+
+    # energy and the ball in world axes
+    repl, red = sm.cse([prep(dv.energy)], symbols=sm.numbered_symbols("k_"))
+    out.append("@nb.njit(cache=True)\ndef energy(th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, p):")
+    out.append('    """Kinetic plus potential energy of the mechanism, J (potential measured from the joint centre)."""')
+    out += _emit(repl, pr)
+    out.append(f"    return {pr.doprint(red[0])}\n\n")
+    repl, red = sm.cse([prep(e) for e in dv.ball_world], symbols=sm.numbered_symbols("k_"))
+    out.append("@nb.njit(**JIT)\ndef ball_world(x, y, al, be, p):")
+    out.append('    """The ball centre relative to the joint, resolved in world axes (x, y), m."""')
+    out += _emit(repl, pr)
+    out.append(f"    return {pr.doprint(red[0])}, {pr.doprint(red[1])}\n\n")
+    repl, red = sm.cse([prep(dv.normal_force)], symbols=sm.numbered_symbols("k_"))
+    out.append("@nb.njit(**JIT)\ndef normal_force(x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, ud_w_x, ud_w_y, "
+               "ud_v_x, ud_v_y, ud_u_al, ud_u_be, p):")
+    out.append('    """The plate\'s normal force on the ball, N, from the state and u̇ (< 0: the ball would lift off)."""')
+    out += _emit(repl, pr)
+    out.append(f"    return {pr.doprint(red[0])}\n")
+    return "\n".join(out)
+
+
+GENERATED = Path(__file__).with_name("eom.py")
+
+
+def main() -> None:
+    GENERATED.write_text(generate_source())
+    print(f"wrote {GENERATED}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,60 @@
+"""What a plant is: the :class:`Plant` Protocol and the :class:`Measurement` it returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+from ..params import Params
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller may see, SI: the ball position as the sensor reports it (``Params.sensor``)
+    and the motor angles."""
+    x: float
+    y: float
+    theta_x: float
+    theta_y: float
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """Everything the runner, the HMI and the validations use of a plant.
+
+    Attributes
+    ----------
+    name : the registry name ('linear', 'nonlinear', 'multibody') or your own.
+    kind : which compiled loop the runner may use ('linear', 'nonlinear', 'multibody'); any other
+        value runs the generic loop, which calls only the methods below.
+    timestep : the plant's own integration step (s) that a sample time must be a whole multiple
+        of, or None when any sample time will do.
+    params : the :class:`Params` it was built from.
+    """
+
+    name: str
+    params: Params
+
+    @property
+    def kind(self) -> str: ...
+
+    timestep: float | None
+
+    def reset(self, state: dict | None = None) -> Measurement:
+        """Back to rest; ``state`` may set ``x``, ``y`` (m, plate axes), ``theta_x``, ``theta_y`` (rad)."""
+
+    def step(self, volts, force, dt: float) -> Measurement:
+        """Advance ``dt`` s holding motor voltages ``volts`` (V) and a push ``force`` on the ball (N)."""
+
+    def platform_angles(self) -> tuple[float, float]:
+        """The universal joint's angles (α, β), rad."""
+
+    def plate_position(self) -> tuple[float, float]:
+        """The ball centre in the plate's axes, m (what decides whether it is on the plate)."""
+
+    def ball_on_plate(self) -> bool:
+        """False once the ball is off the plate or the plant's state has diverged."""
+
+    def normal_force(self, volts, force, dt: float) -> float:
+        """The plate's normal force on the ball now (N), with these inputs about to be held for ``dt``;
+        at or below zero the ball is leaving the surface. NaN where a plant cannot tell."""

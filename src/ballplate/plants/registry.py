@@ -1,0 +1,47 @@
+"""The one registry of plant names that the CLI, scenarios, the batch API and the HMI all read."""
+
+from __future__ import annotations
+
+from ..errors import InputError
+from ..params import Params
+from .base import Plant
+
+
+def _linear(p):
+    from .compiled import LinearPlant
+    return LinearPlant(p)
+
+
+def _nonlinear(p):
+    from .compiled import NonlinearPlant
+    return NonlinearPlant(p)
+
+
+def _multibody(p):
+    from .multibody import MultibodyPlant
+    return MultibodyPlant(p)
+
+
+#: the registry: name -> (factory, one-line description)
+PLANTS = {
+    "linear": (_linear, "eq. (21)-(24) in the loop of Fig. 19, nothing saturates"),
+    "nonlinear": (_nonlinear, "the derived mechanism (models.derivation), compiled"),
+    "multibody": (_multibody, "the mechanism in MuJoCo (§IV-C)"),
+}
+#: plants the batch API runs compiled and in parallel
+BATCH_PLANTS = ("linear", "nonlinear")
+
+
+def check_plant_name(name, where: str = "--plant", allowed=None) -> str:
+    """``name`` if it is a registered plant (or one of ``allowed``), else an :class:`InputError`."""
+    allowed = tuple(allowed or PLANTS)
+    if not isinstance(name, str) or name not in allowed:
+        raise InputError(f"{where}: unknown plant {name!r}; allowed: {', '.join(allowed)}")
+    return name
+
+
+def make_plant(name: str, params: Params | None = None) -> Plant:
+    """A fresh plant by registry name."""
+    from ..params import default_params
+    check_plant_name(name)
+    return PLANTS[name][0](params or default_params())

@@ -1,0 +1,70 @@
+"""The closed loop on the MuJoCo plant: MuJoCo's two calls per step in Python, each controller sample
+compiled (``sim.loop.sample``, the same sample as every other path)."""
+
+from __future__ import annotations
+
+import mujoco
+import numba as nb
+import numpy as np
+
+from ..control import pid
+from ..plants.multibody import actuate, measure_state, normal_force_state
+from .loop import COLUMNS, _record, sample
+
+
+@nb.njit(cache=True)
+def _multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos, xmat, ctrl, xfrc,
+                      ref_t, ref_x, ref_y, pushes, rec, io):
+    """Sample k on the MuJoCo plant: measure, ``sample``, record, plate check, then (if ``act``) the
+    motor torques and the push for the coming MuJoCo steps. Returns True when the ball has left the
+    plate or the state diverged; ``io`` gets the reference and the plate position."""
+    xm, ym, px, py = measure_state(mb, idx, xpos, xmat)
+    thx, thy = qpos[idx[2]], qpos[idx[3]]
+    t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes)
+    if k % record_every == 0:
+        _record(rec, k // record_every, t, xm, ym, xr, yr, thx, thy, qpos[idx[4]], qpos[idx[5]], vx, vy, fx, fy,
+                normal_force_state(mb, idx, qacc, xmat))
+    io[0], io[1], io[2], io[3] = xr, yr, px, py
+    if not (abs(px) <= mb[4] and abs(py) <= mb[4]):
+        return True
+    if act:
+        io[4], io[5], io[6], io[7] = vx, vy, fx, fy
+        actuate(mb, idx, cur, vx, vy, fx, fy, qvel, xmat, ctrl, xfrc)
+    return False
+
+
+def run_multibody(plant, c, ref_t, ref_x, ref_y, pushes, n_steps: int, record_every: int = 1):
+    """The cascade on ``plants.multibody.MultibodyPlant``; the controller samples every
+    ``c.sample_time`` (a whole number of MuJoCo steps), the motors' armature current is integrated at
+    every MuJoCo step with the voltage held.
+
+    Returns (rows of COLUMNS, fell_at or None, plate position when it fell or None).
+    """
+    d, mj = plant.data, plant.model
+    per = plant.steps_per_sample(float(c["sample_time"]))
+    cs = pid.new_state()
+    m0 = plant.measure()
+    pid.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
+    rec = np.zeros((n_steps // record_every + 1, len(COLUMNS)))
+    io = np.zeros(8)
+    step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+    qpos, qvel, qacc, xpos, xmat, ctrl, xfrc = d.qpos, d.qvel, d.qacc, d.xpos, d.xmat, d.ctrl, d.xfrc_applied
+    mb, idx, cur = plant._mb, plant._idx, plant.current
+    capture = plant.capture_fps > 0
+    for k in range(n_steps + 1):
+        fell = _multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
+                                 xmat, ctrl, xfrc, ref_t, ref_x, ref_y, pushes, rec, io)
+        if capture:
+            plant.reference = (io[0], io[1])
+            plant._capture()
+        if fell:
+            rows = k // record_every + (1 if k % record_every == 0 else 0)
+            return rec[:rows], k * float(c["sample_time"]), (io[2], io[3])
+        if k < n_steps:
+            for i in range(per):
+                if i:
+                    actuate(mb, idx, cur, io[4], io[5], io[6], io[7], qvel, xmat, ctrl, xfrc)
+                step2(mj, d)
+                step1(mj, d)
+            plant.t += per * mj.opt.timestep
+    return rec[:n_steps // record_every + 1], None, None
