@@ -133,9 +133,9 @@ def _metrics(name, plant="nonlinear", **kw):
     return simulate(load_scenario(name), plant=plant, **kw).metrics()
 
 
-@pytest.mark.parametrize("name", ["test1", "test2", "test3"])
-def test_tests_1_to_3_nonlinear(name):
-    m = _metrics(name)
+@pytest.mark.parametrize("name, plant", [("test1", "nonlinear"), ("test2", "nonlinear"), ("test3", "multibody")])
+def test_tests_1_to_3(name, plant):
+    m = _metrics(name, plant=plant)
     assert m["ball_on_plate"] and m["stable"]
     for a in m["axes"].values():
         assert abs(a["steady_state_error_mm"]) < 1.0
@@ -143,6 +143,15 @@ def test_tests_1_to_3_nonlinear(name):
     assert len(m["disturbances"]) == 3
     for d in m["disturbances"]:
         assert 3.0 < d["peak_deviation_mm"] < 40.0  # a clear excursion, not off the plate
+
+
+def test_test3_the_ball_leaves_the_surface():
+    # the limiting case: a push makes the plate drop away faster than the ball falls (both plants say
+    # so at the same instant); the rolling model (nonlinear plant) ends there, MuJoCo models the bounce
+    a, b = _metrics("test3"), _metrics("test3", plant="multibody")
+    assert a["contact"]["lost_at_s"] is not None and b["contact"]["lost_at_s"] is not None
+    assert a["contact"]["lost_at_s"] == pytest.approx(b["contact"]["lost_at_s"], abs=0.02)
+    assert a["contact"]["min_normal_force_n"] < 0.0
 
 
 def test_test4_no_overshoot():
@@ -276,7 +285,9 @@ def test_stability_is_judged_after_the_pushes_the_run_saw():
     # cut before its second push, test 5 must still be judged: it oscillates, so not stable
     m = simulate(load_scenario("test5"), duration=12.0).metrics()
     assert not m["stable"] and len(m["disturbances"]) == 1
-    m = simulate(load_scenario("test1"), duration=13.5).metrics()   # 3.4 s after its first push: recovered
+    # 3.4 s after its first push, without the friction limit cycle: recovered
+    nofric = P.with_overrides({"motor": {"friction_torque": 0.0}})
+    m = simulate(load_scenario("test1"), duration=13.5, params=nofric).metrics()
     assert m["stable"]
 
 

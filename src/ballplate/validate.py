@@ -192,3 +192,75 @@ def validate_plant(p: Params | None = None, *, theta_deg: float = 1.0, duration:
 
 def strip_series(d: dict) -> dict:
     return {k: v for k, v in d.items() if not k.startswith("_")}
+
+
+# --- the two plants against each other ------------------------------------------------------------
+def _contact_lost_at(res) -> float | None:
+    lost = np.flatnonzero(res.col("normal_force") <= 0.0)
+    return float(res.t[lost[0]]) if len(lost) else None
+
+
+def plant_agreement(p: Params | None = None, *, tests=None, duration: float | None = None) -> dict:
+    """The nonlinear plant (``models.derivation``) against the multibody plant (MuJoCo) on the paper's
+    tests, closed loop: without motor friction (the trajectories must coincide) and with the
+    datasheet's friction (settling times and the friction limit cycle must agree).
+
+    Per test and case: the largest |Δx|, |Δy| over the whole run and up to the moment the ball first
+    loses contact with the plate (where the rolling model, and the paper's assumption that the ball
+    always touches the platform, ends), that moment in both plants, settling times and motor ripple.
+    """
+    from .sim.runner import simulate
+    from .sim.scenario import load_scenario
+    p = p or default_params()
+    tests = tests or [f"test{i}" for i in range(1, 7)]
+    cases = {"no_friction": p.with_overrides({"motor": {"friction_torque": 0.0}}), "datasheet_friction": p}
+    out = {}
+    for case, q in cases.items():
+        rows = {}
+        for name in tests:
+            sc = load_scenario(name)
+            a = simulate(sc, plant="nonlinear", params=q, duration=duration)
+            b = simulate(sc, plant="multibody", params=q, duration=duration)
+            n = min(len(a.t), len(b.t))
+            dev = np.maximum(np.abs(a.col("x")[:n] - b.col("x")[:n]), np.abs(a.col("y")[:n] - b.col("y")[:n]))
+            la, lb = _contact_lost_at(a), _contact_lost_at(b)
+            n_contact = n if la is None else int(np.searchsorted(a.t[:n], la))
+            ma, mb = a.metrics(), b.metrics()
+            rows[name] = {
+                "max_deviation_mm": float(dev.max()) * 1e3,
+                "max_deviation_in_contact_mm": float(dev[:n_contact].max()) * 1e3 if n_contact else None,
+                "contact_lost_at_s": {"nonlinear": la, "multibody": lb},
+                "settling_time_s": {k: [m["axes"][ax]["settling_time_s"] for ax in ("x", "y")]
+                                    for k, m in (("nonlinear", ma), ("multibody", mb))},
+                "motor_ripple_deg": {k: [m["axes"][ax]["motor_ripple_deg"] for ax in ("x", "y")]
+                                     for k, m in (("nonlinear", ma), ("multibody", mb))},
+                "ball_on_plate": {"nonlinear": ma["ball_on_plate"], "multibody": mb["ball_on_plate"]},
+                "_series": {"t": a.t[:n], "deviation": dev},
+            }
+        out[case] = rows
+    return out
+
+
+def friction_sensitivity(p: Params | None = None, *, tests=("test1", "test2", "test3", "test4", "test6"),
+                         finer: int = 10) -> dict:
+    """The dry friction's only numerical parameter is the integration step: the nonlinear plant's
+    settling times and ripple at its step and at a ``finer`` times smaller one."""
+    from .plants import NonlinearPlant
+    from .sim.runner import simulate
+    from .sim.scenario import load_scenario
+    p = p or default_params()
+    out = {}
+    for name in tests:
+        sc = load_scenario(name)
+        fine = NonlinearPlant(p)
+        n_sub = fine.n_sub(sc.controller.sample_time)
+        fine.n_sub = lambda dt, k=finer * n_sub: k
+        ma = simulate(sc, plant="nonlinear", params=p).metrics()
+        mb = simulate(sc, plant=fine, params=p).metrics()
+        st = [(ma["axes"][ax]["settling_time_s"], mb["axes"][ax]["settling_time_s"]) for ax in ("x", "y")]
+        rel = [abs(b - a) / a for a, b in st if a is not None and b is not None]
+        out[name] = {"settling_time_s": st, "finer": finer,
+                     "max_relative_change": max(rel) if rel else None,
+                     "motor_ripple_deg": [(ma["axes"][ax]["motor_ripple_deg"], mb["axes"][ax]["motor_ripple_deg"])
+                                          for ax in ("x", "y")]}
+    return out

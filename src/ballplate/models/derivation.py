@@ -69,7 +69,9 @@ def derive(*, ablate: str | None = None) -> Derivation:
     ``ablate`` derives a deliberately wrong model, for tests that must tell it apart from the right
     one: ``"ball_rotation"`` (the ball's spin ignores the plate's rotation: ω_B = (-ẏ/r, ẋ/r, 0), the
     paper's 2-D picture, which drops the c·α̈ drag of the plate on the ball), ``"planar_y"`` (the y
-    coupler's top taken in the y-z plane only, ignoring α).
+    coupler's top taken in the y-z plane only, ignoring α), ``"decoupled_axes"`` (the plate turned
+    about fixed x and y axes at once, as two independent ball-and-beams (Fig. 2): the universal
+    joint's cross terms such as 2·m·y·α̇·β̇ vanish).
     """
     t = me.dynamicsymbols._t
     th_x, th_y, x, y, al, be = me.dynamicsymbols("th_x th_y x y al be")
@@ -86,6 +88,8 @@ def derive(*, ablate: str | None = None) -> Derivation:
     pf = gim.orientnew("P", "Axis", (be, gim.x))
     gim.set_ang_vel(n_frame, -u_al * n_frame.y)
     pf.set_ang_vel(gim, u_be * gim.x)
+    if ablate == "decoupled_axes":
+        pf.set_ang_vel(n_frame, -u_al * n_frame.y + u_be * n_frame.x)
     o = me.Point("O")
     o.set_vel(n_frame, 0)
     speeds = {th_x.diff(t): w_x, th_y.diff(t): w_y, x.diff(t): v_x, y.diff(t): v_y,
@@ -176,6 +180,35 @@ def derive(*, ablate: str | None = None) -> Derivation:
                       dependent_speeds=(rep(dep[u_al]), rep(dep[u_be])), energy=rep(energy),
                       ball_world=(rep(cw.dot(n_frame.x)), rep(cw.dot(n_frame.y))),
                       normal_force=rep(normal), symbols={**syms, **{str(v): v for v in ud.values()}})
+
+
+STATE_ARGS = ("th_x", "th_y", "x", "y", "al", "be", "w_x", "w_y", "v_x", "v_y", "u_al", "u_be")
+
+
+def lambdified(dv: Derivation):
+    """The derivation as plain numpy functions (no code generation), for checks:
+    ``accelerations(state, inputs, record)`` -> u̇ (6) by a dense solve, ``closure``, ``dependent_speeds``
+    with ``state`` a dict of :data:`STATE_ARGS` (dependent ones from the closure), ``inputs`` of
+    :data:`INPUT_NAMES`, ``record`` a ``models.constants`` record."""
+    import numpy as np
+    s = dv.symbols
+    args = [s[n] for n in STATE_ARGS + INPUT_NAMES + P_NAMES]
+    f_m = sm.lambdify(args, dv.mass_matrix, "numpy")
+    f_f = sm.lambdify(args, dv.forcing, "numpy")
+    f_c = sm.lambdify(args, list(dv.closure), "numpy")
+    f_d = sm.lambdify(args, list(dv.dependent_speeds), "numpy")
+
+    def values(state, inputs, rec):
+        return ([state[n] for n in STATE_ARGS] + [inputs.get(n, 0.0) for n in INPUT_NAMES]
+                + [float(rec[n]) for n in P_NAMES])
+
+    def accelerations(state, inputs, rec):
+        v = values(state, inputs, rec)
+        return np.linalg.solve(np.asarray(f_m(*v), float), np.asarray(f_f(*v), float).ravel())
+
+    return {"accelerations": accelerations,
+            "closure": lambda state, rec: np.asarray(f_c(*values(state, {}, rec)), float),
+            "dependent_speeds": lambda state, rec: np.asarray(f_d(*values(state, {}, rec)), float)}
 
 
 # --- code generation ------------------------------------------------------------------------------
@@ -296,12 +329,12 @@ def generate_source(dv: Derivation | None = None) -> str:
     out.append("    return " + ", ".join(f"f_{i}" for i in range(n)) + "\n\n")
     # the response to unit motor torques (what friction needs): same matrix, unit right-hand sides
     out.append(f"@nb.njit(**JIT)\ndef accelerations_and_mobility({args}):")
-    out.append('    """As ``accelerations``, plus the motors\' mobility: ∂(ω̇_x, ω̇_y)/∂(τ_x, τ_y) (2 x 2, row-major)."""')
+    out.append('    """As ``accelerations``, plus the mobility ∂(ω̇_x, ω̇_y, v̇_x, v̇_y)/∂(τ_x, τ_y) (4 x 2, row-major)."""')
     out += body
     out += [f"    e_{i} = {1.0 if i == 0 else 0.0}" for i in range(n)]
     out += [f"    g_{i} = {1.0 if i == 1 else 0.0}" for i in range(n)]
     out += _elimination(n, nz, ["f", "e", "g"])
-    out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), (e_0, g_0, e_1, g_1)\n\n")
+    out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), (e_0, g_0, e_1, g_1, e_2, g_2, e_3, g_3)\n\n")
 
     # energy and the ball in world axes
     repl, red = sm.cse([prep(dv.energy)], symbols=sm.numbered_symbols("k_"))

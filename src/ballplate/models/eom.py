@@ -325,7 +325,7 @@ def accelerations(th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, F_x,
 
 @nb.njit(**JIT)
 def accelerations_and_mobility(th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, F_x, F_y, tau_x, tau_y, p):
-    """As ``accelerations``, plus the motors' mobility: ∂(ω̇_x, ω̇_y)/∂(τ_x, τ_y) (2 x 2, row-major)."""
+    """As ``accelerations``, plus the mobility ∂(ω̇_x, ω̇_y, v̇_x, v̇_y)/∂(τ_x, τ_y) (4 x 2, row-major)."""
     k_0 = math.sin(be)
     k_1 = k_0**2
     k_2 = math.sin(al)
@@ -562,7 +562,7 @@ def accelerations_and_mobility(th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_a
     f_0 = (f_0 - m_0_1 * f_1 - m_0_2 * f_2 - m_0_3 * f_3 - m_0_4 * f_4 - m_0_5 * f_5) / m_0_0
     e_0 = (e_0 - m_0_1 * e_1 - m_0_2 * e_2 - m_0_3 * e_3 - m_0_4 * e_4 - m_0_5 * e_5) / m_0_0
     g_0 = (g_0 - m_0_1 * g_1 - m_0_2 * g_2 - m_0_3 * g_3 - m_0_4 * g_4 - m_0_5 * g_5) / m_0_0
-    return (f_0, f_1, f_2, f_3, f_4, f_5), (e_0, g_0, e_1, g_1)
+    return (f_0, f_1, f_2, f_3, f_4, f_5), (e_0, g_0, e_1, g_1, e_2, g_2, e_3, g_3)
 
 
 @nb.njit(cache=True)

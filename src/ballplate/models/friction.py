@@ -9,14 +9,14 @@ The model (the same in every plant):
   breakaway at T_f: the datasheet gives one figure, and MuJoCo's ``frictionloss`` has one too).
 
 Dry friction is set-valued at ω = 0, so it is not written as a function of ω at all (no tanh, no
-regularising speed): at the start of each integration step the friction torques are found as the
-solution of the step's velocity-level complementarity problem (the time-stepping method of Moreau
-and of Stewart & Trinkle, which MuJoCo uses for ``frictionloss`` too): with ω⁺ = ω_free + h·W·f the
-speeds at the end of the step (ω_free: without dry friction; W: the motors' mobility, how a torque on
-either motor accelerates both), each f_i is the value in [-T_f, T_f] that brings ω⁺_i to zero, or,
-where none does, ±T_f against ω⁺_i. The torque is then held over the step. A motor that sticks
-therefore stays stuck to the integrator's accuracy (no creep), one that slips feels exactly T_f, and
-the only numerical parameter is the step itself.
+regularising speed): each integration step first finds where the motors would end without dry
+friction (ω_free, one RK4 step), then solves the step's velocity-level complementarity problem (the
+time-stepping method of Moreau and of Stewart & Trinkle, which MuJoCo uses for ``frictionloss`` too):
+with ω⁺ = ω_free + h·W·f the end speeds (W: the motors' mobility, how a torque on either motor
+accelerates both), each f_i is the value in [-T_f, T_f] that brings ω⁺_i to zero, or, where none
+does, ±T_f against ω⁺_i. Held over the step, f adds h·W·f to the speeds and h²/2·W·f to the
+positions. A motor that sticks therefore stays stuck (no creep), one that slips feels exactly T_f,
+and the only numerical parameter is the step itself.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ State ``s`` (10 floats, SI): 0 x, 1 ẋ, 2 y, 3 ẏ (ball on the plate, plate ax
 at zero (its motor is the identified tf (24)). ``p`` is a record of ``models.constants.PLANT_DTYPE``.
 
 Integration: classical RK4 with the inputs held over each substep (at most ``MAX_SUBSTEP``); the
-motors' dry friction is found once per substep by ``models.friction`` and held over it.
+motors' dry friction is then found for the substep by ``models.friction`` and applied as a torque held
+over it.
 """
 
 from __future__ import annotations
@@ -68,31 +69,61 @@ def _axpy(a, c, b):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _dry_friction(kind, st, vx, vy, fx, fy, h, p):
-    """The dry-friction torques held over the coming substep (``models.friction``)."""
-    if kind == LINEAR or p.friction_torque <= 0.0:
-        return 0.0, 0.0
+def _rk4(kind, st, vx, vy, fx, fy, dry_x, dry_y, h, p):
+    k1 = derivatives(kind, st, vx, vy, fx, fy, dry_x, dry_y, p)
+    k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, dry_x, dry_y, p)
+    k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, dry_x, dry_y, p)
+    k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, dry_x, dry_y, p)
+    return _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _mobility(st, fx, fy, p):
+    """(start-of-step accelerations, ∂(ω̇_x, ω̇_y, v̇_x, v̇_y)/∂(τ_x, τ_y)) of the mechanism at ``st``."""
     al, be = eom.platform_angles(st[4], st[7], p)
     ua, ub = eom.platform_rates(st[4], st[7], al, be, st[5], st[8], p)
     tx, ty = _motor_torques(st, p)
-    a, w = eom.accelerations_and_mobility(st[4], st[7], st[0], st[2], al, be, st[5], st[8], st[1], st[3],
+    return eom.accelerations_and_mobility(st[4], st[7], st[0], st[2], al, be, st[5], st[8], st[1], st[3],
                                           ua, ub, fx, fy, tx, ty, p)
-    return dry_friction_torques(st[5] + h * a[0], st[8] + h * a[1], w[0], w[1], w[2], w[3], h,
-                                p.friction_torque)
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _with_dry_friction(start, free, fx, fy, h, p):
+    """The substep's end state with dry friction (``models.friction``): the friction torques f solve the
+    step's complementarity problem for the frictionless end speeds of ``free``; held over the step, they
+    add h·W·f to the speeds and h²/2·W·f to the positions (W: the mobility at the step's start). A
+    motor that sticks ends at rest (ω = 0 exactly); one that was at rest and sticks keeps its angle."""
+    _, w = _mobility(start, fx, fy, p)
+    lim = p.friction_torque
+    f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
+    dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
+    dv_x, dv_y = h * (w[4] * f1 + w[5] * f2), h * (w[6] * f1 + w[7] * f2)
+    hh = 0.5 * h
+    th_x, w_x = free[4] + hh * dw_x, free[5] + dw_x
+    th_y, w_y = free[7] + hh * dw_y, free[8] + dw_y
+    # a motor that sticks over the step has not moved at all (exactly, not to the step's accuracy)
+    if abs(f1) < lim * (1.0 - 1e-12) and start[5] == 0.0:
+        th_x, w_x = start[4], 0.0
+    elif abs(f1) < lim * (1.0 - 1e-12):
+        w_x = 0.0
+    if abs(f2) < lim * (1.0 - 1e-12) and start[8] == 0.0:
+        th_y, w_y = start[7], 0.0
+    elif abs(f2) < lim * (1.0 - 1e-12):
+        w_y = 0.0
+    return (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y,
+            th_x, w_x, free[6], th_y, w_y, free[9])
 
 
 @nb.njit(cache=True, fastmath=FAST)
 def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, p):
-    """Advance ``s`` in place by ``dt`` with the inputs held (zero-order hold), RK4 in ``n_sub`` steps."""
+    """Advance ``s`` in place by ``dt`` with the inputs held (zero-order hold), RK4 in ``n_sub`` steps,
+    each followed by the dry friction's correction (nonlinear plant with friction)."""
     h = dt / n_sub
     st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+    dry = kind != LINEAR and p.friction_torque > 0.0
     for _ in range(n_sub):
-        dx, dy = _dry_friction(kind, st, vx, vy, fx, fy, h, p)
-        k1 = derivatives(kind, st, vx, vy, fx, fy, dx, dy, p)
-        k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, dx, dy, p)
-        k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, dx, dy, p)
-        k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, dx, dy, p)
-        st = _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+        free = _rk4(kind, st, vx, vy, fx, fy, 0.0, 0.0, h, p)
+        st = _with_dry_friction(st, free, fx, fy, h, p) if dry else free
     for i in range(NS):
         s[i] = st[i]
 
@@ -122,12 +153,16 @@ def measure(kind, s, p):
 @nb.njit(cache=True, fastmath=FAST)
 def normal_force(kind, s, vx, vy, fx, fy, h, p):
     """The plate's normal force on the ball (N) at state ``s`` with these inputs, the dry friction as
-    the coming substep ``h`` holds it. Below zero the ball would lift off: the rolling model (and the
+    predicted for the coming substep ``h`` from the start-of-step accelerations. Below zero the ball would lift off: the rolling model (and the
     paper's assumption that the ball always touches the plate) no longer holds. The linear plant
     has no such force: its ball always rests with its weight, m·g."""
     if kind == LINEAR:
         return p.ball_mass * p.gravity
-    dx, dy = _dry_friction(kind, s, vx, vy, fx, fy, h, p)
+    dx, dy = 0.0, 0.0
+    if p.friction_torque > 0.0:
+        a0, w = _mobility(s, fx, fy, p)
+        dx, dy = dry_friction_torques(s[5] + h * a0[0], s[8] + h * a0[1], w[0], w[1], w[2], w[3], h,
+                                      p.friction_torque)
     al, be = eom.platform_angles(s[4], s[7], p)
     ua, ub = eom.platform_rates(s[4], s[7], al, be, s[5], s[8], p)
     tx, ty = _motor_torques(s, p)

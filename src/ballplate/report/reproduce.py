@@ -317,9 +317,15 @@ def build_rows(ctx) -> list[Row]:
                 out.append(claim_row(f"{name} ({plant}): reaches its reference (§VI)", "stationary error reached",
                                      sse, "mm", sse < 1.0))
                 peaks = [round(d["peak_deviation_mm"], 1) for d in m["disturbances"]]
+                lost = m["contact"]["lost_at_s"]
                 out.append(claim_row(f"{name} ({plant}): rejects the pushes, ball stays on (§VI)",
                                      "reacts promptly to disturbances", peaks, "mm",
-                                     m["ball_on_plate"] and m["stable"], "peak deviation per push"))
+                                     m["ball_on_plate"] and m["stable"],
+                                     "peak deviation per push" + ("" if lost is None else
+                                     f"; at {lost:.2f} s the plate dropped away faster than the ball falls and the "
+                                     "ball left its surface (normal force below zero): the paper's assumption that "
+                                     "the ball always touches the platform ends there" +
+                                     ("" if plant == "multibody" else ", and with it the rolling model of this plant"))))
             m1, m4, m5, m6 = t["test1"], t["test4"], t["test5"], t["test6"]
             st1 = max(a["settling_time_s"] or math.inf for a in m1["axes"].values())
             pi_zero = ctx["design"]["pi_zero"] if "design" in ctx else float("nan")

@@ -181,11 +181,12 @@ def run_metrics(res: SimResult) -> dict:
     t_from = (seen[-1].t + seen[-1].duration) if seen else min(win_end, t[-1]) / 2
     verdicts = [oscillation_verdict(t, e, t_from, band) for e in (ex, ey)]
     on_plate = res.fell_at is None
+    diverged = not on_plate and not all(map(math.isfinite, res.fell_position))
     stable = on_plate and all(v["stable"] for v in verdicts)
     kinds = [v["kind"] for v in verdicts]
     out = {
         "scenario": sc.name, "plant": res.plant, "ball_on_plate": on_plate, "stable": stable,
-        "stability": "left the plate" if not on_plate else ("settled" if stable else
+        "stability": ("diverged" if diverged else "left the plate") if not on_plate else ("settled" if stable else
                                                             next(k for k in kinds if k != "settled")),
         "axes": axes, "disturbances": dist,
         "max_tilt_deg": math.degrees(float(np.max(np.abs(res.data[:, [7, 8]])))) if len(t) else math.nan,
@@ -199,7 +200,10 @@ def run_metrics(res: SimResult) -> dict:
     lost = np.flatnonzero(fn <= 0.0)
     out["contact"] = {"min_normal_force_n": float(np.nanmin(fn)) if len(fn) and np.isfinite(fn).any() else None,
                       "lost_at_s": float(t[lost[0]]) if len(lost) else None}
-    if not on_plate:
+    if diverged:
+        out["diverged"] = {"t_s": res.fell_at, "why": "the state is no longer a number: the linkage cannot "
+                           "close (a motor angle beyond the coupler's reach) or the integration blew up"}
+    elif not on_plate:
         out["left_plate"] = {"t_s": res.fell_at, "x_mm": res.fell_position[0] * 1e3,
                              "y_mm": res.fell_position[1] * 1e3}
     return out

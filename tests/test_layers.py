@@ -1,0 +1,30 @@
+"""The layering of DESIGN.md, enforced by import-linter (contracts in pyproject.toml): each layer
+imports only those below it, and no sibling modules import each other in a cycle."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_import_linter_contracts_hold():
+    r = subprocess.run([sys.executable, "-c", "import sys; from importlinter.cli import lint_imports_command; "
+                        "sys.exit(lint_imports_command())"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    assert "2 kept, 0 broken" in r.stdout
+
+
+def test_the_contract_catches_a_layer_violation(tmp_path):
+    # break the layering in a copy and watch the same contract fail (so the test above can fail)
+    import shutil
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "src" / "ballplate", src / "ballplate")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    bad = src / "ballplate" / "models" / "friction.py"
+    bad.write_text(bad.read_text() + "\nfrom ..sim import loop  # noqa\n")
+    r = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, 'src'); "
+                        "from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode != 0
+    assert "ballplate.models is not allowed to import ballplate.sim" in r.stdout
