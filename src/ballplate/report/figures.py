@@ -181,6 +181,27 @@ def motor_figures(v: dict, out: Path) -> list[Path]:
     return paths
 
 
+def agreement_figure(agreement: dict, path: Path) -> Path:
+    """|nonlinear - multibody| over time for tests 1-6, without and with motor friction (log scale),
+    each marked where the ball first loses contact with the plate."""
+    cases = [c for c in ("no_friction", "datasheet_friction") if c in agreement]
+    fig, axs = plt.subplots(len(cases), 1, figsize=(8, 2.9 * len(cases)), sharex=True, squeeze=False)
+    for ax, case in zip(axs[:, 0], cases):
+        for i, (name, r) in enumerate(agreement[case].items()):
+            s = r["_series"]
+            line, = ax.semilogy(s["t"], np.maximum(s["deviation"] * 1e3, 1e-5), lw=0.8, label=name)
+            lost = r["contact_lost_at_s"]["nonlinear"]
+            if lost is not None:
+                ax.axvline(lost, color=line.get_color(), ls=":", lw=1)
+        ax.axhline(0.5, color="k", ls="--", lw=0.8, label="0.5 mm")
+        ax.set_ylabel("max(|Δx|, |Δy|) [mm]")
+        ax.set_title(f"nonlinear vs multibody, {case.replace('_', ' ')} (dotted: the ball loses contact)", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, ncol=4, loc="upper left")
+    axs[-1, 0].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
 def write_outputs(res: SimResult, out: Path, metrics: dict | None = None) -> list[Path]:
     """timeseries.csv, metrics.json and the figures into ``out``."""
     out.mkdir(parents=True, exist_ok=True)

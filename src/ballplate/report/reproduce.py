@@ -176,6 +176,17 @@ def _step_tests_nonlinear(ctx):
         "test3_at_40deg_left_plate": r3.fell_at is not None, "test3_at_40deg_fell_at_s": r3.fell_at})
 
 
+def _step_agreement(ctx):
+    from ..validate import friction_sensitivity, plant_agreement, strip_series
+    from .figures import agreement_figure
+    p = ctx["params"]
+    agree = plant_agreement(p, duration=15.0 if ctx["quick"] else None)
+    ctx["figures"]["agreement"] = [agreement_figure(agree, ctx["out"] / "plants_agreement.png")]
+    ctx["agreement"] = {case: {n: strip_series(r) for n, r in rows.items()} for case, rows in agree.items()}
+    ctx["friction_sensitivity"] = friction_sensitivity(p, tests=("test1", "test4") if ctx["quick"] else
+                                                       ("test1", "test2", "test3", "test4", "test6"))
+
+
 def _render_video(args) -> str:
     """Worker: simulate tests on the multibody plant with capture, render them into one MP4."""
     names, path, quick, fps, size = args
@@ -212,6 +223,7 @@ STEPS = [
     ("control design (eq. 25-35) and loop analysis", _step_design),
     ("tests 1-6 on the multibody plant (Fig. 29-34)", _step_tests_multibody),
     ("tests 1-6 on the nonlinear plant", _step_tests_nonlinear),
+    ("nonlinear against multibody, friction sensitivity", _step_agreement),
     ("videos of tests 1-3 and 4-6", _step_videos),
 ]
 
@@ -340,8 +352,9 @@ def build_rows(ctx) -> list[Row]:
             os4 = max(a["overshoot_pct"] or 0.0 for a in m4["axes"].values())
             nofric = ctx.get("whatif", {}).get("test4_no_friction_overshoot_pct", float("nan"))
             out.append(claim_row(f"test4 ({plant}): no overshoot at all (Fig. 32)", "0 %", os4, "%", os4 < 0.1,
-                                 f"{os4 * abs(m4['axes']['x']['reference_mm']) / 100:.2f} mm, inside the 1 mm band: "
-                                 "the motors' Coulomb friction (datasheet) makes the loop hunt; "
+                                 f"{os4 * abs(m4['axes']['x']['reference_mm']) / 100:.2f} mm, "
+                                 f"{'inside' if os4 * abs(m4['axes']['x']['reference_mm']) / 100 <= 1.0 else 'outside'} "
+                                 "the 1 mm band: the motors' dry friction (datasheet) makes the loop hunt (stick-slip); "
                                  f"{nofric:.2f} % on the nonlinear plant without friction"))
             st4 = max(a["settling_time_s"] or math.inf for a in m4["axes"].values())
             rip4 = max(a["ball_ripple_mm"] or 0.0 for a in m4["axes"].values())
@@ -471,7 +484,8 @@ def discussion(ctx) -> list[str]:
             pz = d["pi_zero"] if d else float("nan")
             out.append(
                 f"<b>Tests 1-3.</b> On the multibody plant the ball reaches all three references and settles in "
-                f"{min(st):.1f}-{max(st):.1f} s (paper: less than 5 s), through three pushes each. Test 1 does not "
+                f"{min(st):.1f}-{max(st):.1f} s (paper: less than 5 s), and takes "
+                f"{', '.join(str(len(mb[n]['disturbances'])) for n in ('test1', 'test2', 'test3'))} pushes. Test 1 does not "
                 f"settle in the designed 3.5 s, and it overshoots {os1:.0f} %, not 5 %: the design places the poles of "
                 "an ideal inner loop and ignores the zeros that the PID puts into the closed loop (the PI zero at "
                 f"-K<sub>I</sub>/K<sub>P</sub> = {pz:.2f} 1/s lies right beside the dominant poles).")
@@ -479,14 +493,20 @@ def discussion(ctx) -> list[str]:
             wi = ctx.get("whatif", {})
             st6 = max(a["settling_time_s"] or math.inf for a in mb["test6"]["axes"].values())
             out.append(
-                f"<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is overdamped; the {os4:.1f} % overshoot that remains is "
-                "inside the 1 mm band and comes from the motors' Coulomb friction (datasheet), which makes the loops "
-                f"hunt by a fraction of a millimetre: without friction it is {wi.get('test4_no_friction_overshoot_pct', float('nan')):.2f} %. "
+                f"<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is overdamped without friction "
+                f"({wi.get('test4_no_friction_overshoot_pct', float('nan')):.2f} % overshoot on the nonlinear plant). "
+                "With the datasheet's dry friction (stiction and Coulomb, 3 oz-in) the motor sticks until the inner "
+                "loop's integrator winds up past the friction torque, then slips: a stick-slip limit cycle of "
+                f"{max(a['motor_ripple_deg'] or 0 for a in mb['test4']['axes'].values()):.1f}° of motor angle and "
+                f"{max(a['ball_ripple_mm'] or 0 for a in mb['test4']['axes'].values()):.2f} mm of ball (peak to peak, "
+                f"multibody), which leaves {os4:.1f} % overshoot and keeps the ball from staying in the 1 mm band. "
                 "The paper's simulated motor had none. Test 5 oscillates without settling; "
                 + (f"with a 50 mm step the ball leaves the plate at {wi['test5_50mm_fell_at_s']:.2f} s, so it runs at "
                    "20 mm. " if wi.get("test5_50mm_fell_at_s") is not None else "it runs at 20 mm. ")
                 + "Test 6 rises fastest and overshoots, as in the paper, "
-                f"but it settles in {st6:.1f} s rather than 'around 3 s', and overshoots "
+                + (f"but it settles in {st6:.1f} s rather than 'around 3 s'" if math.isfinite(st6) else
+                   "but the same friction limit cycle keeps it from settling at all (paper: 'around 3 s')")
+                + ", and overshoots "
                 f"{mb['test6']['axes']['x']['overshoot_pct']:.0f} % against the design gains' {os1:.0f} %.")
         out.append(
             "<b>Choices the paper leaves open.</b> The derivative acts on the measurement (the default; `--derivative "
@@ -506,6 +526,51 @@ def discussion(ctx) -> list[str]:
                         + (f" (test 3 with ±40° loses the ball at {wi['test3_at_40deg_fell_at_s']:.1f} s)" if fell else "")
                         + ". Pushes: " + _push_summary() + ". The paper gives none of these numbers.")
     return out
+
+
+def agreement_section(ctx) -> str:
+    """The two plants against each other, and the friction model's sensitivity to its step."""
+    ag, fs = ctx.get("agreement"), ctx.get("friction_sensitivity")
+    if not ag:
+        return ""
+
+    def f(v, fmt="{:.3f}"):
+        return "-" if v is None else fmt.format(v)
+
+    def pair(d):
+        return " / ".join(f(v, "{:.2f}") for v in d)
+
+    rows = []
+    for case, tests in ag.items():
+        for name, r in tests.items():
+            lost = r["contact_lost_at_s"]
+            rows.append(f"<tr><td>{case.replace('_', ' ')}</td><td>{name}</td><td>{f(r['max_deviation_in_contact_mm'])}</td>"
+                        f"<td>{f(r['max_deviation_mm'])}</td><td>{f(lost['nonlinear'], '{:.3f}')} / "
+                        f"{f(lost['multibody'], '{:.3f}')}</td><td>{pair(r['settling_time_s']['nonlinear'])} vs "
+                        f"{pair(r['settling_time_s']['multibody'])}</td><td>{pair(r['motor_ripple_deg']['nonlinear'])} vs "
+                        f"{pair(r['motor_ripple_deg']['multibody'])}</td></tr>")
+    table = ("<table><tr><th>motor friction</th><th>test</th><th>max |Δ| while the ball touches the plate [mm]</th>"
+             "<th>max |Δ| whole run [mm]</th><th>contact lost at [s] nonlinear / multibody</th>"
+             "<th>settling x / y [s] nonlinear vs multibody</th><th>motor ripple x / y [°] nonlinear vs multibody</th>"
+             "</tr>" + "".join(rows) + "</table>")
+    sens = ""
+    if fs:
+        srows = "".join(f"<tr><td>{n}</td><td>{pair(a for a, _ in r['settling_time_s'])}</td>"
+                        f"<td>{pair(b for _, b in r['settling_time_s'])}</td><td>{f(r['max_relative_change'] and 100 * r['max_relative_change'], '{:.2f}')}</td>"
+                        f"<td>{pair(a for a, _ in r['motor_ripple_deg'])}</td><td>{pair(b for _, b in r['motor_ripple_deg'])}</td></tr>"
+                        for n, r in fs.items())
+        finer = next(iter(fs.values()))["finer"]
+        sens = (f"<h3>The friction model's step</h3><p>Dry friction is solved per integration step (no smoothing "
+                f"constant); its only numerical parameter is the step. With a {finer}x finer step:</p>"
+                "<table><tr><th>test</th><th>settling x / y [s]</th><th>finer step</th><th>largest change [%]</th>"
+                "<th>motor ripple [°]</th><th>finer step</th></tr>" + srows + "</table>")
+    figs = "".join(_img(p) for p in ctx["figures"].get("agreement", []))
+    return ("<h2>The nonlinear plant against the multibody plant</h2><p>The nonlinear plant is the derivation of "
+            "<code>models/derivation.py</code> (Kane's method); the multibody plant is MuJoCo, built from the same "
+            "parameters. The comparison is closed loop on tests 1-6. Where the ball leaves the plate's surface "
+            "(the plate drops away faster than the ball can fall: normal force below zero in the derivation, no "
+            "contact in MuJoCo, at the same instant) the rolling model ends; MuJoCo models the bounce.</p>"
+            + table + figs + sens)
 
 
 def _push_summary() -> str:
@@ -534,6 +599,7 @@ def write_report(ctx, rows: list[Row]) -> Path:
                 ("Tests 1-6 on the multibody plant (Fig. 29-34)", figs.get("tests_multibody", [])),
                 ("Tests 1-6 on the nonlinear plant", figs.get("tests_nonlinear", []))]
     body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p) for p in ps) for t, ps in sections if ps)
+    body += agreement_section(ctx)
     videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="480" src="{html.escape(v.name)}"></video>'
                      for v in ctx.get("videos", []))
     fails = "".join(f"<li><b>{html.escape(n)}</b>: <pre>{html.escape(e)}</pre></li>" for n, e in ctx["failures"])
@@ -582,6 +648,8 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
     ctx["elapsed"] = time.perf_counter() - t0
     results = _finite({"comparisons": [asdict(r) for r in rows],
                        "failed_steps": [{"step": n, "error": e} for n, e in ctx["failures"]],
+                       "plant_agreement": ctx.get("agreement"),
+                       "friction_sensitivity": ctx.get("friction_sensitivity"),
                        "elapsed_s": ctx["elapsed"], "quick": quick})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
