@@ -29,13 +29,18 @@ def truth():
     return lambdified(derive())
 
 
+def _trig(thx, thy, al, be):
+    return (math.sin(thx), math.cos(thx), math.sin(thy), math.cos(thy), math.sin(al), math.cos(al), math.sin(be),
+            math.cos(be))
+
+
 def _random_state(rng, rec=REC):
     thx, thy = rng.uniform(-0.6, 0.6, 2)
     al, be = eom.platform_angles(thx, thy, rec)
     st = {"th_x": thx, "th_y": thy, "x": rng.uniform(-0.1, 0.1), "y": rng.uniform(-0.1, 0.1), "al": al, "be": be,
           "w_x": rng.uniform(-8, 8), "w_y": rng.uniform(-8, 8), "v_x": rng.uniform(-0.5, 0.5),
           "v_y": rng.uniform(-0.5, 0.5)}
-    st["u_al"], st["u_be"] = eom.platform_rates(thx, thy, al, be, st["w_x"], st["w_y"], rec)
+    st["u_al"], st["u_be"] = eom.platform_rates(*_trig(thx, thy, al, be), st["w_x"], st["w_y"], rec)
     return st
 
 
@@ -50,8 +55,9 @@ def test_generated_code_is_the_derivation(truth):
         assert np.max(np.abs(truth["closure"](st, REC))) < 1e-15
         assert truth["dependent_speeds"](st, REC) == pytest.approx([st["u_al"], st["u_be"]], rel=1e-12, abs=1e-15)
         want = truth["accelerations"](st, inp, REC)
-        got = np.array(eom.accelerations(*[st[n] for n in STATE_ARGS], inp["F_x"], inp["F_y"], inp["tau_x"],
-                                         inp["tau_y"], REC))
+        got = np.array(eom.accelerations(*_trig(st["th_x"], st["th_y"], st["al"], st["be"]),
+                                         *[st[n] for n in STATE_ARGS[2:4] + STATE_ARGS[6:]], inp["F_x"], inp["F_y"],
+                                         inp["tau_x"], inp["tau_y"], REC))
         worst = max(worst, float(np.max(np.abs(got - want) / (np.abs(want) + 1e-9))))
     assert worst <= 1e-9
 
@@ -61,7 +67,7 @@ def test_small_angles_reduce_to_eq1():
     rec = plant_records([P.with_overrides({"motor": {"rotor_inertia": 1e6}})])[0]
     for alpha_motor in (1e-3, -2e-3):
         al, be = eom.platform_angles(alpha_motor, 0.0, rec)
-        acc = eom.accelerations(alpha_motor, 0.0, 0.03, 0.0, al, be, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, rec)
+        acc = eom.accelerations(*_trig(alpha_motor, 0.0, al, be), 0.03, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, rec)
         assert acc[2] == pytest.approx(-9.80665 * math.sin(al) / 1.4, rel=1e-6)   # eq. (1), 5/7 g
         assert al == pytest.approx(0.025 / 0.1 * alpha_motor, rel=1e-3)           # eq. (2)
 

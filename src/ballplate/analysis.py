@@ -11,50 +11,56 @@ stable. python-control does the algebra.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import control as ct
 import numpy as np
 from scipy.linalg import block_diag
 
 from .design import Gains
 from .params import Params, default_params
-from .models.constants import motor_side_inertia, platform_inertia
+
+
+AXIS_STATES = (0, 1, 4, 5, 6)   # x, ẋ, θ_x, ω_x, i_x in plants.compiled's state vector
 
 
 def coupled_axis_plant(p: Params | None = None, *, sensor: str | None = None) -> ct.StateSpace:
-    """One axis linearised at x = 0, θ = 0: states (x, ẋ, θ, θ̇, i), input V, outputs (x_meas, ẋ_meas, θ, θ̇).
-
-    Mass matrix [[m_e, -c k], [-c k, J_m + k² J_a]] as in the nonlinear plant, k = d/L (eq. 2).
+    """One axis of the derived mechanism (``models.derivation``, as compiled in ``plants.compiled``)
+    linearised at rest, level, ball at the centre: states (x, ẋ, θ, θ̇, i), input V, outputs
+    (x_meas, ẋ_meas, θ, θ̇), by central differences of the very equations the nonlinear plant
+    integrates (dry friction, which has no linearisation, left out).
     """
+    from .models.constants import plant_records
+    from .plants import compiled as pc
     p = p or default_params()
-    sensor = sensor or p.sensor.frame
-    m, r, g = p.ball.mass, p.ball.radius, p.environment.gravity
-    ib = p.ball.inertia_factor * m * r * r
-    me = m + ib / r**2
-    h = r + p.platform.pivot_depth
-    c = m * h + ib / r
-    k = p.linkage.driving_link / p.platform.lever_arm
-    ja = platform_inertia(p) + ib + m * h * h
-    mo = p.motor
-    mass = np.array([[me, -c * k], [-c * k, motor_side_inertia(p) + k * k * ja]])
-    forces = np.zeros((2, 5))          # generalised forces as linear functions of the state
-    forces[0, 2] = -m * g * k
-    forces[1, 0] = -k * m * g
-    forces[1, 2] = k * k * m * g * h
-    forces[1, 3] = -mo.viscous_damping
-    forces[1, 4] = mo.torque_constant
-    acc = np.linalg.solve(mass, forces)
+    if sensor is not None:
+        p = replace(p, sensor=replace(p.sensor, frame=sensor))
+    rec = plant_records([p])[0]
+    idx = list(AXIS_STATES)
+
+    def f(z, v):
+        s = np.zeros(pc.NS)
+        s[idx] = z
+        return np.array(pc.derivatives(pc.NONLINEAR, s, v, 0.0, 0.0, 0.0, 0.0, 0.0, rec))[idx]
+
+    def meas(z):
+        s = np.zeros(pc.NS)
+        s[idx] = z
+        return pc.measure(pc.NONLINEAR, s, rec)[0]
+
+    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
     a = np.zeros((5, 5))
-    a[0, 1] = a[2, 3] = 1.0
-    a[1], a[3] = acc[0], acc[1]
-    a[4, 3] = -mo.back_emf_constant / mo.inductance
-    a[4, 4] = -mo.resistance / mo.inductance
-    b = np.zeros((5, 1))
-    b[4, 0] = 1.0 / mo.inductance
+    cx = np.zeros(5)
+    for j, hj in enumerate(steps):
+        e = np.zeros(5)
+        e[j] = hj
+        a[:, j] = (f(e, 0.0) - f(-e, 0.0)) / (2 * hj)
+        cx[j] = (meas(e) - meas(-e)) / (2 * hj)
+    b = ((f(np.zeros(5), 1e-3) - f(np.zeros(5), -1e-3)) / 2e-3).reshape(5, 1)
     cm = np.zeros((4, 5))
-    cm[0, 0] = cm[1, 1] = cm[2, 2] = cm[3, 3] = 1.0
-    if sensor == "world":
-        cm[0, 2] -= h * k   # x_w = x - h α to first order
-        cm[1, 3] -= h * k
+    cm[0] = cx                              # the sensor's reading depends on positions only (x, θ)
+    cm[1, 1], cm[1, 3] = cx[0], cx[2]       # ... so its rate is the same map applied to (ẋ, θ̇)
+    cm[2, 2] = cm[3, 3] = 1.0
     return ct.ss(a, b, cm, np.zeros((4, 1)))
 
 

@@ -226,7 +226,9 @@ def _register_sim(sub) -> None:
     sp = sub.add_parser("simulate", help="run a scenario in closed loop")
     sp.add_argument("scenario", metavar="SCENARIO|FILE", help="test1..test6 or a scenario TOML file")
     sp.add_argument("--params", metavar="FILE")
-    sp.add_argument("--plant", choices=("linear", "nonlinear", "multibody"))
+    from .plants.registry import PLANTS
+    sp.add_argument("--plant", choices=tuple(PLANTS),
+                    help="; ".join(f"{k}: {v[1]}" for k, v in PLANTS.items()) + " (default: the scenario's)")
     sp.add_argument("--derivative", choices=("measurement", "error"))
     sp.add_argument("--sample-time", type=_float("--sample-time"), metavar="S")
     sp.add_argument("--filter-n", type=_float("--filter-n"), metavar="N",
@@ -384,7 +386,8 @@ def _register_hmi(sub) -> None:
     sp = sub.add_parser("hmi", help="the live dashboard in the browser (Fig. 23)")
     sp.add_argument("--host", default="127.0.0.1")
     sp.add_argument("--port", type=int, default=8080)
-    sp.add_argument("--plant", choices=("nonlinear", "multibody"), default="nonlinear")
+    from .plants.registry import LIVE_PLANTS
+    sp.add_argument("--plant", choices=LIVE_PLANTS, default="nonlinear")
     sp.add_argument("--scenario", metavar="NAME", help="start from a scenario's reference and gains")
     sp.add_argument("--params", metavar="FILE")
     sp.set_defaults(func=_cmd_hmi)

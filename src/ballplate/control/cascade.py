@@ -81,7 +81,7 @@ def controller_records(rows: list[tuple["CascadeGains", "ControllerOptions"]], p
         r["saturate"] = 1.0 if opts.saturate else 0.0
         r["max_motor_angle"] = p.linkage.max_motor_angle
         r["max_voltage"] = p.motor.supply_voltage
-    return rec
+    return rec.view(np.recarray)  # records read by attribute, compiled or not
 
 
 def controller_record(g: "CascadeGains", opts: "ControllerOptions", p: Params) -> np.ndarray:

@@ -22,9 +22,9 @@ from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
 from ..plants import make_plant
+from ..plants.registry import LIVE_PLANTS
 from ..sim.metrics import step_info
 
-LIVE_PLANTS = ("nonlinear", "multibody")
 STEP = 1e-3              # s, the control and plant step
 HISTORY_S = 10.0         # s of scope history kept
 HISTORY_EVERY = 20       # steps between history samples (50 Hz)

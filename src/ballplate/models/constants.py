@@ -91,4 +91,4 @@ def plant_records(ps: list[Params]) -> np.ndarray:
             sensor_world=1.0 if p.sensor.frame == "world" else 0.0)
         for k, v in values.items():
             rec[i][k] = v
-    return rec
+    return rec.view(np.recarray)  # records read by attribute, compiled or not

@@ -273,6 +273,19 @@ JIT = dict(cache=True, fastmath={"contract", "afn", "reassoc", "nsz", "arcp"}, i
 '''
 
 
+TRIG_ARGS = ("s_th_x", "c_th_x", "s_th_y", "c_th_y", "s_al", "c_al", "s_be", "c_be")
+
+
+def _trig_substitution(syms: dict) -> dict:
+    """sin/cos of each angle -> one symbol: the compiled code takes sines and cosines, not angles (the
+    closure yields cos α, sin α with a square root, no inverse trigonometric function)."""
+    sub = {}
+    for ang in ("th_x", "th_y", "al", "be"):
+        sub[sm.sin(syms[ang])] = sm.Symbol("s_" + ang, real=True)
+        sub[sm.cos(syms[ang])] = sm.Symbol("c_" + ang, real=True)
+    return sub
+
+
 def generate_source(dv: Derivation | None = None) -> str:
     """The source of ``models/eom.py`` from the derivation."""
     dv = dv or derive()
@@ -281,29 +294,43 @@ def generate_source(dv: Derivation | None = None) -> str:
     out = [HEADER]
     # names of the plain symbols as the code reads them
     param_sub = {s[n]: sm.Symbol(f"p.{n}") for n in P_NAMES}
+    trig = _trig_substitution(s)
+    angles = {s[a] for a in ("th_x", "th_y", "al", "be")}
 
     def prep(e):
-        return e.xreplace(param_sub)
+        e = sm.expand_trig(e).xreplace(trig).xreplace(param_sub)
+        left = e.free_symbols & angles
+        if left:
+            raise ValueError(f"an angle is left outside sin/cos: {left}")
+        return e
 
-    # closure: α from θ_x, β from (α, θ_y): A cos φ + B sin φ + C = 0 -> φ = atan2(B, A) - acos(-C/√(A²+B²))
-    # (the branch through φ = 0 at θ = 0, see models.linkage)
-    ax_, bx_, cx_ = _angle_solution(dv.closure[0], s["al"])
-    ay_, by_, cy_ = _angle_solution(dv.closure[1], s["be"])
-    out.append("@nb.njit(**JIT)\ndef platform_angles(th_x, th_y, p):")
-    out.append('    """(α, β): the universal joint\'s angles that close both couplers at motor angles θ (rad).\n\n'
-               '    NaN where a coupler cannot close (the linkage is past its range)."""')
-    for name, (a_, b_, c_) in (("al", (ax_, bx_, cx_)), ("be", (ay_, by_, cy_))):
+    # closure: α from θ_x, β from (α, θ_y), each A cos φ + B sin φ + C = 0 with φ = atan2(B, A) - ψ,
+    # cos ψ = -C/√(A²+B²) = q (the branch through φ = 0 at θ = 0, see models.linkage): so
+    # cos φ = (A q + B √(1-q²))/ρ and sin φ = (B q - A √(1-q²))/ρ, no inverse trigonometry
+    out.append("@nb.njit(**JIT)\ndef platform_trig(s_th_x, c_th_x, s_th_y, c_th_y, p):")
+    out.append('    """(sin α, cos α, sin β, cos β) of the universal joint that closes both couplers at the motor\n'
+               '    angles θ (given by their sines and cosines). NaN where a coupler cannot close."""')
+    for name, cl in (("al", dv.closure[0]), ("be", dv.closure[1])):
+        a_, b_, c_ = _angle_solution(cl, s[name])
         repl, red = sm.cse([prep(a_), prep(b_), prep(c_)], symbols=sm.numbered_symbols(f"c{name}_"))
         out += _emit(repl, pr)
         out.append(f"    a_, b_, c_ = {pr.doprint(red[0])}, {pr.doprint(red[1])}, {pr.doprint(red[2])}")
         out.append("    rho = math.sqrt(a_ * a_ + b_ * b_)")
-        out.append("    cq = -c_ / rho")
-        out.append(f"    {name} = math.atan2(b_, a_) - (math.acos(cq) if -1.0 <= cq <= 1.0 else math.nan)")
-    out.append("    return al, be\n\n")
+        out.append("    q = -c_ / rho")
+        out.append("    r = 1.0 - q * q")
+        out.append("    sq = math.sqrt(r) if r >= 0.0 else math.nan")
+        out.append(f"    c_{name} = (a_ * q + b_ * sq) / rho")
+        out.append(f"    s_{name} = (b_ * q - a_ * sq) / rho")
+    out.append("    return s_al, c_al, s_be, c_be\n\n")
+    out.append("@nb.njit(**JIT)\ndef platform_angles(th_x, th_y, p):")
+    out.append('    """(α, β), rad: the universal joint\'s angles at motor angles θ (NaN past the linkage\'s reach)."""')
+    out.append("    s_al, c_al, s_be, c_be = platform_trig(math.sin(th_x), math.cos(th_x), math.sin(th_y), math.cos(th_y), p)")
+    out.append("    return math.atan2(s_al, c_al), math.atan2(s_be, c_be)\n\n")
 
+    targs = ", ".join(TRIG_ARGS)
     # dependent speeds
     repl, red = sm.cse([prep(e) for e in dv.dependent_speeds], symbols=sm.numbered_symbols("d_"))
-    out.append("@nb.njit(**JIT)\ndef platform_rates(th_x, th_y, al, be, w_x, w_y, p):")
+    out.append(f"@nb.njit(**JIT)\ndef platform_rates({targs}, w_x, w_y, p):")
     out.append('    """(α̇, β̇) from the motor speeds (the velocity constraints), rad/s."""')
     out += _emit(repl, pr)
     out.append(f"    return {pr.doprint(red[0])}, {pr.doprint(red[1])}\n\n")
@@ -321,7 +348,7 @@ def generate_source(dv: Derivation | None = None) -> str:
     fnames = [f"f_{i}" for i in range(n)]
     repl, red = sm.cse(entries + [prep(ff[i]) for i in range(n)], symbols=sm.numbered_symbols("k_"))
     body = _emit(repl, pr) + [f"    {nm} = {pr.doprint(e)}" for nm, e in zip(names + fnames, red)]
-    args = "th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, F_x, F_y, tau_x, tau_y, p"
+    args = f"{targs}, x, y, w_x, w_y, v_x, v_y, u_al, u_be, F_x, F_y, tau_x, tau_y, p"
     out.append(f"@nb.njit(**JIT)\ndef accelerations({args}):")
     out.append('    """u̇ = (ω̇_x, ω̇_y, v̇_x, v̇_y, u̇_α, u̇_β): M(q)·u̇ = f(q, u, F, τ) solved (see the derivation)."""')
     out += body
@@ -329,26 +356,27 @@ def generate_source(dv: Derivation | None = None) -> str:
     out.append("    return " + ", ".join(f"f_{i}" for i in range(n)) + "\n\n")
     # the response to unit motor torques (what friction needs): same matrix, unit right-hand sides
     out.append(f"@nb.njit(**JIT)\ndef accelerations_and_mobility({args}):")
-    out.append('    """As ``accelerations``, plus the mobility ∂(ω̇_x, ω̇_y, v̇_x, v̇_y)/∂(τ_x, τ_y) (4 x 2, row-major)."""')
+    out.append('    """As ``accelerations``, plus the mobility ∂u̇/∂(τ_x, τ_y) (6 x 2, row-major)."""')
     out += body
     out += [f"    e_{i} = {1.0 if i == 0 else 0.0}" for i in range(n)]
     out += [f"    g_{i} = {1.0 if i == 1 else 0.0}" for i in range(n)]
     out += _elimination(n, nz, ["f", "e", "g"])
-    out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), (e_0, g_0, e_1, g_1, e_2, g_2, e_3, g_3)\n\n")
+    out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), ("
+               + ", ".join(f"e_{i}, g_{i}" for i in range(n)) + ")\n\n")
 
-    # energy and the ball in world axes
+    # energy, the ball in world axes, the contact's normal force
     repl, red = sm.cse([prep(dv.energy)], symbols=sm.numbered_symbols("k_"))
-    out.append("@nb.njit(cache=True)\ndef energy(th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, p):")
+    out.append(f"@nb.njit(cache=True)\ndef energy({targs}, x, y, w_x, w_y, v_x, v_y, u_al, u_be, p):")
     out.append('    """Kinetic plus potential energy of the mechanism, J (potential measured from the joint centre)."""')
     out += _emit(repl, pr)
     out.append(f"    return {pr.doprint(red[0])}\n\n")
     repl, red = sm.cse([prep(e) for e in dv.ball_world], symbols=sm.numbered_symbols("k_"))
-    out.append("@nb.njit(**JIT)\ndef ball_world(x, y, al, be, p):")
+    out.append("@nb.njit(**JIT)\ndef ball_world(x, y, s_al, c_al, s_be, c_be, p):")
     out.append('    """The ball centre relative to the joint, resolved in world axes (x, y), m."""')
     out += _emit(repl, pr)
     out.append(f"    return {pr.doprint(red[0])}, {pr.doprint(red[1])}\n\n")
     repl, red = sm.cse([prep(dv.normal_force)], symbols=sm.numbered_symbols("k_"))
-    out.append("@nb.njit(**JIT)\ndef normal_force(x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be, ud_w_x, ud_w_y, "
+    out.append(f"@nb.njit(**JIT)\ndef normal_force({targs}, x, y, w_x, w_y, v_x, v_y, u_al, u_be, ud_w_x, ud_w_y, "
                "ud_v_x, ud_v_y, ud_u_al, ud_u_be, p):")
     out.append('    """The plate\'s normal force on the ball, N, from the state and u̇ (< 0: the ball would lift off)."""')
     out += _emit(repl, pr)

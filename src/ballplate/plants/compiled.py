@@ -39,6 +39,23 @@ def _motor_torques(s, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
+def _kinematics(s, p):
+    """Sines and cosines of θ_x, θ_y, α, β (the closed linkage) and the joint's rates (α̇, β̇)."""
+    stx, ctx, sty, cty = math.sin(s[4]), math.cos(s[4]), math.sin(s[7]), math.cos(s[7])
+    sal, cal, sbe, cbe = eom.platform_trig(stx, ctx, sty, cty, p)
+    ua, ub = eom.platform_rates(stx, ctx, sty, cty, sal, cal, sbe, cbe, s[5], s[8], p)
+    return (stx, ctx, sty, cty, sal, cal, sbe, cbe), ua, ub
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _rates(s, a, vx, vy, p):
+    """ds/dt from the mechanism's accelerations ``a`` and the armature circuits, eq. (8) with (11)."""
+    dix = (vx - p.resistance * s[6] - p.back_emf_constant * s[5]) / p.inductance
+    diy = (vy - p.resistance * s[9] - p.back_emf_constant * s[8]) / p.inductance
+    return (s[1], a[2], s[3], a[3], s[5], a[0], dix, s[8], a[1], diy)
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
 def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p):
     """ds/dt for motor voltages (V), a push on the ball in plate axes (N) and dry-friction torques (N·m).
 
@@ -50,15 +67,11 @@ def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p):
         b, kp, pole = p.linear_ball_gain, p.identified_gain, p.identified_pole
         return (s[1], -b * s[4] + fx / m_eff, s[3], -b * s[7] + fy / m_eff,
                 s[5], -pole * s[5] + kp * vx, 0.0, s[8], -pole * s[8] + kp * vy, 0.0)
-    al, be = eom.platform_angles(s[4], s[7], p)
-    ua, ub = eom.platform_rates(s[4], s[7], al, be, s[5], s[8], p)
+    t, ua, ub = _kinematics(s, p)
     tx, ty = _motor_torques(s, p)
-    a = eom.accelerations(s[4], s[7], s[0], s[2], al, be, s[5], s[8], s[1], s[3], ua, ub, fx, fy,
-                          tx + dry_x, ty + dry_y, p)
-    # armature circuits, eq. (8) with (11)
-    dix = (vx - p.resistance * s[6] - p.back_emf_constant * s[5]) / p.inductance
-    diy = (vy - p.resistance * s[9] - p.back_emf_constant * s[8]) / p.inductance
-    return (s[1], a[2], s[3], a[3], s[5], a[0], dix, s[8], a[1], diy)
+    a = eom.accelerations(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3],
+                          ua, ub, fx, fy, tx + dry_x, ty + dry_y, p)
+    return _rates(s, a, vx, vy, p)
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
@@ -69,63 +82,75 @@ def _axpy(a, c, b):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _rk4(kind, st, vx, vy, fx, fy, dry_x, dry_y, h, p):
-    k1 = derivatives(kind, st, vx, vy, fx, fy, dry_x, dry_y, p)
-    k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, dry_x, dry_y, p)
-    k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, dry_x, dry_y, p)
-    k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, dry_x, dry_y, p)
-    return _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+def _substep(kind, st, vx, vy, fx, fy, h, dry, p):
+    """One RK4 substep (inputs held) and, with ``dry``, the dry friction's correction
+    (``models.friction``). Returns (end state, the plate's normal force on the ball at the start, N).
 
-
-@nb.njit(cache=True, fastmath=FAST, inline="always")
-def _mobility(st, fx, fy, p):
-    """(start-of-step accelerations, ∂(ω̇_x, ω̇_y, v̇_x, v̇_y)/∂(τ_x, τ_y)) of the mechanism at ``st``."""
-    al, be = eom.platform_angles(st[4], st[7], p)
-    ua, ub = eom.platform_rates(st[4], st[7], al, be, st[5], st[8], p)
-    tx, ty = _motor_torques(st, p)
-    return eom.accelerations_and_mobility(st[4], st[7], st[0], st[2], al, be, st[5], st[8], st[1], st[3],
-                                          ua, ub, fx, fy, tx, ty, p)
-
-
-@nb.njit(cache=True, fastmath=FAST, inline="always")
-def _with_dry_friction(start, free, fx, fy, h, p):
-    """The substep's end state with dry friction (``models.friction``): the friction torques f solve the
-    step's complementarity problem for the frictionless end speeds of ``free``; held over the step, they
-    add h·W·f to the speeds and h²/2·W·f to the positions (W: the mobility at the step's start). A
-    motor that sticks ends at rest (ω = 0 exactly); one that was at rest and sticks keeps its angle."""
-    _, w = _mobility(start, fx, fy, p)
-    lim = p.friction_torque
-    f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
-    dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
-    dv_x, dv_y = h * (w[4] * f1 + w[5] * f2), h * (w[6] * f1 + w[7] * f2)
-    hh = 0.5 * h
-    th_x, w_x = free[4] + hh * dw_x, free[5] + dw_x
-    th_y, w_y = free[7] + hh * dw_y, free[8] + dw_y
-    # a motor that sticks over the step has not moved at all (exactly, not to the step's accuracy)
-    if abs(f1) < lim * (1.0 - 1e-12) and start[5] == 0.0:
-        th_x, w_x = start[4], 0.0
-    elif abs(f1) < lim * (1.0 - 1e-12):
-        w_x = 0.0
-    if abs(f2) < lim * (1.0 - 1e-12) and start[8] == 0.0:
-        th_y, w_y = start[7], 0.0
-    elif abs(f2) < lim * (1.0 - 1e-12):
-        w_y = 0.0
-    return (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y,
-            th_x, w_x, free[6], th_y, w_y, free[9])
+    The first stage also yields the mobility W = ∂u̇/∂τ that the friction needs and the full u̇ that
+    the normal force needs, so neither costs an evaluation of its own.
+    """
+    if kind == LINEAR:
+        k1 = derivatives(kind, st, vx, vy, fx, fy, 0.0, 0.0, p)
+        normal = p.ball_mass * p.gravity
+    else:
+        t, ua, ub = _kinematics(st, p)
+        tx, ty = _motor_torques(st, p)
+        a, w = eom.accelerations_and_mobility(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2],
+                                              st[5], st[8], st[1], st[3], ua, ub, fx, fy, tx, ty, p)
+        k1 = _rates(st, a, vx, vy, p)
+    k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p)
+    k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p)
+    k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p)
+    free = _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+    if kind == LINEAR:
+        return free, normal
+    f1, f2 = 0.0, 0.0
+    end = free
+    if dry:
+        lim = p.friction_torque
+        f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
+        dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
+        dv_x, dv_y = h * (w[4] * f1 + w[5] * f2), h * (w[6] * f1 + w[7] * f2)
+        hh = 0.5 * h
+        th_x, w_x = free[4] + hh * dw_x, free[5] + dw_x
+        th_y, w_y = free[7] + hh * dw_y, free[8] + dw_y
+        # a motor that sticks ends the step at rest; one that was at rest and sticks has not moved at all
+        stuck = lim * (1.0 - 1e-12)
+        if abs(f1) < stuck:
+            w_x = 0.0
+            if st[5] == 0.0:
+                th_x = st[4]
+        if abs(f2) < stuck:
+            w_y = 0.0
+            if st[8] == 0.0:
+                th_y = st[7]
+        end = (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y,
+               th_x, w_x, free[6], th_y, w_y, free[9])
+    normal = eom.normal_force(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2], st[5], st[8], st[1],
+                              st[3], ua, ub, a[0] + w[0] * f1 + w[1] * f2, a[1] + w[2] * f1 + w[3] * f2,
+                              a[2] + w[4] * f1 + w[5] * f2, a[3] + w[6] * f1 + w[7] * f2,
+                              a[4] + w[8] * f1 + w[9] * f2, a[5] + w[10] * f1 + w[11] * f2, p)
+    return end, normal
 
 
 @nb.njit(cache=True, fastmath=FAST)
 def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, p):
     """Advance ``s`` in place by ``dt`` with the inputs held (zero-order hold), RK4 in ``n_sub`` steps,
-    each followed by the dry friction's correction (nonlinear plant with friction)."""
+    each followed by the dry friction's correction (nonlinear plant with friction).
+
+    Returns the plate's normal force on the ball at the start of the step (N; m·g on the linear plant).
+    """
     h = dt / n_sub
     st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
     dry = kind != LINEAR and p.friction_torque > 0.0
-    for _ in range(n_sub):
-        free = _rk4(kind, st, vx, vy, fx, fy, 0.0, 0.0, h, p)
-        st = _with_dry_friction(st, free, fx, fy, h, p) if dry else free
+    normal = math.nan
+    for i in range(n_sub):
+        st, fn = _substep(kind, st, vx, vy, fx, fy, h, dry, p)
+        if i == 0:
+            normal = fn
     for i in range(NS):
         s[i] = st[i]
+    return normal
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -146,30 +171,17 @@ def measure(kind, s, p):
     """
     if kind == LINEAR or p.sensor_world == 0.0:
         return s[0], s[2]
-    al, be = eom.platform_angles(s[4], s[7], p)
-    return eom.ball_world(s[0], s[2], al, be, p)
+    sal, cal, sbe, cbe = eom.platform_trig(math.sin(s[4]), math.cos(s[4]), math.sin(s[7]), math.cos(s[7]), p)
+    return eom.ball_world(s[0], s[2], sal, cal, sbe, cbe, p)
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def normal_force(kind, s, vx, vy, fx, fy, h, p):
-    """The plate's normal force on the ball (N) at state ``s`` with these inputs, the dry friction as
-    predicted for the coming substep ``h`` from the start-of-step accelerations. Below zero the ball would lift off: the rolling model (and the
-    paper's assumption that the ball always touches the plate) no longer holds. The linear plant
-    has no such force: its ball always rests with its weight, m·g."""
-    if kind == LINEAR:
-        return p.ball_mass * p.gravity
-    dx, dy = 0.0, 0.0
-    if p.friction_torque > 0.0:
-        a0, w = _mobility(s, fx, fy, p)
-        dx, dy = dry_friction_torques(s[5] + h * a0[0], s[8] + h * a0[1], w[0], w[1], w[2], w[3], h,
-                                      p.friction_torque)
-    al, be = eom.platform_angles(s[4], s[7], p)
-    ua, ub = eom.platform_rates(s[4], s[7], al, be, s[5], s[8], p)
-    tx, ty = _motor_torques(s, p)
-    a = eom.accelerations(s[4], s[7], s[0], s[2], al, be, s[5], s[8], s[1], s[3], ua, ub, fx, fy,
-                          tx + dx, ty + dy, p)
-    return eom.normal_force(s[0], s[2], al, be, s[5], s[8], s[1], s[3], ua, ub, a[0], a[1], a[2], a[3], a[4],
-                            a[5], p)
+def normal_force(kind, s, vx, vy, fx, fy, dt, n_sub, p):
+    """The plate's normal force on the ball (N) at state ``s``, with these inputs about to be held for
+    ``dt`` (as ``plant_step`` reports it; ``s`` is left as it is). Below zero the ball would lift off:
+    the rolling model (and the paper's assumption that the ball always touches the plate) no longer
+    holds. The linear plant has no such force: its ball always rests with its weight, m·g."""
+    return plant_step(kind, s.copy(), vx, vy, fx, fy, dt, n_sub, p)
 
 
 @nb.njit(cache=True)
@@ -181,9 +193,8 @@ def on_plate(s, p):
 @nb.njit(cache=True)
 def mechanical_energy(s, p):
     """Kinetic plus potential energy of the mechanism (``models.eom.energy``), J."""
-    al, be = eom.platform_angles(s[4], s[7], p)
-    ua, ub = eom.platform_rates(s[4], s[7], al, be, s[5], s[8], p)
-    return eom.energy(s[4], s[7], s[0], s[2], al, be, s[5], s[8], s[1], s[3], ua, ub, p)
+    t, ua, ub = _kinematics(s, p)
+    return eom.energy(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3], ua, ub, p)
 
 
 # --- the Python objects ---------------------------------------------------------------------------
@@ -243,7 +254,7 @@ class CompiledPlant:
 
     def normal_force(self, volts, force, dt: float) -> float:
         return float(normal_force(self.kind_code, self.state, float(volts[0]), float(volts[1]), float(force[0]),
-                                  float(force[1]), dt / self.n_sub(dt), self.record))
+                                  float(force[1]), float(dt), self.n_sub(dt), self.record))
 
 
 class LinearPlant(CompiledPlant):

@@ -30,6 +30,8 @@ PLANTS = {
 }
 #: plants the batch API runs compiled and in parallel
 BATCH_PLANTS = ("linear", "nonlinear")
+#: plants the HMI runs in real time (the linear plant has no plate edge, voltage limit or mechanism to show)
+LIVE_PLANTS = ("nonlinear", "multibody")
 
 
 def check_plant_name(name, where: str = "--plant", allowed=None) -> str:

@@ -93,15 +93,19 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, rec
     for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
         t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, pushes)
-        if k % record_every == 0 and row < rec.shape[0]:
+        recording = k % record_every == 0 and row < rec.shape[0]
+        if recording:
             al, be = pc.platform_angles(kind, s, p)
-            fn = pc.normal_force(kind, s, vx, vy, fx, fy, c.sample_time / n_sub, p)
-            _record(rec, row, t, xm, ym, xr, yr, s[4], s[7], al, be, vx, vy, fx, fy, fn)
+            _record(rec, row, t, xm, ym, xr, yr, s[4], s[7], al, be, vx, vy, fx, fy, math.nan)
             row += 1
         if not pc.on_plate(s, p):
             return row, k
         if k < n_steps:
-            pc.plant_step(kind, s, vx, vy, fx, fy, c.sample_time, n_sub, p)
+            fn = pc.plant_step(kind, s, vx, vy, fx, fy, c.sample_time, n_sub, p)
+        else:
+            fn = pc.normal_force(kind, s, vx, vy, fx, fy, c.sample_time, n_sub, p)
+        if recording:
+            rec[row - 1, 13] = fn     # the step reports the force at its start: this row's
     return row, -1
 
 
