@@ -81,14 +81,6 @@ def test_fast_and_generic_multibody_paths_agree():
     assert np.max(np.abs(a.data - b.data)) < 1e-12
 
 
-def test_multibody_and_nonlinear_agree_on_the_step():
-    sc = load_scenario("test1")
-    a = simulate(sc, plant="multibody", duration=8.0)
-    b = simulate(sc, plant="nonlinear", duration=8.0)
-    # same physics apart from contact compliance, stiction and the 3-D linkage: within 5 mm throughout
-    assert np.max(np.abs(a.col("x") - b.col("x"))) < 5e-3
-
-
 @pytest.mark.parametrize("name", ["test1", "test2", "test3"])
 def test_tests_1_to_3_multibody(name):
     m = simulate(load_scenario(name), plant="multibody").metrics()

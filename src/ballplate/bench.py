@@ -123,7 +123,7 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
         loop.run_compiled(pc.NONLINEAR, np.zeros(pc.NS), prec, c, ref_t, ref_x, ref_y, pushes, n, n_sub, 1, rec)
 
     fused()
-    t_kernel = _best(fused, 7)
+    t_fused = _best(fused, 7)
     t_api = _best(lambda: simulate(sc, duration=duration), 3)
     ours = simulate(sc, duration=duration)
     say("python-control input_output_response, the same model in plain Python (takes a while)")
@@ -136,15 +136,15 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     dev2 = max(np.max(np.abs(ours.col("x") - y_pc2[0])), np.max(np.abs(ours.col("y") - y_pc2[1])))
     res = {
         "scenario": "test1", "simulated_s": duration, "step_s": sc.controller.sample_time,
-        "nonlinear_run_ms": t_kernel * 1e3,
+        "nonlinear_run_ms": t_fused * 1e3,
         "nonlinear_run_with_api_overhead_ms": t_api * 1e3,
         "python_control_run_s": t_python_control,
-        "nonlinear_speedup_vs_python_control": t_python_control / t_kernel,
+        "nonlinear_speedup_vs_python_control": t_python_control / t_fused,
         "max_deviation_vs_python_control_mm": float(dev) * 1e3,
         "python_control_compiled_model_run_s": t_python_control_compiled,
-        "speedup_vs_python_control_compiled_model": t_python_control_compiled / t_kernel,
+        "speedup_vs_python_control_compiled_model": t_python_control_compiled / t_fused,
         "max_deviation_vs_python_control_compiled_model_mm": float(dev2) * 1e3,
-        "nonlinear_realtime_factor": duration / t_kernel,
+        "nonlinear_realtime_factor": duration / t_fused,
     }
     if batch_runs > 0:
         say(f"batch: {batch_runs} x {duration:g} s nonlinear runs")

@@ -307,7 +307,7 @@ def _cmd_validate(args) -> int:
         print(f"  identified {v['gain']:.1f}/(s + {v['pole']:.3f}), fit {v['fit_percent']:.2f} % "
               f"(paper: 1796/(s + 61.41), 99.13 %)")
         wf = v["with_coulomb_friction"]
-        print(f"  with the datasheet's Coulomb friction: {wf['gain']:.1f}/(s + {wf['pole']:.3f}), fit {wf['fit_percent']:.2f} %")
+        print(f"  with the datasheet's dry friction: {wf['gain']:.1f}/(s + {wf['pole']:.3f}), fit {wf['fit_percent']:.2f} %")
         ld = v["loaded"]
         print(f"  loaded (driving the platform): {ld['gain']:.1f}/(s + {ld['pole']:.2f}), fit {ld['fit_percent']:.1f} %")
         a, b = v["inner_loop_on_identified_motor"], v["inner_loop_on_loaded_motor"]

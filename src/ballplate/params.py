@@ -115,7 +115,8 @@ class Motor:
     back_emf_constant: float = _num("V*s/rad", "back-EMF constant K_b")
     rotor_inertia: float = _num("kg*m^2", "rotor inertia J")
     viscous_damping: float = _num("N*m*s/rad", "viscous damping b", positive=False, minimum=0.0)
-    friction_torque: float = _num("N*m", "Coulomb friction torque", positive=False, minimum=0.0)
+    friction_torque: float = _num("N*m", "dry friction torque: Coulomb while turning, stiction (breakaway) at rest",
+                                  positive=False, minimum=0.0)
     supply_voltage: float = _num("V", "supply voltage (the saturation of the inner loop's output)")
     rated_current: float = _num("A", "rated current (datasheet)")
 

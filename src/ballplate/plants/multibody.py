@@ -7,7 +7,7 @@ Bodies (world z up, the universal joint's centre at ``PIVOT_HEIGHT``):
   (about +x, lifts the +y edge); the 200 x 200 mm glass plate of Table I, its centre of mass on the
   pivot;
 - per axis a driving link (d, Table I) on a motor revolute whose armature is the rotor inertia,
-  with viscous damping and Coulomb friction (frictionloss) from the datasheet;
+  with viscous damping and dry friction (frictionloss, stiff: it sticks and slips) from the datasheet;
 - per axis a coupler (l, Table I) on a spherical joint at the link tip, closed onto the platform by
   a ``connect`` equality (the second spherical joint of the closed loop);
 - the ball: a free body, a solid steel sphere of Table I, in frictional contact with the plate
