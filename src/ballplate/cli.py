@@ -186,10 +186,15 @@ def _cmd_simulate(args) -> int:
     from .sim.runner import simulate
     from .sim.scenario import load_scenario
     from .params import check_number
+    from .report.outdir import check_out_dir, staged
     p = load_params(args.params)
     sc = load_scenario(args.scenario)
     if args.duration is not None:
         check_number("--duration", args.duration, unit="s", maximum=3600.0)
+    if args.out:
+        check_out_dir(args.out, "--out")
+    if args.video:
+        check_out_dir(Path(args.video).parent if str(Path(args.video).parent) else ".", "--video")
     opts = _simulation_options(args, sc)
     gains = _gains(args.gains) if args.gains else None
     plant = args.plant or sc.plant
@@ -204,10 +209,12 @@ def _cmd_simulate(args) -> int:
                    disturbances=not args.no_disturbances)
     m = res.metrics()
     if args.out:
-        write_outputs(res, Path(args.out), m)
+        with staged(args.out, "--out") as tmp:
+            write_outputs(res, tmp, m)
     if args.video:
         from .plants.multibody import render_video
-        render_video(plant, Path(args.video))
+        with staged(Path(args.video).parent, "--video") as tmp:
+            render_video(plant, tmp / Path(args.video).name)
     if args.json:
         json.dump(m, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -278,23 +285,24 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from pathlib import Path
     from .params import load_params
     from .validate import strip_series, validate_motor, validate_plant
+    from .report.outdir import check_out_dir, staged
     p = load_params(args.params)
+    if args.out:
+        check_out_dir(args.out)
     if args.what == "plant":
         v = validate_plant(p)
     else:
         v = validate_motor(p)
     if args.out:
         from .report import figures
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        if args.what == "plant":
-            figures.plant_validation_figure(v, out / "plant_validation.png")
-        else:
-            figures.motor_figures(v, out)
-        (out / f"validate_{args.what}.json").write_text(json.dumps(strip_series(v), indent=2))
+        with staged(args.out) as out:
+            if args.what == "plant":
+                figures.plant_validation_figure(v, out / "plant_validation.png")
+            else:
+                figures.motor_figures(v, out)
+            (out / f"validate_{args.what}.json").write_text(json.dumps(strip_series(v), indent=2))
     if args.json:
         json.dump(strip_series(v), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -317,13 +325,13 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from pathlib import Path
     from .params import load_params
     from .report.reproduce import reproduce
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out: {args.out!r} exists and is not a folder")
-    res = reproduce(out, params=load_params(args.params), quick=args.quick, progress=not args.no_progress)
+    from .report.outdir import check_out_dir, staged
+    out = check_out_dir(args.out)
+    p = load_params(args.params)
+    with staged(out) as tmp:
+        res = reproduce(tmp, params=p, quick=args.quick, progress=not args.no_progress)
     counts = {}
     for r in res["comparisons"]:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
@@ -331,6 +339,11 @@ def _cmd_reproduce(args) -> int:
           f"({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}) in {res['elapsed_s']:.0f} s")
     for f in res["failed_steps"]:
         print(f"  step failed: {f['step']}: {f['error']}")
+    if res["failed_steps"]:
+        return 1
+    if args.strict and (counts.get("fails") or counts.get("differs")):
+        print(f"  --strict: {counts.get('fails', 0)} rows fail and {counts.get('differs', 0)} differ from the paper")
+        return 1
     return 0
 
 
@@ -340,6 +353,8 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--quick", action="store_true", help="shortened runs and small videos (what CI checks)")
     sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--strict", action="store_true",
+                    help="exit 1 when a row fails or differs from the paper (a failed step always exits 1)")
     sp.set_defaults(func=_cmd_reproduce)
 
     sp = sub.add_parser("validate", help="model validations: plant (Fig. 24) or motor (Fig. 25-27)")
@@ -359,6 +374,21 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.set_defaults(func=_cmd_bench)
 
 
+def _check_port_free(host: str, port: int) -> None:
+    """Refuse a busy or unbindable address before anything is printed or started."""
+    import socket
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise InputError(f"--host: cannot resolve {host!r}: {exc.strerror}") from None
+    fam, _, _, _, addr = infos[0]
+    with socket.socket(fam, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind(addr)
+        except OSError as exc:
+            raise InputError(f"--port: cannot listen on {host}:{port}: {exc.strerror} (choose another --port)") from None
+
+
 def _cmd_hmi(args) -> int:
     from .hmi.app import is_loopback, serve
     from .hmi.live import LiveSim
@@ -372,6 +402,7 @@ def _cmd_hmi(args) -> int:
         sc = load_scenario(args.scenario)
         _, x, y = sc.references[0]
         kw = {"x_ref": x, "y_ref": y, "gains": sc.gains}
+    _check_port_free(args.host, args.port)
     sim = LiveSim(p, plant=args.plant, **kw)
     if not is_loopback(args.host):
         print(f"warning: serving on {args.host}: anyone who can reach this machine can control the simulation",

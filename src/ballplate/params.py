@@ -207,21 +207,30 @@ def default_params() -> Params:
 _SECTIONS = {f.name: f.type for f in fields(Params)}
 
 
+def _short(value: Any, limit: int = 40) -> str:
+    """repr of a user's value, cut so that a message stays one short line."""
+    r = repr(value)
+    return r if len(r) <= limit else r[:limit] + "..."
+
+
 def check_number(where: str, value: Any, *, positive: bool = True, minimum: float | None = None,
                  maximum: float | None = None, unit: str = "") -> float:
     """Return ``value`` as float or raise :class:`InputError` naming ``where``."""
     u = f" {unit}" if unit and unit != "-" else ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{where}: expected a number{u}, got {type(value).__name__} {value!r}")
-    v = float(value)
+        raise InputError(f"{where}: expected a number{u}, got {type(value).__name__} {_short(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise InputError(f"{where}: must be a finite number{u}, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(v):
-        raise InputError(f"{where}: must be a finite number{u}, got {value!r}")
+        raise InputError(f"{where}: must be a finite number{u}, got {_short(value)}")
     if positive and v <= 0:
-        raise InputError(f"{where}: must be > 0{u}, got {value!r}")
+        raise InputError(f"{where}: must be > 0{u}, got {_short(value)}")
     if minimum is not None and v < minimum:
-        raise InputError(f"{where}: must be >= {minimum:g}{u}, got {value!r}")
+        raise InputError(f"{where}: must be >= {minimum:g}{u}, got {_short(value)}")
     if maximum is not None and v > maximum:
-        raise InputError(f"{where}: must be <= {maximum:g}{u}, got {value!r}")
+        raise InputError(f"{where}: must be <= {maximum:g}{u}, got {_short(value)}")
     return v
 
 
@@ -308,6 +317,8 @@ def load_params(path: str | Path | None = None) -> Params:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"--params: cannot read {str(path)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"--params: {path.name} is not a UTF-8 text (TOML) file") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

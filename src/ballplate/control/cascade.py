@@ -24,6 +24,7 @@ from ..params import Params, check_number, default_params
 from . import pid
 
 DERIVATIVES = ("measurement", "error")
+MIN_SAMPLE_TIME = 1e-5  # s: 100 kHz, far past any real controller (and past what a run can afford)
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class ControllerOptions:
         for name in ("filter_n", "outer_filter_n"):
             if getattr(self, name) is not None:
                 check_number(name, getattr(self, name), unit="rad/s")
-        check_number("sample_time", self.sample_time, unit="s", maximum=0.05)
+        check_number("sample_time", self.sample_time, unit="s", minimum=MIN_SAMPLE_TIME, maximum=0.05)
         if not isinstance(self.saturate, bool):
             raise InputError(f"saturate: expected true or false, got {self.saturate!r}")
 

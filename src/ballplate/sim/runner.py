@@ -56,6 +56,26 @@ class SimResult:
                 w.writerow([f"{v:.9g}" for v in row])
 
 
+MAX_SAMPLES = 20_000_000          # a run's controller samples (5.5 h simulated at 1 ms)
+MAX_RECORD_BYTES = 2 * 1024**3    # the time series a run may keep in memory
+
+
+def check_budget(duration: float, sample_time: float, record_every: int = 1, *, keep_record: bool = True) -> int:
+    """The number of samples of a run, or an :class:`InputError` (before anything runs) when the run
+    would exceed the sample or memory budget."""
+    if not isinstance(record_every, int) or isinstance(record_every, bool) or record_every < 1:
+        raise InputError(f"record_every: must be a whole number >= 1, got {record_every!r}")
+    n = int(round(duration / sample_time))
+    if n > MAX_SAMPLES:
+        raise InputError(f"duration: {duration:g} s at a sample time of {sample_time:g} s is {n:,} samples; "
+                         f"at most {MAX_SAMPLES:,} (shorten the run or lengthen the sample time)")
+    rec_bytes = (n // record_every + 1) * len(loop.COLUMNS) * 8
+    if keep_record and rec_bytes > MAX_RECORD_BYTES:
+        raise InputError(f"duration: recording {n // record_every + 1:,} rows takes {rec_bytes / 1024**3:.1f} GiB; "
+                         f"at most {MAX_RECORD_BYTES / 1024**3:.0f} GiB (record every Nth sample, or shorten the run)")
+    return n
+
+
 def _options_for(plant: str, opts: ControllerOptions) -> ControllerOptions:
     # the linear plant is exactly eq. (21)-(24) in the loop: nothing saturates there
     return replace(opts, saturate=False) if plant == "linear" else opts
@@ -90,7 +110,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     step = getattr(plant_obj, "timestep", None)
     if step is not None and hasattr(plant_obj, "steps_per_sample"):
         plant_obj.steps_per_sample(ts)  # refuses a sample time the plant cannot keep
-    n_steps = int(round(sc.duration / ts))
+    n_steps = check_budget(sc.duration, ts, record_every)
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
     crec = controller_record(cg, opts, p)
@@ -263,7 +283,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
     kind = pc.KIND_NAMES[plant]
     dur = duration or scenario.duration
-    n_steps = int(round(dur / opts.sample_time))
+    n_steps = check_budget(dur, opts.sample_time, keep_record=False)
     ref_t, ref_x, ref_y = scenario.ref_arrays()
     summary = np.zeros((n, len(loop.SUMMARY)))
     n_sub = pc.substeps(opts.sample_time)

@@ -115,7 +115,10 @@ def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
         references.append((t, x, y))
     references.sort(key=lambda r: r[0])
     pushes = []
-    for i, p in enumerate(d.get("push", [])):
+    raw_pushes = d.get("push", [])
+    if not isinstance(raw_pushes, list):
+        raise InputError(f"{source}.push: give [[push]] tables with t, duration, fx, fy (s, s, N, N)")
+    for i, p in enumerate(raw_pushes):
         w = f"{source}.push[{i}]"
         _table_keys(w, p, {"t", "duration", "fx", "fy"})
         pushes.append(Push(check_number(f"{w}.t", p.get("t"), positive=False, minimum=0.0, unit="s"),
@@ -151,6 +154,8 @@ def load_scenario(name_or_path: str) -> Scenario:
             text = path.read_text("utf-8")
         except OSError as exc:
             raise InputError(f"scenario: cannot read {name_or_path!r}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise InputError(f"scenario: {path.name} is not a UTF-8 text (TOML) file") from None
         source = path.stem
     try:
         data = tomllib.loads(text)
