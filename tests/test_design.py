@@ -116,5 +116,16 @@ def test_version(run_cli):
 
 
 def test_design_text(run_cli):
+    # the "ballplate" column carries our computed gains, the "paper" column the paper's: parse both
+    import re
     rc, out, _ = run_cli("design")
-    assert rc == 0 and "16.48" in out and "4.922" in out and "paper" in out
+    assert rc == 0 and max(len(line) for line in out.splitlines()) <= 100
+    d = design_cascade()
+    tables = out.split("\n\n")
+    for loop, table in (("inner", tables[0]), ("outer", tables[1])):
+        rows = {r[0]: r[1:] for r in (re.split(r"\s{2,}", line.strip()) for line in table.splitlines())}
+        assert rows[f"{loop} ({'motor' if loop == 'inner' else 'ball'})"] == ["ballplate", "paper"]
+        for k in ("kp", "ki", "kd"):
+            ours, theirs = rows[k.upper()]
+            assert float(ours) == pytest.approx(d[loop][k], rel=1e-4)
+            assert float(theirs) == getattr(paper, loop.upper())[k]

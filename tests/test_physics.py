@@ -225,6 +225,11 @@ def test_plants_agree_with_friction(name):
             assert sa == pytest.approx(sb, rel=0.05)
         ra, rb = ma["axes"][ax]["motor_ripple_deg"], mb["axes"][ax]["motor_ripple_deg"]
         assert ra == pytest.approx(rb, rel=0.2, abs=0.01)
+    # the pushes' peaks, while the ball still touches the plate
+    lost = ma["contact"]["lost_at_s"] or math.inf
+    for da, db in zip(ma["disturbances"], mb["disturbances"]):
+        if da["t_s"] + 0.5 < lost:
+            assert da["peak_deviation_mm"] == pytest.approx(db["peak_deviation_mm"], rel=0.1)
 
 
 @pytest.mark.parametrize("name", ["test1", "test4"])

@@ -141,8 +141,12 @@ def test_tests_1_to_3(name, plant):
         assert abs(a["steady_state_error_mm"]) < 1.0
         assert a["settling_time_s"] is not None and a["settling_time_s"] < 5.0  # §VI
     assert len(m["disturbances"]) == 3
+    # the push alone moves the rolling ball F τ² / (2 m (1 + I/mr²)) in its 0.1 s; the loop, slower
+    # than that, lets it run on somewhat further before it brings it back
+    m_e = P.ball.mass * (1 + P.ball.inertia_factor)
     for d in m["disturbances"]:
-        assert 3.0 < d["peak_deviation_mm"] < 40.0  # a clear excursion, not off the plate
+        push_alone = math.hypot(*d["force_n"]) * d["duration_s"] ** 2 / (2 * m_e) * 1e3
+        assert 0.8 * push_alone < d["peak_deviation_mm"] < 2.0 * push_alone
 
 
 def test_test3_the_ball_leaves_the_surface():
@@ -166,11 +170,28 @@ def test_test4_no_overshoot():
     assert hunting["axes"]["x"]["motor_ripple_deg"] > 5.0
 
 
-@pytest.mark.parametrize("plant", ["linear", "nonlinear"])
-def test_test5_at_the_verge(plant):
-    m = _metrics("test5", plant=plant)
-    assert not m["stable"]
-    assert any(a["settling_time_s"] is None for a in m["axes"].values())
+def _growth_and_frequency(t, e):
+    """Envelope growth rate (1/s) and angular frequency (rad/s) of an oscillation, from its peaks."""
+    from scipy.signal import find_peaks
+    i, _ = find_peaks(np.abs(e), distance=200)
+    tp, ap = t[i], np.abs(e)[i]
+    rate = np.polyfit(tp, np.log(ap), 1)[0]
+    return rate, np.pi / np.median(np.diff(tp))        # |e| peaks twice a period
+
+
+def test_test5_at_the_verge():
+    # the verge, measured: the oscillation grows at the rate python-control's poles of the same loop
+    # give (max Re = +0.017 1/s), at their frequency; a loop past the verge or inside it fails this
+    from ballplate.design import analyse_outer_gains
+    sc = load_scenario("test5").without_pushes()
+    res = simulate(sc, plant="linear", duration=40.0)
+    sel = res.t > 5.0
+    rate, w = _growth_and_frequency(res.t[sel], (res.col("x") - res.col("x_ref"))[sel])
+    poles = analyse_outer_gains(sc.gains)["actual_inner"]["poles"]
+    crit = max(poles, key=lambda z: z[0])
+    assert rate == pytest.approx(crit[0], abs=0.004)
+    assert w == pytest.approx(abs(crit[1]), rel=0.03)
+    assert not simulate(load_scenario("test5"), plant="nonlinear").metrics()["stable"]
 
 
 def test_test6_faster_than_test4_and_overshoots():
@@ -229,7 +250,8 @@ def test_simulate_cli_json_and_out(run_cli, tmp_path):
     for k in ("reference_mm", "final_mm", "rise_time_s", "settling_time_s", "overshoot_pct", "steady_state_error_mm"):
         assert k in m["axes"]["x"]
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0]
-    assert header == "t,x,y,x_ref,y_ref,theta_x,theta_y,alpha_x,alpha_y,volt_x,volt_y,force_x,force_y,normal_force"
+    assert header == ("t_s,x_m,y_m,x_ref_m,y_ref_m,theta_x_rad,theta_y_rad,alpha_x_rad,alpha_y_rad,volt_x_V,volt_y_V,"
+                      "force_x_N,force_y_N,normal_force_N")
     for f in ("metrics.json", "position.png", "motor.png", "voltage.png", "path.png"):
         assert (tmp_path / f).stat().st_size > 1000
 

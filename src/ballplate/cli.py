@@ -67,27 +67,31 @@ def _cmd_design(args) -> int:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
-    rows = [("", "inner (motor angle)", "paper", "outer (ball position)", "paper")]
     i, o = res["inner"], res["outer"]
     pi, po = paper.INNER, paper.OUTER
-    rows.append(("spec Mp / ts", f"{i['spec']['overshoot_pct']:g} % / {i['spec']['settling_time']:g} s", "5 % / 0.2 s",
-                 f"{o['spec']['overshoot_pct']:g} % / {o['spec']['settling_time']:g} s", "5 % / 3.5 s"))
-    rows.append(("plant", f"{i['plant']['b']:.6g}/(s^2+{i['plant']['a']:.6g}s)", "1796/(s^2+61.41s)",
-                 f"-{o['plant']['b']:.6g}/s^2", "-1.75119/s^2"))
-    for key, label in (("zeta", "zeta"), ("wn", "w_n [rad/s]")):
-        rows.append((label, f"{i[key]:.5g}", f"{pi[key]:g}", f"{o[key]:.5g}", f"{po[key]:g}"))
-    rows.append(("desired poly", _fmt_poly(i["poly"]), _fmt_poly(pi["poly"]), _fmt_poly(o["poly"]), _fmt_poly(po["poly"])))
-    for key in ("kp", "ki", "kd"):
-        rows.append((key.upper(), f"{i[key]:.5g}", f"{pi[key]:g}", f"{o[key]:.5g}", f"{po[key]:g}"))
     fp = lambda ps: ", ".join(f"{a:.4g}{b:+.4g}j" if b else f"{a:.4g}" for a, b in ps)  # noqa: E731
-    rows.append(("closed-loop poles", fp(i["poles"]), "", fp(o["poles"]), ""))
-    widths = [max(len(r[c]) for r in rows) for c in range(5)]
-    for r in rows:
-        print("  ".join(x.ljust(w) for x, w in zip(r, widths)).rstrip())
+    # one table per loop, ours beside the paper's: fits 100 columns
+    for name, d, ref, spec_paper, plant_paper in (
+            ("inner (motor)", i, pi, "5 % / 0.2 s", "1796/(s^2+61.41s)"),
+            ("outer (ball)", o, po, "5 % / 3.5 s", "-1.75119/s^2")):
+        plant = (f"{d['plant']['b']:.6g}/(s^2+{d['plant']['a']:.6g}s)" if name.startswith("inner")
+                 else f"-{d['plant']['b']:.6g}/s^2")
+        rows = [(name, "ballplate", "paper"),
+                ("spec Mp / ts", f"{d['spec']['overshoot_pct']:g} % / {d['spec']['settling_time']:g} s", spec_paper),
+                ("plant", plant, plant_paper),
+                ("zeta", f"{d['zeta']:.5g}", f"{ref['zeta']:g}"),
+                ("w_n [rad/s]", f"{d['wn']:.5g}", f"{ref['wn']:g}"),
+                ("desired poly", _fmt_poly(d["poly"]), _fmt_poly(ref["poly"]))]
+        rows += [(k.upper(), f"{d[k]:.5g}", f"{ref[k]:g}") for k in ("kp", "ki", "kd")]
+        rows.append(("closed-loop poles", fp(d["poles"]), ""))
+        widths = [max(len(r[c]) for r in rows) for c in range(3)]
+        for r in rows:
+            print("  ".join(x.ljust(w) for x, w in zip(r, widths)).rstrip())
+        print()
     a = res["outer_with_actual_inner"]
-    print(f"\nball plant gain 5gd/(7L) = {res['plant_gain']:.6g} m/s^2/rad (paper eq. 21: 1.7519, eq. 34: 1.75119)")
-    print(f"outer loop closed around the actual inner loop (derivative on {res['derivative']}): "
-          f"{a['verdict']}, poles {fp(a['poles'])}")
+    print(f"ball plant gain 5gd/(7L) = {res['plant_gain']:.6g} m/s^2/rad (paper eq. 21: 1.7519, eq. 34: 1.75119)")
+    print(f"outer loop around the actual inner loop (derivative on {res['derivative']}): {a['verdict']}, poles")
+    print(f"  {fp(a['poles'])}")
     return 0
 
 
@@ -188,9 +192,11 @@ def _cmd_simulate(args) -> int:
     from .params import check_number
     from .report.outdir import check_out_dir, staged
     p = load_params(args.params)
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(args.scenario, p)
     if args.duration is not None:
         check_number("--duration", args.duration, unit="s", maximum=3600.0)
+    if args.record_every < 1:
+        raise InputError(f"--record-every: must be a whole number >= 1, got {args.record_every}")
     if args.out:
         check_out_dir(args.out, "--out")
     if args.video:
@@ -206,7 +212,7 @@ def _cmd_simulate(args) -> int:
         from .plants.multibody import MultibodyPlant
         plant = MultibodyPlant(p, capture_fps=30.0)
     res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
-                   disturbances=not args.no_disturbances)
+                   disturbances=not args.no_disturbances, record_every=args.record_every)
     m = res.metrics()
     if args.out:
         with staged(args.out, "--out") as tmp:
@@ -230,24 +236,30 @@ def _cmd_simulate(args) -> int:
 def _register_sim(sub) -> None:
     sp = sub.add_parser("scenarios", help="list the built-in scenarios (tests 1-6 of §V)")
     sp.set_defaults(func=_cmd_scenarios)
-    sp = sub.add_parser("simulate", help="run a scenario in closed loop")
+    sp = sub.add_parser("simulate", help="run a scenario in closed loop",
+                        description="Run a scenario in closed loop and print its step and push metrics "
+                                    "(SI inside; mm, degrees at the edges).")
     sp.add_argument("scenario", metavar="SCENARIO|FILE", help="test1..test6 or a scenario TOML file")
-    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--params", metavar="FILE", help="parameter overrides (TOML, any subset of `ballplate params`)")
     from .plants.registry import PLANTS
     sp.add_argument("--plant", choices=tuple(PLANTS),
                     help="; ".join(f"{k}: {v[1]}" for k, v in PLANTS.items()) + " (default: the scenario's)")
-    sp.add_argument("--derivative", choices=("measurement", "error"))
-    sp.add_argument("--sample-time", type=_float("--sample-time"), metavar="S")
+    sp.add_argument("--derivative", choices=("measurement", "error"),
+                    help="what the PIDs differentiate (default: the scenario's, else measurement)")
+    sp.add_argument("--sample-time", type=_float("--sample-time"), metavar="S",
+                    help="controller period in s (default: the scenario's, else 0.001)")
     sp.add_argument("--filter-n", type=_float("--filter-n"), metavar="N",
                     help="inner loops' derivative filter, rad/s (default: none, the ideal derivative)")
     sp.add_argument("--outer-filter-n", type=_float("--outer-filter-n"), metavar="N",
                     help="outer loops' derivative filter, rad/s (default: none)")
-    sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains")
-    sp.add_argument("--duration", type=_float("--duration"), metavar="S")
-    sp.add_argument("--no-disturbances", action="store_true")
+    sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains (default: the scenario's, else §IV-E's)")
+    sp.add_argument("--duration", type=_float("--duration"), metavar="S", help="run length in s (default: the scenario's)")
+    sp.add_argument("--no-disturbances", action="store_true", help="leave the scenario's pushes out")
     sp.add_argument("--out", metavar="DIR", help="write timeseries.csv, metrics.json and figures")
+    sp.add_argument("--record-every", type=int, default=1, metavar="N",
+                    help="keep every Nth sample in the time series (default: 1, every sample)")
     sp.add_argument("--video", metavar="FILE.mp4", help="render the run (multibody plant)")
-    sp.add_argument("--json", action="store_true")
+    sp.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     sp.set_defaults(func=_cmd_simulate)
 
 
@@ -399,7 +411,7 @@ def _cmd_hmi(args) -> int:
     p = load_params(args.params)
     kw = {}
     if args.scenario:
-        sc = load_scenario(args.scenario)
+        sc = load_scenario(args.scenario, p)
         _, x, y = sc.references[0]
         kw = {"x_ref": x, "y_ref": y, "gains": sc.gains}
     _check_port_free(args.host, args.port)

@@ -203,6 +203,29 @@ def default_params() -> Params:
     )
 
 
+# --- limits: one table, derived from the parameters -------------------------------------------------
+@dataclass(frozen=True)
+class Limits:
+    """What any input (scenario, CLI, API, HMI) may ask of this platform, SI units."""
+    reference: float      # m: |x_ref|, |y_ref| — the ball's centre stays a radius inside the edge
+    push_force: float     # N: one push component, and all pushes acting at once
+    push_duration: float  # s: one push
+    max_gain: float       # outer PID gains K_P (rad/m), K_I (rad/(m·s)), K_D (rad·s/m)
+    voltage: float        # V: the motor supply (the inner loop's limit)
+    motor_angle: float    # rad: the outer loop's limit on θ_ref
+    duration: float       # s: one run
+
+
+def limits(p: "Params | None" = None) -> Limits:
+    """The limits of :class:`Limits` for ``p``: the usable plate half-side is side/2 - ball radius;
+    a push may reach ten times the ball's weight (beyond that a finger throws the ball off any plate);
+    a gain beyond 200 is an order of magnitude past every design of §IV-E and §V."""
+    p = p or default_params()
+    return Limits(reference=p.platform.side / 2 - p.ball.radius,
+                  push_force=10.0 * p.ball.mass * p.environment.gravity, push_duration=10.0, max_gain=200.0,
+                  voltage=p.motor.supply_voltage, motor_angle=p.linkage.max_motor_angle, duration=3600.0)
+
+
 # --- validation -----------------------------------------------------------------------------------
 _SECTIONS = {f.name: f.type for f in fields(Params)}
 

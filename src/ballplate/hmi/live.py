@@ -20,7 +20,7 @@ import numpy as np
 from ..control import CascadeController, CascadeGains, ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import Params, default_params
+from ..params import Params, default_params, limits
 from ..plants import make_plant
 from ..plants.registry import LIVE_PLANTS
 from ..sim.metrics import step_info
@@ -31,8 +31,6 @@ HISTORY_EVERY = 20       # steps between history samples (50 Hz)
 PUSH_FORCE = 0.1         # N, a finger push
 PUSH_DURATION = 0.1      # s
 DISTURBANCE_PERIOD = 5.0  # s between periodic pushes
-MAX_GAIN = 200.0         # anything larger is refused as absurd
-MAX_PUSH = 2.0           # N
 
 CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant")
 
@@ -91,8 +89,12 @@ class LiveSim:
                              self.m.theta_y, ax, ay, float(self.u[0]), float(self.u[1])))
 
     def _force(self) -> tuple[float, float]:
+        """The pushes acting now, their sum capped like one push (``params.limits``): fifty requests
+        at the cap still push with the cap."""
         self._pushes = [p for p in self._pushes if p.t_end > self.t]
-        return sum(p.fx for p in self._pushes), sum(p.fy for p in self._pushes)
+        cap = limits(self.params).push_force
+        fx, fy = sum(p.fx for p in self._pushes), sum(p.fy for p in self._pushes)
+        return max(-cap, min(cap, fx)), max(-cap, min(cap, fy))
 
     def step(self, n: int = 1) -> None:
         """Advance n steps of 1 ms (unless paused or the ball is off the plate)."""
@@ -191,14 +193,15 @@ class LiveSim:
         unknown = [k for k in body if k not in CONTROL_FIELDS]
         if unknown:
             raise InputError(f"{unknown[0]}: unknown field; allowed: {', '.join(CONTROL_FIELDS)}")
-        half = self.params.platform.side / 2 - self.params.ball.radius
+        lim = limits(self.params)
+        half = lim.reference
         out: dict = {}
         for key in ("x_ref", "y_ref"):
             if key in body:
                 out[key] = _number(key, body[key], -half, half, "m (on the plate)")
         for key in ("kp", "ki", "kd"):
             if key in body:
-                out[key] = _number(key, body[key], 0.0, MAX_GAIN, "")
+                out[key] = _number(key, body[key], 0.0, lim.max_gain, "")
         for key in ("disturbances", "pause", "reset"):
             if key in body:
                 if not isinstance(body[key], bool):
@@ -208,8 +211,8 @@ class LiveSim:
             push = body["push"]
             if not isinstance(push, dict) or set(push) - {"fx", "fy"} or not push:
                 raise InputError("push: expected an object {fx, fy} in N")
-            fx = _number("push.fx", push.get("fx", 0.0), -MAX_PUSH, MAX_PUSH, "N")
-            fy = _number("push.fy", push.get("fy", 0.0), -MAX_PUSH, MAX_PUSH, "N")
+            fx = _number("push.fx", push.get("fx", 0.0), -lim.push_force, lim.push_force, "N")
+            fy = _number("push.fy", push.get("fy", 0.0), -lim.push_force, lim.push_force, "N")
             out["push"] = (fx, fy)
         if "plant" in body:
             if body["plant"] not in LIVE_PLANTS:

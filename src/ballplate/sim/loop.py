@@ -22,6 +22,7 @@ from ..plants import compiled as pc
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
            "force_x", "force_y", "normal_force")
+UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N", "N")
 FAST = pc.FAST
 # summary columns of run_batch
 SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at")

@@ -8,7 +8,6 @@ other object satisfying ``plants.Plant`` is stepped from Python (the generic loo
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -49,11 +48,10 @@ class SimResult:
         return run_metrics(self)
 
     def write_csv(self, path: Path) -> None:
-        with open(path, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(loop.COLUMNS)
-            for row in self.data:
-                w.writerow([f"{v:.9g}" for v in row])
+        """The time series, one column per ``loop.COLUMNS`` with its SI unit in the header (``x_m``);
+        seven significant digits (0.1 µm on the plate)."""
+        np.savetxt(path, self.data, delimiter=",", fmt="%.7g", comments="",
+                   header=",".join(f"{c}_{u}" for c, u in zip(loop.COLUMNS, loop.UNITS)))
 
 
 MAX_SAMPLES = 20_000_000          # a run's controller samples (5.5 h simulated at 1 ms)

@@ -37,7 +37,7 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import check_number
+from ..params import check_number, limits
 from ..plants import PLANTS
 
 BUILTIN = tuple(f"test{i}" for i in range(1, 7))
@@ -91,14 +91,15 @@ def _table_keys(where: str, d: dict, allowed: set[str]) -> None:
             raise InputError(f"{where}.{k}: unknown key; allowed: {', '.join(sorted(allowed))}")
 
 
-def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
-    """Build and validate a :class:`Scenario` from parsed TOML."""
+def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenario:
+    """Build and validate a :class:`Scenario` from parsed TOML, within ``params.limits(params)``."""
+    lim = limits(params)
     _table_keys(source, d, _TOP)
     name = d.get("name", source)
     if not isinstance(name, str):
         raise InputError(f"{source}.name: expected a string")
     desc = d.get("description", "")
-    duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=3600.0)
+    duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=lim.duration)
     plant = d.get("plant", "nonlinear")
     if plant not in PLANTS:
         raise InputError(f"{source}.plant: must be one of {', '.join(PLANTS)}, got {plant!r}")
@@ -110,8 +111,10 @@ def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
         w = f"{source}.reference[{i}]"
         _table_keys(w, r, {"t", "x", "y"})
         t = check_number(f"{w}.t", r.get("t", 0.0), positive=False, minimum=0.0, unit="s")
-        x = check_number(f"{w}.x", r.get("x", 0.0), positive=False, minimum=-0.1, maximum=0.1, unit="m")
-        y = check_number(f"{w}.y", r.get("y", 0.0), positive=False, minimum=-0.1, maximum=0.1, unit="m")
+        x = check_number(f"{w}.x", r.get("x", 0.0), positive=False, minimum=-lim.reference, maximum=lim.reference,
+                         unit="m (on the plate)")
+        y = check_number(f"{w}.y", r.get("y", 0.0), positive=False, minimum=-lim.reference, maximum=lim.reference,
+                         unit="m (on the plate)")
         references.append((t, x, y))
     references.sort(key=lambda r: r[0])
     pushes = []
@@ -122,15 +125,17 @@ def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
         w = f"{source}.push[{i}]"
         _table_keys(w, p, {"t", "duration", "fx", "fy"})
         pushes.append(Push(check_number(f"{w}.t", p.get("t"), positive=False, minimum=0.0, unit="s"),
-                           check_number(f"{w}.duration", p.get("duration", 0.1), unit="s", maximum=10.0),
-                           check_number(f"{w}.fx", p.get("fx", 0.0), positive=False, minimum=-10, maximum=10, unit="N"),
-                           check_number(f"{w}.fy", p.get("fy", 0.0), positive=False, minimum=-10, maximum=10, unit="N")))
+                           check_number(f"{w}.duration", p.get("duration", 0.1), unit="s", maximum=lim.push_duration),
+                           check_number(f"{w}.fx", p.get("fx", 0.0), positive=False, minimum=-lim.push_force,
+                                        maximum=lim.push_force, unit="N"),
+                           check_number(f"{w}.fy", p.get("fy", 0.0), positive=False, minimum=-lim.push_force,
+                                        maximum=lim.push_force, unit="N")))
     gains = None
     if "gains" in d:
         g = d["gains"]
         _table_keys(f"{source}.gains", g, {"kp", "ki", "kd"})
         gains = Gains(*(check_number(f"{source}.gains.{k}", g.get(k, 0.0), positive=False, minimum=0.0,
-                                     maximum=1e4) for k in ("kp", "ki", "kd")))
+                                     maximum=lim.max_gain) for k in ("kp", "ki", "kd")))
     copts = d.get("controller", {})
     _table_keys(f"{source}.controller", copts, {"derivative", "filter_n", "outer_filter_n", "sample_time", "saturate"})
     try:
@@ -140,7 +145,7 @@ def scenario_from_dict(d: dict, source: str = "scenario") -> Scenario:
     return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts)
 
 
-def load_scenario(name_or_path: str) -> Scenario:
+def load_scenario(name_or_path: str, params=None) -> Scenario:
     """A built-in scenario by name (``test1``...``test6``) or a TOML file by path."""
     if name_or_path in BUILTIN:
         text = resources.files("ballplate.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")
@@ -161,7 +166,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"scenario: {source} is not valid TOML: {exc}") from None
-    return scenario_from_dict(data, source)
+    return scenario_from_dict(data, source, params)
 
 
 def list_scenarios() -> list[Scenario]:
