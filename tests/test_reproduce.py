@@ -8,7 +8,7 @@ import pytest
 from ballplate import paper
 from ballplate.report.reproduce import reproduce
 
-STATUSES = {"match", "differs", "holds", "fails", "error"}
+STATUSES = {"match", "differs", "holds", "fails", "error", "input"}
 
 
 @pytest.fixture(scope="module")
@@ -92,3 +92,47 @@ def test_a_failing_step_is_reported_and_the_rest_runs(tmp_path):
     assert rows["plant validation"]["status"] == "error"               # its rows say why they are missing
     html = (tmp_path / "report.html").read_text()
     assert "Steps that failed" in html and "simulated failure" in html
+
+
+def test_input_rows_are_not_counted_as_matches(run):
+    _, _, rows = run
+    for q in ("back-EMF constant (Table II)", "rotor inertia (Table II)", "armature resistance (Table II)"):
+        assert rows[q]["status"] == "input"
+
+
+def test_table_i_is_read_back_from_the_model():
+    # a parameter set that is not Table I must show up as "differs" (the rows read the compiled model)
+    from ballplate.params import default_params
+    from ballplate.report.reproduce import _table_i_in_the_models
+    t = _table_i_in_the_models(default_params().with_overrides({"linkage": {"coupler": 0.035}}))
+    assert t["coupler"] == pytest.approx(0.035) and t["lever_arm"] == pytest.approx(paper.TABLE_I["lever_arm"])
+
+
+def test_discussion_follows_the_numbers():
+    # the prose is built from the run: change a result and the sentence changes with it
+    from ballplate.report.reproduce import discussion
+    from ballplate.design import analyse_outer_gains, design_cascade, Gains
+    d = design_cascade()
+    d["tuned"] = {n: analyse_outer_gains(Gains(*g)) for n, g in paper.TUNED_GAINS.items()}
+    text = " ".join(discussion({"design": d}))
+    assert "agree with the paper within 0.038 %" in text
+    d["outer"]["kp"] *= 1.05
+    assert "agree with the paper within 5 %" in " ".join(discussion({"design": d}))
+
+
+def test_cli_exit_codes(tmp_path, monkeypatch):
+    # a failed step exits 1; --strict also exits 1 on failing rows
+    from ballplate import cli
+    from ballplate.report import reproduce as R
+
+    def fake(out, **kw):
+        (out / "report.html").write_text("x")
+        return {"comparisons": [{"status": "fails"}], "failed_steps": [], "elapsed_s": 0.0}
+    monkeypatch.setattr(R, "reproduce", fake)
+    assert cli.main(["reproduce", "--out", str(tmp_path / "a")]) == 0
+    assert cli.main(["reproduce", "--out", str(tmp_path / "b"), "--strict"]) == 1
+
+    def failing(out, **kw):
+        return {"comparisons": [], "failed_steps": [{"step": "s", "error": "e"}], "elapsed_s": 0.0}
+    monkeypatch.setattr(R, "reproduce", failing)
+    assert cli.main(["reproduce", "--out", str(tmp_path / "c")]) == 1

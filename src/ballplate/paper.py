@@ -16,3 +16,10 @@ OUTER = {"zeta": 0.6901, "wn": 1.6561, "quadratic": [1.0, 2.2858, 2.743],
          "extra_pole": 11.43}
 
 TUNED_GAINS = {"test4": (16.49, 0.0, 6.5), "test5": (16.49, 17.6, 0.6), "test6": (16.49, 0.0, 2.4)}
+
+# Table I (the mechanism, SI) and Table II (the motor, SI)
+TABLE_I = {"lever_arm": 0.100, "driving_link": 0.025, "ball_radius": 0.010, "coupler": 0.031,
+           "platform_mass": 0.50193, "driving_link_mass": 0.001136, "ball_mass": 0.032882, "coupler_mass": 0.000733}
+TABLE_II = {"resistance": 0.7, "inductance": 0.5e-3, "back_emf_constant": 0.0342, "rotor_inertia": 282.5e-7}
+PLATE_SIDE = 0.200                   # §IV-A: 200 x 200 mm
+REFERENCE_LIMIT_TEST3 = 0.075        # §V: test 3, "the limiting conditions" with the design gains

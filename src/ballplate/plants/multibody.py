@@ -87,7 +87,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
       <geom name="link_{axis}_geom" type="capsule" fromto="0 0 0 {tip}" size="{link_r}" mass="{lk.driving_link_mass}"
             rgba="0.75 0.75 0.8 1" contype="0" conaffinity="0"/>
       <geom type="cylinder" fromto="{'0 -0.006 0 0 0.006 0' if axis == 'x' else '-0.006 0 0 0.006 0 0'}" size="0.006"
-            mass="0.0001" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
+            mass="0" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
       <body name="coupler_{axis}" pos="{tip}">
         <joint name="coupler_{axis}_ball" type="ball" damping="1e-6"/>
         <geom type="capsule" fromto="0 0 0 0 0 {l}" size="{coup_r}" mass="{lk.coupler_mass}"

@@ -54,6 +54,12 @@ def claim_row(quantity, paper_text, measured, unit, holds: bool, note="") -> Row
     return Row(quantity, paper_text, measured, unit, "holds" if holds else "fails", note)
 
 
+def input_row(quantity, paper_value, used, unit, note="") -> Row:
+    """A number we take as given (from the datasheet or the paper's table): shown, never counted as a
+    match, flagged ``differs`` only if the value the models use is not the one printed."""
+    return Row(quantity, paper_value, used, unit, "input" if _rel(used, paper_value) <= 2e-3 else "differs", note)
+
+
 # --- the steps ------------------------------------------------------------------------------------
 def _step_models(ctx):
     from ..models.ball import ball_plant_gain
@@ -65,6 +71,65 @@ def _step_models(ctx):
     ctx["models"] = {"plant_gain": ball_plant_gain(p), "motor_k": k, "motor_tau": tau,
                      "linkage_error": geom.linear_error(p.linkage.max_motor_angle),
                      "toggle_deg": math.degrees(geom.toggle_angle()), "motor": asdict(p.motor)}
+
+
+def _table_i_in_the_models(p) -> dict:
+    """Table I as the models actually hold it: read back from the compiled MuJoCo model (masses,
+    geom sizes, joint and site positions), not from the parameters that built it."""
+    import mujoco
+    from ..plants.multibody import MultibodyPlant
+    mj = MultibodyPlant(p).model
+
+    def body(name):
+        return mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def geom(name):
+        return mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "attach_x")
+    link = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "coupler_x")   # at the driving link's tip
+    plate = geom("plate")
+    return {"lever_arm": float(mj.site_pos[site][0]), "driving_link": float(mj.body_pos[link][0]),
+            "ball_radius": float(mj.geom_size[geom("ball_geom")][0]),
+            "coupler": float(mj.eq_data[0][0:3][2]) if mj.neq else float("nan"),
+            "platform_mass": float(mj.body_mass[body("platform")]),
+            "driving_link_mass": float(mj.body_mass[body("link_x")]),
+            "ball_mass": float(mj.body_mass[body("ball")]), "coupler_mass": float(mj.body_mass[body("coupler_x")]),
+            "plate_side": 2 * float(mj.geom_size[plate][0])}
+
+
+def _step_limits(ctx):
+    """The paper's two claims about limits, measured on the multibody plant: test 3's reference is the
+    largest the design gains survive (bisection on the diagonal reference, pushes included), and test
+    4's gains let the ball sit at the very edge of the plate (reference at the usable edge)."""
+    from ..params import limits
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    p = ctx["params"]
+    lim = limits(p)
+    sc3 = load_scenario("test3")
+    if ctx["quick"]:
+        sc3 = replace(sc3, duration=15.0, pushes=sc3.pushes[:1])
+
+    def survives(r):
+        run = simulate(replace(sc3, references=((0.0, r, -r),)), plant="multibody", params=p)
+        return run.fell_at is None and run.metrics()["stable"]
+
+    lo, hi = 0.03, lim.reference
+    if survives(hi):
+        lo = hi
+    else:
+        for _ in range(4 if ctx["quick"] else 6):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if survives(mid) else (lo, mid)
+    edge = lim.reference
+    sc4 = replace(load_scenario("test4").without_pushes(), references=((0.0, edge, edge),), duration=10.0)
+    r4 = simulate(sc4, plant="multibody", params=p)
+    r1 = simulate(replace(sc4, gains=None), plant="multibody", params=p)
+    ctx["limits"] = {"test3_largest_reference_m": lo, "test3_bracket_m": [lo, hi], "edge_m": edge,
+                     "test4_gains_at_edge_on_plate": r4.fell_at is None, "test4_gains_at_edge_fell_at_s": r4.fell_at,
+                     "design_gains_at_edge_on_plate": r1.fell_at is None, "design_gains_at_edge_fell_at_s": r1.fell_at,
+                     "table_i_in_models": _table_i_in_the_models(p)}
 
 
 def _step_plant(ctx):
@@ -98,7 +163,7 @@ def _step_motor(ctx):
     k = p.linkage.driving_link / p.platform.lever_arm
     v["extras"] = {"poles": [float(poles[-1]), float(poles[0])], "tau_e_ms": p.motor.inductance / p.motor.resistance * 1e3,
                    "paper_dc_gain": paper.IDENTIFIED_MOTOR_GAIN / paper.IDENTIFIED_MOTOR_POLE,
-                   "one_over_kb": 1.0 / 0.0342,
+                   "one_over_kb": 1.0 / p.motor.back_emf_constant,
                    "inertia_ratio": k * k * platform_inertia(p) / motor_side_inertia(p)}
     ctx["motor_validation"] = v
 
@@ -224,6 +289,7 @@ STEPS = [
     ("tests 1-6 on the multibody plant (Fig. 29-34)", _step_tests_multibody),
     ("tests 1-6 on the nonlinear plant", _step_tests_nonlinear),
     ("nonlinear against multibody, friction sensitivity", _step_agreement),
+    ("the paper's limits: test 3's reference, test 4 at the edge", _step_limits),
     ("videos of tests 1-3 and 4-6", _step_videos),
 ]
 
@@ -279,11 +345,11 @@ def build_rows(ctx) -> list[Row]:
                 f"and the armature's {e['tau_e_ms']:.2f} ms lag makes the true response second order (poles "
                 f"{e['poles'][0]:.1f} and {e['poles'][1]:.0f} 1/s), which a one-pole fit absorbs by a slower pole")
         return [
-            num_row("back-EMF constant (Table II)", 0.0342, m["back_emf_constant"], "V/(rad/s)", 2e-3,
-                    "from the datasheet's 3.58 V/KRPM"),
-            num_row("rotor inertia (Table II)", 282.5e-7, m["rotor_inertia"], "kg·m²", 1e-9),
-            num_row("armature resistance (Table II)", 0.7, m["resistance"], "Ω", 1e-9),
-            num_row("armature inductance (Table II)", 0.5e-3, m["inductance"], "H", 1e-9),
+            input_row("back-EMF constant (Table II)", paper.TABLE_II["back_emf_constant"], m["back_emf_constant"],
+                      "V/(rad/s)", "from the datasheet's 3.58 V/KRPM"),
+            input_row("rotor inertia (Table II)", paper.TABLE_II["rotor_inertia"], m["rotor_inertia"], "kg·m²"),
+            input_row("armature resistance (Table II)", paper.TABLE_II["resistance"], m["resistance"], "Ω"),
+            input_row("armature inductance (Table II)", paper.TABLE_II["inductance"], m["inductance"], "H"),
             num_row("identified motor gain (eq. 23)", paper.IDENTIFIED_MOTOR_GAIN, v["gain"], "rad/s²/V", 0.01, note),
             num_row("identified motor pole (eq. 23)", paper.IDENTIFIED_MOTOR_POLE, v["pole"], "1/s", 0.01, note),
             num_row("identification best fit (Fig. 25)", paper.IDENTIFICATION_FIT_PCT, v["fit_percent"], "%", 0.5,
@@ -391,11 +457,38 @@ def build_rows(ctx) -> list[Row]:
             return out
         return rows_
 
+    def limit_rows():
+        lm = ctx["limits"]
+        t1 = lm["table_i_in_models"]
+        names = {"lever_arm": ("platform arm L (Table I)", "m"), "driving_link": ("driving link d (Table I)", "m"),
+                 "ball_radius": ("ball radius r (Table I)", "m"), "coupler": ("coupler l (Table I)", "m"),
+                 "platform_mass": ("platform mass (Table I)", "kg"),
+                 "driving_link_mass": ("driving link mass (Table I)", "kg"),
+                 "ball_mass": ("ball mass (Table I)", "kg"), "coupler_mass": ("coupler mass (Table I)", "kg")}
+        out = [num_row(label, paper.TABLE_I[k], t1[k], unit, 1e-6, "read back from the compiled MuJoCo model")
+               for k, (label, unit) in names.items()]
+        out.append(num_row("plate 200 x 200 mm (§IV-A)", paper.PLATE_SIDE, t1["plate_side"], "m", 1e-6,
+                           "read back from the compiled MuJoCo model"))
+        r = lm["test3_largest_reference_m"]
+        out.append(claim_row("test3: 75 mm is the limiting reference for the design gains (§V)",
+                             paper.REFERENCE_LIMIT_TEST3 * 1e3, r * 1e3, "mm",
+                             abs(r - paper.REFERENCE_LIMIT_TEST3) <= 0.1 * paper.REFERENCE_LIMIT_TEST3,
+                             f"the largest diagonal reference (x = -y) whose ball survives test 3's pushes and "
+                             f"settles, by bisection on the multibody plant: between {lm['test3_bracket_m'][0] * 1e3:.1f} "
+                             f"and {lm['test3_bracket_m'][1] * 1e3:.1f} mm (the usable edge is {lm['edge_m'] * 1e3:.0f} mm)"))
+        out.append(claim_row("test4 gains: the ball can sit at the very edge of the platform (§VI)", "at the edge",
+                             {"test4_gains_on_plate": lm["test4_gains_at_edge_on_plate"],
+                              "design_gains_on_plate": lm["design_gains_at_edge_on_plate"]}, "",
+                             lm["test4_gains_at_edge_on_plate"],
+                             f"reference at the usable edge ({lm['edge_m'] * 1e3:.0f} mm, both axes), multibody plant"))
+        return out
+
     _guard(rows, "control design", design_rows)
     _guard(rows, "motor validation", motor_rows)
     _guard(rows, "plant validation", plant_rows)
     _guard(rows, "tests on the multibody plant", test_rows("multibody"))
     _guard(rows, "tests on the nonlinear plant", test_rows("nonlinear"))
+    _guard(rows, "the paper's limits and Table I", limit_rows)
     return rows
 
 
@@ -422,9 +515,12 @@ def discussion(ctx) -> list[str]:
     out = []
     d, mv, pv = ctx.get("design"), ctx.get("motor_validation"), ctx.get("plant_validation")
     if d:
+        worst = max(abs(d[lp][k] / getattr(paper, lp.upper())[k] - 1) for lp in ("inner", "outer")
+                    for k in ("kp", "ki", "kd"))
         out.append(
             "<b>Design.</b> The pole-placement design of §IV-E is reproduced: ζ, ω<sub>n</sub>, both polynomials and all "
-            f"six gains agree with the paper within 0.2 % (outer K<sub>P</sub> {d['outer']['kp']:.3f} against 16.486). "
+            f"six gains agree with the paper within {100 * worst:.2g} % (outer K<sub>P</sub> {d['outer']['kp']:.3f} "
+            f"against {paper.OUTER['kp']}). "
             "The small differences are the paper's rounding of ζω<sub>n</sub> and of 5gd/(7L) before multiplying out. "
             "Standard gravity gives 5gd/(7L) = 1.75119, the value of eq. (34); eq. (21)'s 1.7519 is 0.04 % off it.")
     if pv:
@@ -466,7 +562,7 @@ def discussion(ctx) -> list[str]:
             "derivative, whose gain rises without bound, makes the paper's cascade unstable: the linearised loop's "
             f"largest real part is {c['platform']['design']:+.2f} 1/s with the design gains. Measured in world axes, "
             "which is what a Simscape Transform Sensor reports unless told otherwise, most of that term cancels: "
-            f"{c['world']['design']:+.3f} 1/s (the designed -1.143), and test 5's gains sit at {c['world']['test5']:+.3f} "
+            f"{c['world']['design']:+.3f} 1/s (the design places {max(z[0] for z in d['outer']['poles']):+.3f}), and test 5's gains sit at {c['world']['test5']:+.3f} "
             "1/s, the verge the paper describes. The multibody plant behaves so: with the platform-axes sensor "
             + (f"the ball of test 1 leaves the plate at {ctx['whatif']['platform_sensor_fell_at_s']:.2f} s. "
                if ctx.get("whatif", {}).get("platform_sensor_fell_at_s") is not None
@@ -492,9 +588,14 @@ def discussion(ctx) -> list[str]:
             os4 = max(a["overshoot_pct"] or 0.0 for a in mb["test4"]["axes"].values())
             wi = ctx.get("whatif", {})
             st6 = max(a["settling_time_s"] or math.inf for a in mb["test6"]["axes"].values())
+            rises = {n: mb[n]["axes"]["x"]["rise_time_s"] or math.inf for n in ("test1", "test4", "test6")}
+            r6_fastest = rises["test6"] < min(rises["test1"], rises["test4"])
+            t4_real = bool(d) and all(abs(z[1]) < 1e-9 for z in d["tuned"]["test4"]["ideal_inner"]["poles"])
             out.append(
-                f"<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is overdamped without friction "
-                f"({wi.get('test4_no_friction_overshoot_pct', float('nan')):.2f} % overshoot on the nonlinear plant). "
+                f"<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is "
+                + ("overdamped" if t4_real else "underdamped") + " in the design's model (its ideal-inner-loop "
+                + ("poles are all real" if t4_real else "poles are complex") + ") and without friction overshoots "
+                + f"{wi.get('test4_no_friction_overshoot_pct', float('nan')):.2f} % on the nonlinear plant. "
                 "With the datasheet's dry friction (stiction and Coulomb, 3 oz-in) the motor sticks until the inner "
                 "loop's integrator winds up past the friction torque, then slips: a stick-slip limit cycle of "
                 f"{max(a['motor_ripple_deg'] or 0 for a in mb['test4']['axes'].values()):.1f}° of motor angle and "
@@ -503,7 +604,9 @@ def discussion(ctx) -> list[str]:
                 "The paper's simulated motor had none. Test 5 oscillates without settling; "
                 + (f"with a 50 mm step the ball leaves the plate at {wi['test5_50mm_fell_at_s']:.2f} s, so it runs at "
                    "20 mm. " if wi.get("test5_50mm_fell_at_s") is not None else "it runs at 20 mm. ")
-                + "Test 6 rises fastest and overshoots, as in the paper, "
+                + f"Test 6 {'rises fastest' if r6_fastest else 'does not rise fastest'} and "
+                + ("overshoots, as in the paper, " if mb["test6"]["axes"]["x"]["overshoot_pct"] > 5 else
+                   "hardly overshoots, unlike the paper, ")
                 + (f"but it settles in {st6:.1f} s rather than 'around 3 s'" if math.isfinite(st6) else
                    "but the same friction limit cycle keeps it from settling at all (paper: 'around 3 s')")
                 + ", and overshoots "
