@@ -447,7 +447,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
-        sys.stderr.write(f"ballplate: error: {exc}\n")
+        # one line, whatever a value inside the message held
+        msg = str(exc).replace("\r", "\\r").replace("\n", "\\n")
+        sys.stderr.write(f"ballplate: error: {msg}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("ballplate: interrupted\n")

@@ -231,7 +231,10 @@ _SECTIONS = {f.name: f.type for f in fields(Params)}
 
 
 def _short(value: Any, limit: int = 40) -> str:
-    """repr of a user's value, cut so that a message stays one short line."""
+    """A user's value for a message: as written when it is a short printable name, else its repr,
+    cut, so that a message stays one short line."""
+    if isinstance(value, str) and value.isprintable() and len(value) <= limit and value.strip() == value and value:
+        return value
     r = repr(value)
     return r if len(r) <= limit else r[:limit] + "..."
 
@@ -294,7 +297,7 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
     sections = {}
     for sname, svalue in data.items():
         if sname not in _SECTIONS:
-            raise InputError(f"{source}: unknown section [{sname}]; allowed: {', '.join(_SECTIONS)}")
+            raise InputError(f"{source}: unknown section [{_short(sname)}]; allowed: {', '.join(_SECTIONS)}")
         if not isinstance(svalue, dict):
             raise InputError(f"{sname}: expected a table [{sname}], got {type(svalue).__name__}")
         current = getattr(base, sname)
@@ -307,16 +310,16 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
         if sname == "sensor":
             frame = svalue.get("frame", current.frame)
             if set(svalue) - {"frame"}:
-                raise InputError(f"sensor.{next(iter(set(svalue) - {'frame'}))}: unknown key; allowed: frame")
+                raise InputError(f"sensor.{_short(next(iter(set(svalue) - {'frame'})))}: unknown key; allowed: frame")
             if frame not in SENSOR_FRAMES:
-                raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {frame!r}")
+                raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {_short(frame)}")
             sections[sname] = Sensor(frame=frame)
             continue
         allowed = {f.name for f in fields(current)} - {"name"}
         for key in svalue:
             if key not in allowed:
                 extra = ", preset" if sname == "motor" else ""
-                raise InputError(f"{sname}.{key}: unknown key; allowed: {', '.join(sorted(allowed))}{extra}")
+                raise InputError(f"{sname}.{_short(key)}: unknown key; allowed: {', '.join(sorted(allowed))}{extra}")
         for key, value in svalue.items():
             f = next(f for f in fields(current) if f.name == key)
             m = f.metadata

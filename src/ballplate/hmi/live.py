@@ -192,7 +192,7 @@ class LiveSim:
             raise InputError(f"body: expected a JSON object with any of {', '.join(CONTROL_FIELDS)}")
         unknown = [k for k in body if k not in CONTROL_FIELDS]
         if unknown:
-            raise InputError(f"{unknown[0]}: unknown field; allowed: {', '.join(CONTROL_FIELDS)}")
+            raise InputError(f"unknown field; allowed: {', '.join(CONTROL_FIELDS)}")
         lim = limits(self.params)
         half = lim.reference
         out: dict = {}
@@ -205,7 +205,7 @@ class LiveSim:
         for key in ("disturbances", "pause", "reset"):
             if key in body:
                 if not isinstance(body[key], bool):
-                    raise InputError(f"{key}: expected true or false, got {body[key]!r}")
+                    raise InputError(f"{key}: expected true or false")
                 out[key] = body[key]
         if "push" in body:
             push = body["push"]
@@ -216,7 +216,7 @@ class LiveSim:
             out["push"] = (fx, fy)
         if "plant" in body:
             if body["plant"] not in LIVE_PLANTS:
-                raise InputError(f"plant: must be one of {', '.join(LIVE_PLANTS)}, got {body['plant']!r}")
+                raise InputError(f"plant: must be one of {', '.join(LIVE_PLANTS)}")
             out["plant"] = body["plant"]
         return out
 
@@ -257,12 +257,17 @@ class LiveSim:
 
 
 def _number(where: str, value, lo: float, hi: float, unit: str) -> float:
+    """``value`` as a float within [lo, hi], else an InputError naming the field and the range; the
+    value itself is never echoed back (the API answers other programs' requests)."""
     u = f" {unit}" if unit else ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{where}: expected a number{u}, got {value!r}")
-    v = float(value)
+        raise InputError(f"{where}: expected a number{u}, got {type(value).__name__}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise InputError(f"{where}: must be within [{lo:g}, {hi:g}]{u}") from None
     if not math.isfinite(v):
-        raise InputError(f"{where}: must be finite, got {value!r}")
+        raise InputError(f"{where}: must be finite, within [{lo:g}, {hi:g}]{u}")
     if not lo <= v <= hi:
-        raise InputError(f"{where}: must be within [{lo:g}, {hi:g}]{u}, got {value!r}")
+        raise InputError(f"{where}: must be within [{lo:g}, {hi:g}]{u}")
     return v

@@ -38,7 +38,8 @@ def check_plant_name(name, where: str = "--plant", allowed=None) -> str:
     """``name`` if it is a registered plant (or one of ``allowed``), else an :class:`InputError`."""
     allowed = tuple(allowed or PLANTS)
     if not isinstance(name, str) or name not in allowed:
-        raise InputError(f"{where}: unknown plant {name!r}; allowed: {', '.join(allowed)}")
+        shown = repr(name) if len(repr(name)) <= 40 else repr(name)[:40] + "..."
+        raise InputError(f"{where}: unknown plant {shown}; allowed: {', '.join(allowed)}")
     return name
 
 

@@ -37,8 +37,8 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import check_number, limits
-from ..plants import PLANTS
+from ..params import _short, check_number, limits
+from ..plants import check_plant_name
 
 BUILTIN = tuple(f"test{i}" for i in range(1, 7))
 
@@ -88,7 +88,7 @@ def _table_keys(where: str, d: dict, allowed: set[str]) -> None:
         raise InputError(f"{where}: expected a table")
     for k in d:
         if k not in allowed:
-            raise InputError(f"{where}.{k}: unknown key; allowed: {', '.join(sorted(allowed))}")
+            raise InputError(f"{where}.{_short(k)}: unknown key; allowed: {', '.join(sorted(allowed))}")
 
 
 def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenario:
@@ -100,9 +100,7 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
         raise InputError(f"{source}.name: expected a string")
     desc = d.get("description", "")
     duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=lim.duration)
-    plant = d.get("plant", "nonlinear")
-    if plant not in PLANTS:
-        raise InputError(f"{source}.plant: must be one of {', '.join(PLANTS)}, got {plant!r}")
+    plant = check_plant_name(d.get("plant", "nonlinear"), f"{source}.plant")
     refs = d.get("reference", [])
     if not isinstance(refs, list) or not refs:
         raise InputError(f"{source}.reference: give at least one [[reference]] with t, x, y (s, m)")
