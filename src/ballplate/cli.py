@@ -343,7 +343,8 @@ def _cmd_reproduce(args) -> int:
     out = check_out_dir(args.out)
     p = load_params(args.params)
     with staged(out) as tmp:
-        res = reproduce(tmp, params=p, quick=args.quick, progress=not args.no_progress)
+        res = reproduce(tmp, params=p, quick=args.quick, progress=not args.no_progress,
+                        video_quality=args.video_quality)
     counts = {}
     for r in res["comparisons"]:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
@@ -365,6 +366,8 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--quick", action="store_true", help="shortened runs and small videos (what CI checks)")
     sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--video-quality", choices=("normal", "high"), default="normal",
+                    help="videos at 640x480 (normal) or 1280x720 (high, slower)")
     sp.add_argument("--strict", action="store_true",
                     help="exit 1 when a row fails or differs from the paper (a failed step always exits 1)")
     sp.set_defaults(func=_cmd_reproduce)

@@ -378,9 +378,18 @@ def measure_state(mb, idx, xpos, xmat):
 
 
 # --- video ----------------------------------------------------------------------------------------
-def render_frames(plant: MultibodyPlant, *, width: int = 640, height: int = 480):
-    """Yield RGB frames (height x width x 3, uint8) of the captured snapshots, offscreen."""
+def render_frames(plant: MultibodyPlant, *, width: int = 640, height: int = 480, shadows: bool = True,
+                  caption: str | None = None):
+    """Yield RGB frames (height x width x 3, uint8) of the captured snapshots, offscreen.
+
+    ``shadows=False`` renders about twice as fast (software OpenGL); ``caption`` is written in the
+    top-left corner of every frame with the simulated time beside it.
+    """
     mj = plant.model
+    if not shadows:
+        mj.vis.quality.shadowsize = 0
+        mj.light_castshadow[:] = 0
+    stamp = _stamper(width, height) if caption is not None else None
     data = mujoco.MjData(mj)
     site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "ref")
     z_site = float(mj.site_pos[site, 2])
@@ -389,12 +398,31 @@ def render_frames(plant: MultibodyPlant, *, width: int = 640, height: int = 480)
     cam.lookat[:] = (0.0, 0.0, PIVOT_HEIGHT)
     cam.distance, cam.azimuth, cam.elevation = 0.55, 135.0, -35.0
     with mujoco.Renderer(mj, height=height, width=width) as renderer:
-        for _, qpos, xr, yr in plant.frames:
+        for t, qpos, xr, yr in plant.frames:
             data.qpos[:] = qpos
             mj.site_pos[site] = (xr, yr, z_site)   # the reference, marked on the plate
             mujoco.mj_forward(mj, data)
             renderer.update_scene(data, camera=cam)
-            yield renderer.render()
+            frame = renderer.render()
+            yield frame if stamp is None else stamp(frame, f"{caption}   t = {t:5.2f} s")
+
+
+def _stamper(width: int, height: int):
+    """A function writing one line of text on a frame (Pillow, which imageio brings)."""
+    from PIL import Image, ImageDraw, ImageFont
+    size = max(12, height // 24)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:       # Pillow < 10.1 has one bitmap font size
+        font = ImageFont.load_default()
+
+    def stamp(frame, text):
+        img = Image.fromarray(frame)
+        d = ImageDraw.Draw(img)
+        d.rectangle((0, 0, width, size + 8), fill=(255, 255, 255))
+        d.text((6, 3), text, fill=(20, 20, 20), font=font)
+        return np.asarray(img)
+    return stamp
 
 
 def render_video(plant: MultibodyPlant, path, *, width: int = 640, height: int = 480) -> int:

@@ -26,8 +26,10 @@ def _save(fig, path: Path) -> Path:
 
 
 def _mark_pushes(ax, res):
-    for p in res.scenario.pushes:
-        ax.axvspan(p.t, p.t + p.duration, color="tab:red", alpha=0.25, lw=0)
+    for i, p in enumerate(res.scenario.pushes):
+        if p.t > res.t[-1]:
+            break
+        ax.axvspan(p.t, p.t + p.duration, color="tab:red", alpha=0.25, lw=0, label="push" if i == 0 else None)
         ax.axvline(p.t, color="tab:red", lw=0.6, ls=":")
 
 
@@ -99,6 +101,51 @@ def path_figure(res, path: Path, side: float = 0.2) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(f"{res.scenario.name}: path on the plate (top view)", fontsize=10)
+    return _save(fig, path)
+
+
+def describe_run(res) -> str:
+    """What a run is, in one line: scenario, plant, reference, gains, derivative, pushes."""
+    sc = res.scenario
+    refs = "; ".join(f"({x * 1e3:.0f}, {y * 1e3:.0f}) mm from {t:g} s" for t, x, y in sc.references)
+    g = res.gains.outer
+    pushes = (f"{len(sc.pushes)} push{'es' if len(sc.pushes) != 1 else ''} of "
+              f"{max(np.hypot(p.fx, p.fy) for p in sc.pushes):.2g} N" if sc.pushes else "no pushes")
+    return (f"{sc.name} on the {res.plant} plant: reference {refs}; outer gains K_P {g.kp:.4g}, K_I {g.ki:.4g}, "
+            f"K_D {g.kd:.4g}, derivative on the {res.options.derivative}; {pushes}")
+
+
+def test_figure(res, path: Path, title: str) -> Path:
+    """One test on one page: ball position against the reference, motor angles with the platform's
+    tilt, and motor voltages (where a controller that hunts shows), pushes shaded."""
+    t = res.t
+    fig, axs = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True, gridspec_kw={"height_ratios": [1, 1, 1, 0.8]})
+    for ax, axis, color in zip(axs[:2], ("x", "y"), ("tab:blue", "tab:green")):
+        ax.plot(t, res.col(f"{axis}_ref") * 1e3, "k--", lw=1, label=f"{axis} reference")
+        ax.plot(t, res.col(axis) * 1e3, color=color, lw=1.3, label=f"{axis} ball")
+        _mark_pushes(ax, res)
+        ax.set_ylabel(f"{axis} [mm]")
+    ax = axs[2]
+    for axis, c in (("x", "tab:blue"), ("y", "tab:green")):
+        ax.plot(t, np.degrees(res.col(f"theta_{axis}")), color=c, lw=1.0, label=f"motor θ{axis}")
+        ax.plot(t, np.degrees(res.col(f"alpha_{axis}")), color=c, lw=0.9, ls="--", label=f"platform α{axis}")
+    _mark_pushes(ax, res)
+    ax.set_ylabel("angle [deg]")
+    ax = axs[3]
+    ax.plot(t, res.col("volt_x"), lw=0.9, color="tab:blue", label="V_x")
+    ax.plot(t, res.col("volt_y"), lw=0.9, color="tab:green", label="V_y")
+    _mark_pushes(ax, res)
+    ax.set_ylabel("voltage [V]")
+    for ax in axs:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=9, ncol=5)
+        ax.tick_params(labelsize=10)
+    if res.fell_at is not None:
+        for ax in axs:
+            ax.axvline(res.fell_at, color="k", lw=1.5)
+    axs[-1].set_xlabel("time [s]", fontsize=11)
+    fig.suptitle(title + ("" if res.fell_at is None else f" - the ball left the plate at {res.fell_at:.2f} s"),
+                 fontsize=12)
     return _save(fig, path)
 
 

@@ -190,7 +190,7 @@ def _step_design(ctx):
 
 def _run_tests(ctx, plant: str):
     from ..sim.runner import simulate
-    from .figures import position_figure
+    from .figures import describe_run, test_figure
     res = {}
     figs = []
     for name in TESTS:
@@ -201,8 +201,10 @@ def _run_tests(ctx, plant: str):
         r = simulate(sc, plant=plant, params=ctx["params"])
         res[name] = r.metrics()
         fig_no = 28 + int(name[-1])
-        figs.append(position_figure(r, ctx["out"] / f"fig{fig_no}_{name}_{plant}.png",
-                                    title=f"Fig. {fig_no}: {name} on the {plant} plant ({sc.description.split(':')[0]})"))
+        path = test_figure(r, ctx["out"] / f"fig{fig_no}_{name}_{plant}.png",
+                           title=f"Fig. {fig_no}: {name} on the {plant} plant")
+        ctx.setdefault("captions", {})[path.name] = f"Fig. {fig_no} - " + describe_run(r)
+        figs.append(path)
         ctx["tick"]()
     ctx["tests"][plant] = res
     ctx["figures"][f"tests_{plant}"] = figs
@@ -253,32 +255,48 @@ def _step_agreement(ctx):
 
 
 def _render_video(args) -> str:
-    """Worker: simulate tests on the multibody plant with capture, render them into one MP4."""
+    """Worker: simulate tests on the multibody plant with capture, render them into one MP4 with the
+    test and the clock on every frame, and write its poster (a frame from the first test) beside it."""
     names, path, quick, fps, size = args
     import imageio.v2 as imageio
     from ..plants.multibody import MultibodyPlant, render_frames
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
+    poster = None
     with imageio.get_writer(path, fps=fps, codec="libx264", quality=6, macro_block_size=8,
                             ffmpeg_log_level="error") as w:
         for name in names:
             plant = MultibodyPlant(capture_fps=fps)
             sc = load_scenario(name)
             simulate(sc, plant=plant, duration=3.0 if quick else None)
-            for frame in render_frames(plant, width=size[0], height=size[1]):
+            for i, frame in enumerate(render_frames(plant, width=size[0], height=size[1], shadows=False,
+                                                    caption=f"{name}, multibody plant")):
+                if poster is None and i == min(len(plant.frames) - 1, 2 * fps):
+                    poster = frame
                 w.append_data(frame)
+    if poster is not None:
+        imageio.imwrite(str(Path(path).with_suffix(".png")), poster)
     return path
+
+
+VIDEO_SIZES = {"normal": (640, 480), "high": (1280, 720)}
 
 
 def _step_videos(ctx):
     jobs = [(("test1", "test2", "test3"), str(ctx["out"] / "video_tests_1-3.mp4")),
             (("test4", "test5", "test6"), str(ctx["out"] / "video_tests_4-6.mp4"))]
-    fps, size = (10, (320, 240)) if ctx["quick"] else (20, (480, 360))
+    fps = 10 if ctx["quick"] else 15
+    size = (320, 240) if ctx["quick"] else VIDEO_SIZES[ctx.get("video_quality", "normal")]
     import multiprocessing
+    from concurrent.futures import as_completed
+    done = []
     # fresh interpreters: a forked child would inherit this process's OpenGL and thread state
     with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
-        done = list(ex.map(_render_video, [(n, p, ctx["quick"], fps, size) for n, p in jobs]))
-    ctx["videos"] = [Path(p) for p in done]
+        futures = [ex.submit(_render_video, (n, p, ctx["quick"], fps, size)) for n, p in jobs]
+        for fut in as_completed(futures):
+            done.append(fut.result())
+            ctx["tick"]()          # one tick per finished video
+    ctx["videos"] = sorted(Path(p) for p in done)
 
 
 STEPS = [
@@ -493,9 +511,19 @@ def build_rows(ctx) -> list[Row]:
 
 
 # --- the report -----------------------------------------------------------------------------------
-def _img(path: Path) -> str:
+CAPTIONS = {"fig24_plant_validation.png": "Fig. 24 - the x motor held at 1°: the multibody ball against eq. (21)",
+            "fig25_motor_identification.png": "Fig. 25 - 12 V step of the full motor model and the identified first-order fit",
+            "fig27_motor_validation.png": "Fig. 27 - the identified motor tf against the full motor model (speed, angle)",
+            "fig28_inner_loop_step.png": "Fig. 28 - the inner loop's step response, design motor and loaded motor",
+            "motor_loaded.png": "the motor driving the platform: identification of the loaded motor",
+            "plants_agreement.png": "the nonlinear plant against the multibody plant, tests 1-6"}
+
+
+def _img(path: Path, captions: dict | None = None) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode()
-    return f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(path.name)}"><figcaption>{html.escape(path.name)}</figcaption></figure>'
+    cap = (captions or {}).get(path.name) or CAPTIONS.get(path.name) or path.stem.replace("_", " ")
+    return (f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(cap)}">'
+            f'<figcaption>{html.escape(cap)}</figcaption></figure>')
 
 
 def _fmt(v) -> str:
@@ -592,7 +620,7 @@ def discussion(ctx) -> list[str]:
             r6_fastest = rises["test6"] < min(rises["test1"], rises["test4"])
             t4_real = bool(d) and all(abs(z[1]) < 1e-9 for z in d["tuned"]["test4"]["ideal_inner"]["poles"])
             out.append(
-                f"<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is "
+                "<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is "
                 + ("overdamped" if t4_real else "underdamped") + " in the design's model (its ideal-inner-loop "
                 + ("poles are all real" if t4_real else "poles are complex") + ") and without friction overshoots "
                 + f"{wi.get('test4_no_friction_overshoot_pct', float('nan')):.2f} % on the nonlinear plant. "
@@ -701,16 +729,18 @@ def write_report(ctx, rows: list[Row]) -> Path:
                 ("Motor validation, identification and the inner loop (Fig. 25-28)", figs.get("motor", [])),
                 ("Tests 1-6 on the multibody plant (Fig. 29-34)", figs.get("tests_multibody", [])),
                 ("Tests 1-6 on the nonlinear plant", figs.get("tests_nonlinear", []))]
-    body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p) for p in ps) for t, ps in sections if ps)
+    caps = ctx.get("captions", {})
+    body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p, caps) for p in ps) for t, ps in sections if ps)
     body += agreement_section(ctx)
-    videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="480" src="{html.escape(v.name)}"></video>'
+    videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="640" preload="none" '
+                     f'poster="{html.escape(v.with_suffix(".png").name)}" src="{html.escape(v.name)}"></video>'
                      for v in ctx.get("videos", []))
     fails = "".join(f"<li><b>{html.escape(n)}</b>: <pre>{html.escape(e)}</pre></li>" for n, e in ctx["failures"])
     disc = "".join("<p>" + re.sub(r"`([^`]+)`", r"<code>\1</code>", p) + "</p>" for p in discussion(ctx) if p)
     doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>ballplate reproduction report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}}table{{border-collapse:collapse;font-size:13px}}
-td,th{{border:1px solid #bbb;padding:3px 6px;vertical-align:top}}figure{{display:inline-block;margin:6px}}img{{max-width:520px}}
-figcaption{{font-size:11px;color:#555}}</style></head><body>
+td,th{{border:1px solid #bbb;padding:3px 6px;vertical-align:top}}figure{{display:block;margin:10px 0}}img{{max-width:100%}}
+figcaption{{font-size:13px;color:#444}}</style></head><body>
 <h1>ballplate: "Control Design and Simulation of a Ball Balancing Platform System", reproduced</h1>
 <p>Run {time.strftime('%Y-%m-%d %H:%M')}, {ctx['elapsed']:.0f} s{', quick mode (shortened runs)' if ctx['quick'] else ''}.
 Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}.</p>
@@ -727,16 +757,21 @@ Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}.</p>
 
 
 def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = None, quick: bool = False,
-              progress: bool = True, steps: list | None = None) -> dict:
+              progress: bool = True, steps: list | None = None, video_quality: str = "normal") -> dict:
     """Run every step, write report.html, results.json, the figures and the videos into ``out``."""
     from tqdm import tqdm
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     steps = steps if steps is not None else STEPS
     # one tick per step, and one per simulated test inside the two test steps
-    total = len(steps) + len(TESTS) * sum(fn in (_step_tests_multibody, _step_tests_nonlinear) for _, fn in steps)
+    total = (len(steps) + len(TESTS) * sum(fn in (_step_tests_multibody, _step_tests_nonlinear) for _, fn in steps)
+             + 2 * sum(fn is _step_videos for _, fn in steps))
     bar = tqdm(total=total, desc="reproduce", unit="step", disable=not progress, leave=True)
+    if video_quality not in VIDEO_SIZES:
+        from ..errors import InputError
+        raise InputError(f"--video-quality: one of {', '.join(VIDEO_SIZES)}, got {video_quality!r}")
     ctx = {"params": params or default_params(), "out": out, "quick": quick, "figures": {}, "tests": {},
+           "video_quality": video_quality,
            "failures": [], "tick": lambda: bar.update(1)}
     t0 = time.perf_counter()
     for name, fn in steps:
