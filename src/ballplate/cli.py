@@ -143,7 +143,8 @@ def _cmd_scenarios(args) -> int:
         refs = ", ".join(f"({x * 1e3:g}, {y * 1e3:g}) mm from {t:g} s" for t, x, y in sc.references)
         g = "design gains" if sc.gains is None else f"outer gains {sc.gains.kp:g}, {sc.gains.ki:g}, {sc.gains.kd:g}"
         print(f"{sc.name:7s} {refs}; {len(sc.pushes)} pushes; {g}; {sc.duration:g} s")
-        print(f"        {sc.description}")
+        import textwrap
+        print(textwrap.fill(sc.description, width=100, initial_indent=" " * 8, subsequent_indent=" " * 8))
     return 0
 
 
@@ -331,8 +332,9 @@ def _cmd_validate(args) -> int:
         ld = v["loaded"]
         print(f"  loaded (driving the platform): {ld['gain']:.1f}/(s + {ld['pole']:.2f}), fit {ld['fit_percent']:.1f} %")
         a, b = v["inner_loop_on_identified_motor"], v["inner_loop_on_loaded_motor"]
-        print(f"  inner loop, design gains: overshoot {a['overshoot_pct']:.1f} % / settling {a['settling_time_s']:.3f} s "
-              f"on the identified motor; {b['overshoot_pct']:.1f} % / {b['settling_time_s']:.3f} s on the loaded one")
+        print(f"  inner loop, design gains: overshoot / settling {a['overshoot_pct']:.1f} % / "
+              f"{a['settling_time_s']:.3f} s on the identified motor,")
+        print(f"    {b['overshoot_pct']:.1f} % / {b['settling_time_s']:.3f} s on the loaded one")
     return 0
 
 
