@@ -124,27 +124,94 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def server():
+def _start_server(*extra, params=None):
     port = _free_port()
     # a plain environment: NiceGUI switches to its own test mode when it sees pytest's variables
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
-    proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port)],
+    proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     url = f"http://127.0.0.1:{port}"
     deadline = time.time() + 60
     while time.time() < deadline:
         try:
-            if httpx.get(url + "/api/state", timeout=1).status_code == 200:
-                break
+            httpx.get(url + "/api/state", timeout=1, params=params)
+            break
         except httpx.HTTPError:
             time.sleep(0.3)
     else:
         proc.kill()
         pytest.fail("the HMI server did not come up: " + (proc.stdout.read() if proc.stdout else ""))
+    return proc, url
+
+
+@pytest.fixture(scope="module")
+def server():
+    proc, url = _start_server()
     yield url
     proc.terminate()
     proc.wait(timeout=10)
+
+
+def test_server_refuses_what_it_does_not_expect(server):
+    before = httpx.get(server + "/api/state").json()
+    api = server + "/api/control"
+    # what a page on another origin can send without asking: text/plain and forms
+    r = httpx.post(api, content=b'{"x_ref": 0.05}', headers={"content-type": "text/plain"})
+    assert r.status_code == 415
+    r = httpx.post(api, data={"x_ref": "0.05"})
+    assert r.status_code == 415
+    # another origin, even with the right content type
+    r = httpx.post(api, json={"x_ref": 0.05}, headers={"origin": "http://attacker.example"})
+    assert r.status_code == 403
+    r = httpx.get(server + "/api/state", headers={"origin": "http://attacker.example"})
+    assert r.status_code == 403
+    # a name the server does not answer to (DNS rebinding)
+    r = httpx.get(server + "/api/state", headers={"host": "attacker.example"})
+    assert r.status_code == 421
+    # a huge body, announced or not, is not read and not echoed
+    big = b'{"x_ref": "' + b"A" * 10_000_000 + b'"}'
+    r = httpx.post(api, content=big, headers={"content-type": "application/json"})
+    assert r.status_code == 413 and len(r.content) < 200
+    r = httpx.post(api, content=iter([big[:5_000], big[5_000:20_000]]), headers={"content-type": "application/json"})
+    assert r.status_code == 413
+    # numbers beyond a float, and an error message that does not repeat the input
+    r = httpx.post(api, content=b'{"kp": ' + b"9" * 400 + b"}", headers={"content-type": "application/json"})
+    assert r.status_code == 422 and "999" not in r.text
+    r = httpx.post(api, json={"plant": "<script>alert(1)</script>"})
+    assert r.status_code == 422 and "script" not in r.text
+    after = httpx.get(server + "/api/state").json()
+    assert after["x_ref"] == before["x_ref"] and after["kp"] == before["kp"]
+    # the page's own origin is fine
+    r = httpx.post(api, json={"x_ref": before["x_ref"]}, headers={"origin": server})
+    assert r.status_code == 200
+
+
+def test_a_token_guards_everything():
+    secret = "s3cret-token-for-the-test"
+    proc, url = _start_server("--token", secret, params={"token": secret})
+    try:
+        assert httpx.get(url + "/api/state").status_code == 401
+        assert httpx.get(url + "/").status_code == 401
+        assert httpx.get(url + "/api/state", params={"token": "wrong-token-wrong-token"}).status_code == 401
+        r = httpx.get(url + "/", params={"token": secret})
+        assert r.status_code == 200 and "ballplate_token" in r.headers.get("set-cookie", "")
+        assert httpx.get(url + "/api/state", headers={"authorization": f"Bearer {secret}"}).status_code == 200
+        assert httpx.get(url + "/api/state", cookies={"ballplate_token": secret}).status_code == 200
+        # the page's socket needs it too
+        r = httpx.get(url + "/_nicegui_ws/socket.io/", params={"EIO": "4", "transport": "polling"})
+        assert r.status_code == 401
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_pushes_are_capped_in_total():
+    from ballplate.params import limits
+    sim = LiveSim()
+    cap = limits().push_force
+    for _ in range(50):
+        sim.control({"push": {"fx": cap, "fy": 0.0}})
+    assert sim._force() == (pytest.approx(cap), 0.0)
 
 
 def test_api_state_fields(server):

@@ -420,20 +420,31 @@ def _cmd_hmi(args) -> int:
         _, x, y = sc.references[0]
         kw = {"x_ref": x, "y_ref": y, "gains": sc.gains}
     _check_port_free(args.host, args.port)
+    token = args.token
+    if token is not None and (len(token) < 16 or not token.isprintable() or " " in token):
+        raise InputError("--token: at least 16 printable characters, no spaces")
+    if token is None and not is_loopback(args.host):
+        import secrets
+        token = secrets.token_urlsafe(18)   # beyond loopback a token is required
     sim = LiveSim(p, plant=args.plant, **kw)
+    name = "localhost" if args.host in ("127.0.0.1", "::1") else args.host
+    query = f"?token={token}" if token else ""
     if not is_loopback(args.host):
-        print(f"warning: serving on {args.host}: anyone who can reach this machine can control the simulation",
-              file=sys.stderr)
-    print(f"ballplate HMI: http://{'localhost' if args.host in ('127.0.0.1', '::1') else args.host}:{args.port}/ "
-          f"(plant {args.plant}; Ctrl-C stops it)", flush=True)
-    serve(sim, host=args.host, port=args.port)
+        print(f"note: serving on {args.host}; it answers to the names {', '.join(sorted(args.allow_host or [])) or '(none: add --allow-host NAME)'} "
+              "besides loopback, and only with the token below", file=sys.stderr)
+    print(f"ballplate HMI: http://{name}:{args.port}/{query} (plant {args.plant}; Ctrl-C stops it)", flush=True)
+    serve(sim, host=args.host, port=args.port, allow_hosts=args.allow_host or (), token=token)
     return 0
 
 
 def _register_hmi(sub) -> None:
     sp = sub.add_parser("hmi", help="the live dashboard in the browser (Fig. 23)")
-    sp.add_argument("--host", default="127.0.0.1")
+    sp.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
     sp.add_argument("--port", type=int, default=8080)
+    sp.add_argument("--allow-host", action="append", metavar="NAME",
+                    help="another name the server answers to (the Host header), e.g. the machine's; repeatable")
+    sp.add_argument("--token", metavar="SECRET",
+                    help="require this token (beyond loopback one is generated and printed if not given)")
     from .plants.registry import LIVE_PLANTS
     sp.add_argument("--plant", choices=LIVE_PLANTS, default="nonlinear")
     sp.add_argument("--scenario", metavar="NAME", help="start from a scenario's reference and gains")

@@ -2,7 +2,11 @@
 
 - ``GET /api/state``: the live state (SI units).
 - ``POST /api/control``: any of ``x_ref, y_ref, kp, ki, kd, disturbances, push: {fx, fy}, pause,
-  reset, plant``. A bad body is answered 422 with ``{"error": ...}`` and changes nothing.
+  reset, plant``, as ``application/json``. A bad body is answered 422 with ``{"error": ...}`` (which
+  never repeats the body) and changes nothing.
+
+Every request passes ``hmi.guard.Guard`` first: Host, Origin, content type, size, and a token
+beyond loopback.
 
 No endpoint evaluates or opens anything the request names. Every control of the page has a
 ``data-testid``: x-ref, y-ref, kp, ki, kd, disturbances, push, plant, scope, scene.
@@ -217,9 +221,21 @@ def _set(chart, t, columns) -> None:
     chart.update()
 
 
-def serve(sim: LiveSim, host: str = "127.0.0.1", port: int = 8080) -> None:
-    """Run the HMI until interrupted."""
-    from nicegui import ui
+def allowed_hosts(host: str, extra=()) -> set[str]:
+    """The names the server answers to: loopback, the address it is bound to (unless a wildcard),
+    and ``extra`` (``--allow-host``)."""
+    from .guard import LOOPBACK_NAMES
+    names = set(LOOPBACK_NAMES) | {h.lower() for h in extra}
+    if host not in ("0.0.0.0", "::", ""):
+        names.add(host.lower())
+    return names
+
+
+def serve(sim: LiveSim, host: str = "127.0.0.1", port: int = 8080, *, allow_hosts=(), token: str | None = None) -> None:
+    """Run the HMI until interrupted, behind ``hmi.guard.Guard``."""
+    from nicegui import app, ui
+    from .guard import Guard
+    app.add_middleware(Guard, allowed_hosts=allowed_hosts(host, allow_hosts), token=token)
     register(sim)
     ui.run(host=host, port=port, reload=False, show=False, title="ballplate HMI", show_welcome_message=False,
            uvicorn_logging_level="warning")

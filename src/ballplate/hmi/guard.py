@@ -1,0 +1,120 @@
+"""What the HMI server lets in, checked before NiceGUI sees a request (an ASGI middleware).
+
+- ``Host`` must be one of the names the server answers to (loopback names, the bound address, and
+  any ``--allow-host``): else 421, which defeats DNS rebinding.
+- An ``Origin``, when a browser sends one, must be this server's own: else 403, so no other web page
+  can drive the simulation (a cross-site ``fetch``, a form, ``navigator.sendBeacon``).
+- ``POST /api/control`` takes ``application/json`` only (415 otherwise; forms and ``text/plain`` are
+  what a cross-site page can send without asking) and at most ``MAX_BODY`` bytes (413).
+- With a token (required beyond loopback), every request, the page's websocket included, must carry
+  it: ``?token=`` once (the page then keeps it in a cookie), the cookie, or ``Authorization: Bearer``.
+
+Answers never echo the request back.
+"""
+
+from __future__ import annotations
+
+import hmac
+import json
+from http.cookies import SimpleCookie
+from urllib.parse import parse_qs, urlsplit
+
+MAX_BODY = 4096        # bytes: a control request is a few dozen
+COOKIE = "ballplate_token"
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+
+
+def _hostname(host_header: str) -> str:
+    h = host_header.strip().lower()
+    if h.startswith("["):                     # [::1]:8080
+        return h[1:h.find("]")] if "]" in h else h
+    return h.rsplit(":", 1)[0] if h.count(":") == 1 else h
+
+
+class Guard:
+    """ASGI middleware enforcing the rules of the module docstring."""
+
+    def __init__(self, app, *, allowed_hosts, token: str | None = None, max_body: int = MAX_BODY):
+        self.app = app
+        self.allowed = {h.lower().strip("[]") for h in allowed_hosts}
+        self.token = token
+        self.max_body = max_body
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] not in ("http", "websocket"):
+            return await self.app(scope, receive, send)
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+        host = headers.get("host", "")
+        if _hostname(host) not in self.allowed:
+            return await self._refuse(scope, send, 421, "host: this server does not answer to that name")
+        origin = headers.get("origin")
+        if origin is not None:
+            o = urlsplit(origin)
+            if o.scheme not in ("http", "https") or o.netloc.lower() != host.lower():
+                return await self._refuse(scope, send, 403, "origin: requests from other web pages are refused")
+        set_cookie = False
+        if self.token is not None:
+            given = self._token_of(scope, headers)
+            if given is None or not hmac.compare_digest(given, self.token):
+                return await self._refuse(scope, send, 401, "token: missing or wrong (open the URL the server printed)")
+            set_cookie = COOKIE not in self._cookies(headers)
+        if scope["type"] == "http" and scope["method"] == "POST" and scope["path"] == "/api/control":
+            ctype = headers.get("content-type", "").split(";")[0].strip().lower()
+            if ctype != "application/json":
+                return await self._refuse(scope, send, 415, "content-type: only application/json is accepted")
+            try:
+                if int(headers.get("content-length", "0")) > self.max_body:
+                    return await self._refuse(scope, send, 413, f"body: at most {self.max_body} bytes")
+            except ValueError:
+                return await self._refuse(scope, send, 400, "content-length: not a number")
+            body, more = b"", True
+            while more:
+                msg = await receive()
+                body += msg.get("body", b"")
+                more = msg.get("more_body", False)
+                if len(body) > self.max_body:
+                    return await self._refuse(scope, send, 413, f"body: at most {self.max_body} bytes")
+
+            async def replay():
+                return {"type": "http.request", "body": body, "more_body": False}
+            receive = replay
+        if set_cookie and scope["type"] == "http":
+            send = self._with_cookie(send)
+        return await self.app(scope, receive, send)
+
+    # --- helpers ------------------------------------------------------------------------------------
+    @staticmethod
+    def _cookies(headers) -> dict:
+        c = SimpleCookie()
+        try:
+            c.load(headers.get("cookie", ""))
+        except Exception:
+            return {}
+        return {k: m.value for k, m in c.items()}
+
+    def _token_of(self, scope, headers) -> str | None:
+        q = parse_qs(scope.get("query_string", b"").decode("latin-1")).get("token")
+        if q:
+            return q[0]
+        auth = headers.get("authorization", "")
+        if auth.lower().startswith("bearer "):
+            return auth[7:].strip()
+        return self._cookies(headers).get(COOKIE)
+
+    def _with_cookie(self, send):
+        async def wrapped(msg):
+            if msg["type"] == "http.response.start":
+                cookie = f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode("latin-1")
+                msg = dict(msg, headers=list(msg.get("headers", [])) + [(b"set-cookie", cookie)])
+            await send(msg)
+        return wrapped
+
+    @staticmethod
+    async def _refuse(scope, send, status: int, message: str):
+        if scope["type"] == "websocket":
+            await send({"type": "websocket.close", "code": 1008})
+            return
+        body = json.dumps({"error": message}).encode()
+        await send({"type": "http.response.start", "status": status,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+        await send({"type": "http.response.body", "body": body})
