@@ -324,3 +324,60 @@ def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
     assert _wait(lambda: httpx.get(server + "/api/state").json()["ball_on_plate"], 3)
     page.get_by_text("t = ").wait_for(timeout=3000)
     page.close()
+
+
+def test_opening_the_page_changes_nothing(server, browser):
+    # gains at the API's limit: the page's knobs span the same range, so loading it rewrites nothing
+    from ballplate.params import limits
+    top = limits().max_gain
+    httpx.post(server + "/api/control", json={"reset": True, "kp": top, "ki": top, "kd": top, "pause": True})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    page.wait_for_timeout(1500)
+    s = httpx.get(server + "/api/state").json()
+    assert (s["kp"], s["ki"], s["kd"]) == (top, top, top)
+    # a typed value arrives exactly
+    field = page.get_by_test_id("kd-value")
+    field.click()
+    field.fill("0.6")
+    field.press("Enter")
+    assert _wait(lambda: httpx.get(server + "/api/state").json()["kd"] == 0.6, 5)
+    page.close()
+    httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831, "pause": False})
+
+
+def test_another_origin_cannot_drive_it(server, browser):
+    # a page served from another origin tries what a browser lets any page do without asking
+    import http.server
+    import threading
+    before = httpx.get(server + "/api/state").json()
+    html = f"""<!doctype html><script>
+      const body = JSON.stringify({{x_ref: 0.07, kp: 40}});
+      fetch("{server}/api/control", {{method: "POST", mode: "no-cors", body: body,
+                                     headers: {{"content-type": "text/plain"}}}}).catch(() => {{}});
+      navigator.sendBeacon("{server}/api/control", body);
+      navigator.sendBeacon("{server}/api/control", new Blob([body], {{type: "application/json"}}));
+      document.title = "sent";
+    </script>""".encode()
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("content-type", "text/html")
+            self.end_headers()
+            self.wfile.write(html)
+
+        def log_message(self, *a):
+            pass
+    evil = http.server.HTTPServer(("127.0.0.1", 0), Handler)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    try:
+        page = browser.new_page()
+        page.goto(f"http://127.0.0.1:{evil.server_address[1]}/")
+        page.wait_for_function("document.title === 'sent'")
+        page.wait_for_timeout(1000)
+        page.close()
+    finally:
+        evil.shutdown()
+    after = httpx.get(server + "/api/state").json()
+    assert after["x_ref"] == before["x_ref"] and after["kp"] == before["kp"]

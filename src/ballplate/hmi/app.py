@@ -69,8 +69,10 @@ def _testid(el, name: str):
 
 
 def _page(sim: LiveSim, ui) -> None:
+    from ..params import limits
     p = sim.params
-    half_mm = (p.platform.side / 2 - p.ball.radius) * 1e3
+    lim = limits(p)                       # the same ranges as the API, the scenarios and the CLI
+    half_mm = lim.reference * 1e3
     st = sim.state()
     ui.page_title("ballplate HMI")
     with ui.header().classes("items-center gap-4 bg-slate-800"):
@@ -96,7 +98,7 @@ def _page(sim: LiveSim, ui) -> None:
         control(pause=not sim.state()["paused"])
     pause.on_click(on_pause)
 
-    knobs = {}
+    knobs, fields, editing = {}, {}, set()   # a field being typed into is not overwritten
     with ui.row().classes("w-full gap-4 items-start"):
         with ui.card().classes("items-center w-72"):
             ui.label("reference [mm]").classes("font-bold")
@@ -105,20 +107,34 @@ def _page(sim: LiveSim, ui) -> None:
                     with ui.column().classes("items-center"):
                         k = ui.knob(st[key] * 1e3, min=-half_mm, max=half_mm, step=1.0, show_value=True,
                                     size="90px", track_color="grey-3")
-                        _testid(k, key.replace("_", "-"))
+                        _testid(k, key.replace("_", "-")).props(f'aria-label="{label} reference in mm"')
                         k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value * 1e-3, control))
-                        ui.label(label)
+                        n = ui.number(label=f"{label} [mm]", value=round(st[key] * 1e3, 2), min=-half_mm, max=half_mm,
+                                      step=0.1, format="%.1f").classes("w-24").props("dense")
+                        _testid(n, key.replace("_", "-") + "-value")
+                        n.on("focus", lambda e, key=key: editing.add(key))
+                        n.on("blur", lambda e, key=key: editing.discard(key))
+                        n.on("change", lambda e, key=key, n=n: n.value is not None and _knob_to_sim(
+                            sim, key, float(n.value) * 1e-3, control))
                         knobs[key] = (k, 1e3, 1.0)
+                        fields[key] = (n, 1e3, 0.05)
             ui.label("outer PID gains").classes("font-bold mt-2")
             with ui.row():
-                for key, top, step in (("kp", 40.0, 0.01), ("ki", 40.0, 0.01), ("kd", 15.0, 0.01)):
+                for key, step in (("kp", 0.01), ("ki", 0.01), ("kd", 0.01)):
                     with ui.column().classes("items-center"):
-                        k = ui.knob(round(st[key], 2), min=0.0, max=top, step=step, show_value=True, size="70px",
-                                    color="teal", track_color="grey-3")
-                        _testid(k, key)
+                        k = ui.knob(round(st[key], 2), min=0.0, max=lim.max_gain, step=step, show_value=True,
+                                    size="70px", color="teal", track_color="grey-3")
+                        _testid(k, key).props(f'aria-label="outer {key.upper()}"')
                         k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value, control))
-                        ui.label(key.upper())
+                        n = ui.number(label=key.upper(), value=st[key], min=0.0, max=lim.max_gain, step=0.01,
+                                      format="%.3f").classes("w-20").props("dense")
+                        _testid(n, key + "-value")
+                        n.on("focus", lambda e, key=key: editing.add(key))
+                        n.on("blur", lambda e, key=key: editing.discard(key))
+                        n.on("change", lambda e, key=key, n=n: n.value is not None and _knob_to_sim(
+                            sim, key, float(n.value), control))
                         knobs[key] = (k, 1.0, step)
+                        fields[key] = (n, 1.0, 5e-4)
             ui.separator()
             dist = _testid(ui.switch("periodic disturbances", value=st["disturbances"]), "disturbances")
             dist.on_value_change(lambda e: control(disturbances=bool(e.value)))
@@ -158,6 +174,9 @@ def _page(sim: LiveSim, ui) -> None:
         for key, (k, scale, step) in knobs.items():   # another tab or the API may have changed it
             if abs(k.value - s[key] * scale) > 0.5 * step:
                 k.set_value(round(s[key] * scale, 2))
+        for key, (n, scale, tol) in fields.items():
+            if key not in editing and (n.value is None or abs(float(n.value) - s[key] * scale) > tol):
+                n.set_value(round(s[key] * scale, 3))
         if dist.value != s["disturbances"]:
             dist.set_value(s["disturbances"])
         if plant.value != s["plant"]:
