@@ -381,3 +381,16 @@ def test_another_origin_cannot_drive_it(server, browser):
         evil.shutdown()
     after = httpx.get(server + "/api/state").json()
     assert after["x_ref"] == before["x_ref"] and after["kp"] == before["kp"]
+
+
+def test_step_metrics_only_for_an_axis_that_stepped():
+    sim = LiveSim()
+    sim.step(200)
+    sim.control({"x_ref": 0.04})          # y keeps its reference: no metrics for it, however it wobbles
+    sim.step(5000)
+    m = sim.step_metrics()
+    assert "settling_time_s" in m["x"] and "settling_time_s" not in m["y"]
+    sim.control({"x_ref": 0.0402})        # under the 1 mm band: not a step, the metrics stay
+    assert "settling_time_s" in sim.step_metrics()["x"]
+    sim.step(12000)                        # the step's start has left the 10 s history: no metrics
+    assert "settling_time_s" not in sim.step_metrics()["x"]

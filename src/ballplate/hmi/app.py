@@ -75,7 +75,7 @@ def _page(sim: LiveSim, ui) -> None:
     half_mm = lim.reference * 1e3
     st = sim.state()
     ui.page_title("ballplate HMI")
-    with ui.header().classes("items-center gap-4 bg-slate-800"):
+    with ui.header().classes("items-center gap-4 bg-slate-800 flex-wrap"):
         ui.label("ballplate - ball-balancing platform").classes("text-lg font-bold")
         plant = _testid(ui.select(list(LIVE_PLANTS), value=st["plant"], label="plant"), "plant")
         plant.classes("w-40").props("dark dense options-dense")
@@ -99,8 +99,8 @@ def _page(sim: LiveSim, ui) -> None:
     pause.on_click(on_pause)
 
     knobs, fields, editing = {}, {}, set()   # a field being typed into is not overwritten
-    with ui.row().classes("w-full gap-4 items-start"):
-        with ui.card().classes("items-center w-72"):
+    with ui.row().classes("w-full gap-4 items-start flex-wrap"):
+        with ui.card().classes("items-center w-full sm:w-80"):
             ui.label("reference [mm]").classes("font-bold")
             with ui.row():
                 for key, label in (("x_ref", "x"), ("y_ref", "y")):
@@ -135,6 +135,10 @@ def _page(sim: LiveSim, ui) -> None:
                             sim, key, float(n.value), control))
                         knobs[key] = (k, 1.0, step)
                         fields[key] = (n, 1.0, 5e-4)
+            with ui.row().classes("gap-1"):
+                for label, g in _presets(sim).items():
+                    _testid(ui.button(label, on_click=lambda g=g: control(kp=g[0], ki=g[1], kd=g[2]))
+                            .props("dense flat no-caps size=sm"), "preset-" + label.replace(" ", "-"))
             ui.separator()
             dist = _testid(ui.switch("periodic disturbances", value=st["disturbances"]), "disturbances")
             dist.on_value_change(lambda e: control(disturbances=bool(e.value)))
@@ -149,7 +153,7 @@ def _page(sim: LiveSim, ui) -> None:
                 push.on_click(on_push)
             metrics = ui.label().classes("text-xs whitespace-pre font-mono")
         with ui.card():
-            scene = _testid(ui.scene(width=420, height=350, grid=False, background_color="#f4f6fa"), "scene")
+            scene = _testid(ui.scene(width=340, height=300, grid=False, background_color="#f4f6fa"), "scene")
             with scene:
                 plate = scene.box(p.platform.side * 1e3, p.platform.side * 1e3, p.platform.thickness * 1e3)
                 plate.material("#7fb8e6", opacity=0.8)
@@ -157,9 +161,10 @@ def _page(sim: LiveSim, ui) -> None:
                 ref = scene.cylinder(6, 6, 1).material("#e53935").rotate(math.pi / 2, 0, 0)
                 scene.box(240, 240, 8).move(0, 0, -80).material("#444a55")
             scene.move_camera(x=-170, y=-210, z=170, look_at_x=0, look_at_y=0, look_at_z=-25)
-        with _testid(ui.column().classes("grow min-w-[420px] max-w-[600px]"), "scope"):
+        with _testid(ui.column().classes("grow w-full sm:min-w-[420px] max-w-[600px]"), "scope"):
             charts = [_chart(ui, "ball position [mm]", ["x", "x ref", "y", "y ref"]),
                       _chart(ui, "motor angle [deg]", ["θx", "θy"]),
+                      _chart(ui, "platform tilt [deg]", ["αx", "αy"]),
                       _chart(ui, "motor voltage [V]", ["Vx", "Vy"])]
 
     h_ball = (p.platform.thickness / 2 + p.ball.radius) * 1e3
@@ -192,7 +197,8 @@ def _page(sim: LiveSim, ui) -> None:
         t_rel = h[:, 0] - h[-1, 0] if len(h) else h[:, 0]
         _set(charts[0], t_rel, [h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3])
         _set(charts[1], t_rel, [h[:, 5] * 180 / math.pi, h[:, 6] * 180 / math.pi])
-        _set(charts[2], t_rel, [h[:, 9], h[:, 10]])
+        _set(charts[2], t_rel, [h[:, 7] * 180 / math.pi, h[:, 8] * 180 / math.pi])
+        _set(charts[3], t_rel, [h[:, 9], h[:, 10]])
         m = sim.step_metrics()
         lines = []
         for axis in ("x", "y"):
@@ -205,6 +211,13 @@ def _page(sim: LiveSim, ui) -> None:
         metrics.set_text("step since the last reference change\n" + "\n".join(lines))
 
     ui.timer(UPDATE_S, update)
+
+
+def _presets(sim: LiveSim) -> dict:
+    """One-click outer gains: the §IV-E design and the tuned gains of tests 4-6 (§V)."""
+    from ..paper import TUNED_GAINS
+    d = sim._designed.outer
+    return {"design": (d.kp, d.ki, d.kd), **{f"test {n[-1]}": g for n, g in TUNED_GAINS.items()}}
 
 
 def plate_to_world(px: float, py: float, pz: float, ax: float, ay: float) -> tuple[float, float, float]:
@@ -220,16 +233,21 @@ def _knob_to_sim(sim: LiveSim, key: str, value: float, control) -> None:
         control(**{key: value})
 
 
+# x blue, y green; a reference is its axis's colour, lighter and dashed (so it reads apart in the legend)
+COLOURS = {"x": "#1f77b4", "x ref": "#7fb3d9", "y": "#2ca02c", "y ref": "#8fd18f", "θx": "#1f77b4",
+           "θy": "#2ca02c", "Vx": "#1f77b4", "Vy": "#2ca02c", "αx": "#1f77b4", "αy": "#2ca02c"}
+
+
 def _chart(ui, title: str, names: list[str]):
-    colors = ["#1f77b4", "#1f77b4", "#2ca02c", "#2ca02c"]
     series = [{"name": n, "type": "line", "showSymbol": False, "data": [],
-               "lineStyle": {"type": "dashed" if "ref" in n else "solid", "width": 1.5},
-               "color": colors[i] if len(names) == 4 else None} for i, n in enumerate(names)]
+               "lineStyle": {"type": "dashed" if "ref" in n else "solid", "width": 2.0 if "ref" in n else 1.5},
+               "itemStyle": {"color": COLOURS.get(n)}, "color": COLOURS.get(n)} for n in names]
     return ui.echart({
         "animation": False, "title": {"text": title, "textStyle": {"fontSize": 12}},
         "legend": {"top": 0, "right": 0, "itemWidth": 14, "textStyle": {"fontSize": 10}},
-        "grid": {"left": 45, "right": 10, "top": 30, "bottom": 25},
-        "xAxis": {"type": "value", "min": -10, "max": 0, "name": "s"},
+        "grid": {"left": 45, "right": 10, "top": 30, "bottom": 38},
+        "xAxis": {"type": "value", "min": -10, "max": 0, "name": "time [s]", "nameLocation": "middle",
+                  "nameGap": 22},
         "yAxis": {"type": "value", "scale": True},
         "series": series}).classes("w-full h-44")
 

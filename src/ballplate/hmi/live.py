@@ -29,6 +29,7 @@ STEP = 1e-3              # s, the control and plant step
 HISTORY_S = 10.0         # s of scope history kept
 HISTORY_EVERY = 20       # steps between history samples (50 Hz)
 PUSH_FORCE = 0.1         # N, a finger push
+STEP_MIN = 1e-3          # m: a reference change smaller than the 1 mm settling band is no step
 PUSH_DURATION = 0.1      # s
 DISTURBANCE_PERIOD = 5.0  # s between periodic pushes
 
@@ -81,6 +82,9 @@ class LiveSim:
         self._k = 0
         self._ref_changed_at = 0.0
         self._ref_start = (self.m.x, self.m.y)
+        # which axes' references a step changed (the step metrics are for those only); at start-up
+        # the reference is a step from rest if it is away from the centre
+        self._stepped = (abs(self._x_ref) >= STEP_MIN, abs(self._y_ref) >= STEP_MIN)
         self._record()
 
     def _record(self) -> None:
@@ -167,10 +171,13 @@ class LiveSim:
                 self._plant_name = changes["plant"]
                 self._build()
             if "x_ref" in changes or "y_ref" in changes:
-                self._x_ref = changes.get("x_ref", self._x_ref)
-                self._y_ref = changes.get("y_ref", self._y_ref)
-                self._ref_changed_at = self.t
-                self._ref_start = (self.m.x, self.m.y)
+                nx, ny = changes.get("x_ref", self._x_ref), changes.get("y_ref", self._y_ref)
+                moved = (abs(nx - self._x_ref) >= STEP_MIN, abs(ny - self._y_ref) >= STEP_MIN)
+                self._x_ref, self._y_ref = nx, ny
+                if any(moved):
+                    self._ref_changed_at = self.t
+                    self._ref_start = (self.m.x, self.m.y)
+                    self._stepped = moved
             if any(k in changes for k in ("kp", "ki", "kd")):
                 g = self._gains
                 self._gains = Gains(changes.get("kp", g.kp), changes.get("ki", g.ki), changes.get("kd", g.kd))
@@ -241,13 +248,16 @@ class LiveSim:
         """Step metrics of the response since the last reference change, per axis (mm, s, %)."""
         with self._lock:
             h = np.array(self.history, dtype=float).reshape(-1, 11)
-            t0, start = self._ref_changed_at, self._ref_start
+            t0, start, stepped = self._ref_changed_at, self._ref_start, self._stepped
         sel = h[:, 0] >= t0
         out = {}
         for i, axis in ((1, "x"), (2, "y")):
             ref = h[-1, i + 2] if len(h) else 0.0
             s0 = start[i - 1]
-            if sel.sum() < 3 or abs(ref - s0) < 1e-4:
+            # metrics only for an axis whose reference stepped by at least STEP_MIN
+            # ... and only while the step's start is still in the history
+            if (sel.sum() < 3 or not stepped[i - 1] or abs(ref - s0) < STEP_MIN
+                    or h[sel][0, 0] > t0 + 0.1):
                 out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3 if len(h) else 0.0}
                 continue
             info = step_info(h[sel, 0] - t0, h[sel, i], y_final=ref, y_initial=s0)
