@@ -15,6 +15,7 @@ No endpoint evaluates or opens anything the request names. Every control of the 
 from __future__ import annotations
 
 import ipaddress
+import json
 import math
 
 import numpy as np
@@ -161,13 +162,15 @@ def _page(sim: LiveSim, ui) -> None:
                 ref = scene.cylinder(6, 6, 1).material("#e53935").rotate(math.pi / 2, 0, 0)
                 scene.box(240, 240, 8).move(0, 0, -80).material("#444a55")
             scene.move_camera(x=-170, y=-210, z=170, look_at_x=0, look_at_y=0, look_at_z=-25)
-        with _testid(ui.column().classes("grow w-full sm:min-w-[420px] max-w-[600px]"), "scope"):
+        with _testid(ui.column().classes("grow basis-[420px] min-w-[300px] max-w-[600px]"), "scope"):
             charts = [_chart(ui, "ball position [mm]", ["x", "x ref", "y", "y ref"]),
                       _chart(ui, "motor angle [deg]", ["θx", "θy"]),
                       _chart(ui, "platform tilt [deg]", ["αx", "αy"]),
                       _chart(ui, "motor voltage [V]", ["Vx", "Vy"])]
 
     h_ball = (p.platform.thickness / 2 + p.ball.radius) * 1e3
+    sent, first = {"t": None}, [True]
+    ui.add_body_html(APPEND_JS)
 
     def update():
         s = sim.state()
@@ -193,12 +196,20 @@ def _page(sim: LiveSim, ui) -> None:
                                (ref, s["x_ref"] * 1e3, s["y_ref"] * 1e3, p.platform.thickness * 500 + 0.6)):
             obj.move(*plate_to_world(px, py, z, ax, ay))
         ball.visible(s["ball_on_plate"])
-        h = sim.scope()[::3]   # 60 ms between scope points is finer than the eye follows
-        t_rel = h[:, 0] - h[-1, 0] if len(h) else h[:, 0]
-        _set(charts[0], t_rel, [h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3])
-        _set(charts[1], t_rel, [h[:, 5] * 180 / math.pi, h[:, 6] * 180 / math.pi])
-        _set(charts[2], t_rel, [h[:, 7] * 180 / math.pi, h[:, 8] * 180 / math.pi])
-        _set(charts[3], t_rel, [h[:, 9], h[:, 10]])
+        # the scopes get only the samples they have not seen (the browser keeps the last 10 s)
+        h = sim.scope()
+        reset = len(h) > 0 and sent["t"] is not None and h[-1, 0] < sent["t"]
+        new = h if reset or sent["t"] is None else h[h[:, 0] > sent["t"]]
+        if len(new):
+            sent["t"] = float(new[-1, 0])
+            deg = 180 / math.pi
+            cols = [[new[:, 1] * 1e3, new[:, 3] * 1e3, new[:, 2] * 1e3, new[:, 4] * 1e3],
+                    [new[:, 5] * deg, new[:, 6] * deg], [new[:, 7] * deg, new[:, 8] * deg], [new[:, 9], new[:, 10]]]
+            payload = {"ids": [c.id for c in charts], "t": new[:, 0].round(3).tolist(), "now": sent["t"],
+                       "reset": bool(reset or first[0]), "span": HISTORY_SPAN,
+                       "series": [[np.round(c, 3).tolist() for c in chart] for chart in cols]}
+            first[0] = False
+            ui.run_javascript(f"ballplateAppend({json.dumps(payload)})")
         m = sim.step_metrics()
         lines = []
         for axis in ("x", "y"):
@@ -246,16 +257,33 @@ def _chart(ui, title: str, names: list[str]):
         "animation": False, "title": {"text": title, "textStyle": {"fontSize": 12}},
         "legend": {"top": 0, "right": 0, "itemWidth": 14, "textStyle": {"fontSize": 10}},
         "grid": {"left": 45, "right": 10, "top": 30, "bottom": 38},
-        "xAxis": {"type": "value", "min": -10, "max": 0, "name": "time [s]", "nameLocation": "middle",
+        "xAxis": {"type": "value", "min": -HISTORY_SPAN, "max": 0, "name": "time [s]", "nameLocation": "middle",
                   "nameGap": 22},
         "yAxis": {"type": "value", "scale": True},
         "series": series}).classes("w-full h-44")
 
 
-def _set(chart, t, columns) -> None:
-    for s, col in zip(chart.options["series"], columns):
-        s["data"] = np.column_stack((t, col)).round(3).tolist()
-    chart.update()
+HISTORY_SPAN = 10.0  # s shown by the scopes
+# appends the new samples to each scope in the browser and drops what is older than the span
+APPEND_JS = """<script>
+function ballplateAppend(p) {
+  p.ids.forEach((id, i) => {
+    const el = getElement(id);
+    if (!el || !el.chart) return;
+    const opt = el.chart.getOption();
+    const series = opt.series.map((s, j) => {
+      const d = p.reset ? [] : s.data;
+      const col = p.series[i][j];
+      for (let k = 0; k < p.t.length; k++) d.push([p.t[k], col[k]]);
+      let cut = 0;
+      while (cut < d.length && d[cut][0] < p.now - p.span) cut++;
+      return {data: cut ? d.slice(cut) : d};
+    });
+    const lo = Math.floor(p.now - p.span);   // whole seconds: clean axis labels
+    el.chart.setOption({series: series, xAxis: {min: lo, max: Math.max(lo + p.span, Math.ceil(p.now))}});
+  });
+}
+</script>"""
 
 
 def allowed_hosts(host: str, extra=()) -> set[str]:
