@@ -88,3 +88,73 @@ def test_hmi_on_a_busy_port(capsys):
         port = s.getsockname()[1]
         rc, out, err = _run(capsys, "hmi", "--port", str(port))
     assert rc == 2 and out == "" and "--port" in err and len(err.strip().splitlines()) == 1
+
+
+# --- found by a reviewer trying to break it ---------------------------------------------------------
+def test_a_push_at_the_very_start_runs(tmp_path, capsys):
+    f = _scenario(tmp_path, extra="[[push]]\nt = 0.0\nduration = 0.1\nfx = 0.1\nfy = 0.0")
+    rc, out, err = _run(capsys, "simulate", f, "--json")
+    assert rc == 0, err
+    import json
+    m = json.loads(out)
+    assert m["axes"]["x"]["settling_time_s"] is None
+
+
+def test_metrics_do_not_depend_on_record_every(tmp_path, capsys):
+    import json
+    rc, a, _ = _run(capsys, "simulate", "test1", "--duration", "5", "--json")
+    rc2, b, _ = _run(capsys, "simulate", "test1", "--duration", "5", "--json", "--record-every", "500",
+                     "--out", str(tmp_path / "o"))
+    assert rc == rc2 == 0 and json.loads(a)["axes"] == json.loads(b)["axes"]
+    assert len((tmp_path / "o" / "timeseries.csv").read_text().splitlines()) == 1 + 11
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["design", "--inner-ts", "1e-300"], "--inner-ts"),
+    (["design", "--inner-ts", "1e300"], "--inner-ts"),
+    (["design", "--pole-factor", "1e300"], "--pole-factor"),
+    (["simulate", "test1", "--plant", "multibody", "--video", ".mp4"], "--video"),
+    (["simulate", "test1", "--duration", "1", "--record-every", "99999999999999999999999"], "--record-every"),
+    (["simulate", "test1", "--gains", ""], "--gains"),
+    (["simulate", "test1", "--out", ""], "--out"),
+    (["simulate", "test1", "--gains", "5000,0,0"], "--gains"),
+    (["simulate", "test1", "--duration", "1e-9"], "--duration"),
+    (["params", "--params", "/dev/zero"], "--params"),
+])
+def test_more_bad_flags(capsys, argv, field):
+    _refused(capsys, field, *argv)
+
+
+@pytest.mark.parametrize("body, field", [
+    ("[linkage]\ncoupler = 1e300\n", "linkage.coupler"),
+    ("[linkage]\ndriving_link_mass = 1e-20\n", "linkage.driving_link_mass"),
+    ("[motor]\ninductance = 1e-300\n", "motor.inductance"),
+    ("[environment]\ngravity = 1e300\n", "environment.gravity"),
+    ("[ball]\nmass = " + "9" * 5000 + "\n", "--params"),
+])
+def test_params_out_of_any_sensible_range(tmp_path, capsys, body, field):
+    f = tmp_path / "p.toml"
+    f.write_text(body)
+    _refused(capsys, field, "params", "--params", str(f))
+
+
+def test_a_description_that_is_not_text(tmp_path, capsys):
+    f = tmp_path / "d.toml"
+    f.write_text("description = [1]\n" + SCENARIO.format(duration="1.0", extra=""))
+    err = _refused(capsys, "s.description", "simulate", str(f))
+    assert "expected a string" in err
+
+
+@pytest.mark.parametrize("extra, field", [
+    ("[[push]]\nt = 1.0\nduration = 1e-12\nfx = 0.1", "push[0].duration"),
+    ("[[push]]\nduration = 0.1\nfx = 0.1", "push[0].t"),
+])
+def test_more_bad_scenarios(tmp_path, capsys, extra, field):
+    _refused(capsys, field, "simulate", _scenario(tmp_path, extra=extra))
+
+
+def test_a_video_that_cannot_be_written_leaves_nothing(tmp_path, capsys):
+    (tmp_path / "v.mp4").mkdir()
+    _refused(capsys, "--video", "simulate", "test1", "--plant", "multibody", "--duration", "0.2",
+             "--video", str(tmp_path / "v.mp4"), "--out", str(tmp_path / "out"))
+    assert not (tmp_path / "out").exists()

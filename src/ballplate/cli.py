@@ -123,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _gains(text: str):
     from .design import Gains
-    from .params import check_number
+    from .params import check_number, limits
     parts = text.split(",")
     if len(parts) != 3:
         raise InputError(f"--gains: expected KP,KI,KD (three numbers), got {text!r}")
@@ -133,7 +133,7 @@ def _gains(text: str):
             v = float(part)
         except ValueError:
             raise InputError(f"--gains: {name} must be a number, got {part!r}") from None
-        vals.append(check_number(f"--gains {name}", v, positive=False, minimum=0.0, maximum=1e4))
+        vals.append(check_number(f"--gains {name}", v, positive=False, minimum=0.0, maximum=limits().max_gain))
     return Gains(*vals)
 
 
@@ -195,35 +195,43 @@ def _cmd_simulate(args) -> int:
     p = load_params(args.params)
     sc = load_scenario(args.scenario, p)
     if args.duration is not None:
-        check_number("--duration", args.duration, unit="s", maximum=3600.0)
-    if args.record_every < 1:
-        raise InputError(f"--record-every: must be a whole number >= 1, got {args.record_every}")
+        check_number("--duration", args.duration, unit="s", minimum=0.01, maximum=3600.0)
+    if not 1 <= args.record_every <= 10**9:
+        raise InputError("--record-every: must be a whole number from 1 to 1000000000")
     if args.out:
         check_out_dir(args.out, "--out")
     if args.video:
         check_out_dir(Path(args.video).parent if str(Path(args.video).parent) else ".", "--video")
     opts = _simulation_options(args, sc)
+    if args.gains is not None and not args.gains.strip():
+        raise InputError("--gains: expected KP,KI,KD (three numbers), got nothing")
+    if args.out is not None and not args.out.strip():
+        raise InputError("--out: expected a folder name, got nothing")
     gains = _gains(args.gains) if args.gains else None
     plant = args.plant or sc.plant
     if args.video:
         if plant != "multibody":
             raise InputError("--video: needs --plant multibody (the video renders the MuJoCo model)")
-        if not args.video.endswith(".mp4"):
-            raise InputError(f"--video: expected a .mp4 file name, got {args.video!r}")
+        vp = Path(args.video)
+        if vp.suffix != ".mp4" or not vp.stem:
+            raise InputError("--video: expected a file name ending in .mp4, e.g. run.mp4")
+        if vp.is_dir():
+            raise InputError(f"--video: {args.video!r} is a folder; give a file name ending in .mp4")
         from .plants.multibody import MultibodyPlant
         plant = MultibodyPlant(p, capture_fps=30.0)
     res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
-                   disturbances=not args.no_disturbances, record_every=args.record_every)
+                   disturbances=not args.no_disturbances)
     m = res.metrics()
     if args.out:
         with staged(args.out, "--out") as tmp:
-            write_outputs(res, tmp, m)
+            write_outputs(res, tmp, m, record_every=args.record_every)
     if args.video:
         from .plants.multibody import render_video
         with staged(Path(args.video).parent, "--video") as tmp:
             render_video(plant, tmp / Path(args.video).name)
     if args.json:
-        json.dump(m, sys.stdout, indent=2)
+        from .report.figures import json_safe
+        json.dump(json_safe(m), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
     else:
         _print_metrics(m)
@@ -258,7 +266,7 @@ def _register_sim(sub) -> None:
     sp.add_argument("--no-disturbances", action="store_true", help="leave the scenario's pushes out")
     sp.add_argument("--out", metavar="DIR", help="write timeseries.csv, metrics.json and figures")
     sp.add_argument("--record-every", type=int, default=1, metavar="N",
-                    help="keep every Nth sample in the time series (default: 1, every sample)")
+                    help="write every Nth sample to timeseries.csv (default: 1; the metrics use every sample)")
     sp.add_argument("--video", metavar="FILE.mp4", help="render the run (multibody plant)")
     sp.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     sp.set_defaults(func=_cmd_simulate)

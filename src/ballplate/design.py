@@ -27,11 +27,10 @@ class Spec:
     pole_factor: float = 10.0
 
     def __post_init__(self):
-        check_number("overshoot", self.overshoot_pct, positive=True, maximum=100.0, unit="%")
-        if self.overshoot_pct >= 100.0:
-            raise InputError(f"overshoot: must be > 0 and < 100 %, got {self.overshoot_pct!r}")
-        check_number("settling time", self.settling_time, positive=True, unit="s")
-        check_number("pole factor", self.pole_factor, positive=True)
+        check_number("overshoot", self.overshoot_pct, positive=True, maximum=99.0, unit="% (between 0 and 99)")
+        check_number("settling time", self.settling_time, positive=True, minimum=1e-4, maximum=1e3,
+                     unit="s (between 0.0001 and 1000)")
+        check_number("pole factor", self.pole_factor, positive=True, maximum=1e3, unit="(between 1 and 1000)")
         if self.pole_factor <= 1.0:
             raise InputError(f"pole factor: must be > 1 (the third pole must be non-dominant), "
                              f"got {self.pole_factor!r}")

@@ -76,8 +76,8 @@ def _num(unit: str, doc: str, *, positive: bool = True, minimum: float | None = 
 @dataclass(frozen=True)
 class Ball:
     """The steel ball (Table I)."""
-    radius: float = _num("m", "ball radius (Table I: r = 10 mm)")
-    mass: float = _num("kg", "ball mass (Table I: 32.882 g, steel)")
+    radius: float = _num("m", "ball radius (Table I: r = 10 mm)", minimum=0.001, maximum=0.1)
+    mass: float = _num("kg", "ball mass (Table I: 32.882 g, steel)", minimum=0.0001, maximum=10.0)
     inertia_factor: float = _num("-", "I_b / (m r^2); 2/5 for a solid sphere, which gives 5/7 in eq. (4)",
                                  maximum=1.0)
 
@@ -85,21 +85,21 @@ class Ball:
 @dataclass(frozen=True)
 class Platform:
     """The glass platform on its universal joint (Table I, §IV-A)."""
-    side: float = _num("m", "edge of the square plate (§IV-A: 200 x 200 mm)")
-    mass: float = _num("kg", "platform mass (Table I: 501.93 g, glass)")
-    lever_arm: float = _num("m", "L: pivot to coupler joint (Table I: L = 100 mm)")
-    thickness: float = _num("m", "plate thickness (501.93 g of glass at 2500 kg/m^3 over 200x200 mm)")
+    side: float = _num("m", "edge of the square plate (§IV-A: 200 x 200 mm)", minimum=0.02, maximum=2.0)
+    mass: float = _num("kg", "platform mass (Table I: 501.93 g, glass)", minimum=0.001, maximum=100.0)
+    lever_arm: float = _num("m", "L: pivot to coupler joint (Table I: L = 100 mm)", minimum=0.005, maximum=1.5)
+    thickness: float = _num("m", "plate thickness (501.93 g of glass at 2500 kg/m^3 over 200x200 mm)", minimum=0.0001, maximum=0.1)
     pivot_depth: float = _num("m", "tilt axes below the plate's top surface (the ball centre sits radius + this above them)",
-                              positive=False, minimum=0.0)
+                              positive=False, minimum=0.0, maximum=0.2)
 
 
 @dataclass(frozen=True)
 class Linkage:
     """Driving link and coupler of each axis (Table I, Fig. 3)."""
-    driving_link: float = _num("m", "d: motor shaft to coupler joint (Table I: d = 25 mm)")
-    coupler: float = _num("m", "l: coupler length (Table I: l = 31 mm)")
-    driving_link_mass: float = _num("kg", "driving link mass (Table I: 1.136 g)")
-    coupler_mass: float = _num("kg", "coupler mass (Table I: 0.733 g)")
+    driving_link: float = _num("m", "d: motor shaft to coupler joint (Table I: d = 25 mm)", minimum=0.001, maximum=1.0)
+    coupler: float = _num("m", "l: coupler length (Table I: l = 31 mm)", minimum=0.001, maximum=1.0)
+    driving_link_mass: float = _num("kg", "driving link mass (Table I: 1.136 g)", minimum=1e-06, maximum=10.0)
+    coupler_mass: float = _num("kg", "coupler mass (Table I: 0.733 g)", minimum=1e-06, maximum=10.0)
     max_motor_angle: float = _num("rad", "limit on the outer loop's output theta_ref; 30 deg keeps the loaded "
                                   "inner loop's overshoot clear of the linkage's toggle at 65.8 deg",
                                   maximum=math.pi / 2)
@@ -109,23 +109,23 @@ class Linkage:
 class Motor:
     """A permanent-magnet DC motor (Table II, datasheet), SI units."""
     name: str = field(metadata={"unit": "", "doc": "datasheet preset this motor came from"})
-    resistance: float = _num("ohm", "armature resistance R")
-    inductance: float = _num("H", "armature inductance L_a")
-    torque_constant: float = _num("N*m/A", "torque sensitivity K_t")
-    back_emf_constant: float = _num("V*s/rad", "back-EMF constant K_b")
-    rotor_inertia: float = _num("kg*m^2", "rotor inertia J")
-    viscous_damping: float = _num("N*m*s/rad", "viscous damping b", positive=False, minimum=0.0)
+    resistance: float = _num("ohm", "armature resistance R", minimum=0.001, maximum=1000.0)
+    inductance: float = _num("H", "armature inductance L_a", minimum=1e-06, maximum=1.0)
+    torque_constant: float = _num("N*m/A", "torque sensitivity K_t", minimum=0.0001, maximum=10.0)
+    back_emf_constant: float = _num("V*s/rad", "back-EMF constant K_b", minimum=0.0001, maximum=10.0)
+    rotor_inertia: float = _num("kg*m^2", "rotor inertia J", minimum=1e-09, maximum=1.0)
+    viscous_damping: float = _num("N*m*s/rad", "viscous damping b", positive=False, minimum=0.0, maximum=10.0)
     friction_torque: float = _num("N*m", "dry friction torque: Coulomb while turning, stiction (breakaway) at rest",
-                                  positive=False, minimum=0.0)
-    supply_voltage: float = _num("V", "supply voltage (the saturation of the inner loop's output)")
-    rated_current: float = _num("A", "rated current (datasheet)")
+                                  positive=False, minimum=0.0, maximum=10.0)
+    supply_voltage: float = _num("V", "supply voltage (the saturation of the inner loop's output)", minimum=0.1, maximum=1000.0)
+    rated_current: float = _num("A", "rated current (datasheet)", minimum=0.001, maximum=1000.0)
 
 
 @dataclass(frozen=True)
 class IdentifiedMotor:
     """The paper's identified first-order motor model K/(s + p), eq. (23)/(24)."""
-    gain: float = _num("rad/s^2/V", "numerator K of theta/V = K / (s (s + p)) (eq. 23: 1796)")
-    pole: float = _num("1/s", "pole p (eq. 23: 61.41)")
+    gain: float = _num("rad/s^2/V", "numerator K of theta/V = K / (s (s + p)) (eq. 23: 1796)", minimum=1.0, maximum=1000000.0)
+    pole: float = _num("1/s", "pole p (eq. 23: 61.41)", minimum=0.01, maximum=100000.0)
 
 
 SENSOR_FRAMES = ("world", "platform")
@@ -143,7 +143,7 @@ class Sensor:
 
 @dataclass(frozen=True)
 class Environment:
-    gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)")
+    gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)", minimum=0.1, maximum=100.0)
 
 
 @dataclass(frozen=True)
@@ -218,11 +218,12 @@ class Limits:
 
 def limits(p: "Params | None" = None) -> Limits:
     """The limits of :class:`Limits` for ``p``: the usable plate half-side is side/2 - ball radius;
-    a push may reach ten times the ball's weight (beyond that a finger throws the ball off any plate);
+    a push may reach ten times the ball's weight, and at least 1 N (beyond that a finger throws the ball
+    off any plate);
     a gain beyond 200 is an order of magnitude past every design of §IV-E and §V."""
     p = p or default_params()
     return Limits(reference=p.platform.side / 2 - p.ball.radius,
-                  push_force=10.0 * p.ball.mass * p.environment.gravity, push_duration=10.0, max_gain=200.0,
+                  push_force=max(1.0, 10.0 * p.ball.mass * p.environment.gravity), push_duration=10.0, max_gain=200.0,
                   voltage=p.motor.supply_voltage, motor_angle=p.linkage.max_motor_angle, duration=3600.0)
 
 
@@ -333,22 +334,37 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
     return validate(replace(base, **sections))
 
 
+MAX_INPUT_BYTES = 1_000_000   # a params or scenario file is a few kB
+
+
+def read_text_file(path: Path, flag: str) -> str:
+    """The UTF-8 text of a small input file, or an InputError (missing, unreadable, binary, huge)."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_INPUT_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"{flag}: cannot read {_short(str(path))}: {exc.strerror}") from None
+    if len(raw) > MAX_INPUT_BYTES:
+        raise InputError(f"{flag}: {path.name} is larger than {MAX_INPUT_BYTES // 1000} kB; not a params or scenario file")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{flag}: {path.name} is not a UTF-8 text (TOML) file") from None
+
+
 def load_params(path: str | Path | None = None) -> Params:
     """The default parameters, overridden by the TOML file at ``path`` (any subset of keys)."""
     p = default_params()
     if path is None:
         return p
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"--params: cannot read {str(path)!r}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"--params: {path.name} is not a UTF-8 text (TOML) file") from None
+    text = read_text_file(path, "--params")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"--params: {path.name} is not valid TOML: {exc}") from None
+    except ValueError:   # e.g. an integer of more digits than Python converts
+        raise InputError(f"--params: {path.name} holds a number too long to read") from None
     return _apply(p, data, source=path.name)
 
 

@@ -249,10 +249,24 @@ def agreement_figure(agreement: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def write_outputs(res: SimResult, out: Path, metrics: dict | None = None) -> list[Path]:
+def json_safe(o):
+    """JSON has no NaN or infinity: such numbers (\"never\", \"diverged\") become null."""
+    import math
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if isinstance(o, np.generic):
+        return json_safe(o.item())
+    return o
+
+
+def write_outputs(res: SimResult, out: Path, metrics: dict | None = None, record_every: int = 1) -> list[Path]:
     """timeseries.csv, metrics.json and the figures into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    res.write_csv(out / "timeseries.csv")
+    res.write_csv(out / "timeseries.csv", every=record_every)
     metrics = metrics or res.metrics()
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    (out / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
     return [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]

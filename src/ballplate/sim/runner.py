@@ -47,10 +47,10 @@ class SimResult:
     def metrics(self) -> dict:
         return run_metrics(self)
 
-    def write_csv(self, path: Path) -> None:
+    def write_csv(self, path: Path, every: int = 1) -> None:
         """The time series, one column per ``loop.COLUMNS`` with its SI unit in the header (``x_m``);
-        seven significant digits (0.1 µm on the plate)."""
-        np.savetxt(path, self.data, delimiter=",", fmt="%.7g", comments="",
+        seven significant digits (0.1 µm on the plate); every ``every``-th row."""
+        np.savetxt(path, self.data[::every], delimiter=",", fmt="%.7g", comments="",
                    header=",".join(f"{c}_{u}" for c, u in zip(loop.COLUMNS, loop.UNITS)))
 
 
@@ -169,7 +169,10 @@ def run_metrics(res: SimResult) -> dict:
     for axis in ("x", "y"):
         pos, ref = res.col(axis), res.col(f"{axis}_ref")
         r = float(ref[sel][-1]) if sel.any() else float(ref[0])
-        info = step_info(t[sel], pos[sel], y_final=r, settling_threshold=_band(r) / abs(r) if r else 0.02)
+        if sel.sum() >= 2:
+            info = step_info(t[sel], pos[sel], y_final=r, settling_threshold=_band(r) / abs(r) if r else 0.02)
+        else:   # a push (or a new reference) at the very start leaves no step to measure
+            info = {k: None for k in ("rise_time", "settling_time", "overshoot", "undershoot", "peak_time")}
         final = float(pos[sel][-1]) if sel.any() else math.nan
         axes[axis] = {
             "reference_mm": r * 1e3, "final_mm": final * 1e3,

@@ -37,7 +37,7 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import _short, check_number, limits
+from ..params import _short, check_number, limits, read_text_file
 from ..plants import check_plant_name
 
 BUILTIN = tuple(f"test{i}" for i in range(1, 7))
@@ -99,6 +99,8 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
     if not isinstance(name, str):
         raise InputError(f"{source}.name: expected a string")
     desc = d.get("description", "")
+    if not isinstance(desc, str):
+        raise InputError(f"{source}.description: expected a string")
     duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=lim.duration)
     plant = check_plant_name(d.get("plant", "nonlinear"), f"{source}.plant")
     refs = d.get("reference", [])
@@ -108,7 +110,7 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
     for i, r in enumerate(refs):
         w = f"{source}.reference[{i}]"
         _table_keys(w, r, {"t", "x", "y"})
-        t = check_number(f"{w}.t", r.get("t", 0.0), positive=False, minimum=0.0, unit="s")
+        t = check_number(f"{w}.t", r.get("t", 0.0), positive=False, minimum=0.0, maximum=lim.duration, unit="s")
         x = check_number(f"{w}.x", r.get("x", 0.0), positive=False, minimum=-lim.reference, maximum=lim.reference,
                          unit="m (on the plate)")
         y = check_number(f"{w}.y", r.get("y", 0.0), positive=False, minimum=-lim.reference, maximum=lim.reference,
@@ -122,8 +124,12 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
     for i, p in enumerate(raw_pushes):
         w = f"{source}.push[{i}]"
         _table_keys(w, p, {"t", "duration", "fx", "fy"})
-        pushes.append(Push(check_number(f"{w}.t", p.get("t"), positive=False, minimum=0.0, unit="s"),
-                           check_number(f"{w}.duration", p.get("duration", 0.1), unit="s", maximum=lim.push_duration),
+        if "t" not in p:
+            raise InputError(f"{w}.t: missing: the push's start time, s")
+        pushes.append(Push(check_number(f"{w}.t", p.get("t"), positive=False, minimum=0.0, maximum=lim.duration,
+                                        unit="s"),
+                           check_number(f"{w}.duration", p.get("duration", 0.1), unit="s", minimum=1e-4,
+                                        maximum=lim.push_duration),
                            check_number(f"{w}.fx", p.get("fx", 0.0), positive=False, minimum=-lim.push_force,
                                         maximum=lim.push_force, unit="N"),
                            check_number(f"{w}.fy", p.get("fy", 0.0), positive=False, minimum=-lim.push_force,
@@ -153,17 +159,14 @@ def load_scenario(name_or_path: str, params=None) -> Scenario:
         if not path.suffix == ".toml" and not path.exists():
             raise InputError(f"scenario: unknown scenario {name_or_path!r}; built in: {', '.join(BUILTIN)}, "
                              "or give a .toml file")
-        try:
-            text = path.read_text("utf-8")
-        except OSError as exc:
-            raise InputError(f"scenario: cannot read {name_or_path!r}: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise InputError(f"scenario: {path.name} is not a UTF-8 text (TOML) file") from None
+        text = read_text_file(path, "scenario")
         source = path.stem
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"scenario: {source} is not valid TOML: {exc}") from None
+    except ValueError:   # e.g. an integer of more digits than Python converts
+        raise InputError(f"scenario: {source} holds a number too long to read") from None
     return scenario_from_dict(data, source, params)
 
 
