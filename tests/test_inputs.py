@@ -141,7 +141,7 @@ def test_params_out_of_any_sensible_range(tmp_path, capsys, body, field):
 def test_a_description_that_is_not_text(tmp_path, capsys):
     f = tmp_path / "d.toml"
     f.write_text("description = [1]\n" + SCENARIO.format(duration="1.0", extra=""))
-    err = _refused(capsys, "s.description", "simulate", str(f))
+    err = _refused(capsys, "d.description", "simulate", str(f))
     assert "expected a string" in err
 
 
