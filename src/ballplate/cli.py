@@ -180,8 +180,16 @@ def _print_metrics(m: dict) -> None:
     for i, d in enumerate(m["disturbances"], 1):
         print(f"  push {i} at {d['t_s']:g} s ({d['force_n'][0]:+g}, {d['force_n'][1]:+g}) N: peak deviation "
               f"{d['peak_deviation_mm']:.1f} mm, recovered in {fmt(d['recovery_time_s'], '.2f')} s")
-    print(f"  max tilt {m['max_tilt_deg']:.2f} deg, max motor angle {m['max_motor_angle_deg']:.1f} deg, "
-          f"max voltage {m['max_voltage_v']:.2f} V")
+    print(f"  reached: tilt {m['max_tilt_deg']:.2f} deg, motor angle {m['max_motor_angle_deg']:.1f} deg, "
+          f"voltage {m['max_voltage_v']:.2f} V")
+    rip = [f"{k} {a['motor_ripple_deg']:.2f} deg / {a['ball_ripple_mm']:.2f} mm" for k, a in m["axes"].items()
+           if a.get("motor_ripple_deg") is not None]
+    if rip:
+        print(f"  ripple before the first push (motor / ball, peak to peak): {', '.join(rip)}")
+    if m.get("contact", {}).get("lost_at_s") is not None:
+        print(f"  the ball left the plate's surface at t = {m['contact']['lost_at_s']:.3f} s (normal force below zero)")
+    if "diverged" in m:
+        print(f"  diverged at t = {m['diverged']['t_s']:.3f} s: {m['diverged']['why']}")
 
 
 def _cmd_simulate(args) -> int:
@@ -411,7 +419,7 @@ def _check_port_free(host: str, port: int) -> None:
         try:
             sock.bind(addr)
         except OSError as exc:
-            raise InputError(f"--port: cannot listen on {host}:{port}: {exc.strerror} (choose another --port)") from None
+            raise InputError(f"--port: cannot listen on {host}:{port}: {exc.strerror} (check --host and --port)") from None
 
 
 def _cmd_hmi(args) -> int:
