@@ -64,7 +64,9 @@ def test_generated_code_is_the_derivation(truth):
 
 def test_small_angles_reduce_to_eq1():
     # motors too heavy to move: the plate stays at its angle, and eq. (1) is what is left
-    rec = plant_records([P.with_overrides({"motor": {"rotor_inertia": 1e6}})])[0]
+    recs = plant_records([P])
+    recs[0]["rotor_inertia"] = 1e6      # beyond any motor a user may enter: set in the record itself
+    rec = recs[0]
     for alpha_motor in (1e-3, -2e-3):
         al, be = eom.platform_angles(alpha_motor, 0.0, rec)
         acc = eom.accelerations(*_trig(alpha_motor, 0.0, al, be), 0.03, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, rec)
@@ -74,10 +76,11 @@ def test_small_angles_reduce_to_eq1():
 
 def _free_mechanism(gravity: float):
     # no motor torque at all (open circuit), no friction: the mechanism alone
-    p = P.with_overrides({"motor": {"friction_torque": 0.0, "viscous_damping": 0.0, "torque_constant": 1e-12,
-                                    "back_emf_constant": 1e-12},
-                          "environment": {"gravity": gravity}})
-    return plant_records([p])[0]
+    recs = plant_records([P])
+    for k, v in (("friction_torque", 0.0), ("viscous_damping", 0.0), ("torque_constant", 0.0),
+                 ("back_emf_constant", 0.0), ("gravity", gravity)):
+        recs[0][k] = v                  # an ideal mechanism, past what a user may enter
+    return recs[0]
 
 
 def _kinetic(s, rec):
