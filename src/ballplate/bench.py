@@ -102,8 +102,71 @@ def hmi_realtime(p: Params, seconds: float) -> dict:
     return {"hmi_seconds": w1 - w0, "hmi_realtime_ratio": (t1 - t0) / (w1 - w0)}
 
 
+def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
+                    chromium: str = "/usr/bin/chromium") -> dict:
+    """The HMI as its users see it: a real server, ``tabs`` pages in Debian's chromium (Playwright).
+
+    Measures the websocket bytes per second each tab receives, the simulation's real-time factor
+    while they are open (simulated over wall time, from ``/api/state``), and the latency from typing
+    a gain into a page (Enter) until the simulation has it (polled every 10 ms), median over
+    ``knob_trials``.
+    """
+    import socket
+    import subprocess
+    import sys
+    import httpx
+    from playwright.sync_api import sync_playwright
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
+    proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(200):
+            try:
+                httpx.get(url + "/api/state", timeout=1)
+                break
+            except httpx.HTTPError:
+                time.sleep(0.3)
+        with sync_playwright() as pw:
+            b = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
+            pages, received = [], []
+            for i in range(tabs):
+                page = b.new_page(viewport={"width": 1400, "height": 900})
+                received.append([0])
+                page.on("websocket", lambda ws, box=received[i]: ws.on(
+                    "framereceived", lambda f, box=box: box.__setitem__(0, box[0] + len(f))))
+                page.goto(url + "/")
+                pages.append(page)
+            pages[0].wait_for_timeout(3000)
+            start = [r[0] for r in received]
+            s0, w0 = httpx.get(url + "/api/state").json()["t"], time.perf_counter()
+            pages[0].wait_for_timeout(seconds * 1000)
+            s1, w1 = httpx.get(url + "/api/state").json()["t"], time.perf_counter()
+            rates = [(r[0] - a) / (w1 - w0) for r, a in zip(received, start)]
+            lat = []
+            field = pages[0].get_by_test_id("kd-value")
+            for k in range(knob_trials):
+                value = round(6.0 + 0.1 * (k + 1), 2)
+                field.click()
+                field.fill(str(value))
+                t0 = time.perf_counter()
+                field.press("Enter")
+                while httpx.get(url + "/api/state").json()["kd"] != value and time.perf_counter() - t0 < 5:
+                    time.sleep(0.01)
+                lat.append(time.perf_counter() - t0)
+            b.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    return {"hmi_tabs": tabs, "hmi_bytes_per_s_per_tab": rates, "hmi_realtime_factor_with_tabs": (s1 - s0) / (w1 - w0),
+            "hmi_knob_latency_median_ms": float(np.median(lat)) * 1e3, "hmi_knob_latency_max_ms": max(lat) * 1e3}
+
+
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
-              hmi_seconds: float = 0.0, progress=None) -> dict:
+              hmi_seconds: float = 0.0, hmi_browsers: bool = False, progress=None) -> dict:
     p = params or default_params()
     sc = load_scenario("test1")
     duration = 20.0
@@ -162,6 +225,9 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     if hmi_seconds > 0:
         say(f"HMI simulation thread for {hmi_seconds:g} s of wall time")
         res.update(hmi_realtime(p, hmi_seconds))
+    if hmi_browsers:
+        say("HMI in three chromium tabs: bytes per tab, real time, knob latency")
+        res.update(hmi_in_browsers())
     if multibody:
         say("multibody: closed loop against raw mj_step")
         res.update(bench_multibody(p))

@@ -288,7 +288,7 @@ def _cmd_bench(args) -> int:
     if args.hmi_seconds < 0:
         raise InputError(f"--hmi-seconds: must be >= 0, got {args.hmi_seconds}")
     res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
-                    hmi_seconds=args.hmi_seconds,
+                    hmi_seconds=args.hmi_seconds, hmi_browsers=args.hmi_browsers,
                     progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True))
     if args.json:
         json.dump(res, sys.stdout, indent=2)
@@ -401,6 +401,8 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--batch-runs", type=int, default=10000, metavar="N")
     sp.add_argument("--no-multibody", action="store_true")
+    sp.add_argument("--hmi-browsers", action="store_true",
+                    help="also serve the HMI to three chromium tabs: bytes per tab, real time, knob latency")
     sp.add_argument("--hmi-seconds", type=_float("--hmi-seconds"), default=0.0, metavar="S",
                     help="also let the HMI's real-time loop run S s and compare its clock (default: skip)")
     sp.add_argument("--json", action="store_true")

@@ -27,6 +27,7 @@ from ..errors import InputError
 from .live import LIVE_PLANTS, PUSH_FORCE, LiveSim
 
 UPDATE_S = 0.04  # page refresh: 25 Hz asked, so that at least 20 Hz arrive
+METRICS_EVERY = 10  # page refreshes between updates of the step-metrics panel
 
 
 def is_loopback(host: str) -> bool:
@@ -169,7 +170,7 @@ def _page(sim: LiveSim, ui) -> None:
                       _chart(ui, "motor voltage [V]", ["Vx", "Vy"])]
 
     h_ball = (p.platform.thickness / 2 + p.ball.radius) * 1e3
-    sent, first = {"t": None}, [True]
+    sent, first, ticks = {"t": None}, [True], [0]
     ui.add_body_html(APPEND_JS)
 
     def update():
@@ -197,9 +198,11 @@ def _page(sim: LiveSim, ui) -> None:
             obj.move(*plate_to_world(px, py, z, ax, ay))
         ball.visible(s["ball_on_plate"])
         # the scopes get only the samples they have not seen (the browser keeps the last 10 s)
-        h = sim.scope()
+        h = sim.scope(since=sent["t"])
         reset = len(h) > 0 and sent["t"] is not None and h[-1, 0] < sent["t"]
-        new = h if reset or sent["t"] is None else h[h[:, 0] > sent["t"]]
+        if reset:
+            h = sim.scope()
+        new = h
         if len(new):
             sent["t"] = float(new[-1, 0])
             deg = 180 / math.pi
@@ -210,6 +213,9 @@ def _page(sim: LiveSim, ui) -> None:
                        "series": [[np.round(c, 3).tolist() for c in chart] for chart in cols]}
             first[0] = False
             ui.run_javascript(f"ballplateAppend({json.dumps(payload)})")
+        ticks[0] += 1
+        if ticks[0] % METRICS_EVERY:       # the metrics panel is read, not watched: a few times a second
+            return
         m = sim.step_metrics()
         lines = []
         for axis in ("x", "y"):

@@ -239,10 +239,18 @@ class LiveSim:
                     "disturbances": self.disturbances, "plant": self._plant_name, "ball_on_plate": self.on_plate,
                     "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes)}
 
-    def scope(self) -> np.ndarray:
-        """The history: rows (t, x, y, x_ref, y_ref, θx, θy, αx, αy, V_x, V_y), SI."""
+    def scope(self, since: float | None = None) -> np.ndarray:
+        """The history: rows (t, x, y, x_ref, y_ref, θx, θy, αx, αy, V_x, V_y), SI; with ``since``, only
+        the rows after that time (or all of them after a reset, when time went back), newest last."""
         with self._lock:
-            return np.array(self.history, dtype=float).reshape(-1, 11)
+            if since is None or not self.history or self.history[-1][0] < since:
+                return np.array(self.history, dtype=float).reshape(-1, 11)
+            rows = []
+            for row in reversed(self.history):
+                if row[0] <= since:
+                    break
+                rows.append(row)
+            return np.array(rows[::-1], dtype=float).reshape(-1, 11)
 
     def step_metrics(self) -> dict:
         """Step metrics of the response since the last reference change, per axis (mm, s, %)."""
