@@ -784,7 +784,8 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
     bar.close()
     rows = build_rows(ctx)
     ctx["elapsed"] = time.perf_counter() - t0
-    results = _finite({"comparisons": [asdict(r) for r in rows],
+    from .figures import json_safe
+    results = json_safe({"comparisons": [asdict(r) for r in rows],
                        "failed_steps": [{"step": n, "error": e} for n, e in ctx["failures"]],
                        "plant_agreement": ctx.get("agreement"),
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
@@ -792,23 +793,6 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
     return results
-
-
-def _finite(o):
-    """JSON has no inf or NaN: 'never settled' and the like become null."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    try:
-        import numpy as np
-        if isinstance(o, np.generic):
-            return _finite(o.item())
-    except ImportError:
-        pass
-    return o
 
 
 def _json_default(o):
