@@ -336,6 +336,11 @@ def test_opening_the_page_changes_nothing(server, browser):
     page.wait_for_timeout(1500)
     s = httpx.get(server + "/api/state").json()
     assert (s["kp"], s["ki"], s["kd"]) == (top, top, top)
+    # gains between the knobs' 0.01 steps are not rounded by a page that shows them
+    httpx.post(server + "/api/control", json={"kp": 16.4831, "kd": 7.8314})
+    page.wait_for_timeout(1500)
+    s = httpx.get(server + "/api/state").json()
+    assert (s["kp"], s["kd"]) == (16.4831, 7.8314)
     # a typed value arrives exactly
     field = page.get_by_test_id("kd-value")
     field.click()

@@ -110,7 +110,9 @@ def _page(sim: LiveSim, ui) -> None:
                         k = ui.knob(st[key] * 1e3, min=-half_mm, max=half_mm, step=1.0, show_value=True,
                                     size="90px", track_color="grey-3")
                         _testid(k, key.replace("_", "-")).props(f'aria-label="{label} reference in mm"')
-                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value * 1e-3, control))
+                        # a knob moves in 1 mm steps: a difference under half a step is its own rounding
+                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value * 1e-3, control,
+                                                                           tol=0.5e-3))
                         n = ui.number(label=f"{label} [mm]", value=round(st[key] * 1e3, 2), min=-half_mm, max=half_mm,
                                       step=0.1, format="%.1f").classes("w-24").props("dense")
                         _testid(n, key.replace("_", "-") + "-value")
@@ -127,7 +129,8 @@ def _page(sim: LiveSim, ui) -> None:
                         k = ui.knob(round(st[key], 2), min=0.0, max=lim.max_gain, step=step, show_value=True,
                                     size="70px", color="teal", track_color="grey-3")
                         _testid(k, key).props(f'aria-label="outer {key.upper()}"')
-                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value, control))
+                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value, control,
+                                                                           tol=0.5 * step))
                         n = ui.number(label=key.upper(), value=st[key], min=0.0, max=lim.max_gain, step=0.01,
                                       format="%.3f").classes("w-20").props("dense")
                         _testid(n, key + "-value")
@@ -245,8 +248,10 @@ def plate_to_world(px: float, py: float, pz: float, ax: float, ay: float) -> tup
     return (px * math.cos(ax) - z1 * math.sin(ax), y1, px * math.sin(ax) + z1 * math.cos(ax))
 
 
-def _knob_to_sim(sim: LiveSim, key: str, value: float, control) -> None:
-    if abs(sim.state()[key] - value) > 1e-9:
+def _knob_to_sim(sim: LiveSim, key: str, value: float, control, tol: float = 1e-9) -> None:
+    """Send a control's value unless the simulation already has it to within ``tol``: a knob shows
+    the state rounded to its step, and echoing that rounding back would rewrite the controller."""
+    if abs(sim.state()[key] - value) > tol:
         control(**{key: value})
 
 
