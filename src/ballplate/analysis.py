@@ -11,57 +11,13 @@ stable. python-control does the algebra.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import control as ct
 import numpy as np
 from scipy.linalg import block_diag
 
 from .design import Gains
 from .params import Params, default_params
-
-
-AXIS_STATES = (0, 1, 4, 5, 6)   # x, ẋ, θ_x, ω_x, i_x in plants.compiled's state vector
-
-
-def coupled_axis_plant(p: Params | None = None, *, sensor: str | None = None) -> ct.StateSpace:
-    """One axis of the derived mechanism (``models.derivation``, as compiled in ``plants.compiled``)
-    linearised at rest, level, ball at the centre: states (x, ẋ, θ, θ̇, i), input V, outputs
-    (x_meas, ẋ_meas, θ, θ̇), by central differences of the very equations the nonlinear plant
-    integrates (dry friction, which has no linearisation, left out).
-    """
-    from .models.constants import plant_records
-    from .plants import compiled as pc
-    p = p or default_params()
-    if sensor is not None:
-        p = replace(p, sensor=replace(p.sensor, frame=sensor))
-    rec = plant_records([p])[0]
-    idx = list(AXIS_STATES)
-
-    def f(z, v):
-        s = np.zeros(pc.NS)
-        s[idx] = z
-        return np.array(pc.derivatives(pc.NONLINEAR, s, v, 0.0, 0.0, 0.0, 0.0, 0.0, rec))[idx]
-
-    def meas(z):
-        s = np.zeros(pc.NS)
-        s[idx] = z
-        return pc.measure(pc.NONLINEAR, s, rec)[0]
-
-    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
-    a = np.zeros((5, 5))
-    cx = np.zeros(5)
-    for j, hj in enumerate(steps):
-        e = np.zeros(5)
-        e[j] = hj
-        a[:, j] = (f(e, 0.0) - f(-e, 0.0)) / (2 * hj)
-        cx[j] = (meas(e) - meas(-e)) / (2 * hj)
-    b = ((f(np.zeros(5), 1e-3) - f(np.zeros(5), -1e-3)) / 2e-3).reshape(5, 1)
-    cm = np.zeros((4, 5))
-    cm[0] = cx                              # the sensor's reading depends on positions only (x, θ)
-    cm[1, 1], cm[1, 3] = cx[0], cx[2]       # ... so its rate is the same map applied to (ẋ, θ̇)
-    cm[2, 2] = cm[3, 3] = 1.0
-    return ct.ss(a, b, cm, np.zeros((4, 1)))
+from .plants.linearise import coupled_axis_plant  # noqa: F401  (re-exported: the loop analysis' plant)
 
 
 def cascade_max_real_part(outer: Gains, inner: Gains, p: Params | None = None, *, sensor: str | None = None,

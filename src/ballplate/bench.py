@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .control import CascadeGains, controller_record, pid
+from .control import CascadeGains, controller_record, law
 from .params import Params, default_params
 from .plants import NonlinearPlant
 from .plants import compiled as pc
@@ -43,12 +43,12 @@ def python_control_run(sc, p: Params, duration: float):
     c = controller_record(CascadeGains.designed(p), opts, p)[0]
     plant = NonlinearPlant(p)
     rec, n_sub = plant.record, plant.n_sub(ts)
-    n_cs = pid.new_state().size
+    n_cs = law.new_state().size
 
     def update(t, x, u, params):
-        s, cs = x[:pc.NS].copy(), x[pc.NS:].reshape(4, 3).copy()
+        s, cs = x[:pc.NS].copy(), x[pc.NS:].reshape(law.STATE_SHAPE).copy()
         xm, ym = pc.measure(pc.NONLINEAR, s, rec)
-        vx, vy, _, _ = pid.cascade_step(cs, c, xm, ym, s[4], s[7], u[0], u[1])
+        vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[4], s[7], u[0], u[1])
         pc.plant_step(pc.NONLINEAR, s, vx, vy, u[2], u[3], ts, n_sub, rec)
         return np.concatenate([s, cs.ravel()])
 
@@ -61,8 +61,8 @@ def python_control_run(sc, p: Params, duration: float):
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
     u = np.array([[*loop.reference_at(tk, ref_t, ref_x, ref_y), *loop.push_at(tk, pushes)] for tk in t]).T
-    cs0 = pid.new_state()
-    pid.controller_reset(cs0, 0.0, 0.0, 0.0, 0.0)
+    cs0 = law.new_state()
+    law.controller_reset(cs0, 0.0, 0.0, 0.0, 0.0)
     x0 = np.concatenate([np.zeros(pc.NS), cs0.ravel()])
     return t, ct.input_output_response(sys, t, u, x0).outputs
 

@@ -60,9 +60,11 @@ def _cmd_design(args) -> int:
     from .design import design_cascade
     from .params import load_params
     p = load_params(args.params)
+    inner_plant, inner_source = _inner_plant(args.inner_plant, p)
     res = design_cascade(p, _spec("inner", args.inner_mp, args.inner_ts, args.pole_factor),
                          _spec("outer", args.outer_mp, args.outer_ts, args.pole_factor),
-                         derivative=args.derivative)
+                         derivative=args.derivative, inner_plant=inner_plant)
+    res["inner_plant"] = inner_source
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -72,7 +74,7 @@ def _cmd_design(args) -> int:
     fp = lambda ps: ", ".join(f"{a:.4g}{b:+.4g}j" if b else f"{a:.4g}" for a, b in ps)  # noqa: E731
     # one table per loop, ours beside the paper's: fits 100 columns
     for name, d, ref, spec_paper, plant_paper in (
-            ("inner (motor)", i, pi, "5 % / 0.2 s", "1796/(s^2+61.41s)"),
+            (f"inner (motor: {args.inner_plant})", i, pi, "5 % / 0.2 s", "1796/(s^2+61.41s)"),
             ("outer (ball)", o, po, "5 % / 3.5 s", "-1.75119/s^2")):
         plant = (f"{d['plant']['b']:.6g}/(s^2+{d['plant']['a']:.6g}s)" if name.startswith("inner")
                  else f"-{d['plant']['b']:.6g}/s^2")
@@ -95,6 +97,23 @@ def _cmd_design(args) -> int:
     return 0
 
 
+def _inner_plant(choice: str, p):
+    """(θ/V transfer function, words) for ``design --inner-plant``."""
+    import control as ct
+    from .params import load_params
+    if choice == "paper":
+        im = p.identified_motor
+        return None, f"{im.gain:g}/(s (s + {im.pole:g})): the identified motor (eq. 23)"
+    if choice == "loaded":
+        from .sim.identify import loaded_motor_tf
+        k, pole, fit = loaded_motor_tf(p)
+        return ct.tf([k], [1.0, pole, 0.0]), f"{k:.4g}/(s (s + {pole:.4g})): the motor loaded by the platform (fit {fit:.1f} %)"
+    if not choice.strip():
+        raise InputError("--inner-plant: expected paper, loaded or a params file, got nothing")
+    im = load_params(choice).identified_motor
+    return ct.tf([im.gain], [1.0, im.pole, 0.0]), f"{im.gain:.4g}/(s (s + {im.pole:.4g})): [identified_motor] of {choice}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="ballplate", description="Ball-balancing platform: model, design, simulate, validate.")
     ap.add_argument("--version", action="version", version=f"ballplate {__version__}")
@@ -113,6 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--pole-factor", type=_float("--pole-factor"), default=10.0, metavar="N")
     sp.add_argument("--derivative", choices=("measurement", "error"), default="measurement",
                     help="derivative placement used for the actual-inner-loop analysis")
+    sp.add_argument("--inner-plant", default="paper", metavar="paper|loaded|FILE",
+                    help="the motor the inner loop is designed on: the paper's identified motor (eq. 23), the "
+                         "motor loaded by the platform (identified now, nonlinear plant), or the "
+                         "[identified_motor] of a params file such as `ballplate identify motor --out` writes")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_design)
 
@@ -166,7 +189,8 @@ def _simulation_options(args, sc):
 
 
 def _print_metrics(m: dict) -> None:
-    print(f"{m['scenario']} on the {m['plant']} plant: {m['stability']}; ball on plate: {m['ball_on_plate']}")
+    print(f"{m['scenario']} on the {m['plant']} plant, {m.get('controller', 'paper')} controller: {m['stability']}; "
+          f"ball on plate: {m['ball_on_plate']}")
     if "left_plate" in m:
         lp = m["left_plate"]
         print(f"  ball left the plate at t = {lp['t_s']:.3f} s at ({lp['x_mm']:.1f}, {lp['y_mm']:.1f}) mm")
@@ -227,8 +251,12 @@ def _cmd_simulate(args) -> int:
             raise InputError(f"--video: {args.video!r} is a folder; give a file name ending in .mp4")
         from .plants.multibody import MultibodyPlant
         plant = MultibodyPlant(p, capture_fps=30.0)
+    from .sim.controllers import check_controller_name
+    controller = check_controller_name(args.controller, "--controller") if args.controller else None
+    if gains is not None and (controller or sc.controller_name) == "lqr":
+        raise InputError("--gains: the lqr controller has no PID gains (choose --controller paper or pid)")
     res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
-                   disturbances=not args.no_disturbances)
+                   disturbances=not args.no_disturbances, controller=controller)
     m = res.metrics()
     if args.out:
         with staged(args.out, "--out") as tmp:
@@ -269,7 +297,10 @@ def _register_sim(sub) -> None:
                     help="inner loops' derivative filter, rad/s (default: none, the ideal derivative)")
     sp.add_argument("--outer-filter-n", type=_float("--outer-filter-n"), metavar="N",
                     help="outer loops' derivative filter, rad/s (default: none)")
-    sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains (default: the scenario's, else §IV-E's)")
+    from .sim.controllers import CONTROLLER_NAMES
+    sp.add_argument("--controller", choices=CONTROLLER_NAMES,
+                    help="a named controller (`ballplate controllers`; default: the scenario's, paper for test1-6)")
+    sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains (default: the scenario's, else the controller's)")
     sp.add_argument("--duration", type=_float("--duration"), metavar="S", help="run length in s (default: the scenario's)")
     sp.add_argument("--no-disturbances", action="store_true", help="leave the scenario's pushes out")
     sp.add_argument("--out", metavar="DIR", help="write timeseries.csv, metrics.json and figures")
@@ -470,7 +501,89 @@ def _register_hmi(sub) -> None:
     sp.set_defaults(func=_cmd_hmi)
 
 
-_EXTRA: list = [_register_sim, _register_validate_reproduce_bench, _register_hmi]
+def _cmd_controllers(args) -> int:
+    from .params import load_params
+    from .sim.controllers import CONTROLLERS, design_controller
+    p = load_params(args.params)
+    if args.json:
+        json.dump({n: {"summary": CONTROLLERS[n][0], **design_controller(n, p).describe()} for n in CONTROLLERS},
+                  sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    for name, (summary, _) in CONTROLLERS.items():
+        d = design_controller(name, p).describe()
+        print(f"{name:6s} {summary}")
+        if "outer" in d:
+            o, i = d["outer"], d["inner"]
+            print(f"       outer {o['kp']:.4g}, {o['ki']:.4g}, {o['kd']:.4g}; inner {i['kp']:.4g}, {i['ki']:.4g}, "
+                  f"{i['kd']:.4g}; set-point weight {d['setpoint_weight']:g}"
+                  + (f"; outer derivative filter {d['outer_filter_n']:g} rad/s" if d.get("outer_filter_n") else ""))
+            print(f"       inner loop designed on {d['inner_plant']}")
+        else:
+            dom = max(d["axes"]["x"]["poles_s"], key=lambda z: z[0])
+            print(f"       slowest closed-loop pole {dom[0]:.3g}{dom[1]:+.3g}j rad/s (x axis); {d['model']}")
+    return 0
+
+
+def _cmd_identify(args) -> int:
+    from pathlib import Path
+    from .params import load_params
+    from .report.outdir import check_out_dir, staged
+    from .sim.identify import identify_motor, params_snippet
+    p = load_params(args.params)
+    if args.csv is not None and args.loaded:
+        raise InputError("--loaded: a measured --csv is the motor as it was measured; give one of them")
+    if args.out is not None:
+        if not args.out.strip():
+            raise InputError("--out: expected a folder name, got nothing")
+        check_out_dir(args.out, "--out")
+    res = identify_motor(p=p, loaded=args.loaded, plant=args.plant, csv_path=args.csv)
+    snippet = params_snippet(res)
+    if args.out:
+        from .report.figures import identification_figure
+        with staged(args.out, "--out") as tmp:
+            (Path(tmp) / "motor.toml").write_text(snippet)
+            identification_figure(res, Path(tmp) / "identification.png")
+    if args.json:
+        out = {k: res[k] for k in ("source", "first", "second")}
+        out["params_snippet"] = snippet
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    f, s2 = res["first"], res["second"]
+    print(f"motor identified from {res['source']}")
+    print(f"  first order   speed/V = {f['gain']:.5g}/(s + {f['pole']:.5g})   fit {f['fit_percent']:.2f} %")
+    print(f"  second order  speed/V = {s2['gain']:.5g}/((s + {s2['poles'][0]:.5g})(s + {s2['poles'][1]:.5g}))   "
+          f"fit {s2['fit_percent']:.2f} %")
+    if args.out:
+        print(f"  wrote {args.out}/motor.toml (use it: ballplate design --inner-plant {args.out}/motor.toml) "
+              f"and identification.png")
+    else:
+        print("\n" + snippet, end="")
+    return 0
+
+
+def _register_control(sub) -> None:
+    sp = sub.add_parser("controllers", help="the named controllers (paper, pid, lqr) and their designs")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_controllers)
+    sp = sub.add_parser("identify", help="identify the motor: unloaded, loaded by the platform, or a measured CSV",
+                        description="Fit first- and second-order models of the motor's speed response and "
+                                    "write a params snippet ([identified_motor]) the other commands accept.")
+    sp.add_argument("what", choices=("motor",))
+    sp.add_argument("--loaded", action="store_true", help="the motor driving the platform (from --plant)")
+    sp.add_argument("--plant", choices=("nonlinear", "multibody"), default="nonlinear",
+                    help="the plant a --loaded identification drives (default nonlinear)")
+    sp.add_argument("--csv", metavar="FILE", help="a measured step: columns time_s, voltage_V and speed_rad/s "
+                                                  "(or speed_rpm, angle_deg, angle_rad ...), units in the header")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--out", metavar="DIR", help="write motor.toml (the snippet) and identification.png")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_identify)
+
+
+_EXTRA: list = [_register_sim, _register_control, _register_validate_reproduce_bench, _register_hmi]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -214,3 +214,98 @@ def analyse_outer_gains(gains: Gains, p: Params | None = None, *, inner_gains: G
     return {"gains": asdict(gains), "ideal_inner": {"poles": _poles_list(ideal), **stability(ideal)},
             "actual_inner": {"poles": _poles_list(actual), **stability(actual)},
             "critical_ki_ideal_inner": critical_ki(gains, b)}
+
+
+# --- LQR with a Kalman filter and integral action ---------------------------------------------------
+@dataclass(frozen=True)
+class LqrWeights:
+    """Bryson's rule: each weight is 1/(the largest acceptable value)², SI units.
+
+    position : ball error, m; speed : ball speed, m/s; motor_angle : rad; motor_speed : rad/s;
+    integral : the integral of the ball error, m·s; voltage : V (the effort).
+    The defaults give a step response near the paper's outer spec (Mp 5 %, t_s 3.5 s) on the loaded
+    mechanism with the voltage well inside the supply.
+    """
+    position: float = 0.01
+    speed: float = 0.05
+    motor_angle: float = 0.35
+    motor_speed: float = 10.0
+    integral: float = 0.005
+    voltage: float = 12.0
+
+    def __post_init__(self):
+        for name in ("position", "speed", "motor_angle", "motor_speed", "integral", "voltage"):
+            check_number(f"lqr.{name}", getattr(self, name), positive=True, minimum=1e-9, maximum=1e6)
+
+
+@dataclass(frozen=True)
+class KalmanNoise:
+    """Standard deviations the Kalman filter is designed for, SI: the disturbances it should expect
+    (a push on the ball, N; a torque on the motor shaft, N·m, white; the drift per sample of the
+    shaft torque it estimates, such as dry friction, N·m) and the sensors' noise (ball position, m;
+    motor angle, rad)."""
+    push: float = 0.05
+    torque: float = 0.02
+    torque_drift: float = 0.02
+    position: float = 2e-4
+    motor_angle: float = 1e-3
+
+    def __post_init__(self):
+        for name in ("push", "torque", "torque_drift", "position", "motor_angle"):
+            check_number(f"kalman.{name}", getattr(self, name), positive=True, minimum=1e-12, maximum=1e3)
+
+
+def design_lqr_axis(plant: ct.StateSpace, sample_time: float, weights: LqrWeights = LqrWeights(),
+                    noise: KalmanNoise = KalmanNoise()) -> dict:
+    """Discrete LQR with integral action and a stationary Kalman filter for one axis.
+
+    ``plant``: states (x, ẋ, θ, θ̇, i), inputs (V, F_push, τ_shaft), outputs (x_meas, ẋ_meas, θ, θ̇)
+    (``plants.linearise.axis_model``). Exact zero-order-hold discretisation at ``sample_time``
+    (python-control), then:
+
+    - augmented state ξ = [x − x_ss·r; z] with z[k+1] = z[k] + T_s (x_meas[k] − r): the integral
+      removes the steady error a constant disturbance (a tilted table) would leave;
+    - K = dlqr(A_ξ, B_ξ, Q, R), Q and R from ``weights`` (Bryson); u = u_ss·r − K ξ − k_d d̂, where the
+      controller may weight the reference in ξ (``control.lqr``: w·x_ss·r; w = 0 lets it enter through
+      the integral alone, so a step does not overshoot);
+    - x_ss, u_ss: the equilibrium with the measured ball at r = 1 m, solved from
+      [A − I, B; C_x, 0][x_ss; u_ss] = [0; 1] (the ball's weight off-centre needs a holding current);
+    - the Kalman filter (dlqe) estimates the five states and a shaft torque d (a random walk: dry
+      friction, a stuck motor's holding torque), from the measured ball position and motor angle; the
+      push and a white shaft torque are its process noise. It is returned in filter form
+      M = P Cᵀ(C P Cᵀ + R)⁻¹, so that x̂[k|k] = x̂[k|k−1] + M (y[k] − C x̂[k|k−1]) uses the sample's
+      own measurement. k_d = the voltage whose steady armature torque cancels d (R/K_t, from the
+      model's own entries): dry friction then no longer makes a dead zone for the integral to
+      hunt through.
+
+    Returns ``ad`` (6×6), ``bd`` (6), ``cm`` (2×6), ``m`` (6×2) for the estimator's six states,
+    ``k`` (6: five states and z), ``kd``, ``xss`` (5), ``uss``, ``poles`` (closed loop, z-plane) and
+    ``observer_poles``.
+    """
+    check_number("sample_time", sample_time, unit="s", minimum=1e-5, maximum=0.05)
+    a_c, b_c = np.asarray(plant.A), np.asarray(plant.B)
+    n = a_c.shape[0]
+    # the estimator's model: the plant plus a constant shaft torque d entering like τ_shaft
+    a_e = np.block([[a_c, b_c[:, 2:3]], [np.zeros((1, n + 1))]])
+    b_e = np.vstack([b_c, np.zeros((1, 3))])
+    c_e = np.hstack([np.asarray(plant.C)[[0, 2], :], np.zeros((2, 1))])   # ball position (sensor), motor angle
+    de = ct.c2d(ct.ss(a_e, b_e, c_e, np.zeros((2, 3))), sample_time, method="zoh")
+    ad_e, bd_e = np.asarray(de.A), np.asarray(de.B)
+    ad, bd, cm = ad_e[:n, :n], bd_e[:n, 0], c_e[:, :n]
+    a_aug = np.block([[ad, np.zeros((n, 1))], [sample_time * cm[:1, :], np.ones((1, 1))]])
+    b_aug = np.concatenate([bd, [0.0]]).reshape(-1, 1)
+    w = weights
+    q = np.diag([1 / w.position**2, 1 / w.speed**2, 1 / w.motor_angle**2, 1 / w.motor_speed**2, 0.0,
+                 1 / w.integral**2])
+    k, _, poles = ct.dlqr(a_aug, b_aug, q, np.array([[1 / w.voltage**2]]))
+    lhs = np.block([[ad - np.eye(n), bd.reshape(-1, 1)], [cm[:1, :], np.zeros((1, 1))]])
+    sol = np.linalg.solve(lhs, np.concatenate([np.zeros(n), [1.0]]))
+    g = np.hstack([bd_e[:, 1:3], np.eye(n + 1)[:, n:]])            # push, white torque, drift of d
+    qn = np.diag([noise.push**2, noise.torque**2, noise.torque_drift**2])
+    rn = np.diag([noise.position**2, noise.motor_angle**2])
+    _, p_pred, obs_poles = ct.dlqe(ad_e, g, c_e, qn, rn)
+    m = p_pred @ c_e.T @ np.linalg.inv(c_e @ p_pred @ c_e.T + rn)
+    # torque per ampere (θ̈ per A over θ̈ per N·m) and amperes per volt at rest (the armature's DC gain)
+    newton_m_per_volt = (a_c[3, 4] / b_c[3, 2]) * (b_c[4, 0] / -a_c[4, 4])
+    return {"ad": ad_e, "bd": bd_e[:, 0], "cm": c_e, "m": m, "k": np.asarray(k).ravel(), "kd": 1.0 / newton_m_per_volt,
+            "xss": sol[:n], "uss": float(sol[n]), "poles": np.asarray(poles), "observer_poles": np.asarray(obs_poles)}

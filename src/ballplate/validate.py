@@ -1,12 +1,8 @@
 """Model validations of §IV-D / §V: the plant against eq. (21) (Fig. 14, 24) and the DC motor with
 its system identification (Fig. 16-18, 25-27), plus the loaded motor and the inner loop it gets.
 
-Identification method (``identify_first_order``): a first-order model K/(s + p) (one pole, no
-zero, as in Fig. 18) is fitted to sampled input/output data. The zero-order-hold discretisation
-y[k+1] = a·y[k] + b·u[k] is first solved by linear least squares (an ARX fit, which gives the
-starting point), then the continuous K and p are refined by output-error nonlinear least squares
-(scipy.optimize.least_squares on the simulated response, as MATLAB's tfest refines its estimate).
-The fit is MATLAB's: 100·(1 - ||y - ŷ|| / ||y - mean(y)||) (normalised root-mean-square error).
+The identification itself (``sim.identify``) is shared with ``ballplate identify`` and the
+controllers designed on the loaded motor.
 """
 
 from __future__ import annotations
@@ -15,95 +11,16 @@ import math
 
 import control as ct
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.optimize import least_squares
 
 from .design import Gains, design_loop, Spec
 from .models.ball import ball_plant_gain
 from .params import Params, default_params
+from .sim.identify import (fit_percent, identify_first_order, loaded_motor_data, motor_step_data,  # noqa: F401
+                           simulate_first_order)
 from .sim.metrics import step_info
 
 
-# --- identification -------------------------------------------------------------------------------
-def fit_percent(y, y_hat) -> float:
-    """MATLAB's fit: 100·(1 - ||y - ŷ|| / ||y - mean(y)||)."""
-    y, y_hat = np.asarray(y, float), np.asarray(y_hat, float)
-    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - y.mean())))
-
-
-def simulate_first_order(k: float, p: float, u, ts: float, y0: float = 0.0) -> np.ndarray:
-    """Response of K/(s + p) to the zero-order-held input samples ``u`` (exact discretisation)."""
-    a = math.exp(-p * ts)
-    b = k / p * (1.0 - a)
-    y = np.empty(len(u))
-    y[0] = y0
-    for i in range(len(u) - 1):
-        y[i + 1] = a * y[i] + b * u[i]
-    return y
-
-
-def identify_first_order(u, y, ts: float) -> dict:
-    """Fit K/(s + p) to input ``u`` and output ``y`` sampled every ``ts`` s (see module docstring)."""
-    u, y = np.asarray(u, float), np.asarray(y, float)
-    phi = np.c_[y[:-1], u[:-1]]
-    (a, b), *_ = np.linalg.lstsq(phi, y[1:], rcond=None)
-    a = min(max(a, 1e-9), 1 - 1e-12)
-    p0 = -math.log(a) / ts
-    k0 = b * p0 / (1.0 - a)
-
-    def resid(theta):
-        return simulate_first_order(theta[0], theta[1], u, ts, y[0]) - y
-
-    sol = least_squares(resid, [k0, p0], x_scale=[abs(k0), abs(p0)], method="lm")
-    k, p = float(sol.x[0]), float(sol.x[1])
-    y_hat = simulate_first_order(k, p, u, ts, y[0])
-    return {"gain": k, "pole": p, "fit_percent": fit_percent(y, y_hat), "arx_gain": float(k0),
-            "arx_pole": float(p0), "y_hat": y_hat}
-
-
 # --- the motor ------------------------------------------------------------------------------------
-def motor_step_data(p: Params, *, volts: float = 12.0, duration: float = 0.4, ts: float = 1e-3,
-                    coulomb: bool = False) -> dict:
-    """Speed and angle of the full motor model, eq. (8)-(11), for a voltage step (Fig. 16).
-
-    ``coulomb=True`` adds the datasheet's dry friction (``models.friction``): the rotor stays still
-    until K_t·i exceeds T_f, then feels T_f against its motion (a step of ``volts`` >= 0 never
-    reverses it).
-    """
-    if volts < 0:
-        raise ValueError("volts: the step must be >= 0")
-    m = p.motor
-    tf = m.friction_torque if coulomb else 0.0
-
-    def f(t, s):
-        i, w, th = s
-        drive = m.torque_constant * i - m.viscous_damping * w
-        acc = (drive - tf) / m.rotor_inertia if (w > 0.0 or drive > tf) else 0.0
-        return [(volts - m.resistance * i - m.back_emf_constant * w) / m.inductance, acc, w]
-
-    t = np.arange(int(round(duration / ts)) + 1) * ts
-    sol = solve_ivp(f, (0, t[-1]), [0.0, 0.0, 0.0], t_eval=t, method="Radau", rtol=1e-9, atol=1e-9)
-    return {"t": t, "u": np.full_like(t, volts), "speed": sol.y[1], "angle": sol.y[2], "current": sol.y[0]}
-
-
-def loaded_motor_data(p: Params, *, plant: str = "nonlinear", amplitude: float = 1.0, period: float = 0.1,
-                      duration: float = 0.4, ts: float = 1e-3) -> dict:
-    """The x motor driving the platform (ball at the centre): a ±``amplitude`` V square wave keeps
-    the motor within its range while it excites the loaded speed dynamics."""
-    from .plants import make_plant
-    pl = make_plant(plant, p)
-    pl.reset()
-    n = int(round(duration / ts))
-    t = np.arange(n + 1) * ts
-    u = amplitude * np.where((t % period) < period / 2, 1.0, -1.0)
-    theta = np.zeros(n + 1)
-    for k in range(n):
-        theta[k + 1] = pl.step((u[k], 0.0), (0.0, 0.0), ts).theta_x
-    # speed by central differences of the encoder angle (what a user of the real rig would have)
-    speed = np.gradient(theta, ts)
-    return {"t": t, "u": u, "angle": theta, "speed": speed}
-
-
 def inner_loop_report(gains: Gains, k: float, pole: float) -> dict:
     """The inner loop (derivative on the measurement) on the motor K/(s(s + p)): poles and step."""
     from .design import inner_closed_loop

@@ -21,7 +21,7 @@ import numpy as np
 from ..design import Gains, design_cascade
 from ..errors import InputError
 from ..params import Params, check_number, default_params
-from . import pid
+from . import law
 
 DERIVATIVES = ("measurement", "error")
 MIN_SAMPLE_TIME = 1e-5  # s: 100 kHz, far past any real controller (and past what a run can afford)
@@ -69,8 +69,9 @@ class CascadeGains:
 
 
 def controller_records(rows: list[tuple["CascadeGains", "ControllerOptions"]], p: Params) -> np.ndarray:
-    """One record of ``control.pid.CONTROLLER_DTYPE`` per (gains, options); limits from ``p``."""
-    rec = np.zeros(len(rows), dtype=pid.CONTROLLER_DTYPE)
+    """One record of ``control.law.CONTROLLER_DTYPE`` per (gains, options), the cascade PID law with the
+    paper's set-point weight 1; limits from ``p``."""
+    rec = np.zeros(len(rows), dtype=law.CONTROLLER_DTYPE)
     for i, (g, opts) in enumerate(rows):
         r = rec[i]
         r["outer_kp"], r["outer_ki"], r["outer_kd"] = g.outer.as_tuple()
@@ -82,11 +83,13 @@ def controller_records(rows: list[tuple["CascadeGains", "ControllerOptions"]], p
         r["saturate"] = 1.0 if opts.saturate else 0.0
         r["max_motor_angle"] = p.linkage.max_motor_angle
         r["max_voltage"] = p.motor.supply_voltage
+        r["outer_setpoint_weight"] = 1.0
+        r["law"] = law.CASCADE
     return rec.view(np.recarray)  # records read by attribute, compiled or not
 
 
 def controller_record(g: "CascadeGains", opts: "ControllerOptions", p: Params) -> np.ndarray:
-    """A one-row array of ``control.pid.CONTROLLER_DTYPE`` (index [0] for the record itself)."""
+    """A one-row array of ``control.law.CONTROLLER_DTYPE`` (index [0] for the record itself)."""
     return controller_records([(g, opts)], p)
 
 
@@ -99,7 +102,7 @@ class CascadeController:
 
     def __post_init__(self):
         self._rec = controller_record(self.gains, self.options, self.params)
-        self.cs = pid.new_state()
+        self.cs = law.new_state()
 
     @property
     def record(self):
@@ -111,8 +114,8 @@ class CascadeController:
         self._rec[0]["outer_kp"], self._rec[0]["outer_ki"], self._rec[0]["outer_kd"] = g.as_tuple()
 
     def reset(self, m) -> None:
-        pid.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
+        law.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
 
     def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
         """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
-        return np.array(pid.cascade_step(self.cs, self._rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))
+        return np.array(law.controller_step(self.cs, self._rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))

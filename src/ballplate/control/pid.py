@@ -1,7 +1,8 @@
 """The compiled cascade PID of Fig. 19/22 (§IV-E, §IV-F), both axes, read from a named record.
 
-``c`` is a record of :data:`CONTROLLER_DTYPE`; the controller's memory ``cs`` is a 4 x 3 array: one
-row per PID (:data:`OUTER_X`, :data:`INNER_X`, :data:`OUTER_Y`, :data:`INNER_Y`), columns
+``c`` is a record of ``control.law.CONTROLLER_DTYPE`` (the fields of :data:`CONTROLLER_FIELDS` are
+the PID's); the controller's memory ``cs`` (``control.law.new_state``) has one row per PID
+(:data:`OUTER_X`, :data:`INNER_X`, :data:`OUTER_Y`, :data:`INNER_Y`), the PID using columns
 :data:`INTEGRAL`, :data:`PREVIOUS` (the derivative's last input), :data:`FILTERED` (the filtered
 derivative).
 """
@@ -9,7 +10,6 @@ derivative).
 from __future__ import annotations
 
 import numba as nb
-import numpy as np
 
 CONTROLLER_FIELDS = (
     ("outer_kp", "rad/m", "outer (ball) loop K_P"),
@@ -25,21 +25,17 @@ CONTROLLER_FIELDS = (
     ("saturate", "-", "1: limit V and θ_ref, with clamping anti-windup"),
     ("max_motor_angle", "rad", "limit of θ_ref"),
     ("max_voltage", "V", "limit of V (the supply)"),
+    ("outer_setpoint_weight", "-", "outer P acts on w·x_ref - x (1: the paper's PID; 0: I-PD, no zero from P)"),
 )
-CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in CONTROLLER_FIELDS])
 OUTER_X, INNER_X, OUTER_Y, INNER_Y = range(4)
 INTEGRAL, PREVIOUS, FILTERED = range(3)
 FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
 
 
-def new_state() -> np.ndarray:
-    """The controller's memory (see the module docstring)."""
-    return np.zeros((4, 3))
-
-
 @nb.njit(cache=True, fastmath=FAST)
-def pid_update(cs, k, kp, ki, kd, e, meas, dmeas, n_filt, ts, lo, hi, saturate):
-    """One sample of PID ``k`` on error ``e``; returns the (limited) output.
+def pid_update(cs, k, kp, ki, kd, e, ep, meas, dmeas, n_filt, ts, lo, hi, saturate):
+    """One sample of PID ``k`` on error ``e`` (``ep``: the error the P term sees, e unless a set-point
+    weight applies); returns the (limited) output.
 
     Derivative (ideal unless ``n_filt`` > 0): on the error, or on the measurement (``dmeas``), by a
     backward difference over the sample time; with a filter it is K_D·N·s/(s + N), backward Euler.
@@ -55,7 +51,7 @@ def pid_update(cs, k, kp, ki, kd, e, meas, dmeas, n_filt, ts, lo, hi, saturate):
     else:
         dterm = kd * raw
     integ = cs[k, INTEGRAL] + ki * e * ts
-    u = kp * e + integ + dterm
+    u = kp * ep + integ + dterm
     if saturate:
         if u > hi:
             if e > 0.0:
@@ -70,10 +66,10 @@ def pid_update(cs, k, kp, ki, kd, e, meas, dmeas, n_filt, ts, lo, hi, saturate):
 
 
 @nb.njit(cache=True)
-def controller_reset(cs, x, y, thx, thy):
+def pid_reset(cs, x, y, thx, thy):
     """Start as if the references had been at the start position (0) before t = 0: the derivative
     inputs are -x, -θ on the measurement and 0 - x, 0 - θ on the error alike."""
-    cs[:, :] = 0.0
+    cs[:, :3] = 0.0
     cs[OUTER_X, PREVIOUS] = -x
     cs[OUTER_Y, PREVIOUS] = -y
     cs[INNER_X, PREVIOUS] = -thx
@@ -85,17 +81,22 @@ def cascade_step(cs, c, x, y, thx, thy, xr, yr):
     """One sample of both axes' cascade (Fig. 19): returns (V_x, V_y, θref_x, θref_y).
 
     Outer: θ_ref = -PID(x_ref - x) (the minus because X/θ = -b/s², eq. 6); inner: V = PID(θ_ref - θ).
-    The outer PID runs on the negated output -θ_ref so that its limits are symmetric.
+    The outer PID runs on the negated output -θ_ref so that its limits are symmetric. Its P term acts
+    on w·x_ref - x (set-point weight w, Åström & Hägglund's two-degree-of-freedom PID): w = 1 is the
+    paper's loop; w = 0 removes the zero -K_I/K_P from the reference path, so a step follows the
+    designed poles alone (the disturbance response is the same for every w).
     """
     dmeas = c.derivative_on_measurement > 0.5
     sat = c.saturate > 0.5
-    ts, thmax, vmax = c.sample_time, c.max_motor_angle, c.max_voltage
-    ux = pid_update(cs, OUTER_X, c.outer_kp, c.outer_ki, c.outer_kd, xr - x, x, dmeas, c.outer_filter_n, ts,
-                    -thmax, thmax, sat)
-    vx = pid_update(cs, INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, -ux - thx, thx, dmeas, c.inner_filter_n,
+    ts, thmax, vmax, w = c.sample_time, c.max_motor_angle, c.max_voltage, c.outer_setpoint_weight
+    ux = pid_update(cs, OUTER_X, c.outer_kp, c.outer_ki, c.outer_kd, xr - x, w * xr - x, x, dmeas,
+                    c.outer_filter_n, ts, -thmax, thmax, sat)
+    ex = -ux - thx
+    vx = pid_update(cs, INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, ex, ex, thx, dmeas, c.inner_filter_n,
                     ts, -vmax, vmax, sat)
-    uy = pid_update(cs, OUTER_Y, c.outer_kp, c.outer_ki, c.outer_kd, yr - y, y, dmeas, c.outer_filter_n, ts,
-                    -thmax, thmax, sat)
-    vy = pid_update(cs, INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, -uy - thy, thy, dmeas, c.inner_filter_n,
+    uy = pid_update(cs, OUTER_Y, c.outer_kp, c.outer_ki, c.outer_kd, yr - y, w * yr - y, y, dmeas,
+                    c.outer_filter_n, ts, -thmax, thmax, sat)
+    ey = -uy - thy
+    vy = pid_update(cs, INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, ey, ey, thy, dmeas, c.inner_filter_n,
                     ts, -vmax, vmax, sat)
     return vx, vy, -ux, -uy

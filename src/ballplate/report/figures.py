@@ -270,3 +270,24 @@ def write_outputs(res: SimResult, out: Path, metrics: dict | None = None, record
     metrics = metrics or res.metrics()
     (out / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
     return [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]
+
+
+def identification_figure(res: dict, path: Path) -> Path:
+    """``ballplate identify``: the data and both fitted models (speed, rad/s), and the input (V)."""
+    d = res["data"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True, height_ratios=[3, 1])
+    f, s = res["first"], res["second"]
+    a1.plot(d["t"], d["speed"], color="k", lw=1.2, label="data")
+    a1.plot(d["t"], d["first_hat"], "--", color="#1f77b4",
+            label=f"first order {f['gain']:.4g}/(s + {f['pole']:.4g}), fit {f['fit_percent']:.1f} %")
+    a1.plot(d["t"], d["second_hat"], ":", color="#d62728", lw=1.6,
+            label=f"second order, poles {s['poles'][0]:.4g}, {s['poles'][1]:.4g} rad/s, fit {s['fit_percent']:.1f} %")
+    a1.set_ylabel("motor speed [rad/s]")
+    a1.set_title(f"motor identification: {res['source']}", fontsize=9)
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3)
+    a2.step(d["t"], d["u"], where="post", color="#555")
+    a2.set_ylabel("voltage [V]")
+    a2.set_xlabel("time [s]")
+    a2.grid(alpha=0.3)
+    return _save(fig, path)

@@ -17,7 +17,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..control import pid
+from ..control import law
 from ..plants import compiled as pc
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
@@ -25,7 +25,9 @@ COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "al
 UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N", "N")
 FAST = pc.FAST
 # summary columns of run_batch
-SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at")
+CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
+SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at", "itae",
+           "push_peak", "max_voltage", "max_motor_angle")
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -58,7 +60,7 @@ def sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes):
     t = k * c.sample_time
     xr, yr = reference_at(t, ref_t, ref_x, ref_y)
     fx, fy = push_at(t, pushes)
-    vx, vy, _, _ = pid.cascade_step(cs, c, xm, ym, thx, thy, xr, yr)
+    vx, vy, _, _ = law.controller_step(cs, c, xm, ym, thx, thy, xr, yr)
     return t, xr, yr, fx, fy, vx, vy
 
 
@@ -87,9 +89,9 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, rec
     ``s`` is overwritten with the final state. Returns (rows written, index of the sample where the
     ball left the plate or the state diverged, or -1).
     """
-    cs = np.zeros((4, 3))
+    cs = np.zeros(CS_SHAPE)
     xm, ym = pc.measure(kind, s, p)
-    pid.controller_reset(cs, xm, ym, s[4], s[7])
+    law.controller_reset(cs, xm, ym, s[4], s[7])
     row = 0
     for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
@@ -118,7 +120,9 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
     summary columns (:data:`SUMMARY`): x, y at ``t_window`` (the end of the reference-step window),
     settling time x, y (last exit from the band around the reference before ``t_window``; NaN if
     outside at its end), peak x, peak y (max excursion towards the reference, before ``t_window``),
-    time the ball left the plate or the run diverged (NaN if never).
+    time the ball left the plate or the run diverged (NaN if never); ITAE ∫ t (|e_x| + |e_y|) dt of the
+    step before ``t_window`` (m·s²); the largest distance from the reference from ``t_window`` on (the
+    pushes, m; 0 without any); the largest |V| and |θ| of the whole run (V, rad).
     """
     n = p_batch.shape[0]
     for j in nb.prange(n):
@@ -126,14 +130,15 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         c = c_batch[j]
         ts = c.sample_time
         s = s0.copy()
-        cs = np.zeros((4, 3))
+        cs = np.zeros(CS_SHAPE)
         xm, ym = pc.measure(kind, s, p)
-        pid.controller_reset(cs, xm, ym, s[4], s[7])
+        law.controller_reset(cs, xm, ym, s[4], s[7])
         last_out_x, last_out_y = 0.0, 0.0
         peak_x, peak_y = 0.0, 0.0
         fell = math.nan
         xr_f, yr_f = reference_at(t_window, ref_t, ref_x, ref_y)
         x_w, y_w = math.nan, math.nan
+        itae, push_peak, vmax, thmax = 0.0, 0.0, 0.0, 0.0
         bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)  # as runner._band
         for k in range(n_steps + 1):
             xm, ym = pc.measure(kind, s, p)
@@ -146,6 +151,11 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
                 peak_x = max(peak_x, xm if xr_f >= 0 else -xm)
                 peak_y = max(peak_y, ym if yr_f >= 0 else -ym)
                 x_w, y_w = xm, ym
+                itae += t * (abs(xm - xr) + abs(ym - yr)) * ts
+            else:
+                push_peak = max(push_peak, math.hypot(xm - xr, ym - yr))
+            vmax = max(vmax, abs(vx), abs(vy))
+            thmax = max(thmax, abs(s[4]), abs(s[7]))
             if not pc.on_plate(s, p):
                 fell = t
                 break
@@ -159,3 +169,7 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         summary[j, 4] = peak_x
         summary[j, 5] = peak_y
         summary[j, 6] = fell
+        summary[j, 7] = itae
+        summary[j, 8] = push_peak
+        summary[j, 9] = vmax
+        summary[j, 10] = thmax

@@ -7,7 +7,7 @@ import mujoco
 import numba as nb
 import numpy as np
 
-from ..control import pid
+from ..control import law
 from ..plants.multibody import actuate, measure_state, normal_force_state
 from .loop import COLUMNS, _record, sample
 
@@ -42,9 +42,9 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, pushes, n_steps: int, record_ev
     """
     d, mj = plant.data, plant.model
     per = plant.steps_per_sample(float(c["sample_time"]))
-    cs = pid.new_state()
+    cs = law.new_state()
     m0 = plant.measure()
-    pid.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
+    law.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
     rec = np.zeros((n_steps // record_every + 1, len(COLUMNS)))
     io = np.zeros(8)
     step1, step2 = mujoco.mj_step1, mujoco.mj_step2

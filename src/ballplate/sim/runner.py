@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control import CascadeGains, ControllerOptions, controller_record, controller_records
-from ..control import pid
+from ..control import CascadeGains, ControllerOptions
+from ..control import law
 from ..design import Gains
 from ..errors import InputError
 from ..models.constants import plant_records
@@ -23,6 +23,7 @@ from ..params import Params, default_params
 from ..plants import BATCH_PLANTS, check_plant_name, make_plant
 from ..plants import compiled as pc
 from . import loop
+from .controllers import ControllerDesign, design_controller
 from .metrics import oscillation_verdict, push_response, step_info
 from .scenario import Scenario
 
@@ -34,8 +35,9 @@ class SimResult:
     data: np.ndarray            # rows of loop.COLUMNS, SI units
     fell_at: float | None       # time the ball left the plate (None: it stayed on)
     fell_position: tuple[float, float] | None  # where, in plate coordinates (m)
-    gains: CascadeGains
+    gains: CascadeGains | None   # the cascade's gains (None for a controller without PIDs)
     options: ControllerOptions
+    controller: str = "paper"
 
     def col(self, name: str) -> np.ndarray:
         return self.data[:, loop.COLUMNS.index(name)]
@@ -82,14 +84,17 @@ def _options_for(plant: str, opts: ControllerOptions) -> ControllerOptions:
 def simulate(scenario: Scenario, *, plant: str | object | None = None, params: Params | None = None,
              gains: Gains | None = None, options: ControllerOptions | None = None,
              duration: float | None = None, disturbances: bool = True, record_every: int = 1,
-             compiled: bool = True, initial_state: dict | None = None, progress=None) -> SimResult:
+             compiled: bool = True, initial_state: dict | None = None, progress=None,
+             controller: str | ControllerDesign | None = None) -> SimResult:
     """Run ``scenario`` in closed loop.
 
     Parameters
     ----------
     plant : a registered name (``plants.PLANTS``) or any object satisfying ``plants.Plant``;
         default the scenario's.
-    gains : outer PID gains; default the scenario's, else the §IV-E design.
+    gains : outer PID gains; default the scenario's, else the controller's design.
+    controller : a name of ``sim.controllers.CONTROLLERS`` ('paper', 'pid', 'lqr') or a
+        :class:`ControllerDesign`; default the scenario's (``paper`` for tests 1-6).
     options : controller options; default the scenario's.
     compiled : use the fused compiled loop where the plant allows it (same result, faster).
     progress : optional callable(fraction) for long runs on the Python path.
@@ -102,8 +107,9 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     plant_obj = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
     opts = _options_for(pname, options or sc.controller)
-    designed = CascadeGains.designed(p)
-    cg = CascadeGains(gains or sc.gains or designed.outer, designed.inner)
+    ctrl = _controller(controller or sc.controller_name, p, opts, gains, sc.gains)
+    opts = ctrl.options_for(opts)     # what the run uses, as the result reports it
+    cg = ctrl.gains
     ts = opts.sample_time
     step = getattr(plant_obj, "timestep", None)
     if step is not None and hasattr(plant_obj, "steps_per_sample"):
@@ -111,7 +117,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     n_steps = check_budget(sc.duration, ts, record_every)
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
-    crec = controller_record(cg, opts, p)
+    crec = ctrl.records(opts, p)
     m0 = plant_obj.reset(initial_state)
     kind = getattr(plant_obj, "kind", None)
     if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, pc.CompiledPlant):
@@ -121,15 +127,15 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
                                        ref_y, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
         if fell < 0:
-            return SimResult(sc, pname, data, None, None, cg, opts)
-        return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts)
+            return SimResult(sc, pname, data, None, None, cg, opts, ctrl.name)
+        return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts, ctrl.name)
     if compiled and kind == "multibody":
         from .multibody_loop import run_multibody
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, pushes, n_steps,
                                                 record_every)
-        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts)
-    cs = pid.new_state()
-    pid.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
+    cs = law.new_state()
+    law.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
     m = m0
     show_ref = getattr(plant_obj, "set_reference", None)  # lets a recording plant mark the reference
     rows = []
@@ -151,7 +157,15 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         if progress is not None and k % 500 == 0:
             progress(k / n_steps)
     data = np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS))
-    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts)
+    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
+
+
+def _controller(c, p: Params, opts: ControllerOptions, asked: Gains | None, scenario: Gains | None) -> ControllerDesign:
+    """The run's controller: gains asked for replace a cascade's outer gains (and are refused by an LQR);
+    a scenario's tuned gains belong to its cascade, so a run with an LQR leaves them out."""
+    d = c if isinstance(c, ControllerDesign) else design_controller(c, p, opts)
+    outer = asked if asked is not None else (scenario if d.law == "cascade" else None)
+    return d.with_outer_gains(outer) if outer is not None else d
 
 
 def _band(step: float) -> float:
@@ -213,7 +227,9 @@ def run_metrics(res: SimResult) -> dict:
         "max_tilt_deg": math.degrees(float(np.max(np.abs(res.data[:, [7, 8]])))) if len(t) else math.nan,
         "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.data[:, [5, 6]])))),
         "max_voltage_v": float(np.max(np.abs(res.data[:, [9, 10]]))),
-        "gains": {"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())},
+        "controller": res.controller,
+        "gains": ({"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())}
+                  if res.gains is not None else None),
         "derivative": res.options.derivative,
         "duration_s": float(t[-1]) if len(t) else 0.0,
     }
@@ -251,26 +267,32 @@ def _nan_none(v):
 def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
                    params: Params | None = None, param_sets: list[Params] | None = None,
                    options: ControllerOptions | None = None, duration: float | None = None,
-                   progress: bool = False) -> np.ndarray:
+                   progress: bool = False, controller: str = "paper") -> np.ndarray:
     """Run the scenario once per gain set and/or parameter set, in parallel, compiled.
 
     Parameters
     ----------
-    outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the §IV-E design.
+    outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the controller's design (a
+        cascade's only: an LQR takes none).
+    controller : a name of ``sim.controllers.CONTROLLERS``; every run gets it designed from ``params``.
     param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
 
-    Returns the summary (N x 7, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
+    Returns the summary (N x 11, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
-    settled), peak x, peak y (m, towards the reference); and the time the ball left the plate (s,
-    NaN if never).
+    settled), peak x, peak y (m, towards the reference); the time the ball left the plate (s,
+    NaN if never); the step's ITAE (m·s²), the largest deviation from the first push on (m), and the
+    largest |V| (V) and |θ| (rad) of the run.
     """
     p = params or default_params()
     check_plant_name(plant, "plant", BATCH_PLANTS)
     opts = _options_for(plant, options or scenario.controller)
-    designed = CascadeGains.designed(p)
-    g = np.atleast_2d(np.asarray(designed.outer.as_tuple() if outer_gains is None else outer_gains, dtype=float))
+    ctrl = design_controller(controller, p, opts)
+    if outer_gains is not None and ctrl.law != "cascade":
+        raise InputError(f"outer_gains: the {controller} controller has no PID gains (choose paper or pid)")
+    default = ctrl.gains.outer.as_tuple() if ctrl.gains is not None else (0.0, 0.0, 0.0)
+    g = np.atleast_2d(np.asarray(default if outer_gains is None else outer_gains, dtype=float))
     if g.ndim != 2 or g.shape[1] != 3 or not np.all(np.isfinite(g)):
         raise InputError("outer_gains: give finite (kp, ki, kd) rows")
     prec = plant_records(param_sets or [p])
@@ -280,8 +302,9 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
             raise InputError(f"{name}: {rows.shape[0]} rows; give 1 or {n}")
     g = np.broadcast_to(g, (n, 3))
     prec = np.ascontiguousarray(np.broadcast_to(prec, (n,)))
-    crec = controller_records([(designed, opts)] * n, p)
-    crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
+    crec = ctrl.records(opts, p, n)
+    if ctrl.law == "cascade":
+        crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
     kind = pc.KIND_NAMES[plant]
     dur = duration or scenario.duration
     n_steps = check_budget(dur, opts.sample_time, keep_record=False)

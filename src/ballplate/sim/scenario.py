@@ -19,7 +19,8 @@ A scenario file is TOML, SI units::
     kp = 16.49
     ki = 0.0
     kd = 6.5
-    [controller]               # any of: derivative, filter_n, outer_filter_n, sample_time, saturate
+    [controller]               # any of: name (paper | pid | lqr), derivative, filter_n, outer_filter_n,
+                               # sample_time, saturate
     derivative = "measurement"
 
 Built in: ``test1`` ... ``test6`` of §V (``ballplate scenarios`` lists them).
@@ -39,6 +40,7 @@ from ..design import Gains
 from ..errors import InputError
 from ..params import _short, check_number, limits, read_text_file
 from ..plants import check_plant_name
+from .controllers import check_controller_name
 
 BUILTIN = tuple(f"test{i}" for i in range(1, 7))
 
@@ -61,6 +63,7 @@ class Scenario:
     gains: Gains | None = None  # outer; None = designed
     plant: str = "nonlinear"
     controller: ControllerOptions = field(default_factory=ControllerOptions)
+    controller_name: str = "paper"   # sim.controllers.CONTROLLERS
 
     def ref_arrays(self):
         r = np.array(self.references, dtype=float).reshape(-1, 3)
@@ -141,12 +144,15 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
         gains = Gains(*(check_number(f"{source}.gains.{k}", g.get(k, 0.0), positive=False, minimum=0.0,
                                      maximum=lim.max_gain) for k in ("kp", "ki", "kd")))
     copts = d.get("controller", {})
-    _table_keys(f"{source}.controller", copts, {"derivative", "filter_n", "outer_filter_n", "sample_time", "saturate"})
+    _table_keys(f"{source}.controller", copts, {"name", "derivative", "filter_n", "outer_filter_n", "sample_time",
+                                                "saturate"})
+    copts = dict(copts)
+    cname = check_controller_name(copts.pop("name", "paper"), f"{source}.controller.name")
     try:
         opts = ControllerOptions(**copts)
     except InputError as exc:
         raise InputError(f"{source}.controller.{exc}") from None
-    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts)
+    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts, cname)
 
 
 def load_scenario(name_or_path: str, params=None) -> Scenario:

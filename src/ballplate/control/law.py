@@ -1,0 +1,39 @@
+"""The controller record and the one compiled step every loop calls, whichever law it holds.
+
+``CONTROLLER_DTYPE`` = the PID's fields (``control.pid.CONTROLLER_FIELDS``), ``law`` and the LQR's
+matrices (``control.lqr.LQR_FIELDS``). ``law`` 0 is the cascade PID (Fig. 19), 1 the LQR with a
+Kalman filter. The memory (:func:`new_state`) is 4 × 9: the PID uses columns 0-2, the LQR 3-8.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from . import lqr, pid
+
+CASCADE, LQR = 0, 1
+LAWS = {"cascade": CASCADE, "lqr": LQR}
+CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in pid.CONTROLLER_FIELDS] + [("law", np.float64)]
+                            + [(n, np.float64, shape) for n, shape, _, _ in lqr.LQR_FIELDS])
+STATE_SHAPE = (4, lqr.ZINT + 1)
+
+
+def new_state() -> np.ndarray:
+    """The controller's memory (see the module docstring)."""
+    return np.zeros(STATE_SHAPE)
+
+
+@nb.njit(cache=True)
+def controller_reset(cs, x, y, thx, thy):
+    """Both laws' memory for a start at this measurement (only the record's law reads its part)."""
+    pid.pid_reset(cs, x, y, thx, thy)
+    lqr.lqr_reset(cs, x, y, thx, thy)
+
+
+@nb.njit(cache=True, inline="always")
+def controller_step(cs, c, x, y, thx, thy, xr, yr):
+    """One sample: (V_x, V_y, θref_x, θref_y) from the measurement and the references (SI)."""
+    if c.law == LQR:
+        return lqr.lqr_step(cs, c, x, y, thx, thy, xr, yr)
+    return pid.cascade_step(cs, c, x, y, thx, thy, xr, yr)

@@ -1,0 +1,160 @@
+"""The named controllers, one interface: ``design_controller(name, p)`` -> a :class:`ControllerDesign`
+whose ``records`` every loop (fused, batch, multibody, generic, HMI) runs through ``control.law``.
+
+- ``paper``: the cascade PID of §IV-E exactly (inner loop on the paper's identified motor
+  1796/(s(s+61.41)), outer loop on the ideal inner loop, set-point weight 1). Tests 1-6 keep it.
+- ``pid``: the same pole placement with the inner loop designed on the motor *loaded by the
+  platform* (identified from the nonlinear plant, ``sim.identify.loaded_motor_tf``), and a
+  two-degree-of-freedom outer PID: set-point weight 0 on the P term (I-PD), so that a reference step
+  sees the designed poles without the PID's zero; θ_ref within the motor-angle limit, V within the
+  supply, clamping anti-windup. Its outer spec leaves room for the real inner loop's lag: see
+  :data:`PID_OUTER_SPEC`.
+- ``lqr``: per axis a discrete LQR with integral action and a stationary Kalman filter on the
+  derived mechanism linearised at the centre (``design.design_lqr_axis``); the filter also estimates
+  the shaft torque (dry friction) and the voltage cancels it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import control as ct
+import numpy as np
+
+from ..control import CascadeGains, ControllerOptions, controller_records, law
+from ..design import Gains, KalmanNoise, LqrWeights, Spec, design_cascade, design_loop, design_lqr_axis
+from ..errors import InputError
+from ..params import Params, _short
+from ..plants.linearise import axis_model
+from .identify import loaded_motor_tf
+
+INNER_SPEC = Spec(5.0, 0.2, 10.0)      # §IV-E's inner spec (eq. 25-30)
+# The inner spec of `pid`: Coulomb friction is a dead zone of V_f = R·T_f/K_t (0.43 V here) in the
+# inner loop's voltage, so the motor stops up to V_f/K_P short of θ_ref and the outer integrator
+# drives a limit cycle through it. On the loaded motor, 0.2 s gives K_P = 28 V/rad and the motor
+# hunts 1.0° peak to peak at 2.5 Hz (test 1, nonlinear plant); 0.1 s gives K_P = 113 V/rad, 0.15°.
+PID_INNER_SPEC = Spec(5.0, 0.1, 10.0)
+# The outer loop of `pid`: poles placed for Mp 5 %, t_s 2.6 s on the ideal inner loop (the paper asks
+# 3.5 s of it and the real inner loop's lag then costs it), and the outer derivative filtered at
+# N = 60 rad/s. Why the filter: a push gives the ball a velocity kick, K_D turns it into a θ_ref step,
+# and the stiff inner loop whips the plate so hard that the ball loses contact; on the multibody
+# plant, test 3 (the ball 75 mm out on both axes) then throws it off with the unfiltered derivative
+# (push peaks 15 mm) and keeps it with N = 60 (push peaks 16-17 mm). Measured on test 1: t_s 2.82 s,
+# overshoot 4.8 %, motor ripple 0.28 deg.
+PID_OUTER_SPEC = Spec(5.0, 2.6, 10.0)
+PID_OUTER_FILTER_N = 60.0
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """What a run needs of a controller: its law, gains or matrices, and how it was designed."""
+    name: str
+    law: str                                  # 'cascade' or 'lqr'
+    gains: CascadeGains | None = None         # cascade: outer and inner PID gains
+    setpoint_weight: float = 1.0              # cascade: outer P on w·x_ref - x
+    lqr: tuple | None = None                  # lqr: the x and y axes' design_lqr_axis dicts
+    notes: dict = field(default_factory=dict)
+    outer_filter_n: float | None = None       # cascade: the design's outer derivative filter, rad/s
+
+    def options_for(self, options: ControllerOptions) -> ControllerOptions:
+        """``options`` with the design's own outer derivative filter where they name none."""
+        if options.outer_filter_n is None and self.outer_filter_n is not None:
+            return replace(options, outer_filter_n=self.outer_filter_n)
+        return options
+
+    def records(self, options: ControllerOptions, p: Params, n: int = 1) -> np.ndarray:
+        """``n`` records of ``control.law.CONTROLLER_DTYPE`` for this controller."""
+        g = self.gains or CascadeGains(Gains(0.0, 0.0, 0.0), Gains(0.0, 0.0, 0.0))
+        rec = controller_records([(g, self.options_for(options))] * n, p)
+        rec["outer_setpoint_weight"] = self.setpoint_weight
+        if self.law == "lqr":
+            rec["law"] = law.LQR
+            for a, d in enumerate(self.lqr):
+                rec["lqr_ad"][:, a], rec["lqr_bd"][:, a], rec["lqr_cm"][:, a] = d["ad"], d["bd"], d["cm"]
+                rec["lqr_m"][:, a], rec["lqr_k"][:, a] = d["m"], d["k"]
+                rec["lqr_xss"][:, a], rec["lqr_uss"][:, a], rec["lqr_kd"][:, a] = d["xss"], d["uss"], d["kd"]
+        return rec
+
+    def with_outer_gains(self, g: Gains) -> "ControllerDesign":
+        if self.law != "cascade":
+            raise InputError(f"gains: the {self.name} controller has no PID gains (choose paper or pid)")
+        return replace(self, gains=CascadeGains(g, self.gains.inner))
+
+    def describe(self) -> dict:
+        """JSON-ready: the law, gains or the closed-loop poles, the design notes."""
+        d = {"name": self.name, "law": self.law, **self.notes}
+        if self.gains is not None:
+            d["outer"] = dict(zip(("kp", "ki", "kd"), self.gains.outer.as_tuple()))
+            d["inner"] = dict(zip(("kp", "ki", "kd"), self.gains.inner.as_tuple()))
+            d["setpoint_weight"] = self.setpoint_weight
+            d["outer_filter_n"] = self.outer_filter_n
+        if self.lqr is not None:
+            d["axes"] = {ax: {"k": a["k"].tolist(), "poles_s": _s_plane(a["poles"], a["ts"]),
+                              "observer_poles_s": _s_plane(a["observer_poles"], a["ts"])}
+                         for ax, a in zip("xy", self.lqr)}
+        return d
+
+
+def _s_plane(z, ts: float) -> list:
+    """z-plane poles as s = ln(z)/T_s, [re, im] rad/s (easier to read against the PID's)."""
+    s = np.log(np.asarray(z, dtype=complex)) / ts
+    return [[float(v.real), float(v.imag)] for v in np.sort_complex(s)]
+
+
+def _paper(p: Params, options: ControllerOptions) -> ControllerDesign:
+    return ControllerDesign("paper", "cascade", CascadeGains.designed(p), 1.0,
+                            notes={"inner_plant": f"{p.identified_motor.gain:g}/(s (s + {p.identified_motor.pole:g})) "
+                                                  "(the identified motor, eq. 23)", "outer_spec": "Mp 5 %, ts 3.5 s"})
+
+
+def _pid(p: Params, options: ControllerOptions) -> ControllerDesign:
+    k, pole, fit = loaded_motor_tf(p)
+    inner = design_loop(ct.tf([k], [1.0, pole, 0.0]), PID_INNER_SPEC).gains
+    outer = design_cascade(p, outer=PID_OUTER_SPEC)["outer"]
+    return ControllerDesign("pid", "cascade", CascadeGains(Gains(outer["kp"], outer["ki"], outer["kd"]), inner), 0.0,
+                            notes={"inner_plant": f"{k:.4g}/(s (s + {pole:.4g})) (the motor loaded by the platform, "
+                                                  f"identified from the nonlinear plant, fit {fit:.1f} %)",
+                                   "inner_spec": f"Mp {PID_INNER_SPEC.overshoot_pct:g} %, ts {PID_INNER_SPEC.settling_time:g} s",
+                                   "outer_spec": f"Mp {PID_OUTER_SPEC.overshoot_pct:g} %, ts "
+                                                 f"{PID_OUTER_SPEC.settling_time:g} s on the ideal inner loop"},
+                            outer_filter_n=PID_OUTER_FILTER_N)
+
+
+def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights(),
+         noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
+    ts = options.sample_time
+    axes = []
+    for axis in ("x", "y"):
+        d = design_lqr_axis(axis_model(p, axis=axis), ts, weights, noise)
+        d["ts"] = ts
+        axes.append(d)
+    # the reference enters through the integral alone (weight 0): with the defaults a 50 mm step then
+    # settles in 2.2 s without overshoot; at weight 1 the same gains overshoot 16 % (test 1, nonlinear)
+    return ControllerDesign("lqr", "lqr", None, 0.0, tuple(axes),
+                            notes={"model": "the derived mechanism linearised at the centre (plants.linearise)",
+                                   "weights": {k: getattr(weights, k) for k in weights.__dataclass_fields__},
+                                   "kalman_noise": {k: getattr(noise, k) for k in noise.__dataclass_fields__}})
+
+
+CONTROLLERS = {
+    "paper": ("the cascade PID of §IV-E exactly (the paper's gains; tests 1-6 use it)", _paper),
+    "pid": ("the same pole placement on the motor loaded by the platform, 2-DOF (set-point weight 0), "
+            "anti-windup", _pid),
+    "lqr": ("LQR with integral action and a Kalman filter on the linearised mechanism", _lqr),
+}
+CONTROLLER_NAMES = tuple(CONTROLLERS)
+
+
+def check_controller_name(name, where: str = "controller") -> str:
+    if not isinstance(name, str) or name not in CONTROLLERS:
+        raise InputError(f"{where}: must be one of {', '.join(CONTROLLERS)}, got {_short(name)}")
+    return name
+
+
+def design_controller(name: str, p: Params, options: ControllerOptions | None = None, *,
+                      outer_gains: Gains | None = None) -> ControllerDesign:
+    """The named controller designed for ``p`` (and the sample time in ``options``); ``outer_gains``
+    replaces a cascade's outer gains (an InputError for the LQR)."""
+    check_controller_name(name)
+    d = CONTROLLERS[name][1](p, options or ControllerOptions())
+    return d.with_outer_gains(outer_gains) if outer_gains is not None else d

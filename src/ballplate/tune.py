@@ -1,0 +1,166 @@
+"""Auto-tuning of a cascade's outer gains (K_P, K_I, K_D): the part of §V the paper did by hand.
+
+Differential evolution (``scipy.optimize.differential_evolution``) evaluates each generation as one
+compiled batch (``sim.runner.batch_simulate``, the whole population in parallel), under constraints
+taken as penalties: the ball stays on the plate, the step settles, its overshoot is within
+``max_overshoot_pct``, the motor angle stays within the linkage's limit, and (where the scenario
+pushes) the push peak is no larger than the starting design's. The best gains are then replayed by
+``sim.runner.simulate``, the same path as ``ballplate simulate --gains``, and what that run measures is
+what ``tune`` reports.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .params import Params, check_number, default_params, limits
+from .plants import BATCH_PLANTS, check_plant_name
+from .sim import loop
+from .sim.controllers import design_controller
+from .sim.runner import batch_simulate, simulate
+from .sim.scenario import Scenario
+
+COSTS = {
+    "settle": "the slower axis' 2 % settling time (s)",
+    "itae": "ITAE of the step, ∫ t (|e_x| + |e_y|) dt (mm·s²)",
+    "push": "the settling time plus the push peak in mm / 10 (both matter)",
+}
+PENALTY = 1e3
+COL = {n: i for i, n in enumerate(loop.SUMMARY)}
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    gains: tuple[float, float, float]
+    cost: float
+    baseline_cost: float
+    baseline_gains: tuple[float, float, float]
+    metrics: dict            # simulate's metrics of the tuned gains
+    baseline_metrics: dict   # ... and of the controller's own design
+    batch_settling_time_s: float
+    evaluations: int
+    search_plant: str
+
+
+def _step_reference(sc: Scenario) -> tuple[float, float]:
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    t = min(sc.first_event_after_start, sc.duration)
+    xr = yr = 0.0
+    for tk, x, y in zip(ref_t, ref_x, ref_y):
+        if tk <= t:
+            xr, yr = x, y
+    return xr, yr
+
+
+def batch_costs(summary: np.ndarray, sc: Scenario, cost: str, *, max_overshoot_pct: float, max_angle: float,
+                push_limit: float | None) -> np.ndarray:
+    """One cost per batch row (see the module docstring), penalties added."""
+    xr, yr = _step_reference(sc)
+    settle = np.fmax(summary[:, COL["settling_x"]], summary[:, COL["settling_y"]])
+    unsettled = ~np.isfinite(settle)
+    settle = np.where(unsettled, 2.0 * sc.duration, settle)
+    over = np.zeros(len(summary))
+    for ref, col in ((xr, "peak_x"), (yr, "peak_y")):
+        if abs(ref) > 0:
+            over = np.maximum(over, (summary[:, COL[col]] - abs(ref)) / abs(ref) * 100.0)
+    base = {"settle": settle, "itae": summary[:, COL["itae"]] * 1e3,
+            "push": settle + summary[:, COL["push_peak"]] * 1e3 / 10.0}[cost]
+    fell = np.isfinite(summary[:, COL["fell_at"]])
+    viol = (fell * 10.0 + unsettled + np.maximum(over - max_overshoot_pct, 0.0) / max_overshoot_pct
+            + np.maximum(summary[:, COL["max_motor_angle"]] - max_angle, 0.0) / max_angle)
+    if push_limit is not None:
+        viol = viol + np.maximum(summary[:, COL["push_peak"]] - push_limit, 0.0) / push_limit
+    out = base + PENALTY * viol
+    return np.where(np.isfinite(out), out, PENALTY * 100.0)
+
+
+def _metrics_cost(m: dict, cost: str) -> float:
+    ax = m["axes"]
+    st = [a["settling_time_s"] for a in ax.values() if a["reference_mm"] != 0.0]
+    settle = max(st) if st and all(v is not None for v in st) else math.inf
+    if cost == "settle":
+        return settle
+    if cost == "push":
+        peak = max((d["peak_deviation_mm"] for d in m["disturbances"]), default=0.0)
+        return settle + peak / 10.0
+    return math.nan   # ITAE is the batch's figure; simulate's metrics do not carry it
+
+
+def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cost: str = "settle",
+         params: Params | None = None, max_overshoot_pct: float = 5.0, popsize: int = 10, generations: int = 20,
+         seed: int = 1, progress: bool = False) -> TuneResult:
+    """Tune the outer gains of ``controller`` on scenario ``sc`` (see the module docstring).
+
+    The search runs on ``plant`` when it batches (linear, nonlinear) and on the nonlinear plant
+    otherwise (the multibody plant then replays the result).
+    """
+    from scipy.optimize import differential_evolution
+    from tqdm import tqdm
+    p = params or default_params()
+    if cost not in COSTS:
+        raise InputError(f"cost: must be one of {', '.join(COSTS)}, got {cost!r}")
+    check_number("max_overshoot", max_overshoot_pct, unit="%", minimum=0.1, maximum=99.0)
+    for name, v, hi in (("popsize", popsize, 200), ("generations", generations, 1000)):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
+            raise InputError(f"{name}: a whole number from 1 to {hi}, got {v!r}")
+    design = design_controller(controller, p, sc.controller)
+    if design.law != "cascade":
+        raise InputError(f"controller: {controller} has no PID gains to tune (choose paper or pid)")
+    search_plant = plant if plant in BATCH_PLANTS else "nonlinear"
+    check_plant_name(search_plant, "plant", BATCH_PLANTS)
+    g0 = np.array(design.gains.outer.as_tuple())
+    lim = limits(p)
+    base_sum = batch_simulate(sc, g0, plant=search_plant, params=p, controller=controller)
+    push_limit = float(base_sum[0, COL["push_peak"]]) if sc.pushes else None
+    kw = dict(max_overshoot_pct=max_overshoot_pct, max_angle=lim.motor_angle * 1.2, push_limit=push_limit)
+    hi = np.minimum(np.maximum(3.0 * g0, 1.0), lim.max_gain)
+    bounds = [(0.05 * g0[0], hi[0]), (0.0, hi[1]), (0.0, hi[2])]
+    evaluations = [0]
+    bar = tqdm(total=generations, desc="tune", unit="gen", disable=not progress)
+
+    def f(x):   # x: 3 × S, the population: one batch
+        g = np.asarray(x, dtype=float).T
+        evaluations[0] += len(g)
+        s = batch_simulate(sc, g, plant=search_plant, params=p, controller=controller)
+        return batch_costs(s, sc, cost, **kw)
+
+    def cb(*_args, **_kw):
+        bar.update(1)
+
+    try:
+        sol = differential_evolution(f, bounds, popsize=popsize, maxiter=generations, seed=seed, polish=False,
+                                     vectorized=True, updating="deferred", x0=g0, callback=cb, tol=1e-6)
+    finally:
+        bar.close()
+    best = tuple(float(v) for v in sol.x)
+    best_sum = batch_simulate(sc, np.array(best), plant=search_plant, params=p, controller=controller)
+    from .design import Gains
+    m = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*best)).metrics()
+    m0 = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*g0)).metrics()
+    c_best = float(batch_costs(best_sum, sc, cost, **kw)[0]) if cost == "itae" else _metrics_cost(m, cost)
+    c_base = float(batch_costs(base_sum, sc, cost, **kw)[0]) if cost == "itae" else _metrics_cost(m0, cost)
+    bst = float(np.fmax(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
+    return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant)
+
+
+def scenario_snippet(sc: Scenario, controller: str, gains: tuple[float, float, float]) -> str:
+    """The scenario with the tuned gains, as a TOML file ``ballplate simulate FILE`` runs."""
+    lines = [f'name = "{sc.name}-tuned"', f'description = "{sc.name} with gains tuned by ballplate tune"',
+             f"duration = {sc.duration!r}", f'plant = "{sc.plant}"']
+    for t, x, y in sc.references:
+        lines += ["[[reference]]", f"t = {t!r}", f"x = {x!r}", f"y = {y!r}"]
+    for pu in sc.pushes:
+        lines += ["[[push]]", f"t = {pu.t!r}", f"duration = {pu.duration!r}", f"fx = {pu.fx!r}", f"fy = {pu.fy!r}"]
+    lines += ["[gains]", f"kp = {gains[0]!r}", f"ki = {gains[1]!r}", f"kd = {gains[2]!r}"]
+    o = sc.controller
+    lines += ["[controller]", f'name = "{controller}"', f'derivative = "{o.derivative}"', f"sample_time = {o.sample_time!r}",
+              f"saturate = {'true' if o.saturate else 'false'}"]
+    if o.filter_n is not None:
+        lines.append(f"filter_n = {o.filter_n!r}")
+    if o.outer_filter_n is not None:
+        lines.append(f"outer_filter_n = {o.outer_filter_n!r}")
+    return "\n".join(lines) + "\n"
