@@ -563,6 +563,79 @@ def _cmd_identify(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    from pathlib import Path
+    from .params import load_params
+    from .report.outdir import check_out_dir, staged
+    from .sim.scenario import load_scenario
+    from .tune import scenario_snippet, tune
+    p = load_params(args.params)
+    sc = load_scenario(args.scenario, p)
+    if args.out is not None:
+        if not args.out.strip():
+            raise InputError("--out: expected a folder name, got nothing")
+        check_out_dir(args.out, "--out")
+    plant = args.plant or sc.plant
+    try:
+        r = tune(sc, plant=plant, controller=args.controller, cost=args.cost, params=p,
+                 max_overshoot_pct=args.max_overshoot, popsize=args.popsize, generations=args.generations,
+                 seed=args.seed, progress=not args.json)
+    except InputError as exc:
+        raise InputError(f"--{exc}") from None
+    g = r.gains
+    cmd = (f"ballplate simulate {args.scenario} --plant {plant} --controller {args.controller} "
+           f"--gains {g[0]:.6g},{g[1]:.6g},{g[2]:.6g}")
+    ax = r.metrics["axes"]
+    stepped = [a for a in ax.values() if a["reference_mm"] != 0.0] or list(ax.values())
+    st = [a["settling_time_s"] for a in stepped]
+    settle = max(st) if all(v is not None for v in st) else None
+    over = max((a["overshoot_pct"] or 0.0) for a in stepped)
+    if args.out:
+        with staged(args.out, "--out") as tmp:
+            (Path(tmp) / "tuned.toml").write_text(scenario_snippet(sc, args.controller, g))
+    out = {"gains": dict(zip(("kp", "ki", "kd"), g)), "settling_time_s": settle, "overshoot_pct": over,
+           "cost": r.cost, "cost_name": args.cost, "command": cmd,
+           "baseline": {"gains": dict(zip(("kp", "ki", "kd"), r.baseline_gains)), "cost": r.baseline_cost},
+           "batch_settling_time_s": r.batch_settling_time_s, "evaluations": r.evaluations,
+           "search_plant": r.search_plant, "plant": plant, "controller": args.controller,
+           "push_peaks_mm": [d["peak_deviation_mm"] for d in r.metrics["disturbances"]],
+           "ball_on_plate": r.metrics["ball_on_plate"]}
+    if args.json:
+        from .report.figures import json_safe
+        json.dump(json_safe(out), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
+    fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+    print(f"tuned {args.controller} on {sc.name} ({r.evaluations} runs on the {r.search_plant} plant, cost {args.cost})")
+    print(f"  gains  KP {g[0]:.4g}  KI {g[1]:.4g}  KD {g[2]:.4g}   (design: {r.baseline_gains[0]:.4g}, "
+          f"{r.baseline_gains[1]:.4g}, {r.baseline_gains[2]:.4g})")
+    print(f"  replayed on the {plant} plant: settling {fmt(settle)} s, overshoot {over:.2f} %, cost {r.cost:.4g} "
+          f"(design: {r.baseline_cost:.4g})")
+    print(f"  replay: {cmd}")
+    if args.out:
+        print(f"  wrote {args.out}/tuned.toml (ballplate simulate {args.out}/tuned.toml)")
+    return 0
+
+
+def _register_tune(sub) -> None:
+    from .tune import COSTS
+    sp = sub.add_parser("tune", help="optimise the outer PID gains under constraints (batch runs, differential evolution)")
+    sp.add_argument("--scenario", default="test1", metavar="NAME|FILE")
+    sp.add_argument("--plant", choices=("linear", "nonlinear", "multibody"),
+                    help="the plant to meet the spec on (multibody: searched on nonlinear, replayed on multibody)")
+    sp.add_argument("--controller", choices=("pid", "paper"), default="pid")
+    sp.add_argument("--cost", choices=tuple(COSTS), default="settle",
+                    help="; ".join(f"{k}: {v}" for k, v in COSTS.items()))
+    sp.add_argument("--max-overshoot", type=_float("--max-overshoot"), default=5.0, metavar="PCT")
+    sp.add_argument("--popsize", type=int, default=10, metavar="N", help="population per gain (default 10)")
+    sp.add_argument("--generations", type=int, default=20, metavar="N")
+    sp.add_argument("--seed", type=int, default=1)
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--out", metavar="DIR", help="write tuned.toml: the scenario with the tuned gains")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_tune)
+
+
 def _register_control(sub) -> None:
     sp = sub.add_parser("controllers", help="the named controllers (paper, pid, lqr) and their designs")
     sp.add_argument("--params", metavar="FILE")
@@ -583,7 +656,7 @@ def _register_control(sub) -> None:
     sp.set_defaults(func=_cmd_identify)
 
 
-_EXTRA: list = [_register_sim, _register_control, _register_validate_reproduce_bench, _register_hmi]
+_EXTRA: list = [_register_sim, _register_control, _register_tune, _register_validate_reproduce_bench, _register_hmi]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,7 +6,9 @@ taken as penalties: the ball stays on the plate, the step settles, its overshoot
 ``max_overshoot_pct``, the motor angle stays within the linkage's limit, and (where the scenario
 pushes) the push peak is no larger than the starting design's. The best gains are then replayed by
 ``sim.runner.simulate``, the same path as ``ballplate simulate --gains``, and what that run measures is
-what ``tune`` reports.
+what ``tune`` reports, with the cost (penalties included) of the tuned gains and of the design
+they started from. A design that breaks a constraint (the paper's 24 % overshoot against 5 %) costs
+its penalty: the tuned gains beat it by meeting the constraints.
 """
 
 from __future__ import annotations
@@ -56,38 +58,49 @@ def _step_reference(sc: Scenario) -> tuple[float, float]:
     return xr, yr
 
 
-def batch_costs(summary: np.ndarray, sc: Scenario, cost: str, *, max_overshoot_pct: float, max_angle: float,
-                push_limit: float | None) -> np.ndarray:
-    """One cost per batch row (see the module docstring), penalties added."""
+def batch_quantities(summary: np.ndarray, sc: Scenario) -> dict:
+    """The figures a cost needs, per batch row (SI; overshoot in %)."""
     xr, yr = _step_reference(sc)
     settle = np.fmax(summary[:, COL["settling_x"]], summary[:, COL["settling_y"]])
-    unsettled = ~np.isfinite(settle)
-    settle = np.where(unsettled, 2.0 * sc.duration, settle)
     over = np.zeros(len(summary))
     for ref, col in ((xr, "peak_x"), (yr, "peak_y")):
         if abs(ref) > 0:
             over = np.maximum(over, (summary[:, COL[col]] - abs(ref)) / abs(ref) * 100.0)
-    base = {"settle": settle, "itae": summary[:, COL["itae"]] * 1e3,
-            "push": settle + summary[:, COL["push_peak"]] * 1e3 / 10.0}[cost]
-    fell = np.isfinite(summary[:, COL["fell_at"]])
-    viol = (fell * 10.0 + unsettled + np.maximum(over - max_overshoot_pct, 0.0) / max_overshoot_pct
-            + np.maximum(summary[:, COL["max_motor_angle"]] - max_angle, 0.0) / max_angle)
+    return {"settle": settle, "overshoot": over, "itae": summary[:, COL["itae"]], "push_peak": summary[:, COL["push_peak"]],
+            "fell": np.isfinite(summary[:, COL["fell_at"]]), "max_angle": summary[:, COL["max_motor_angle"]]}
+
+
+def run_quantities(res) -> dict:
+    """The same figures from one ``simulate`` result (one-element arrays)."""
+    m = res.metrics()
+    sc = res.scenario
+    stepped = [a for a in m["axes"].values() if a["reference_mm"] != 0.0]
+    st = [a["settling_time_s"] for a in stepped]
+    settle = max(st) if st and all(v is not None for v in st) else math.nan
+    over = max(((a["overshoot_pct"] or 0.0) for a in stepped), default=0.0)
+    t = res.t
+    win = min(sc.first_event_after_start, sc.duration + 1.0)
+    sel = t < win - 1e-12
+    err = np.abs(res.col("x") - res.col("x_ref")) + np.abs(res.col("y") - res.col("y_ref"))
+    itae = float(np.sum(t[sel] * err[sel]) * res.options.sample_time)
+    dev = np.hypot(res.col("x") - res.col("x_ref"), res.col("y") - res.col("y_ref"))[~sel]
+    return {"settle": np.array([settle]), "overshoot": np.array([over]), "itae": np.array([itae]),
+            "push_peak": np.array([float(dev.max()) if dev.size else 0.0]), "fell": np.array([not m["ball_on_plate"]]),
+            "max_angle": np.array([np.radians(m["max_motor_angle_deg"])])}
+
+
+def costs(q: dict, sc: Scenario, cost: str, *, max_overshoot_pct: float, max_angle: float,
+          push_limit: float | None) -> np.ndarray:
+    """One cost per run (see the module docstring): the figure asked for plus penalties."""
+    unsettled = ~np.isfinite(q["settle"])
+    settle = np.where(unsettled, 2.0 * sc.duration, q["settle"])
+    base = {"settle": settle, "itae": q["itae"] * 1e3, "push": settle + q["push_peak"] * 1e3 / 10.0}[cost]
+    viol = (q["fell"] * 10.0 + unsettled + np.maximum(q["overshoot"] - max_overshoot_pct, 0.0) / max_overshoot_pct
+            + np.maximum(q["max_angle"] - max_angle, 0.0) / max_angle)
     if push_limit is not None:
-        viol = viol + np.maximum(summary[:, COL["push_peak"]] - push_limit, 0.0) / push_limit
+        viol = viol + np.maximum(q["push_peak"] - push_limit, 0.0) / push_limit
     out = base + PENALTY * viol
     return np.where(np.isfinite(out), out, PENALTY * 100.0)
-
-
-def _metrics_cost(m: dict, cost: str) -> float:
-    ax = m["axes"]
-    st = [a["settling_time_s"] for a in ax.values() if a["reference_mm"] != 0.0]
-    settle = max(st) if st and all(v is not None for v in st) else math.inf
-    if cost == "settle":
-        return settle
-    if cost == "push":
-        peak = max((d["peak_deviation_mm"] for d in m["disturbances"]), default=0.0)
-        return settle + peak / 10.0
-    return math.nan   # ITAE is the batch's figure; simulate's metrics do not carry it
 
 
 def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cost: str = "settle",
@@ -126,7 +139,7 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
         g = np.asarray(x, dtype=float).T
         evaluations[0] += len(g)
         s = batch_simulate(sc, g, plant=search_plant, params=p, controller=controller)
-        return batch_costs(s, sc, cost, **kw)
+        return costs(batch_quantities(s, sc), sc, cost, **kw)
 
     def cb(*_args, **_kw):
         bar.update(1)
@@ -139,10 +152,11 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     best = tuple(float(v) for v in sol.x)
     best_sum = batch_simulate(sc, np.array(best), plant=search_plant, params=p, controller=controller)
     from .design import Gains
-    m = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*best)).metrics()
-    m0 = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*g0)).metrics()
-    c_best = float(batch_costs(best_sum, sc, cost, **kw)[0]) if cost == "itae" else _metrics_cost(m, cost)
-    c_base = float(batch_costs(base_sum, sc, cost, **kw)[0]) if cost == "itae" else _metrics_cost(m0, cost)
+    run = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*best))
+    run0 = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*g0))
+    c_best = float(costs(run_quantities(run), sc, cost, **kw)[0])
+    c_base = float(costs(run_quantities(run0), sc, cost, **kw)[0])
+    m, m0 = run.metrics(), run0.metrics()
     bst = float(np.fmax(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
     return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant)
 
