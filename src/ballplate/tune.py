@@ -61,7 +61,7 @@ def _step_reference(sc: Scenario) -> tuple[float, float]:
 def batch_quantities(summary: np.ndarray, sc: Scenario) -> dict:
     """The figures a cost needs, per batch row (SI; overshoot in %)."""
     xr, yr = _step_reference(sc)
-    settle = np.fmax(summary[:, COL["settling_x"]], summary[:, COL["settling_y"]])
+    settle = np.maximum(summary[:, COL["settling_x"]], summary[:, COL["settling_y"]])
     over = np.zeros(len(summary))
     for ref, col in ((xr, "peak_x"), (yr, "peak_y")):
         if abs(ref) > 0:
@@ -157,7 +157,7 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     c_best = float(costs(run_quantities(run), sc, cost, **kw)[0])
     c_base = float(costs(run_quantities(run0), sc, cost, **kw)[0])
     m, m0 = run.metrics(), run0.metrics()
-    bst = float(np.fmax(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
+    bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
     return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant)
 
 

@@ -1,0 +1,187 @@
+"""Named controllers, identification, design from it, and tuning: checked against the paper's spec,
+the analytic motor, python-control, and an independent re-implementation of the LQR's equations."""
+
+import json
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from ballplate.cli import main
+from ballplate.control import law
+from ballplate.design import Gains, design_loop, Spec
+from ballplate.params import default_params
+from ballplate.sim.controllers import CONTROLLERS, design_controller
+from ballplate.sim.identify import identify_motor, read_step_csv, identify_first_order
+from ballplate.sim.runner import batch_simulate, simulate
+from ballplate.sim.scenario import load_scenario
+from ballplate import paper
+
+P = default_params()
+
+
+def test_paper_controller_is_the_papers_design():
+    d = design_controller("paper", P)
+    for k in ("kp", "ki", "kd"):
+        assert getattr(d.gains.outer, k) == pytest.approx(paper.OUTER[k], rel=2e-3)
+        assert getattr(d.gains.inner, k) == pytest.approx(paper.INNER[k], rel=2e-3)
+    assert d.setpoint_weight == 1.0 and d.outer_filter_n is None
+
+
+@pytest.fixture(scope="module")
+def test1_runs():
+    sc = load_scenario("test1")
+    return {c: simulate(sc, plant="nonlinear", controller=c).metrics() for c in CONTROLLERS}
+
+
+def test_pid_meets_the_papers_spec_without_hunting(test1_runs):
+    # the paper's own outer spec (Mp 5 %, ts 3.5 s) and the issue's ripple bounds, with the datasheet friction
+    assert P.motor.friction_torque > 0
+    for axis in ("x", "y"):
+        a = test1_runs["pid"]["axes"][axis]
+        assert a["settling_time_s"] <= 3.5
+        assert a["overshoot_pct"] <= 5.0
+        assert a["motor_ripple_deg"] <= 0.5
+        assert a["ball_ripple_mm"] <= 0.1
+    # ... where the paper's controller hunts through the friction
+    assert test1_runs["paper"]["axes"]["x"]["motor_ripple_deg"] > 5.0
+
+
+def test_lqr_balances_and_rejects_the_pushes(test1_runs):
+    m = test1_runs["lqr"]
+    assert m["ball_on_plate"] and m["stable"]
+    assert all(d["recovery_time_s"] is not None for d in m["disturbances"])
+    assert m["gains"] is None and m["controller"] == "lqr"
+
+
+def _lqr_reference(c, a, meas, refs):
+    """The LQR's equations written out again with numpy (filter form, integral, feedback, prediction)."""
+    ad, bd, cm, m, k = c["lqr_ad"][a], c["lqr_bd"][a], c["lqr_cm"][a], c["lqr_m"][a], c["lqr_k"][a]
+    xss, uss, kd, w, ts = c["lqr_xss"][a], c["lqr_uss"][a], c["lqr_kd"][a], c["outer_setpoint_weight"], c["sample_time"]
+    xh = np.array([meas[0][0], 0.0, meas[0][1], 0.0, 0.0, 0.0])
+    z, out = 0.0, []
+    for (pos, th), r in zip(meas, refs):
+        xf = xh + m @ (np.array([pos, th]) - cm @ xh)
+        u = uss * r - k[:5] @ (xf[:5] - w * xss * r) - k[5] * z - kd * xf[5]
+        vmax = c["max_voltage"]
+        # clamping anti-windup: the integral holds while the voltage is limited and it would push further
+        held = (u > vmax and -k[5] * (pos - r) > 0) or (u < -vmax and -k[5] * (pos - r) < 0)
+        u = float(np.clip(u, -vmax, vmax))
+        z += 0.0 if held else ts * (pos - r)
+        xh = ad @ xf + bd * u
+        out.append(u)
+    return np.array(out)
+
+
+def test_compiled_lqr_step_matches_its_equations():
+    rec = design_controller("lqr", P).records(load_scenario("test1").controller, P)[0]
+    rng = np.random.default_rng(3)
+    meas = rng.normal(0, [0.002, 0.01], size=(200, 2)).cumsum(axis=0) * 0.05
+    refs = np.where(np.arange(200) < 50, 0.0, 0.02)
+    cs = law.new_state()
+    law.controller_reset(cs, meas[0, 0], 0.0, meas[0, 1], 0.0)
+    got = [law.controller_step(cs, rec, pos, 0.0, th, 0.0, r, 0.0)[0] for (pos, th), r in zip(meas, refs)]
+    want = _lqr_reference(rec, 0, meas, refs)
+    assert np.max(np.abs(np.array(got) - want)) < 1e-9 * max(1.0, np.max(np.abs(want)))
+
+
+def test_lqr_closed_loop_poles_are_python_controls():
+    d = design_controller("lqr", P).lqr[0]
+    n = 5
+    a_aug = np.block([[d["ad"][:n, :n], np.zeros((n, 1))], [1e-3 * d["cm"][:1, :n], np.ones((1, 1))]])
+    b_aug = np.concatenate([d["bd"][:n], [0.0]]).reshape(-1, 1)
+    cl = np.linalg.eigvals(a_aug - b_aug @ d["k"].reshape(1, -1))
+    assert np.allclose(np.sort_complex(cl), np.sort_complex(d["poles"]), atol=1e-8)
+    assert np.all(np.abs(cl) < 1.0)
+
+
+def test_batch_runs_every_controller_as_simulate_does():
+    sc = load_scenario("test1").without_pushes()
+    for c in ("pid", "lqr"):
+        s = batch_simulate(sc, plant="nonlinear", controller=c, duration=6.0)
+        m = simulate(sc, plant="nonlinear", controller=c, duration=6.0).metrics()
+        assert s[0, 2] == pytest.approx(m["axes"]["x"]["settling_time_s"], abs=2e-3)
+    with pytest.raises(Exception, match="no PID gains"):
+        batch_simulate(sc, [1.0, 0.0, 1.0], plant="nonlinear", controller="lqr")
+
+
+def test_second_order_fit_finds_the_motors_two_poles():
+    # eq. (16): theta_dot/V = K_t / ((J s + b)(L s + R) + K_t K_b): both poles, analytically
+    m = P.motor
+    den = [m.rotor_inertia * m.inductance, m.rotor_inertia * m.resistance + m.viscous_damping * m.inductance,
+           m.viscous_damping * m.resistance + m.torque_constant * m.back_emf_constant]
+    poles = np.sort(-np.roots(den).real)
+    r = identify_motor(p=P)
+    assert r["second"]["poles"] == pytest.approx(poles, rel=0.01)
+    assert r["second"]["fit_percent"] > 99.5
+
+
+def test_identify_a_measured_csv_in_other_units(tmp_path):
+    # the exact continuous response of theta/V = K/(s (s + p)) to a 6 V pulse of 0.2 s, sampled
+    k, pole, ts, v, t1 = 1796.0, 61.41, 1e-3, 6.0, 0.2
+    t = np.arange(400) * ts
+    u = np.where(t < t1, v, 0.0)
+    w_inf = k * v / pole
+    on = t < t1
+    w1, th1 = w_inf * (1 - math.exp(-pole * t1)), w_inf * (t1 - (1 - math.exp(-pole * t1)) / pole)
+    angle = np.where(on, w_inf * (t - (1 - np.exp(-pole * t)) / pole),
+                     th1 + w1 / pole * (1 - np.exp(-pole * (t - t1))))
+    f = tmp_path / "step.csv"
+    f.write_text("time [ms],voltage_V,angle_deg\n" + "\n".join(f"{a_*1e3:.6f},{b:.6f},{math.degrees(c):.9f}"
+                                                             for a_, b, c in zip(t, u, angle)))
+    d = read_step_csv(f)
+    fit = identify_first_order(d["u"], d["speed"], ts)
+    assert fit["gain"] == pytest.approx(k, rel=0.02) and fit["pole"] == pytest.approx(pole, rel=0.02)
+
+
+def test_identify_writes_a_snippet_design_uses(tmp_path, capsys):
+    out = tmp_path / "id"
+    assert main(["identify", "motor", "--loaded", "--out", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert (out / "identification.png").stat().st_size > 10_000
+    assert main(["design", "--inner-plant", str(out / "motor.toml"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    tf = ct.tf([res["first"]["gain"]], [1.0, res["first"]["pole"], 0.0])
+    want = design_loop(tf, Spec(5.0, 0.2, 10.0)).gains
+    assert d["inner"]["kp"] == pytest.approx(want.kp, rel=1e-4) and d["inner"]["ki"] == pytest.approx(want.ki, rel=1e-4)
+    assert main(["design", "--inner-plant", "loaded", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["inner"]["kp"] == pytest.approx(want.kp, rel=1e-3)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "test1", "--controller", "lqr", "--gains", "1,0,1"], "--gains"),
+    (["simulate", "test1", "--controller", "fuzzy"], "--controller"),
+    (["identify", "motor", "--csv", "nope.csv"], "--csv"),
+    (["identify", "motor", "--csv", "a.csv", "--loaded"], "--loaded"),
+    (["design", "--inner-plant", "missing.toml"], "missing.toml"),
+    (["tune", "--generations", "0"], "--generations"),
+    (["tune", "--controller", "lqr"], "--controller"),
+])
+def test_bad_controller_inputs_are_one_line(argv, words, capsys):
+    with pytest.raises(SystemExit) if "fuzzy" in argv or argv[-1] == "lqr" else _nothing():
+        assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *a):
+        return False
+
+
+def test_tune_claims_what_simulate_replays(tmp_path, capsys):
+    sc = tmp_path / "short.toml"
+    sc.write_text('name = "short"\nduration = 6.0\n[[reference]]\nt = 0.0\nx = 0.04\ny = 0.0\n')
+    assert main(["tune", "--scenario", str(sc), "--popsize", "3", "--generations", "3", "--json",
+                 "--out", str(tmp_path / "t")]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["cost"] <= r["baseline"]["cost"]
+    g = r["gains"]
+    m = simulate(load_scenario(str(tmp_path / "t" / "tuned.toml")), plant="nonlinear").metrics()
+    assert m["controller"] == "pid"
+    assert m["axes"]["x"]["settling_time_s"] == pytest.approx(r["settling_time_s"], rel=0.02)
+    assert m["gains"]["outer"] == pytest.approx([g["kp"], g["ki"], g["kd"]])
