@@ -291,3 +291,26 @@ def identification_figure(res: dict, path: Path) -> Path:
     a2.set_xlabel("time [s]")
     a2.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def controllers_figure(runs: dict, path: Path) -> Path:
+    """The named controllers on one scenario: ball x and its reference, motor angle θ_x, voltage V_x."""
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    colours = {"paper": "#d62728", "pid": "#1f77b4", "lqr": "#2ca02c"}
+    for i, (name, r) in enumerate(runs.items()):
+        c = colours.get(name, f"C{i}")
+        axs[0].plot(r.t, r.col("x") * 1e3, color=c, lw=1.2, label=name)
+        axs[1].plot(r.t, np.degrees(r.col("theta_x")), color=c, lw=0.9, label=name)
+        axs[2].plot(r.t, r.col("volt_x"), color=c, lw=0.8, label=name)
+    first = next(iter(runs.values()))
+    axs[0].plot(first.t, first.col("x_ref") * 1e3, "k--", lw=1.0, label="x ref")
+    axs[0].set_ylabel("ball x [mm]")
+    axs[1].set_ylabel("motor angle θx [deg]")
+    axs[2].set_ylabel("voltage Vx [V]")
+    axs[2].set_xlabel("time [s]")
+    axs[0].set_title(f"{first.scenario.name} on the {first.plant} plant: the named controllers", fontsize=10)
+    for a in axs:
+        a.grid(alpha=0.3)
+        _mark_pushes(a, first)
+    axs[0].legend(fontsize=8, ncol=4)
+    return _save(fig, path)

@@ -299,6 +299,34 @@ def _step_videos(ctx):
     ctx["videos"] = sorted(Path(p) for p in done)
 
 
+def _step_controllers(ctx):
+    """paper, pid and lqr on test 1 on the multibody plant with the datasheet friction: the table and
+    the figure of the report's controller section."""
+    from ..sim.controllers import CONTROLLERS, design_controller
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    from .figures import controllers_figure
+    import numpy as np
+    p = ctx["params"]
+    sc = load_scenario("test1")
+    runs, rows = {}, {}
+    for name in CONTROLLERS:
+        r = simulate(sc, plant="multibody", params=p, controller=name)
+        m = r.metrics()
+        runs[name] = r
+        ax = m["axes"]["x"]
+        v = np.abs(r.data[:, [9, 10]])
+        rows[name] = {"settling_time_s": ax["settling_time_s"], "overshoot_pct": ax["overshoot_pct"],
+                      "push_peaks_mm": [d["peak_deviation_mm"] for d in m["disturbances"]],
+                      "recovery_s": [d["recovery_time_s"] for d in m["disturbances"]],
+                      "max_voltage_v": m["max_voltage_v"], "rms_voltage_v": float(np.sqrt(np.mean(v**2))),
+                      "motor_ripple_deg": ax["motor_ripple_deg"], "ball_ripple_mm": ax["ball_ripple_mm"],
+                      "ball_on_plate": m["ball_on_plate"], "stability": m["stability"],
+                      "design": design_controller(name, p).describe()}
+    ctx["controllers"] = rows
+    ctx["figures"]["controllers"] = [controllers_figure(runs, ctx["out"] / "controllers_test1_multibody.png")]
+
+
 STEPS = [
     ("parameters and models (§IV-B)", _step_models),
     ("plant validation (Fig. 24)", _step_plant),
@@ -308,6 +336,7 @@ STEPS = [
     ("tests 1-6 on the nonlinear plant", _step_tests_nonlinear),
     ("nonlinear against multibody, friction sensitivity", _step_agreement),
     ("the paper's limits: test 3's reference, test 4 at the edge", _step_limits),
+    ("controllers paper, pid, lqr on the mechanism", _step_controllers),
     ("videos of tests 1-3 and 4-6", _step_videos),
 ]
 
@@ -714,6 +743,31 @@ def _push_summary() -> str:
     return "; ".join(parts)
 
 
+def controllers_section(ctx) -> str:
+    rows = ctx.get("controllers")
+    if not rows:
+        return ""
+    def f(v, fmt="{:.2f}"):
+        return "-" if v is None else fmt.format(v)
+    body = "".join(
+        f"<tr><td><b>{html.escape(n)}</b></td><td>{f(r['settling_time_s'])}</td><td>{f(r['overshoot_pct'], '{:.1f}')}</td>"
+        f"<td>{', '.join(f(v, '{:.1f}') for v in r['push_peaks_mm'])}</td><td>{', '.join(f(v) for v in r['recovery_s'])}</td>"
+        f"<td>{f(r['max_voltage_v'], '{:.1f}')} / {f(r['rms_voltage_v'])}</td><td>{f(r['motor_ripple_deg'])}</td>"
+        f"<td>{f(r['ball_ripple_mm'], '{:.3f}')}</td><td>{html.escape(r['stability'])}</td></tr>" for n, r in rows.items())
+    pid = rows.get("pid", {}).get("design", {})
+    return ("<h2>Controllers on the real mechanism: paper, pid, lqr</h2><p>Test 1 on the multibody plant with "
+            "the datasheet's motor friction. <b>paper</b> is §IV-E exactly; <b>pid</b> is the same pole placement "
+            f"with the inner loop designed on {html.escape(str(pid.get('inner_plant', 'the loaded motor')))}, "
+            f"inner spec {html.escape(str(pid.get('inner_spec', '')))}, outer spec "
+            f"{html.escape(str(pid.get('outer_spec', '')))}, set-point weight 0 and the outer derivative filtered "
+            f"at {f(pid.get('outer_filter_n'), '{:g}')} rad/s; <b>lqr</b> is an LQR with integral action and a "
+            "Kalman filter that also estimates the shaft's friction torque. Ripple: peak to peak over the 2 s "
+            "before the first push.</p><table><tr><th>controller</th><th>settling x [s]</th><th>overshoot x [%]"
+            "</th><th>push peaks [mm]</th><th>recovery [s]</th><th>|V| max / rms [V]</th><th>motor ripple [deg]"
+            "</th><th>ball ripple [mm]</th><th>verdict</th></tr>" + body + "</table>"
+            + "".join(_img(p_, ctx.get("captions", {})) for p_ in ctx["figures"].get("controllers", [])))
+
+
 def write_report(ctx, rows: list[Row]) -> Path:
     out = ctx["out"]
     counts = {}
@@ -732,6 +786,7 @@ def write_report(ctx, rows: list[Row]) -> Path:
     caps = ctx.get("captions", {})
     body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p, caps) for p in ps) for t, ps in sections if ps)
     body += agreement_section(ctx)
+    body += controllers_section(ctx)
     videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="640" preload="none" '
                      f'poster="{html.escape(v.with_suffix(".png").name)}" src="{html.escape(v.name)}"></video>'
                      for v in ctx.get("videos", []))
@@ -789,6 +844,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "failed_steps": [{"step": n, "error": e} for n, e in ctx["failures"]],
                        "plant_agreement": ctx.get("agreement"),
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
+                       "controllers": ctx.get("controllers"),
                        "elapsed_s": ctx["elapsed"], "quick": quick})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
