@@ -74,7 +74,8 @@ def _cmd_design(args) -> int:
     fp = lambda ps: ", ".join(f"{a:.4g}{b:+.4g}j" if b else f"{a:.4g}" for a, b in ps)  # noqa: E731
     # one table per loop, ours beside the paper's: fits 100 columns
     for name, d, ref, spec_paper, plant_paper in (
-            (f"inner (motor: {args.inner_plant})", i, pi, "5 % / 0.2 s", "1796/(s^2+61.41s)"),
+            ("inner (motor)" if args.inner_plant == "paper" else f"inner (motor: {args.inner_plant})", i, pi,
+             "5 % / 0.2 s", "1796/(s^2+61.41s)"),
             ("outer (ball)", o, po, "5 % / 3.5 s", "-1.75119/s^2")):
         plant = (f"{d['plant']['b']:.6g}/(s^2+{d['plant']['a']:.6g}s)" if name.startswith("inner")
                  else f"-{d['plant']['b']:.6g}/s^2")
