@@ -289,10 +289,11 @@ def test_page_knob_moves_the_ball(server, browser):
     page.screenshot(path=str(ARTIFACTS / "hmi.png"))
     # the disturbance switch perturbs it
     page.get_by_test_id("disturbances").click()
-    assert _wait(lambda: httpx.get(server + "/api/state").json()["disturbances"], 3)
+    # (behaviour, not latency: that is `ballplate bench --hmi-browsers`; a loaded machine needs seconds)
+    assert _wait(lambda: httpx.get(server + "/api/state").json()["disturbances"], 10)
     assert _wait(lambda: abs(httpx.get(server + "/api/state").json()["x"] - x_ref) > 2e-3, 8)
     page.get_by_test_id("disturbances").click()
-    assert _wait(lambda: not httpx.get(server + "/api/state").json()["disturbances"], 3)
+    assert _wait(lambda: not httpx.get(server + "/api/state").json()["disturbances"], 10)
     # a bad body from the page's origin is refused too
     r = page.request.post(server + "/api/control", data=json.dumps({"y_ref": 5}),
                           headers={"content-type": "application/json"})
@@ -305,10 +306,8 @@ def test_two_tabs_see_the_same_simulation(server, browser):
     a.goto(server + "/")
     b.goto(server + "/")
     httpx.post(server + "/api/control", json={"y_ref": -0.03})
-    for page in (a, b):
-        page.wait_for_timeout(1000)
-        val = page.get_by_test_id("y-ref").inner_text()
-        assert "-30" in val
+    for page in (a, b):   # each page shows it within a few refreshes (seconds on a loaded machine)
+        assert _wait(lambda: "-30" in page.get_by_test_id("y-ref").inner_text(), 10)
     a.close()
     b.close()
 
@@ -321,7 +320,7 @@ def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
     page.get_by_text("THE BALL LEFT THE PLATE").wait_for(timeout=8000)
     assert not httpx.get(server + "/api/state").json()["ball_on_plate"]
     page.get_by_test_id("reset").click()
-    assert _wait(lambda: httpx.get(server + "/api/state").json()["ball_on_plate"], 3)
+    assert _wait(lambda: httpx.get(server + "/api/state").json()["ball_on_plate"], 10)
     page.get_by_text("t = ").wait_for(timeout=3000)
     page.close()
 
