@@ -1,0 +1,12 @@
+"""Loop analysis of the cascade (§IV-E, §V tests 4-6): margins, Bode, Nyquist, root loci, closed-loop
+poles with the ideal and the actual inner loop, stability maps over the outer gains confirmed by
+nonlinear runs, and the friction limit cycle by a describing function.
+
+Layer: beside ``analysis`` and ``validate``, which it cannot import (independent siblings); it may
+import ``sim`` and everything below."""
+
+from .loops import (LoopSpec, analyse_loops, critical_gains, gain_locus_tf, inner_loop_tf, loop_spec, margins,
+                    outer_loop_tf, outer_plant_tf, root_locus)
+
+__all__ = ["analyse_loops", "critical_gains", "gain_locus_tf", "inner_loop_tf", "loop_spec", "LoopSpec",
+           "margins", "outer_loop_tf", "outer_plant_tf", "root_locus"]
