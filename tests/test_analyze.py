@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from ballplate.analyze.loops import analyse_loops, critical_gains, loop_spec, root_locus
-from ballplate.design import Gains, design_cascade, inner_closed_loop, outer_closed_loop
+from ballplate.analyze.maps import (batch_outcomes, boundary_crossing, labelled_points, max_real_part,
+                                     simulation_params, stability_map)
+from ballplate.design import (Gains, Spec, design_cascade, design_pid_pole_placement,
+                             inner_closed_loop, outer_closed_loop)
 from ballplate.params import default_params
 
 P = default_params()
@@ -95,3 +98,66 @@ def test_critical_gains_from_the_root_locus_match_routh():
     # and python-control's locus at that K_I has a pole pair on the jω axis
     rl = root_locus(spec, "ki", "ideal", gains=[crit["ki"][0]["gain"]])
     assert np.min(np.abs(rl.loci[0].real)) < 1e-6
+
+
+def test_the_grid_evaluation_matches_the_closed_loops_of_design():
+    spec = loop_spec(P, inner_plant=LOADED)
+    rng = np.random.default_rng(3)
+    gains = [Gains(*g) for g in rng.uniform([0.5, 0.0, 0.1], [60, 40, 15], size=(8, 3))] + [TEST4, TEST6]
+    for g in gains:
+        want = max(ct.poles(outer_closed_loop(g, B, inner_closed_loop(GI, LOADED))).real)
+        assert max_real_part(spec, g.kp, g.ki, g.kd, "actual") == pytest.approx(want, rel=1e-6, abs=1e-9)
+        want = max(ct.poles(outer_closed_loop(g, B)).real)
+        assert max_real_part(spec, g.kp, g.ki, g.kd, "ideal") == pytest.approx(want, rel=1e-6, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def maps():
+    spec = loop_spec(P)
+    pts = labelled_points(P, spec)
+    return (stability_map(spec, "kp", "kd", fixed=TEST5.ki, points=pts),
+            stability_map(spec, "ki", "kd", fixed=TEST5.kp, points=pts))
+
+
+def test_the_boundary_is_routh_at_test5(maps):
+    kpkd, kikd = maps
+    # ideal inner loop: critical K_I = b K_P K_D (Routh on s³ + b K_D s² + b K_P s + b K_I)
+    assert boundary_crossing(kikd, "ideal", TEST5.kd) == [pytest.approx(B * TEST5.kp * TEST5.kd, rel=0.05)]
+    assert boundary_crossing(kpkd, "ideal", TEST5.kp, along="y") == [pytest.approx(TEST5.ki / (B * TEST5.kp),
+                                                                                   rel=0.05)]
+    # the actual inner loop's lag moves it a little, to lower K_I
+    (ki_actual,) = boundary_crossing(kikd, "actual", TEST5.kd)
+    assert 0.9 * B * TEST5.kp * TEST5.kd < ki_actual < B * TEST5.kp * TEST5.kd
+
+
+def test_test5_sits_on_the_boundary_and_the_others_inside(maps):
+    for m in maps:
+        t5 = m["points"]["test5"]
+        for inner in ("ideal", "actual"):
+            assert t5[f"boundary_distance_cells_{inner}"] <= 1.0
+    kikd = maps[1]
+    for name in ("design", "test4", "test6"):
+        pt = kikd["points"][name]
+        assert pt["on_slice"]
+        for inner in ("ideal", "actual"):
+            assert pt[f"stable_{inner}"] and pt[f"max_real_part_{inner}"] < 0
+            assert pt[f"boundary_distance_cells_{inner}"] > 1.0
+
+
+def test_the_nonlinear_batch_confirms_inside_and_outside():
+    spec = loop_spec(P)
+    inside, outside = GO, Gains(16.49, 35.0, 0.3)
+    assert max_real_part(spec, *outside.as_tuple(), "actual") > 0.3
+    rows = batch_outcomes(spec, P, [inside.as_tuple(), outside.as_tuple()])
+    assert rows[0]["outcome"] == "settles"
+    assert rows[1]["outcome"] in ("oscillates", "falls")
+
+
+def test_pid_controller_is_the_inner_loop_redesigned_on_the_loaded_motor():
+    spec = loop_spec(P, "pid", loaded_motor=LOADED)
+    want, _ = design_pid_pole_placement(312.07, 38.83, Spec(5.0, 0.2, 10.0))
+    assert spec.inner.as_tuple() == pytest.approx(want.as_tuple(), rel=1e-9)
+    assert spec.outer_setpoint_weight == 0.0 and spec.inner_plant is LOADED
+    # the simulator's controller is rebuilt from the same design
+    from ballplate.control import CascadeGains
+    assert CascadeGains.designed(simulation_params(P, spec)).inner.as_tuple() == pytest.approx(want.as_tuple())

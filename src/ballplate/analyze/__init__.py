@@ -7,6 +7,8 @@ import ``sim`` and everything below."""
 
 from .loops import (LoopSpec, analyse_loops, critical_gains, gain_locus_tf, inner_loop_tf, loop_spec, margins,
                     outer_loop_tf, outer_plant_tf, root_locus)
+from .maps import batch_outcomes, boundary_crossing, confirm_map, max_real_part, stability_map
 
-__all__ = ["analyse_loops", "critical_gains", "gain_locus_tf", "inner_loop_tf", "loop_spec", "LoopSpec",
-           "margins", "outer_loop_tf", "outer_plant_tf", "root_locus"]
+__all__ = ["analyse_loops", "batch_outcomes", "boundary_crossing", "confirm_map", "critical_gains",
+           "gain_locus_tf", "inner_loop_tf", "loop_spec", "LoopSpec", "margins", "max_real_part",
+           "outer_loop_tf", "outer_plant_tf", "root_locus", "stability_map"]
