@@ -7,6 +7,7 @@ import control as ct
 import numpy as np
 import pytest
 
+from ballplate.analyze.limit_cycle import friction_limit_cycle, relay_limit_cycles, simulated_limit_cycle
 from ballplate.analyze.loops import analyse_loops, critical_gains, loop_spec, root_locus
 from ballplate.analyze.maps import (batch_outcomes, boundary_crossing, labelled_points, max_real_part,
                                      simulation_params, stability_map)
@@ -161,3 +162,26 @@ def test_pid_controller_is_the_inner_loop_redesigned_on_the_loaded_motor():
     # the simulator's controller is rebuilt from the same design
     from ballplate.control import CascadeGains
     assert CascadeGains.designed(simulation_params(P, spec)).inner.as_tuple() == pytest.approx(want.as_tuple())
+
+
+def test_relay_describing_function_on_a_textbook_loop():
+    # K/(s(s+1)(s+2)) under relay feedback: phase -180° at ω = sqrt(2), |G| = K/6, so A = 4hK/(6π)
+    h, k = 0.7, 6.0
+    (c,) = relay_limit_cycles(ct.tf([k], [1.0, 3.0, 2.0, 0.0]), h)
+    assert c["omega_rad_s"] == pytest.approx(math.sqrt(2), rel=1e-9)
+    assert c["amplitude"] == pytest.approx(4 * h * k / (6 * math.pi), rel=1e-9)
+    assert c["stable"]
+
+
+def test_describing_function_predicts_the_simulated_hunting():
+    # the paper's controller on the loaded motor with the datasheet's dry friction (test 1)
+    spec = loop_spec(P)
+    m = P.motor
+    pred = friction_limit_cycle(loop_spec(P, inner_plant=LOADED), m.friction_torque, m.resistance,
+                                m.torque_constant)["predicted"]
+    sim = simulated_limit_cycle(P, spec)
+    assert sim["motor_peak_to_peak_deg"] > 5.0           # it hunts
+    assert pred["frequency_hz"] == pytest.approx(sim["frequency_hz"], rel=0.25)
+    assert pred["motor_amplitude_deg"] == pytest.approx(sim["motor_amplitude_deg"], rel=0.25)
+    # without friction there is nothing to predict and nothing to see
+    assert friction_limit_cycle(spec, 0.0, m.resistance, m.torque_constant)["predicted"] is None
