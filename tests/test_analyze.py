@@ -1,6 +1,7 @@
 """``ballplate analyze``: loop margins against python-control on loops built here by hand, analytic
 cases, the stability maps against Routh, the nonlinear batch, the describing function, the CLI."""
 
+import json
 import math
 
 import control as ct
@@ -11,6 +12,7 @@ from ballplate.analyze.limit_cycle import friction_limit_cycle, relay_limit_cycl
 from ballplate.analyze.loops import analyse_loops, critical_gains, loop_spec, root_locus
 from ballplate.analyze.maps import (batch_outcomes, boundary_crossing, labelled_points, max_real_part,
                                      simulation_params, stability_map)
+from ballplate.cli import main
 from ballplate.design import (Gains, Spec, design_cascade, design_pid_pole_placement,
                              inner_closed_loop, outer_closed_loop)
 from ballplate.params import default_params
@@ -185,3 +187,54 @@ def test_describing_function_predicts_the_simulated_hunting():
     assert pred["motor_amplitude_deg"] == pytest.approx(sim["motor_amplitude_deg"], rel=0.25)
     # without friction there is nothing to predict and nothing to see
     assert friction_limit_cycle(spec, 0.0, m.resistance, m.torque_constant)["predicted"] is None
+
+
+def test_cli_json_and_out(tmp_path, capsys):
+    out = tmp_path / "an"
+    rc = main(["analyze", "--json", "--no-batch", "--out", str(out)])
+    text, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "Infinity" not in text and "NaN" not in text
+    d = json.loads(text)
+    for loop in ("inner", "outer"):
+        assert set(d[loop]) >= {"gain_margin_db", "phase_margin_deg", "delay_margin_s", "crossover_rad_s"}
+    assert d["inner"]["gain_margin_db"] is None                   # infinite
+    for k in ("outer_ideal_inner", "outer_actual_inner"):
+        assert {"poles", "max_real_part"} <= set(d[k]) and all(len(z) == 2 for z in d[k]["poles"])
+    sm = d["stability_map"]
+    assert {"maps", "points"} <= set(sm) and all(m["ideal"]["boundary"] and m["actual"]["boundary"] for m in sm["maps"])
+    assert sm["points"]["test5"]["stable_ideal"] is False and sm["points"]["test4"]["stable_actual"] is True
+    assert {"predicted", "simulated"} <= set(d["limit_cycle"])
+    assert sorted(p.name for p in out.iterdir()) == ["analysis.json", "bode.png", "limit_cycle.png", "nyquist.png",
+                                                     "root_locus.png", "stability_map.png"]
+    assert json.loads((out / "analysis.json").read_text()) == d
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--gains", "1,2"], "--gains"),
+    (["--gains", "1,x,3"], "--gains"),
+    (["--ki", "-1"], "--ki"),
+    (["--ki", "abc"], "--ki"),
+    (["--controller", "lqr"], "--controller"),
+    (["--gains", "1,2,3", "--controller", "pid"], "--controller"),
+    (["--inner-plant", "motor"], "--inner-plant"),
+    (["--batch-scenario", "nope"], "--batch-scenario"),
+])
+def test_cli_bad_flags_exit_2_with_one_line(capsys, argv, flag):
+    try:
+        rc = main(["analyze", *argv])
+    except SystemExit as exc:      # argparse's own refusals
+        rc = exc.code
+    _, err = capsys.readouterr()
+    assert rc == 2
+    assert err.startswith("ballplate: error: ") and len(err.strip().splitlines()) == 1, err
+    assert flag in err and "Traceback" not in err
+
+
+def test_cli_out_that_is_a_file(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["analyze", "--no-batch", "--out", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and len(err.strip().splitlines()) == 1
+    assert f.read_text() == "x"
