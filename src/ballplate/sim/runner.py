@@ -267,14 +267,15 @@ def _nan_none(v):
 def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
                    params: Params | None = None, param_sets: list[Params] | None = None,
                    options: ControllerOptions | None = None, duration: float | None = None,
-                   progress: bool = False, controller: str = "paper") -> np.ndarray:
+                   progress: bool = False, controller: "str | ControllerDesign" = "paper") -> np.ndarray:
     """Run the scenario once per gain set and/or parameter set, in parallel, compiled.
 
     Parameters
     ----------
     outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the controller's design (a
         cascade's only: an LQR takes none).
-    controller : a name of ``sim.controllers.CONTROLLERS``; every run gets it designed from ``params``.
+    controller : a name of ``sim.controllers.CONTROLLERS`` (every run gets it designed from ``params``)
+        or a :class:`ControllerDesign`.
     param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
@@ -288,7 +289,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     p = params or default_params()
     check_plant_name(plant, "plant", BATCH_PLANTS)
     opts = _options_for(plant, options or scenario.controller)
-    ctrl = design_controller(controller, p, opts)
+    ctrl = controller if isinstance(controller, ControllerDesign) else design_controller(controller, p, opts)
     if outer_gains is not None and ctrl.law != "cascade":
         raise InputError(f"outer_gains: the {controller} controller has no PID gains (choose paper or pid)")
     default = ctrl.gains.outer.as_tuple() if ctrl.gains is not None else (0.0, 0.0, 0.0)
