@@ -185,3 +185,25 @@ def test_tune_claims_what_simulate_replays(tmp_path, capsys):
     assert m["controller"] == "pid"
     assert m["axes"]["x"]["settling_time_s"] == pytest.approx(r["settling_time_s"], rel=0.02)
     assert m["gains"]["outer"] == pytest.approx([g["kp"], g["ki"], g["kd"]])
+
+
+def test_the_hmi_runs_and_switches_named_controllers():
+    from ballplate.errors import InputError
+    from ballplate.hmi.live import LiveSim
+    sim = LiveSim(P, controller="pid", x_ref=0.03)
+    assert sim.state()["controller"] == "pid"
+    assert sim.state()["kp"] == pytest.approx(design_controller("pid", P).gains.outer.kp)
+    sim.step(3000)
+    assert abs(sim.state()["x"] - 0.03) < 2e-3          # pid brings the ball to 30 mm in 3 s
+    sim.control({"controller": "lqr", "x_ref": -0.02})
+    with pytest.raises(InputError, match="no PID gains"):
+        sim.control({"kp": 10.0})
+    sim.step(4000)
+    s = sim.state()
+    assert s["controller"] == "lqr" and s["ball_on_plate"] and abs(s["x"] + 0.02) < 2e-3
+    with pytest.raises(InputError, match="controller: must be one of"):
+        sim.control({"controller": "fuzzy"})
+    before = sim.state()["controller"]
+    with pytest.raises(InputError):        # all or nothing: a bad gain leaves the controller as it was
+        sim.control({"controller": "paper", "kp": -1.0})
+    assert sim.state()["controller"] == before

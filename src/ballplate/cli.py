@@ -476,7 +476,10 @@ def _cmd_hmi(args) -> int:
     if token is None and not is_loopback(args.host):
         import secrets
         token = secrets.token_urlsafe(18)   # beyond loopback a token is required
-    sim = LiveSim(p, plant=args.plant, **kw)
+    controller = args.controller or (sc.controller_name if args.scenario else "paper")
+    if controller == "lqr":
+        kw.pop("gains", None)       # a scenario's tuned gains belong to its cascade
+    sim = LiveSim(p, plant=args.plant, controller=controller, **kw)
     name = "localhost" if args.host in ("127.0.0.1", "::1") else args.host
     query = f"?token={token}" if token else ""
     if not is_loopback(args.host):
@@ -498,6 +501,9 @@ def _register_hmi(sub) -> None:
     from .plants.registry import LIVE_PLANTS
     sp.add_argument("--plant", choices=LIVE_PLANTS, default="nonlinear")
     sp.add_argument("--scenario", metavar="NAME", help="start from a scenario's reference and gains")
+    from .sim.controllers import CONTROLLER_NAMES
+    sp.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
+                    help="the named controller it starts with (default: the scenario's, else paper)")
     sp.add_argument("--params", metavar="FILE")
     sp.set_defaults(func=_cmd_hmi)
 

@@ -119,3 +119,34 @@ class CascadeController:
     def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
         """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
         return np.array(law.controller_step(self.cs, self._rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))
+
+
+@dataclass
+class RecordController:
+    """Any controller record of ``control.law`` (cascade PID or LQR) stepped from Python, sample by
+    sample: what the HMI runs. ``rec`` is a one-row array of ``law.CONTROLLER_DTYPE``."""
+    rec: np.ndarray
+
+    def __post_init__(self):
+        self.cs = law.new_state()
+
+    @property
+    def record(self):
+        return self.rec[0]
+
+    @property
+    def is_cascade(self) -> bool:
+        return int(self.rec[0]["law"]) == law.CASCADE
+
+    def set_outer_gains(self, g: Gains) -> None:
+        """Change a cascade's outer gains on the fly; the integrators keep their state."""
+        if not self.is_cascade:
+            raise InputError("gains: this controller has no PID gains")
+        self.rec[0]["outer_kp"], self.rec[0]["outer_ki"], self.rec[0]["outer_kd"] = g.as_tuple()
+
+    def reset(self, m) -> None:
+        law.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
+
+    def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
+        """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
+        return np.array(law.controller_step(self.cs, self.rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))

@@ -236,7 +236,8 @@ def _page(sim: LiveSim, ui) -> None:
 def _presets(sim: LiveSim) -> dict:
     """One-click outer gains: the §IV-E design and the tuned gains of tests 4-6 (§V)."""
     from ..paper import TUNED_GAINS
-    d = sim._designed.outer
+    from ..control import CascadeGains
+    d = (sim._designed or CascadeGains.designed(sim.params)).outer   # the running cascade's design
     return {"design": (d.kp, d.ki, d.kd), **{f"test {n[-1]}": g for n, g in TUNED_GAINS.items()}}
 
 

@@ -17,12 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import CascadeController, CascadeGains, ControllerOptions
+from ..control import ControllerOptions, RecordController
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params, limits
 from ..plants import make_plant
 from ..plants.registry import LIVE_PLANTS
+from ..sim.controllers import check_controller_name, design_controller
 from ..sim.metrics import step_info
 
 STEP = 1e-3              # s, the control and plant step
@@ -33,7 +34,7 @@ STEP_MIN = 1e-3          # m: a reference change smaller than the 1 mm settling 
 PUSH_DURATION = 0.1      # s
 DISTURBANCE_PERIOD = 5.0  # s between periodic pushes
 
-CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant")
+CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant", "controller")
 
 
 @dataclass
@@ -47,13 +48,19 @@ class LiveSim:
     """The simulation behind the HMI. Thread-safe: the stepping thread and any number of clients."""
 
     def __init__(self, params: Params | None = None, plant: str = "nonlinear", x_ref: float = 0.0,
-                 y_ref: float = 0.0, gains: Gains | None = None, disturbances: bool = False):
+                 y_ref: float = 0.0, gains: Gains | None = None, disturbances: bool = False,
+                 controller: str = "paper"):
         self.params = params or default_params()
         if plant not in LIVE_PLANTS:
             raise InputError(f"--plant: must be one of {', '.join(LIVE_PLANTS)}, got {plant!r}")
         self._lock = threading.RLock()
-        self._designed = CascadeGains.designed(self.params)
-        self._gains = gains or self._designed.outer
+        self._options = ControllerOptions(sample_time=STEP)
+        self._controller_name = check_controller_name(controller, "--controller")
+        self._design = design_controller(controller, self.params, self._options)
+        if gains is not None and self._design.law != "cascade":
+            raise InputError(f"--gains: the {controller} controller has no PID gains (choose paper or pid)")
+        self._designed = self._design.gains            # the cascade's design (None for the LQR)
+        self._gains = gains or (self._designed.outer if self._designed else Gains(0.0, 0.0, 0.0))
         self._x_ref, self._y_ref = x_ref, y_ref
         self.disturbances = disturbances
         self.paused = False
@@ -67,8 +74,7 @@ class LiveSim:
     def _build(self) -> None:
         self._clock = None
         self.plant = make_plant(self._plant_name, self.params)
-        self.ctrl = CascadeController(CascadeGains(self._gains, self._designed.inner),
-                                      ControllerOptions(sample_time=STEP), self.params)
+        self._make_controller()
         self.m = self.plant.reset()
         self.ctrl.reset(self.m)
         self.t = 0.0
@@ -86,6 +92,10 @@ class LiveSim:
         # the reference is a step from rest if it is away from the centre
         self._stepped = (abs(self._x_ref) >= STEP_MIN, abs(self._y_ref) >= STEP_MIN)
         self._record()
+
+    def _make_controller(self) -> None:
+        d = self._design.with_outer_gains(self._gains) if self._design.law == "cascade" else self._design
+        self.ctrl = RecordController(d.records(self._options, self.params))
 
     def _record(self) -> None:
         ax, ay = self.plant.platform_angles()
@@ -178,6 +188,15 @@ class LiveSim:
                     self._ref_changed_at = self.t
                     self._ref_start = (self.m.x, self.m.y)
                     self._stepped = moved
+            if "controller" in changes and changes["controller"] != self._controller_name:
+                # a new controller takes over from the ball where it is (its memory starts there)
+                self._controller_name = changes["controller"]
+                self._design = design_controller(self._controller_name, self.params, self._options)
+                self._designed = self._design.gains
+                if self._designed is not None:
+                    self._gains = self._designed.outer
+                self._make_controller()
+                self.ctrl.reset(self.m)
             if any(k in changes for k in ("kp", "ki", "kd")):
                 g = self._gains
                 self._gains = Gains(changes.get("kp", g.kp), changes.get("ki", g.ki), changes.get("kd", g.kd))
@@ -206,8 +225,14 @@ class LiveSim:
         for key in ("x_ref", "y_ref"):
             if key in body:
                 out[key] = _number(key, body[key], -half, half, "m (on the plate)")
+        if "controller" in body:
+            out["controller"] = check_controller_name(body["controller"], "controller")
+        law_after = design_controller(out["controller"], self.params, self._options).law if "controller" in out \
+            else self._design.law
         for key in ("kp", "ki", "kd"):
             if key in body:
+                if law_after != "cascade":
+                    raise InputError(f"{key}: the lqr controller has no PID gains (choose controller paper or pid)")
                 out[key] = _number(key, body[key], 0.0, lim.max_gain, "")
         for key in ("disturbances", "pause", "reset"):
             if key in body:
@@ -235,7 +260,7 @@ class LiveSim:
             return {"t": float(self.t), "x": float(self.m.x), "y": float(self.m.y), "x_ref": self._x_ref,
                     "y_ref": self._y_ref, "theta_x": float(self.m.theta_x), "theta_y": float(self.m.theta_y),
                     "alpha_x": float(ax), "alpha_y": float(ay), "volt_x": float(self.u[0]), "volt_y": float(self.u[1]),
-                    "kp": float(g.kp), "ki": float(g.ki), "kd": float(g.kd),
+                    "kp": float(g.kp), "ki": float(g.ki), "kd": float(g.kd), "controller": self._controller_name,
                     "disturbances": self.disturbances, "plant": self._plant_name, "ball_on_plate": self.on_plate,
                     "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes)}
 

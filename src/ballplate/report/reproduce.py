@@ -327,6 +327,35 @@ def _step_controllers(ctx):
     ctx["figures"]["controllers"] = [controllers_figure(runs, ctx["out"] / "controllers_test1_multibody.png")]
 
 
+def _step_analysis(ctx):
+    """``ballplate analyze`` for the paper's controller and for pid: margins, stability maps confirmed
+    by nonlinear runs, the friction limit cycle predicted and simulated."""
+    import control as ct
+    from ..analysis import cascade_max_real_part
+    from ..analyze import analyze, loop_spec, public, summary_text
+    from ..analyze.figures import write_figures
+    from ..sim.identify import loaded_motor_tf
+    p = ctx["params"]
+    k, pole, _ = loaded_motor_tf(p)
+    loaded = ct.tf([k], [1.0, pole, 0.0])
+    texts, docs, figs = {}, {}, []
+    for name in ("paper",) if ctx["quick"] else ("paper", "pid"):   # quick: no pid, no batch runs
+        spec = loop_spec(p, name, loaded_motor=loaded)
+        res = analyze(p, spec, loaded_motor=loaded, batch=(name == "paper" and not ctx["quick"]),
+                      coupled_max_real_part=lambda o, i: cascade_max_real_part(o, i, p))
+        res["controller"], res["inner_plant_name"] = name, "paper" if name == "paper" else "loaded"
+        texts[name], docs[name] = summary_text(res), public(res)
+        folder = ctx["out"] / f"analysis_{name}"
+        folder.mkdir(exist_ok=True)
+        out = [f.rename(f.with_name(f"{name}_{f.name}")) or f.with_name(f"{name}_{f.name}")
+               for f in write_figures(spec, res, folder, limit_cycle_spec=replace(spec, inner_plant=loaded))]
+        figs += [f for f in out if name == "paper" or f.name.endswith(("bode.png", "limit_cycle.png"))]
+        for f in out:
+            ctx.setdefault("captions", {})[f.name] = f"{name} controller: " + f.stem.split("_", 1)[1].replace("_", " ")
+    ctx["analysis"] = {"text": texts, "json": docs}
+    ctx["figures"]["analysis"] = figs
+
+
 STEPS = [
     ("parameters and models (§IV-B)", _step_models),
     ("plant validation (Fig. 24)", _step_plant),
@@ -337,6 +366,7 @@ STEPS = [
     ("nonlinear against multibody, friction sensitivity", _step_agreement),
     ("the paper's limits: test 3's reference, test 4 at the edge", _step_limits),
     ("controllers paper, pid, lqr on the mechanism", _step_controllers),
+    ("loop analysis, stability maps, friction limit cycles", _step_analysis),
     ("videos of tests 1-3 and 4-6", _step_videos),
 ]
 
@@ -787,6 +817,12 @@ def write_report(ctx, rows: list[Row]) -> Path:
     body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p, caps) for p in ps) for t, ps in sections if ps)
     body += agreement_section(ctx)
     body += controllers_section(ctx)
+    if ctx.get("analysis"):
+        body += ("<h2>Loop analysis (ballplate analyze)</h2><p>Margins by python-control; the stability map's "
+                 "boundary from the linearised loop, its points from nonlinear runs; the motors' friction limit "
+                 "cycle predicted by a describing function and simulated.</p>"
+                 + "".join(f"<h3>{html.escape(n)}</h3><pre>{html.escape(t)}</pre>" for n, t in ctx["analysis"]["text"].items())
+                 + "".join(_img(p_, ctx.get("captions", {})) for p_ in figs.get("analysis", [])))
     videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="640" preload="none" '
                      f'poster="{html.escape(v.with_suffix(".png").name)}" src="{html.escape(v.name)}"></video>'
                      for v in ctx.get("videos", []))
@@ -845,6 +881,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "plant_agreement": ctx.get("agreement"),
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
                        "controllers": ctx.get("controllers"),
+                       "analysis": (ctx.get("analysis") or {}).get("json"),
                        "elapsed_s": ctx["elapsed"], "quick": quick})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
