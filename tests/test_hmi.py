@@ -62,7 +62,7 @@ def test_push_and_disturbances_perturb_the_ball():
 def test_gains_reach_the_controller_and_pause_stops_time():
     sim = LiveSim()
     sim.control({"kp": 16.49, "ki": 0.0, "kd": 6.5})
-    assert sim.ctrl.gains.outer.kd == 6.5
+    assert sim.ctrl.record["outer_kd"] == 6.5     # what the compiled step reads
     sim.control({"pause": True})
     t = sim.state()["t"]
     sim.step(100)
