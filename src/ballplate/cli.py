@@ -394,7 +394,7 @@ def _cmd_reproduce(args) -> int:
     p = load_params(args.params)
     with staged(out) as tmp:
         res = reproduce(tmp, params=p, quick=args.quick, progress=not args.no_progress,
-                        video_quality=args.video_quality)
+                        video_quality=args.video_quality, controller=args.controller)
     counts = {}
     for r in res["comparisons"]:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
@@ -415,6 +415,10 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--out", metavar="DIR", default="ballplate-report")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--quick", action="store_true", help="shortened runs and small videos (what CI checks)")
+    from .sim.controllers import CONTROLLER_NAMES
+    sp.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
+                    help="the controller tests 1-6 and the videos run with (default: paper, whose numbers the rows "
+                         "compare with)")
     sp.add_argument("--no-progress", action="store_true")
     sp.add_argument("--video-quality", choices=("normal", "high"), default="normal",
                     help="videos at 640x480 (normal) or 1280x720 (high, slower)")

@@ -198,7 +198,7 @@ def _run_tests(ctx, plant: str):
         sc = load_scenario(name)
         if ctx["quick"]:
             sc = replace(sc, duration=15.0, pushes=sc.pushes[:1])
-        r = simulate(sc, plant=plant, params=ctx["params"])
+        r = simulate(sc, plant=plant, params=ctx["params"], controller=ctx.get("controller", "paper"))
         res[name] = r.metrics()
         fig_no = 28 + int(name[-1])
         path = test_figure(r, ctx["out"] / f"fig{fig_no}_{name}_{plant}.png",
@@ -257,7 +257,7 @@ def _step_agreement(ctx):
 def _render_video(args) -> str:
     """Worker: simulate tests on the multibody plant with capture, render them into one MP4 with the
     test and the clock on every frame, and write its poster (a frame from the first test) beside it."""
-    names, path, quick, fps, size = args
+    names, path, quick, fps, size, controller = args
     import imageio.v2 as imageio
     from ..plants.multibody import MultibodyPlant, render_frames
     from ..sim.runner import simulate
@@ -268,9 +268,9 @@ def _render_video(args) -> str:
         for name in names:
             plant = MultibodyPlant(capture_fps=fps)
             sc = load_scenario(name)
-            simulate(sc, plant=plant, duration=3.0 if quick else None)
+            simulate(sc, plant=plant, duration=3.0 if quick else None, controller=controller)
             for i, frame in enumerate(render_frames(plant, width=size[0], height=size[1], shadows=False,
-                                                    caption=f"{name}, multibody plant")):
+                                                    caption=f"{name}, multibody plant, {controller} controller")):
                 if poster is None and i == min(len(plant.frames) - 1, 2 * fps):
                     poster = frame
                 w.append_data(frame)
@@ -292,7 +292,8 @@ def _step_videos(ctx):
     done = []
     # fresh interpreters: a forked child would inherit this process's OpenGL and thread state
     with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
-        futures = [ex.submit(_render_video, (n, p, ctx["quick"], fps, size)) for n, p in jobs]
+        futures = [ex.submit(_render_video, (n, p, ctx["quick"], fps, size, ctx.get("controller", "paper")))
+                   for n, p in jobs]
         for fut in as_completed(futures):
             done.append(fut.result())
             ctx["tick"]()          # one tick per finished video
@@ -828,13 +829,16 @@ def write_report(ctx, rows: list[Row]) -> Path:
                      for v in ctx.get("videos", []))
     fails = "".join(f"<li><b>{html.escape(n)}</b>: <pre>{html.escape(e)}</pre></li>" for n, e in ctx["failures"])
     disc = "".join("<p>" + re.sub(r"`([^`]+)`", r"<code>\1</code>", p) + "</p>" for p in discussion(ctx) if p)
+    cname = ctx.get("controller", "paper")
+    ran_with = (f"Tests 1-6 and the videos ran with the <b>{html.escape(cname)}</b> controller"
+                + ("." if cname == "paper" else " (not the paper's: the rows show what it changes)."))
     doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>ballplate reproduction report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}}table{{border-collapse:collapse;font-size:13px}}
 td,th{{border:1px solid #bbb;padding:3px 6px;vertical-align:top}}figure{{display:block;margin:10px 0}}img{{max-width:100%}}
 figcaption{{font-size:13px;color:#444}}</style></head><body>
 <h1>ballplate: "Control Design and Simulation of a Ball Balancing Platform System", reproduced</h1>
 <p>Run {time.strftime('%Y-%m-%d %H:%M')}, {ctx['elapsed']:.0f} s{', quick mode (shortened runs)' if ctx['quick'] else ''}.
-Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}.</p>
+Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}. {ran_with}</p>
 {'<h2>Steps that failed</h2><ul>' + fails + '</ul>' if fails else ''}
 <h2>Every printed number beside ours</h2>
 <table><tr><th>quantity</th><th>paper</th><th>ballplate</th><th>unit</th><th>status</th><th>note</th></tr>{table}</table>
@@ -848,8 +852,12 @@ Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}.</p>
 
 
 def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = None, quick: bool = False,
-              progress: bool = True, steps: list | None = None, video_quality: str = "normal") -> dict:
-    """Run every step, write report.html, results.json, the figures and the videos into ``out``."""
+              progress: bool = True, steps: list | None = None, video_quality: str = "normal",
+              controller: str = "paper") -> dict:
+    """Run every step, write report.html, results.json, the figures and the videos into ``out``.
+
+    ``controller``: the named controller tests 1-6 and the videos run with (``paper``: the paper's
+    own, whose numbers the rows compare with; any other shows what it changes, row by row)."""
     from tqdm import tqdm
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -861,7 +869,9 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
     if video_quality not in VIDEO_SIZES:
         from ..errors import InputError
         raise InputError(f"--video-quality: one of {', '.join(VIDEO_SIZES)}, got {video_quality!r}")
+    from ..sim.controllers import check_controller_name
     ctx = {"params": params or default_params(), "out": out, "quick": quick, "figures": {}, "tests": {},
+           "controller": check_controller_name(controller, "--controller"),
            "video_quality": video_quality,
            "failures": [], "tick": lambda: bar.update(1)}
     t0 = time.perf_counter()
@@ -882,7 +892,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
                        "controllers": ctx.get("controllers"),
                        "analysis": (ctx.get("analysis") or {}).get("json"),
-                       "elapsed_s": ctx["elapsed"], "quick": quick})
+                       "elapsed_s": ctx["elapsed"], "quick": quick, "controller": ctx["controller"]})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
     return results
