@@ -325,6 +325,37 @@ class MultibodyPlant:
     def set_reference(self, x: float, y: float) -> None:
         self.reference = (x, y)
 
+    def pose(self, theta: tuple[float, float], tilt: tuple[float, float], ball: tuple[float, float]) -> None:
+        """Put the model in a pose for drawing, kinematics only (no dynamics, nothing integrated):
+        motor angles θ, the joint's angles (α, β), the ball at plate coordinates (m), each coupler
+        pointed from its link's tip to its joint on the plate. Draws another plant's state."""
+        from ..models.constants import ball_height
+        mj, d = self.model, self.data
+        qm_x, qm_y, qt_x, qt_y = self._qadr
+        d.qpos[qm_x], d.qpos[qm_y] = theta
+        d.qpos[qt_x], d.qpos[qt_y] = tilt
+        couplers = []
+        for a in "xy":
+            j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, f"coupler_{a}_ball")
+            q = int(mj.jnt_qposadr[j])
+            d.qpos[q:q + 4] = (1.0, 0.0, 0.0, 0.0)
+            couplers.append((q, mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, f"coupler_{a}"),
+                             mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, f"link_{a}"),
+                             mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, f"attach_{a}")))
+        mujoco.mj_kinematics(mj, d)
+        for q, coupler, link, site in couplers:
+            direction = d.site_xpos[site] - d.xpos[coupler]
+            local = d.xmat[link].reshape(3, 3).T @ direction
+            quat = np.zeros(4)
+            mujoco.mju_quatZ2Vec(quat, local / np.linalg.norm(local))
+            d.qpos[q:q + 4] = quat
+        qa = self.ids.ball_q
+        rp = d.xmat[self.ids.platform].reshape(3, 3)
+        d.qpos[qa:qa + 3] = d.xpos[self.ids.platform] + rp @ np.array([ball[0], ball[1], ball_height(self.params)])
+        d.qpos[qa + 3:qa + 7] = (1.0, 0.0, 0.0, 0.0)
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(mj, d)
+
     def _capture(self) -> None:
         if self.capture_fps > 0 and self.t + 1e-9 >= self._next_frame:
             self.frames.append((self.t, self.data.qpos.copy(), *self.reference))
@@ -378,6 +409,21 @@ def measure_state(mb, idx, xpos, xmat):
 
 
 # --- video ----------------------------------------------------------------------------------------
+def camera() -> "mujoco.MjvCamera":
+    """The videos' view: from the -x, -y corner, 35° above the plate, the whole mechanism in frame."""
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (0.0, 0.0, PIVOT_HEIGHT)
+    cam.distance, cam.azimuth, cam.elevation = 0.55, 135.0, -35.0
+    return cam
+
+
+def mark_reference(model, x: float, y: float) -> None:
+    """Move the red disc that marks the reference on the plate (a site: it changes no dynamics)."""
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ref")
+    model.site_pos[site, 0], model.site_pos[site, 1] = x, y
+
+
 def render_frames(plant: MultibodyPlant, *, width: int = 640, height: int = 480, shadows: bool = True,
                   caption: str | None = None):
     """Yield RGB frames (height x width x 3, uint8) of the captured snapshots, offscreen.
@@ -393,10 +439,7 @@ def render_frames(plant: MultibodyPlant, *, width: int = 640, height: int = 480,
     data = mujoco.MjData(mj)
     site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, "ref")
     z_site = float(mj.site_pos[site, 2])
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (0.0, 0.0, PIVOT_HEIGHT)
-    cam.distance, cam.azimuth, cam.elevation = 0.55, 135.0, -35.0
+    cam = camera()
     with mujoco.Renderer(mj, height=height, width=width) as renderer:
         for t, qpos, xr, yr in plant.frames:
             data.qpos[:] = qpos
