@@ -1,0 +1,426 @@
+"""What the scalar and the vector environment share before anything steps: the options, checked
+(each bad one an :class:`InputError` naming it, in one line), the parameters and their
+randomisation, the thresholds of termination and the spaces derived from the parameters.
+
+Thresholds ("diverged", SI, from :class:`Params`; with a randomisation, the extremes over the
+corners of its ranges):
+
+- motor angle: the linkage's toggle angle (``models.linkage.LinkageGeometry.toggle_angle``, 65.8° for
+  Table I); past it the motor no longer controls the tilt;
+- ball speed: sqrt(2·(g + F_push/m)·D), what gravity and the largest push ``params.limits`` allows
+  could give a ball over the plate's diagonal D;
+- motor speed: twice the no-load speed V_supply/K_b (and K·V/p of eq. 23, whichever is larger).
+
+Observation bounds are twice the thresholds (as Gymnasium's CartPole does), so that the observation
+of the step on which a threshold is crossed still lies in the Box.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control import CascadeGains, ControllerOptions, controller_records
+from ..errors import InputError
+from ..models.constants import ball_height, plant_records
+from ..models.linkage import LinkageGeometry
+from ..params import Params, _short, check_number, default_params, limits, load_params
+from ..plants import check_plant_name
+from ..sim.scenario import Scenario, load_scenario
+from . import kernel as kn
+
+ACTIONS = {"voltage": kn.VOLTAGE, "motor_angle": kn.MOTOR_ANGLE}
+PLANTS = ("linear", "nonlinear", "multibody")
+VECTOR_PLANTS = ("linear", "nonlinear")
+#: (name, unit, meaning) of each observation component, in order
+OBSERVATION = (
+    ("x", "m", "ball position as the sensor reports it (Params.sensor.frame)"),
+    ("y", "m", "ball position as the sensor reports it"),
+    ("vx", "m/s", "velocity estimate: backward difference of x over the last controller sample"),
+    ("vy", "m/s", "velocity estimate of y"),
+    ("alpha", "rad", "plate angle α (tilted by the x motor)"),
+    ("beta", "rad", "plate angle β (tilted by the y motor)"),
+    ("theta_x", "rad", "x motor angle"),
+    ("theta_y", "rad", "y motor angle"),
+    ("omega_x", "rad/s", "x motor speed estimate: backward difference over the last sample"),
+    ("omega_y", "rad/s", "y motor speed estimate"),
+    ("x_ref", "m", "reference x (the scenario's, at the time of the observation)"),
+    ("y_ref", "m", "reference y"),
+)
+RESET_OPTIONS = ("x", "y", "init_range")
+DISTS = ("uniform", "normal")
+# fields whose randomisation changes the geometry's validity or the thresholds: checked on the corners
+_CORNER_FIELDS = {"platform.side", "platform.lever_arm", "platform.pivot_depth", "ball.radius", "ball.mass",
+                  "ball.inertia_factor", "linkage.driving_link", "linkage.coupler", "linkage.max_motor_angle",
+                  "motor.supply_voltage", "motor.back_emf_constant", "identified_motor.gain",
+                  "identified_motor.pole", "environment.gravity"}
+MAX_CORNERS = 256
+
+
+# --- parameters -----------------------------------------------------------------------------------
+def _section_fields(p: Params) -> dict[str, dict[str, Any]]:
+    """section -> {numeric field name -> dataclass field}."""
+    out = {}
+    for sec in fields(p):
+        obj = getattr(p, sec.name)
+        out[sec.name] = {f.name: f for f in fields(obj) if f.name != "name" and f.type not in ("str", str)}
+    return out
+
+
+def _field(p: Params, dotted: Any, where: str):
+    """(section, key, dataclass field) of a dotted parameter name like ``motor.friction_torque``."""
+    secs = _section_fields(p)
+    if not isinstance(dotted, str) or dotted.count(".") != 1:
+        raise InputError(f"{where}: unknown parameter {_short(dotted)}; give section.field, e.g. "
+                         f"motor.friction_torque (sections: {', '.join(secs)})")
+    sec, key = dotted.split(".")
+    if sec not in secs:
+        raise InputError(f"{where}: unknown section {_short(sec)} in {_short(dotted)}; allowed: {', '.join(secs)}")
+    if key not in secs[sec]:
+        what = "is not a number" if key in {f.name for f in fields(getattr(p, sec))} else "is unknown"
+        allowed = ", ".join(secs[sec]) or "none"
+        raise InputError(f"{where}: {_short(dotted)} {what}; the numeric fields of {sec}: {allowed}")
+    return sec, key, secs[sec][key]
+
+
+def params_option(value: Any) -> Params:
+    """``params=``: None (the paper's), a :class:`Params`, a TOML file's path, or a dict of overrides,
+    nested like the TOML file (``{"motor": {"friction_torque": 0.0}}``) or dotted
+    (``{"motor.friction_torque": 0.0}``); validated as ``ballplate params`` files are."""
+    if value is None:
+        return default_params()
+    if isinstance(value, Params):
+        return value
+    if isinstance(value, (str, Path)):
+        return load_params(value)
+    if not isinstance(value, dict):
+        raise InputError(f"params: expected Params, a TOML file or a dict of overrides, got {type(value).__name__}")
+    base = default_params()
+    nested: dict[str, dict[str, Any]] = {}
+    for name, v in value.items():
+        if isinstance(name, str) and "." in name:
+            sec, key, _ = _field(base, name, "params")
+            nested.setdefault(sec, {})[key] = v
+        else:
+            if not isinstance(v, dict):
+                raise InputError(f"params.{_short(name)}: expected a table of fields or a dotted name "
+                                 "like motor.friction_torque")
+            nested.setdefault(name, {}).update(v)
+    return base.with_overrides(nested)
+
+
+@dataclass(frozen=True)
+class _Draw:
+    section: str
+    key: str
+    dist: str
+    a: float        # uniform: low; normal: mean
+    b: float        # uniform: high; normal: std
+    lo: float       # every draw lies in [lo, hi] (normal: clipped)
+    hi: float
+
+
+class Randomizer:
+    """Domain randomisation: ``{"motor.friction_torque": {"dist": "uniform", "low": 0, "high": 0.04},
+    "ball.mass": {"dist": "normal", "mean": 0.033, "std": 0.002}, ...}``, drawn at every reset.
+
+    Uniform draws lie in [low, high]; normal ones are clipped to [low, high] when given, else to the
+    field's own range (``ballplate params``). Every draw is a valid :class:`Params`: the ranges are
+    checked against the field's limits here, and the geometry on every corner of them.
+    """
+
+    def __init__(self, spec: Any, base: Params):
+        self.base = base
+        self.draws: tuple[_Draw, ...] = ()
+        if spec is None or spec == {}:
+            return
+        if not isinstance(spec, dict):
+            raise InputError("randomize: expected a dict {\"section.field\": {\"dist\": \"uniform\", \"low\": .., "
+                             f"\"high\": ..}}, got {type(spec).__name__}")
+        draws = []
+        for name, d in spec.items():
+            sec, key, f = _field(base, name, "randomize")
+            w = f"randomize.{name}"
+            m = f.metadata
+            unit = m["unit"]
+            if not isinstance(d, dict):
+                raise InputError(f"{w}: expected {{\"dist\": \"uniform\", \"low\": .., \"high\": ..}} or "
+                                 f"{{\"dist\": \"normal\", \"mean\": .., \"std\": ..}}")
+            dist = d.get("dist")
+            if dist not in DISTS:
+                raise InputError(f"{w}.dist: must be one of {', '.join(DISTS)}, got {_short(dist)}")
+            allowed = {"uniform": {"dist", "low", "high"}, "normal": {"dist", "mean", "std", "low", "high"}}[dist]
+            for k in d:
+                if k not in allowed:
+                    raise InputError(f"{w}.{_short(k)}: unknown key for a {dist} distribution; allowed: "
+                                     f"{', '.join(sorted(allowed))}")
+
+            def num(k, **kw):
+                return check_number(f"{w}.{k}", d[k], positive=m["positive"], minimum=m["min"], maximum=m["max"],
+                                    unit=unit, **kw)
+            if dist == "uniform":
+                for k in ("low", "high"):
+                    if k not in d:
+                        raise InputError(f"{w}.{k}: missing (a uniform distribution needs low and high, {unit})")
+                lo, hi = num("low"), num("high")
+                a, b = lo, hi
+            else:
+                for k in ("mean", "std"):
+                    if k not in d:
+                        raise InputError(f"{w}.{k}: missing (a normal distribution needs mean and std, {unit})")
+                a = num("mean")
+                b = check_number(f"{w}.std", d["std"], positive=False, minimum=0.0, unit=unit)
+                if "low" not in d and m["min"] is None:
+                    raise InputError(f"{w}.low: needed: {name} has no lower limit to clip a normal draw to")
+                lo = num("low") if "low" in d else float(m["min"])
+                hi = num("high") if "high" in d else float(m["max"])
+            if lo > hi:
+                raise InputError(f"{w}.low: must be <= high ({lo:g} > {hi:g} {unit})")
+            draws.append(_Draw(sec, key, dist, a, b, lo, hi))
+        self.draws = tuple(draws)
+        corner = [d for d in self.draws if f"{d.section}.{d.key}" in _CORNER_FIELDS]
+        if 2 ** len(corner) > MAX_CORNERS:
+            raise InputError(f"randomize: at most {int(math.log2(MAX_CORNERS))} of the geometry and limit fields "
+                             f"at once ({', '.join(sorted(_CORNER_FIELDS))}), got {len(corner)}")
+        self.corners = []
+        for combo in itertools.product(*[(d.lo, d.hi) for d in corner]):
+            ov: dict[str, dict[str, float]] = {}
+            for d, v in zip(corner, combo):
+                ov.setdefault(d.section, {})[d.key] = v
+            try:
+                self.corners.append(base.with_overrides(ov) if ov else base)
+            except InputError as exc:
+                raise InputError(f"randomize: the corner {_corner_text(ov)} of the ranges is no valid platform: "
+                                 f"{exc}") from None
+
+    def __bool__(self) -> bool:
+        return bool(self.draws)
+
+    def draw(self, rng: np.random.Generator) -> Params:
+        """One parameter set (the draws in the order of the spec)."""
+        if not self.draws:
+            return self.base
+        ov: dict[str, dict[str, float]] = {}
+        for d in self.draws:
+            v = rng.uniform(d.a, d.b) if d.dist == "uniform" else rng.normal(d.a, d.b)
+            ov.setdefault(d.section, {})[d.key] = float(min(max(v, d.lo), d.hi))
+        return self.base.with_overrides(ov)
+
+
+def _corner_text(ov: dict) -> str:
+    return ", ".join(f"{s}.{k} = {v:g}" for s, kv in ov.items() for k, v in kv.items())
+
+
+# --- thresholds and bounds ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Envelope:
+    """Thresholds of termination (see the module docstring) and the observation Box, SI."""
+    theta: float          # rad: a motor past it has diverged (the toggle angle)
+    ball_speed: float     # m/s
+    motor_speed: float    # rad/s
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def thresholds(self) -> np.ndarray:
+        th = np.zeros(3)
+        th[kn.TH_THETA], th[kn.TH_SPEED], th[kn.TH_OMEGA] = self.theta, self.ball_speed, self.motor_speed
+        return th
+
+
+def _one_envelope(p: Params) -> tuple[float, ...]:
+    from ..models import eom
+    g = LinkageGeometry.from_params(p)
+    theta = min(g.toggle_angle(), math.pi / 2)
+    grid = np.linspace(-theta, theta, 41)
+    try:
+        planar = float(np.max(np.abs(g.platform_angle(grid))))
+    except ValueError:      # the planar loop cannot close on part of the range (not on Table I's)
+        planar = math.pi / 2
+    rec = plant_records([p])[0]
+    spatial = max((abs(a) for tx in grid[::4] for ty in grid[::4] for a in eom.platform_angles(tx, ty, rec)
+                   if math.isfinite(a)), default=0.0)
+    alpha = max(planar, spatial, p.linkage.driving_link / p.platform.lever_arm * theta)
+    lim = limits(p)
+    diag = p.platform.side * math.sqrt(2.0)
+    speed = math.sqrt(2.0 * (p.environment.gravity + lim.push_force / p.ball.mass) * diag)
+    v = p.motor.supply_voltage
+    omega = 2.0 * max(v / p.motor.back_emf_constant, p.identified_motor.gain * v / p.identified_motor.pole)
+    half = p.platform.side / 2
+    reach = math.sqrt(2.0 * half * half + ball_height(p) ** 2)   # pivot to a ball at a plate corner
+    return theta, speed, omega, reach, alpha, lim.reference
+
+
+def envelope(corners: list[Params]) -> Envelope:
+    """The :class:`Envelope` over parameter sets: the smallest motor-angle threshold, the largest
+    speeds, the largest bounds."""
+    vals = np.array([_one_envelope(p) for p in corners])
+    theta = float(vals[:, 0].min())
+    speed, omega, reach, alpha, ref = (float(v) for v in vals[:, 1:].max(axis=0))
+    high = np.array([2 * reach, 2 * reach, 2 * speed, 2 * speed, 2 * alpha, 2 * alpha, 2 * theta, 2 * theta,
+                     2 * omega, 2 * omega, ref, ref])
+    return Envelope(theta, speed, omega, -high, high)
+
+
+# --- the whole configuration ----------------------------------------------------------------------------
+def _scenario_option(value: Any, p: Params) -> Scenario:
+    if isinstance(value, Scenario):
+        return value
+    if not isinstance(value, (str, Path)):
+        raise InputError(f"scenario: expected a name (test1...test6), a .toml file or a Scenario, "
+                         f"got {type(value).__name__}")
+    return load_scenario(str(value), p)
+
+
+def _choice(where: str, value: Any, allowed) -> Any:
+    if not isinstance(value, str) or value not in allowed:
+        raise InputError(f"{where}: must be one of {', '.join(allowed)}, got {_short(value)}")
+    return value
+
+
+def _whole(where: str, value: Any, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+        raise InputError(f"{where}: must be a whole number from {lo} to {hi}, got {_short(value)}")
+    return int(value)
+
+
+@dataclass
+class EnvConfig:
+    """Everything both environments derive from their keyword arguments (see ``BallPlateEnv``)."""
+    plant: str
+    kind: int                 # plants.compiled kind code (-1: multibody)
+    mode: int                 # kernel.VOLTAGE | kernel.MOTOR_ANGLE
+    action: str
+    params: Params
+    randomizer: Randomizer
+    scenario: Scenario
+    options: ControllerOptions
+    gains: CascadeGains       # the inner loop's gains (designed from ``params``); the outer is the policy
+    frame_skip: int
+    k_end: int                # controller samples until the time limit
+    init_range: float
+    env: Envelope
+    weights: np.ndarray       # kernel.W_*
+    ref_t: np.ndarray
+    ref_x: np.ndarray
+    ref_y: np.ndarray
+    pushes: np.ndarray
+    n_sub: int
+
+    @property
+    def sample_time(self) -> float:
+        return self.options.sample_time
+
+    @property
+    def step_seconds(self) -> float:
+        return self.frame_skip * self.options.sample_time
+
+    @property
+    def action_limit(self) -> float:
+        lim = limits(self.params)
+        return lim.voltage if self.mode == kn.VOLTAGE else lim.motor_angle
+
+    def controller_records(self, params_list: list[Params]) -> np.ndarray:
+        """One controller record per environment: the inner gains designed from the nominal parameters,
+        the voltage and motor-angle limits of each environment's own."""
+        return controller_records([(self.gains, self.options)] * len(params_list), self.params) \
+            if not self.randomizer else _per_env_controller(self.gains, self.options, params_list)
+
+
+def _per_env_controller(gains, opts, params_list):
+    rec = controller_records([(gains, opts)] * len(params_list), params_list[0])
+    rec["max_voltage"] = [p.motor.supply_voltage for p in params_list]
+    rec["max_motor_angle"] = [p.linkage.max_motor_angle for p in params_list]
+    return rec
+
+
+def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "voltage", params: Any = None,
+                 randomize: Any = None, frame_skip: Any = 1, max_episode_seconds: Any = None,
+                 init_range: Any = 0.02, effort_weight: Any = 0.05, fall_penalty: Any = 10.0,
+                 pushes: Any = True, allowed_plants=PLANTS) -> EnvConfig:
+    """Check every option (an :class:`InputError` naming the first bad one) and derive the rest."""
+    mode_name = _choice("action", action, tuple(ACTIONS))
+    p = params_option(params)
+    rnd = Randomizer(randomize, p)
+    sc = _scenario_option(scenario, p)
+    plant = sc.plant if plant is None else plant
+    check_plant_name(plant, "plant", allowed_plants)
+    lim = limits(p)
+    fs = _whole("frame_skip", frame_skip, 1, 10_000)
+    # the actions are bounded on every plant (the Box), and so is the inner loop's output, the
+    # linear plant's too (``simulate`` runs that one unsaturated: eq. 21-24 as they stand)
+    from ..sim.runner import check_budget
+    opts = sc.controller
+    duration = sc.duration if max_episode_seconds is None else check_number(
+        "max_episode_seconds", max_episode_seconds, unit="s", maximum=lim.duration)
+    k_end = check_budget(duration, opts.sample_time, keep_record=False)
+    if k_end < 1:
+        raise InputError(f"max_episode_seconds: shorter than one controller sample ({opts.sample_time:g} s)")
+    init = check_number("init_range", init_range, positive=False, minimum=0.0, maximum=lim.reference, unit="m")
+    wu = check_number("effort_weight", effort_weight, positive=False, minimum=0.0, maximum=1e3)
+    fall = check_number("fall_penalty", fall_penalty, positive=False, minimum=0.0, maximum=1e6)
+    if not isinstance(pushes, bool):
+        raise InputError(f"pushes: expected True or False, got {_short(pushes)}")
+    if plant == "multibody":
+        from ..plants.multibody import TIMESTEP
+        n = opts.sample_time / TIMESTEP
+        if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
+            raise InputError(f"sample_time: the multibody plant steps {TIMESTEP:g} s at a time; the scenario's "
+                             f"{opts.sample_time:g} s is no whole multiple")
+    env = envelope(rnd.corners if rnd else [p])
+    mode = ACTIONS[mode_name]
+    w = np.zeros(4)
+    w[kn.W_EFFORT], w[kn.W_FALL] = wu, fall
+    w[kn.W_ERROR_SCALE] = p.platform.side * math.sqrt(2.0)
+    w[kn.W_ACTION_SCALE] = lim.voltage if mode == kn.VOLTAGE else lim.motor_angle
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    from ..plants import compiled as pc
+    return EnvConfig(plant=plant, kind=pc.KIND_NAMES.get(plant, -1), mode=mode, action=mode_name, params=p,
+                     randomizer=rnd, scenario=sc, options=opts, gains=CascadeGains.designed(p), frame_skip=fs,
+                     k_end=k_end, init_range=init, env=env, weights=w, ref_t=ref_t, ref_x=ref_x, ref_y=ref_y,
+                     pushes=sc.push_array() if pushes else np.zeros((0, 4)), n_sub=pc.substeps(opts.sample_time))
+
+
+def reset_options(options: Any, cfg: EnvConfig, n: int | None = None) -> tuple[Any, Any, float]:
+    """(x, y, init_range) from ``reset(options=...)``: ``x``, ``y`` fix the initial ball position
+    (plate axes, m; a number, or one per environment in the vector env), ``init_range`` changes the
+    half-width of the random square (m) for this reset."""
+    if options is None:
+        return None, None, cfg.init_range
+    if not isinstance(options, dict):
+        raise InputError(f"options: expected a dict with any of {', '.join(RESET_OPTIONS)}, got {type(options).__name__}")
+    for key in options:
+        if key not in RESET_OPTIONS:
+            raise InputError(f"options.{_short(key)}: unknown reset option; allowed: {', '.join(RESET_OPTIONS)}")
+    ref = limits(cfg.params).reference
+
+    def pos(key):
+        if key not in options:
+            return None
+        v = options[key]
+        if n is not None and isinstance(v, (list, tuple, np.ndarray)):
+            a = np.asarray(v, dtype=object).ravel()
+            if a.size != n:
+                raise InputError(f"options.{key}: give one number or {n} (one per environment), got {a.size}")
+            return np.array([check_number(f"options.{key}[{i}]", x, positive=False, minimum=-ref, maximum=ref,
+                                          unit="m") for i, x in enumerate(a)])
+        return check_number(f"options.{key}", v, positive=False, minimum=-ref, maximum=ref, unit="m")
+    x, y = pos("x"), pos("y")
+    init = cfg.init_range
+    if "init_range" in options:
+        init = check_number("options.init_range", options["init_range"], positive=False, minimum=0.0, maximum=ref,
+                            unit="m")
+    return x, y, init
+
+
+def draw_reset(rng: np.random.Generator, cfg: EnvConfig, init_range: float) -> tuple[Params, float, float]:
+    """One environment's reset draws, in a fixed order (parameters in the order of the spec, then x,
+    then y), so that the vector env's environment j and a scalar env seeded alike draw the same."""
+    p = cfg.randomizer.draw(rng)
+    u = rng.uniform(-1.0, 1.0, size=2)   # drawn whatever the range, so that every reset draws alike
+    return p, float(u[0] * init_range), float(u[1] * init_range)

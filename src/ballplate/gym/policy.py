@@ -1,0 +1,147 @@
+"""Policies for ``BallPlate-v0`` and the evaluation that tables them beside the PID controllers.
+
+- :class:`LinearPolicy`: u = W·(φ(o)/σ), clipped to the action's bound; φ the observation in error
+  coordinates (the tracking error in place of the position and the reference), so that the policy's
+  zero is the reference: what ``examples/train_ars.py`` trains by augmented random search.
+- :class:`CascadePolicy`: the paper's cascade PID (Fig. 19, ``control.pid``) acting through the
+  environment, the baseline.
+- :func:`evaluate_policy`: one episode of a scenario from its start, the metrics of
+  ``ballplate simulate --json`` (``sim.runner.run_metrics``) on the recorded samples.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ..control import CascadeGains, ControllerOptions, controller_record, pid
+from ..design import Gains
+from ..errors import InputError
+from ..sim.runner import SimResult, run_metrics
+from .config import OBSERVATION
+from .env import BallPlateEnv
+
+#: the features φ(o) of a linear policy, SI
+FEATURES = ("e_x", "e_y", "vx", "vy", "alpha", "beta", "theta_x", "theta_y", "omega_x", "omega_y")
+_OBS = {name: i for i, (name, _, _) in enumerate(OBSERVATION)}
+
+
+def features(obs: np.ndarray) -> np.ndarray:
+    """φ(o) (:data:`FEATURES`) of one observation (12,) or a batch (N, 12)."""
+    o = np.asarray(obs, dtype=float)
+    e = o[..., [_OBS["x"], _OBS["y"]]] - o[..., [_OBS["x_ref"], _OBS["y_ref"]]]
+    return np.concatenate([e, o[..., _OBS["vx"]:_OBS["omega_y"] + 1]], axis=-1)
+
+
+class LinearPolicy:
+    """u = clip(W·(φ(o)/σ), ±limit): W (2 x 10), σ (10,) the features' scale, SI."""
+
+    def __init__(self, weights, scale, limit: float, *, action: str = "motor_angle", frame_skip: int = 1,
+                 info: dict | None = None):
+        self.weights = np.asarray(weights, dtype=float).reshape(2, len(FEATURES))
+        self.scale = np.asarray(scale, dtype=float).reshape(len(FEATURES))
+        self.limit = float(limit)
+        self.action = action
+        self.frame_skip = int(frame_skip)
+        self.info = dict(info or {})
+        self.name = "linear policy"
+
+    def __call__(self, obs) -> np.ndarray:
+        return np.clip(self.weights @ (features(obs) / self.scale), -self.limit, self.limit)
+
+    @staticmethod
+    def act_batch(obs: np.ndarray, weights: np.ndarray, scale: np.ndarray, limit: float) -> np.ndarray:
+        """Actions (N, 2) of N policies ``weights`` (N, 2, 10) on N observations (N, 12)."""
+        return np.clip(np.einsum("nij,nj->ni", weights, features(obs) / scale), -limit, limit)
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        np.savez(path, weights=self.weights, scale=self.scale, limit=self.limit, action=self.action,
+                 frame_skip=self.frame_skip, features=np.array(FEATURES), **{f"info_{k}": v for k, v in self.info.items()})
+        return path
+
+    @classmethod
+    def load(cls, path) -> "LinearPolicy":
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                if tuple(z["features"]) != FEATURES:
+                    raise InputError(f"policy: {Path(path).name} was trained on other features: {tuple(z['features'])}")
+                info = {k[5:]: z[k].item() if z[k].ndim == 0 else z[k] for k in z.files if k.startswith("info_")}
+                return cls(z["weights"], z["scale"], float(z["limit"]), action=str(z["action"]),
+                           frame_skip=int(z["frame_skip"]), info=info)
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputError(f"policy: cannot read {Path(path).name}: {exc}") from None
+
+
+class CascadePolicy:
+    """The cascade PID of Fig. 19 as a policy: in ``voltage`` mode both loops (the voltages), in
+    ``motor_angle`` mode the outer loop (θ_ref; the environment's inner loop is the same PID).
+    Outer gains: ``gains`` or the §IV-E design."""
+
+    def __init__(self, env: BallPlateEnv, gains: Gains | None = None):
+        cfg = env.cfg
+        designed = CascadeGains.designed(cfg.params)
+        self.gains = CascadeGains(gains or cfg.scenario.gains or designed.outer, designed.inner)
+        self.options: ControllerOptions = cfg.options
+        self._rec = controller_record(self.gains, self.options, cfg.params)
+        self._voltage = cfg.action == "voltage"
+        self.cs = pid.new_state()
+        self.name = "cascade PID"
+
+    def reset(self, obs) -> None:
+        o = np.asarray(obs, dtype=float)
+        pid.controller_reset(self.cs, o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]], o[_OBS["theta_y"]])
+
+    def __call__(self, obs) -> np.ndarray:
+        o = np.asarray(obs, dtype=float)
+        vx, vy, rx, ry = pid.cascade_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
+                                          o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]])
+        return np.array([vx, vy] if self._voltage else [rx, ry])
+
+
+def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = "test1",
+                    *, plant: str = "nonlinear", action: str | None = None, frame_skip: int | None = None,
+                    params: Any = None, **env_kwargs) -> dict:
+    """Run ``policy`` (obs -> action; a ``reset(obs)`` method is called first when it has one) for one
+    episode of ``scenario`` from its start (ball at rest at the centre, its pushes, its duration) and
+    return the metrics ``ballplate simulate --json`` prints for it (``sim.runner.run_metrics``), plus
+    ``controller``, ``action``, ``frame_skip``, ``return`` (the episode's summed reward) and ``end``
+    (the ball and its distance from the reference at the run's last sample, mm).
+
+    ``policy`` may also be a class taking the env (``CascadePolicy``). ``action`` and
+    ``frame_skip`` default to the policy's own (a ``LinearPolicy`` knows them), else "voltage", 1.
+    """
+    action = action or getattr(policy, "action", "voltage")
+    frame_skip = frame_skip or getattr(policy, "frame_skip", 1)
+    env = BallPlateEnv(plant=plant, scenario=scenario, action=action, params=params, frame_skip=frame_skip,
+                       record=True, init_range=0.0, **env_kwargs)
+    if isinstance(policy, type):
+        policy = policy(env)
+    obs, _ = env.reset(options={"x": 0.0, "y": 0.0})
+    if hasattr(policy, "reset"):
+        policy.reset(obs)
+    total, terminated = 0.0, False
+    while True:
+        obs, r, terminated, truncated, _ = env.step(policy(obs))
+        total += r
+        if terminated or truncated:
+            break
+    cfg = env.cfg
+    gains = getattr(policy, "gains", None)
+    if not isinstance(gains, CascadeGains):
+        gains = CascadeGains(Gains(math.nan, math.nan, math.nan), cfg.gains.inner)
+    fell = env.t if terminated else None
+    res = SimResult(cfg.scenario, plant, env.history(), fell, env.plate_position() if terminated else None, gains,
+                    cfg.options)
+    m = run_metrics(res)
+    if not math.isfinite(gains.outer.kp):
+        m["gains"]["outer"] = None
+    last = res.data[-1]
+    m.update({"controller": getattr(policy, "name", type(policy).__name__), "action": action,
+              "frame_skip": frame_skip, "return": total,
+              "end": {"t_s": float(last[0]), "x_mm": float(last[1]) * 1e3, "y_mm": float(last[2]) * 1e3,
+                      "error_mm": float(np.hypot(last[1] - last[3], last[2] - last[4])) * 1e3}})
+    return m
