@@ -8,6 +8,8 @@
   python-control the compiled step, so only its simulation loop is charged.
 - The batch API: many 20 s nonlinear runs with different outer gains, in parallel.
 - The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``.
+- The Gymnasium vector env (``ballplate.gym``): environment steps per second, N platforms at once,
+  random motor-angle actions, the autoresets included.
 """
 
 from __future__ import annotations
@@ -165,8 +167,34 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
             "hmi_knob_latency_median_ms": float(np.median(lat)) * 1e3, "hmi_knob_latency_max_ms": max(lat) * 1e3}
 
 
+def bench_vector_env(p: Params | None = None, n_envs: int = 4096, seconds: float = 3.0, threads: int | None = None,
+                     plant: str = "nonlinear") -> dict:
+    """Steps per second of ``BallPlateVectorEnv`` (``n_envs`` platforms, test 1, ``action="motor_angle"``,
+    one 1 ms controller sample per step): uniformly random actions (the balls fall, so the autoresets
+    are in the count), timed over about ``seconds`` s after a warm-up; ``threads`` as the env's default."""
+    from .gym.vector import BallPlateVectorEnv
+    env = BallPlateVectorEnv(num_envs=n_envs, plant=plant, action="motor_angle", params=p, threads=threads)
+    env.reset(seed=0)
+    lim = env.single_action_space.high
+    acts = np.random.default_rng(0).uniform(-lim, lim, (16, n_envs, 2))
+    for i in range(20):
+        env.step(acts[i % 16])
+    steps, ended = 0, 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for i in range(16):
+            _, _, term, trunc, _ = env.step(acts[i])
+            ended += int(np.count_nonzero(term | trunc))
+        steps += 16
+    dt = time.perf_counter() - t0
+    out = {"envs": n_envs, "threads": env.threads, "steps_per_s": steps * n_envs / dt,
+           "step_s": env.cfg.step_seconds, "episodes_ended": ended, "plant": plant}
+    env.close()
+    return out
+
+
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
-              hmi_seconds: float = 0.0, hmi_browsers: bool = False, progress=None) -> dict:
+              hmi_seconds: float = 0.0, hmi_browsers: bool = False, vector_envs: int = 4096, progress=None) -> dict:
     p = params or default_params()
     sc = load_scenario("test1")
     duration = 20.0
@@ -228,6 +256,17 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     if hmi_browsers:
         say("HMI in three chromium tabs: bytes per tab, real time, knob latency")
         res.update(hmi_in_browsers())
+    if vector_envs > 0:
+        say(f"Gymnasium vector env: {vector_envs} nonlinear platforms, then linear, then one thread")
+        v = bench_vector_env(p, vector_envs)
+        lin = bench_vector_env(p, vector_envs, plant="linear")
+        one = bench_vector_env(p, vector_envs, threads=1)
+        res.update({"vector_env_steps_per_s": v["steps_per_s"], "vector_env_n": v["envs"],
+                    "vector_env_threads": v["threads"], "vector_env_step_s": v["step_s"],
+                    "vector_env_episodes_ended": v["episodes_ended"],
+                    "vector_env_linear_steps_per_s": lin["steps_per_s"],
+                    "vector_env_one_thread_steps_per_s": one["steps_per_s"],
+                    "cores": os.cpu_count()})
     if multibody:
         say("multibody: closed loop against raw mj_step")
         res.update(bench_multibody(p))

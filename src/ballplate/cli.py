@@ -287,8 +287,10 @@ def _cmd_bench(args) -> int:
         raise InputError(f"--batch-runs: must be >= 0, got {args.batch_runs}")
     if args.hmi_seconds < 0:
         raise InputError(f"--hmi-seconds: must be >= 0, got {args.hmi_seconds}")
+    if not 0 <= args.vector_envs <= 1_000_000:
+        raise InputError(f"--vector-envs: must be 0 (skip) to 1000000, got {args.vector_envs}")
     res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
-                    hmi_seconds=args.hmi_seconds, hmi_browsers=args.hmi_browsers,
+                    hmi_seconds=args.hmi_seconds, hmi_browsers=args.hmi_browsers, vector_envs=args.vector_envs,
                     progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True))
     if args.json:
         json.dump(res, sys.stdout, indent=2)
@@ -305,6 +307,11 @@ def _cmd_bench(args) -> int:
     if "batch_runs_per_s" in res:
         print(f"batch: {res['batch_runs']} x {res['simulated_s']:g} s nonlinear runs in {res['batch_s']:.1f} s "
               f"on {res['cores']} cores = {res['batch_runs_per_s']:.0f} runs/s")
+    if "vector_env_steps_per_s" in res:
+        print(f"Gymnasium vector env: {res['vector_env_n']} nonlinear platforms, {res['vector_env_step_s'] * 1e3:g} ms "
+              f"steps: {res['vector_env_steps_per_s']:,.0f} env steps/s on {res['vector_env_threads']} threads "
+              f"({res['vector_env_one_thread_steps_per_s']:,.0f} on one; linear plant "
+              f"{res['vector_env_linear_steps_per_s']:,.0f})")
     if "hmi_realtime_ratio" in res:
         print(f"HMI: simulated time / wall time = {res['hmi_realtime_ratio']:.4f} over {res['hmi_seconds']:.0f} s")
     if "multibody_realtime_factor" in res:
@@ -401,6 +408,8 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--batch-runs", type=int, default=10000, metavar="N")
     sp.add_argument("--no-multibody", action="store_true")
+    sp.add_argument("--vector-envs", type=int, default=4096, metavar="N",
+                    help="platforms in the Gymnasium vector env's steps-per-second figure (0: skip)")
     sp.add_argument("--hmi-browsers", action="store_true",
                     help="also serve the HMI to three chromium tabs: bytes per tab, real time, knob latency")
     sp.add_argument("--hmi-seconds", type=_float("--hmi-seconds"), default=0.0, metavar="S",
