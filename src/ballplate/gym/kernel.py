@@ -139,10 +139,12 @@ def _reset_one(j, kind, s, cs, meas, est, k, p, x0, y0, ref_t, ref_x, ref_y, lo,
 @nb.njit(cache=True, fastmath=FAST, inline="always")
 def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, scenario, n_sub, frame_skip, k_end,
              bounds, obs, reward, terminated, truncated, status, rec, n_rec):
-    """One environment step of environment ``j``: the dynamics of every path, written once. The arrays come in tuples: ``state`` = (s, cs, meas, est, k),
-    ``scenario`` = (ref_t, ref_x, ref_y, pushes), ``bounds`` = (th, w, lo, hi) (thresholds, reward
-    weights, the observation Box); the outputs come one by one (in numba's ``prange`` loops, item
-    stores into arrays unpacked from a tuple were lost).
+    """One environment step of environment ``j``: the dynamics of every path, written once.
+
+    Inputs come in tuples (a call of more than about 28 arguments is not inlined by numba):
+    ``state`` = (s, cs, meas, est, k), ``scenario`` = (ref_t, ref_x, ref_y, pushes), ``bounds`` =
+    (th, w, lo, hi) (thresholds, reward weights, the observation Box); the outputs one by one (in a
+    ``prange`` loop, numba lost item stores into arrays unpacked from a tuple).
 
     With ``reset[j]`` it is reset instead (ball at rest at plate position ``x0[j]``, ``y0[j]``,
     level plate, motors at 0; reward 0, neither terminated nor truncated): the next-step autoreset
