@@ -357,6 +357,33 @@ def _step_analysis(ctx):
     ctx["figures"]["analysis"] = figs
 
 
+def _step_learned(ctx):
+    """A linear policy trained by augmented random search (``gym.ars``) on test 1, beside the named
+    controllers on tests 1-3 (nonlinear plant): what a learned controller does on the same tests."""
+    from ..gym.ars import train
+    from ..gym.policy import evaluate_policy
+    from ..sim.controllers import CONTROLLERS
+    from ..sim.runner import simulate
+    from ..sim.scenario import load_scenario
+    p = ctx["params"]
+    quick = ctx["quick"]          # quick: a few iterations, test 1 only (the path, not the result)
+    policy, info = train(iterations=5 if quick else 60, directions=16, top=8, step=0.05, noise=0.05, seconds=12.0,
+                         frame_skip=10, seed=0, log=lambda *_: None)
+    rows = {}
+    for test in ("test1",) if quick else ("test1", "test2", "test3"):
+        def row(m):
+            ax = m["axes"]
+            err = max(abs(m_) for m_ in (ax["x"]["steady_state_error_mm"], ax["y"]["steady_state_error_mm"]))
+            st = [ax[a]["settling_time_s"] for a in "xy" if ax[a]["reference_mm"]]
+            return {"ball_on_plate": m["ball_on_plate"], "stability": m["stability"],
+                    "settling_s": max(st) if st and None not in st else None, "error_before_push_mm": err,
+                    "push_peaks_mm": [d["peak_deviation_mm"] for d in m["disturbances"]]}
+        rows[test] = {"ars": row(evaluate_policy(policy, test, plant="nonlinear", params=p))}
+        for name in CONTROLLERS:
+            rows[test][name] = row(simulate(load_scenario(test), plant="nonlinear", params=p, controller=name).metrics())
+    ctx["learned"] = {"training": info, "tests": rows}
+
+
 STEPS = [
     ("parameters and models (§IV-B)", _step_models),
     ("plant validation (Fig. 24)", _step_plant),
@@ -368,6 +395,7 @@ STEPS = [
     ("the paper's limits: test 3's reference, test 4 at the edge", _step_limits),
     ("controllers paper, pid, lqr on the mechanism", _step_controllers),
     ("loop analysis, stability maps, friction limit cycles", _step_analysis),
+    ("a learned controller (augmented random search) beside them", _step_learned),
     ("videos of tests 1-3 and 4-6", _step_videos),
 ]
 
@@ -799,6 +827,27 @@ def controllers_section(ctx) -> str:
             + "".join(_img(p_, ctx.get("captions", {})) for p_ in ctx["figures"].get("controllers", [])))
 
 
+def learned_section(ctx) -> str:
+    ld = ctx.get("learned")
+    if not ld:
+        return ""
+    def f(v, fmt="{:.2f}"):
+        return "-" if v is None else fmt.format(v)
+    trs = ""
+    for test, by in ld["tests"].items():
+        for name, r in by.items():
+            trs += (f"<tr><td>{test}</td><td><b>{html.escape(name)}</b></td><td>{r['ball_on_plate']}</td>"
+                    f"<td>{html.escape(r['stability'])}</td><td>{f(r['settling_s'])}</td><td>{f(r['error_before_push_mm'], '{:.2f}')}</td>"
+                    f"<td>{', '.join(f(v, '{:.1f}') for v in r['push_peaks_mm'])}</td></tr>")
+    t = ld["training"]
+    return ("<h2>A learned controller beside them</h2><p>A linear policy of motor-angle references at 100 Hz, trained "
+            f"by augmented random search on test 1 (nonlinear plant, BallPlate-v0's vector environment): "
+            f"{t['iterations']} iterations, {t['env_steps']:,} environment steps, {t['training_s']:.0f} s; "
+            "tests 2 and 3 are new to it. Nonlinear plant, datasheet friction.</p><table><tr><th>test</th>"
+            "<th>controller</th><th>ball on plate</th><th>verdict</th><th>settling [s]</th><th>error before the "
+            "first push [mm]</th><th>push peaks [mm]</th></tr>" + trs + "</table>")
+
+
 def write_report(ctx, rows: list[Row]) -> Path:
     out = ctx["out"]
     counts = {}
@@ -818,6 +867,7 @@ def write_report(ctx, rows: list[Row]) -> Path:
     body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p, caps) for p in ps) for t, ps in sections if ps)
     body += agreement_section(ctx)
     body += controllers_section(ctx)
+    body += learned_section(ctx)
     if ctx.get("analysis"):
         body += ("<h2>Loop analysis (ballplate analyze)</h2><p>Margins by python-control; the stability map's "
                  "boundary from the linearised loop, its points from nonlinear runs; the motors' friction limit "
@@ -892,6 +942,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
                        "controllers": ctx.get("controllers"),
                        "analysis": (ctx.get("analysis") or {}).get("json"),
+                       "learned": ctx.get("learned"),
                        "elapsed_s": ctx["elapsed"], "quick": quick, "controller": ctx["controller"]})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
