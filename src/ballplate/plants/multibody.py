@@ -40,6 +40,12 @@ from ..params import Params, default_params  # noqa: E402
 from .base import Measurement  # noqa: E402
 
 PIVOT_HEIGHT = 0.08   # m, base to universal-joint centre (not in Table I; it changes nothing dynamic)
+# what is drawn but not in Table I (massless or cosmetic), named so the HMI's 3-D view draws the same
+BASE_HALF_SIDE, BASE_THICKNESS = 0.13, 0.01   # m, the base plate
+PEG_RADIUS, PEG_GAP = 0.006, 0.008             # m, the universal joint's post, ending this far below the pivot
+GIMBAL_RADIUS = 0.004                          # m, the universal joint's cross
+HUB_RADIUS = 0.006                             # m, the motor hub (a cylinder as long as it is wide)
+LINK_RADIUS, COUPLER_RADIUS = 0.002, 0.0015    # m, the driving links and couplers (capsules)
 TIMESTEP = 2.5e-4     # s: MuJoCo integrates to first order; at 1 ms its error reaches 0.2 mm on test 3 (0.25 ms: 0.06)
 # equality constraints (the closed loops, the validation's locked motor) close to rigid, like
 # Simscape's ideal joints: with MuJoCo's default impedance the linkage gives way by 0.05° under the
@@ -72,7 +78,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     z_ball = top + b.radius
     i_ball = b.inertia_factor * b.mass * b.radius**2
     frictionloss = m.friction_torque
-    link_r, coup_r = 0.002, 0.0015
+    link_r, coup_r, hub = LINK_RADIUS, COUPLER_RADIUS, HUB_RADIUS
 
     def motor(axis: str) -> str:
         if axis == "x":
@@ -86,7 +92,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
              damping="{m.viscous_damping}" frictionloss="{frictionloss}" {friction}/>
       <geom name="link_{axis}_geom" type="capsule" fromto="0 0 0 {tip}" size="{link_r}" mass="{lk.driving_link_mass}"
             rgba="0.75 0.75 0.8 1" contype="0" conaffinity="0"/>
-      <geom type="cylinder" fromto="{'0 -0.006 0 0 0.006 0' if axis == 'x' else '-0.006 0 0 0.006 0 0'}" size="0.006"
+      <geom type="cylinder" fromto="{f'0 {-hub} 0 0 {hub} 0' if axis == 'x' else f'{-hub} 0 0 {hub} 0 0'}" size="{hub}"
             mass="0" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
       <body name="coupler_{axis}" pos="{tip}">
         <joint name="coupler_{axis}_ball" type="ball" damping="1e-6"/>
@@ -113,12 +119,12 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
   <worldbody>
     <light pos="0.3 -0.3 0.8" dir="-0.3 0.3 -1" diffuse="0.8 0.8 0.8"/>
     <geom name="floor" type="plane" size="0.4 0.4 0.01" material="floor" contype="0" conaffinity="0"/>
-    <geom name="base" type="box" pos="0 0 0.005" size="0.13 0.13 0.005" rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>
-    <geom name="peg" type="cylinder" fromto="0 0 0.01 0 0 {PIVOT_HEIGHT - 0.008}" size="0.006" rgba="0.4 0.4 0.45 1"
+    <geom name="base" type="box" pos="0 0 {BASE_THICKNESS / 2}" size="{BASE_HALF_SIDE} {BASE_HALF_SIDE} {BASE_THICKNESS / 2}" rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>
+    <geom name="peg" type="cylinder" fromto="0 0 {BASE_THICKNESS} 0 0 {PIVOT_HEIGHT - PEG_GAP}" size="{PEG_RADIUS}" rgba="0.4 0.4 0.45 1"
           contype="0" conaffinity="0"/>
     <body name="gimbal" pos="0 0 {PIVOT_HEIGHT}">
       <joint name="tilt_x" type="hinge" axis="0 -1 0" damping="1e-6"/>
-      <geom type="sphere" size="0.004" mass="0.0001" rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
+      <geom type="sphere" size="{GIMBAL_RADIUS}" mass="0.0001" rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0"/>
       <body name="platform">
         <joint name="tilt_y" type="hinge" axis="1 0 0" damping="1e-6"/>
         <geom name="plate" type="box" pos="0 0 {top - t / 2}" size="{half} {half} {t / 2}" mass="{pl.mass}" material="glass"
