@@ -2,6 +2,7 @@
 the page in a real browser (Playwright driving Debian's chromium)."""
 
 import json
+import re
 import math
 import os
 import shutil
@@ -12,11 +13,13 @@ import time
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 
 from ballplate.errors import InputError
-from ballplate.hmi.app import is_loopback, plate_to_world
-from ballplate.hmi.live import LiveSim
+from ballplate.hmi.app import SCOPE_PIXELS, _scope_payload, is_loopback, scope_stride
+from ballplate.hmi.live import HISTORY_DT, HISTORY_S, LiveSim
+from ballplate.hmi.mechanism import mechanism_points, plate_rotation
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
@@ -113,8 +116,59 @@ def test_simulated_time_follows_the_wall_clock():
 def test_loopback_and_plate_geometry():
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0")
-    x, y, z = plate_to_world(0.0, 0.0, 10.0, 0.1, 0.0)   # tilting +x up leans the normal towards -x
+    x, y, z = plate_rotation(0.1, 0.0) @ [0.0, 0.0, 10.0]   # tilting +x up leans the normal towards -x
     assert x < 0 and z == pytest.approx(10 * math.cos(0.1))
+
+
+def test_the_3d_view_draws_the_multibody_mechanism():
+    # the view's joints against MuJoCo's own bodies and sites, at tilted states of a running plant
+    import mujoco
+    from ballplate.plants.multibody import MultibodyPlant
+    plant = MultibodyPlant()
+    m, d = plant.model, plant.data
+
+    def body(n):
+        return d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)]
+    for theta, volts in (((0.35, -0.25), (1.0, -0.5)), ((-0.2, 0.45), (-0.8, 0.3))):
+        plant.reset({"theta_x": theta[0], "theta_y": theta[1], "x": 0.03, "y": -0.02})
+        for _ in range(40):
+            plant.step(volts, (0.0, 0.0), 1e-3)
+        m_ = plant.measure()
+        ax, ay = plant.platform_angles()
+        assert min(abs(ax), abs(ay)) > math.radians(3)          # really tilted, both ways
+        pts = mechanism_points(plant.params, m_.theta_x, m_.theta_y, ax, ay, ball=plant.plate_position())
+        for a in "xy":
+            site = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"attach_{a}")]
+            assert pts[f"shaft_{a}"] == pytest.approx(body(f"link_{a}"), abs=1e-3)
+            assert pts[f"tip_{a}"] == pytest.approx(body(f"coupler_{a}"), abs=1e-3)
+            assert pts[f"attach_{a}"] == pytest.approx(site, abs=1e-3)
+            # ... and the coupler drawn between them is the model's coupler
+            assert float(np.linalg.norm(pts[f"attach_{a}"] - pts[f"tip_{a}"])) == pytest.approx(
+                plant.params.linkage.coupler, abs=1e-3)
+        assert pts["ball"] == pytest.approx(body("ball"), abs=1e-3)
+        assert pts["pivot"] == pytest.approx(body("platform"), abs=1e-6)
+
+
+def test_history_holds_the_longest_span_and_stays_bounded():
+    sim = LiveSim()
+    sim.control({"x_ref": 0.03})
+    sim.step(int(round((HISTORY_S + 8.0) / 1e-3)))
+    h = sim.scope()
+    assert len(h) == sim.history.maxlen and h[-1, 0] - h[0, 0] == pytest.approx(HISTORY_S)
+    sim.step(3000)
+    assert len(sim.scope()) == sim.history.maxlen                 # bounded: old samples leave
+    # what a page is sent: its span, thinned to no more samples than the scope has pixels
+    for span in (5.0, 10.0, 30.0):
+        page = {"t": None, "full": True}
+        p = _scope_payload(sim, page, span, ["a", "b", "c", "d"])
+        t = np.array(p["t"])
+        assert p["reset"] and t[-1] - t[0] == pytest.approx(span, abs=scope_stride(span) * HISTORY_DT)
+        assert len(t) <= SCOPE_PIXELS + 1 and len(t) >= span / HISTORY_DT / scope_stride(span)
+        sim.step(1000)                                           # the stream goes on on the same grid
+        q = _scope_payload(sim, page, span, ["a", "b", "c", "d"])
+        assert not q["reset"] and q["t"][0] > t[-1]
+        dt = np.diff(np.r_[t, q["t"]])
+        assert dt == pytest.approx(scope_stride(span) * HISTORY_DT, abs=1.5e-3)   # times sent to the ms
 
 
 # --- a real server ---------------------------------------------------------------------------------
@@ -128,8 +182,12 @@ def _start_server(*extra, params=None):
     port = _free_port()
     # a plain environment: NiceGUI switches to its own test mode when it sees pytest's variables
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
+    # its output to a file: a pipe nobody reads fills up and then stops the server mid-test
+    ARTIFACTS.mkdir(exist_ok=True)
+    log = open(ARTIFACTS / f"hmi-server-{port}.log", "w")
     proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+                            stdout=log, stderr=subprocess.STDOUT, text=True, env=env)
+    proc.log_path = log.name
     url = f"http://127.0.0.1:{port}"
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -140,7 +198,7 @@ def _start_server(*extra, params=None):
             time.sleep(0.3)
     else:
         proc.kill()
-        pytest.fail("the HMI server did not come up: " + (proc.stdout.read() if proc.stdout else ""))
+        pytest.fail("the HMI server did not come up: " + Path(proc.log_path).read_text())
     return proc, url
 
 
@@ -148,6 +206,7 @@ def _start_server(*extra, params=None):
 def server():
     proc, url = _start_server()
     yield url
+    assert proc.poll() is None, "the HMI server died: " + Path(proc.log_path).read_text()[-2000:]
     proc.terminate()
     proc.wait(timeout=10)
 
@@ -397,5 +456,111 @@ def test_step_metrics_only_for_an_axis_that_stepped():
     assert "settling_time_s" in m["x"] and "settling_time_s" not in m["y"]
     sim.control({"x_ref": 0.0402})        # under the 1 mm band: not a step, the metrics stay
     assert "settling_time_s" in sim.step_metrics()["x"]
-    sim.step(12000)                        # the step's start has left the 10 s history: no metrics
+    sim.step(int(HISTORY_S * 1e3) + 2000)   # the step's start has left the history: no metrics
     assert "settling_time_s" not in sim.step_metrics()["x"]
+
+
+# --- the page under load: three tabs, key bursts, the scopes' controls, names and narrow screens ---
+def _state(server):
+    return httpx.get(server + "/api/state", timeout=30).json()
+
+
+def test_a_typed_gain_arrives_with_three_pages_open(server, browser):
+    # three tabs of one browser share its CPU; before the page paced itself they fell behind, lost
+    # their sockets and reloaded, and what was typed into one of them never arrived
+    httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831})
+    pages = [browser.new_page(viewport={"width": 1400, "height": 900}) for _ in range(3)]
+    for page in pages:
+        page.goto(server + "/")
+    for value, key in ((13.37, "Enter"), (21.234, "Tab")):
+        field = pages[1].get_by_test_id("kp-value")
+        field.click()
+        field.fill(str(value))
+        field.press(key)
+        assert _wait(lambda: _state(server)["kp"] == value, 10), (value, _state(server)["kp"])
+        for page in (pages[0], pages[2]):   # the other pages show it, to their fields' three decimals
+            shown = _wait(lambda: (lambda v: v if abs(float(v or "nan") - value) < 5e-4 else None)(
+                page.get_by_test_id("kp-value").input_value()), 10)
+            assert shown, (value, page.get_by_test_id("kp-value").input_value())
+    for page in pages:
+        page.close()
+
+
+def test_a_burst_of_keys_on_a_knob_loses_none(server, browser):
+    httpx.post(server + "/api/control", json={"reset": True, "kp": 12.0, "x_ref": 0.0})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    for tid, key, step in (("kp", "kp", 0.01), ("x-ref", "x_ref", 1e-3)):
+        knob = page.get_by_test_id(tid)
+        start = _state(server)[key]
+        assert _wait(lambda: abs(float(knob.inner_text()) * (1e-3 if key == "x_ref" else 1.0) - start) < 1e-9, 10)
+        knob.focus()
+        for _ in range(40):
+            page.keyboard.press("ArrowUp")
+        assert _wait(lambda: _state(server)[key] == pytest.approx(start + 40 * step, abs=1e-9), 5), \
+            (tid, start, _state(server)[key])
+        page.wait_for_timeout(700)       # and nothing comes back to undo some of it
+        assert _state(server)[key] == pytest.approx(start + 40 * step, abs=1e-9)
+    page.close()
+    httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "x_ref": 0.0})
+
+
+SCOPE_JS = """() => {
+    const el = document.querySelector('[data-testid="scope"] .nicegui-echart');
+    const o = getElement(el.id.slice(1)).chart.getOption();
+    const d = o.series[0].data;
+    return {n: d.length, first: d.length ? d[0][0] : null, last: d.length ? d[d.length - 1][0] : null,
+            min: o.xAxis[0].min, max: o.xAxis[0].max};
+}"""
+
+
+def test_scopes_freeze_and_span_30_s(server, browser):
+    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.02})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    assert _wait(lambda: (page.evaluate(SCOPE_JS)["last"] or 0) > 1.0, 10)
+    page.get_by_test_id("scope-freeze").click()
+    page.wait_for_timeout(500)                       # what was on the way has arrived
+    before, t0 = page.evaluate(SCOPE_JS), _state(server)["t"]
+    page.wait_for_timeout(1500)
+    assert page.evaluate(SCOPE_JS) == before           # frozen: not one sample more
+    assert _state(server)["t"] > t0 + 1.0             # ... while the simulation runs on
+    # unfrozen: the span is fetched afresh (not all that was missed), and the scope is up to date
+    page.evaluate("""() => { window.fills = []; const append = window.ballplateAppend;
+                             window.ballplateAppend = p => { fills.push(p.reset); return append(p); }; }""")
+    page.get_by_test_id("scope-freeze").click()
+    assert _wait(lambda: page.evaluate(SCOPE_JS)["last"] > _state(server)["t"] - 0.5, 5)
+    assert page.evaluate("() => fills")[0] is True
+    page.get_by_test_id("scope-span").get_by_text("30 s").click()
+    assert _wait(lambda: (lambda s: abs(s["max"] - s["min"] - 30.0) < 1e-9)(page.evaluate(SCOPE_JS)), 5)
+    s = page.evaluate(SCOPE_JS)
+    assert s["max"] == pytest.approx(s["last"], abs=1e-9) and s["first"] >= s["max"] - 30.0
+    assert s["n"] <= SCOPE_PIXELS + 1                 # no more samples than the scope has pixels
+    page.close()
+
+
+def test_every_control_is_named_and_fits_360_px(server, browser):
+    from playwright.sync_api import expect
+    page = browser.new_page(viewport={"width": 360, "height": 800})
+    page.goto(server + "/")
+    page.get_by_test_id("tilt-x5").wait_for()
+    ids = page.evaluate("() => [...document.querySelectorAll('[data-testid]')].map(e => e.dataset.testid)")
+    for tid in ("x-ref", "x-ref-value", "kp", "kp-value", "ki-value", "kd-value", "plant", "pause", "reset", "push",
+                "disturbances", "scene", "scope-freeze", "scope-span", "tilt-x5", "preset-design"):
+        assert tid in ids, tid
+    # every focusable control, whatever made it, has a name a screen reader can say
+    controls = page.locator("button, input:not([type=checkbox]), [role=slider], [role=switch], [role=combobox], "
+                            "[role=img], [role=group]")
+    assert controls.count() >= 25
+    for i in range(controls.count()):
+        expect(controls.nth(i)).to_have_accessible_name(re.compile(r"[A-Za-z]"))
+    # nothing wider than the screen, and every control on it
+    assert page.evaluate("() => document.documentElement.scrollWidth") <= 360
+    for tid in ids:
+        box = page.get_by_test_id(tid).first.bounding_box()
+        assert box and box["x"] >= 0 and box["x"] + box["width"] <= 360, tid
+    # the tilt x5 view says what it does
+    x5 = page.get_by_test_id("tilt-x5")
+    x5.click()
+    page.get_by_text("only approximately attach").wait_for(timeout=3000)
+    page.close()

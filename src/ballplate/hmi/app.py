@@ -9,7 +9,9 @@ Every request passes ``hmi.guard.Guard`` first: Host, Origin, content type, size
 beyond loopback.
 
 No endpoint evaluates or opens anything the request names. Every control of the page has a
-``data-testid``: x-ref, y-ref, kp, ki, kd, disturbances, push, plant, scope, scene.
+``data-testid`` (x-ref, y-ref, kp, ki, kd and their fields x-ref-value ... kd-value, disturbances,
+push, plant, pause, reset, preset-*, scope, scope-freeze, scope-span, scene, tilt-x5) and an
+accessible name.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import math
+import time
 
 import numpy as np
 
@@ -24,10 +27,7 @@ from fastapi import Request  # at module level: the route's annotation is resolv
 from fastapi.responses import JSONResponse
 
 from ..errors import InputError
-from .live import LIVE_PLANTS, PUSH_FORCE, LiveSim
-
-UPDATE_S = 0.04  # page refresh: 25 Hz asked, so that at least 20 Hz arrive
-METRICS_EVERY = 10  # page refreshes between updates of the step-metrics panel
+from .live import HISTORY_DT, LIVE_PLANTS, PUSH_FORCE, LiveSim
 
 
 def is_loopback(host: str) -> bool:
@@ -70,20 +70,32 @@ def _testid(el, name: str):
     return el.props(f'data-testid="{name}"')
 
 
+def _label(el, text: str):
+    """An accessible name for a control that shows no text of its own (a knob, a field, a group)."""
+    return el.props(f'aria-label="{text}"')
+
+
+def _knob_class(ui):
+    class Knob(ui.knob):
+        # the browser's knob keeps the value it was turned to: NiceGUI's default echoes every
+        # change back from the server, and an echo that arrives while keys are still being pressed
+        # resets the knob to an older value (40 quick ArrowUps gave 5-34 steps)
+        LOOPBACK = False
+    return Knob
+
+
 def _page(sim: LiveSim, ui) -> None:
     from ..params import limits
+    from .mechanism import EXAGGERATION, MechanismView
     p = sim.params
     lim = limits(p)                       # the same ranges as the API, the scenarios and the CLI
     half_mm = lim.reference * 1e3
     st = sim.state()
-    ui.page_title("ballplate HMI")
-    with ui.header().classes("items-center gap-4 bg-slate-800 flex-wrap"):
-        ui.label("ballplate - ball-balancing platform").classes("text-lg font-bold")
-        plant = _testid(ui.select(list(LIVE_PLANTS), value=st["plant"], label="plant"), "plant")
-        plant.classes("w-40").props("dark dense options-dense")
-        pause = _testid(ui.button("pause"), "pause")
-        _testid(ui.button("reset", on_click=lambda: sim.control({"reset": True})), "reset")
-        status = ui.label().classes("text-base")
+    Knob = _knob_class(ui)
+    # set while update() writes the simulation's state into this page's controls: a change that
+    # comes from the server is shown, never sent back (it would round the gains to the knobs' step)
+    from_server = [False]
+    touched: dict = {}   # key -> when this page's user last changed it (monotonic s)
 
     def control(**kw):
         try:
@@ -91,146 +103,221 @@ def _page(sim: LiveSim, ui) -> None:
         except InputError as exc:
             ui.notify(str(exc), type="negative")
 
-    def on_plant(e):
-        if e.value != sim.state()["plant"]:
-            control(plant=e.value)
-    plant.on_value_change(on_plant)
+    def user_value(key: str, value) -> None:
+        """A value this page's user set (SI): sent as it is, whatever the simulation has now."""
+        if from_server[0] or value is None:
+            return
+        touched[key] = time.monotonic()
+        control(**{key: value})
 
-    def on_pause():
-        control(pause=not sim.state()["paused"])
-    pause.on_click(on_pause)
+    ui.page_title("ballplate HMI")
+    with ui.header().classes("items-center gap-x-4 gap-y-1 bg-slate-800 flex-wrap px-3 py-2"):
+        ui.label("ballplate - ball-balancing platform").classes("text-lg font-bold")
+        plant = _testid(ui.select(list(LIVE_PLANTS), value=st["plant"], label="plant"), "plant")
+        _label(plant.classes("w-36").props("dark dense options-dense"), "plant model")
+        pause = _label(_testid(ui.button("pause"), "pause"), "pause or resume the simulation")
+        _label(_testid(ui.button("reset", on_click=lambda: control(reset=True)), "reset"), "reset the simulation")
+        status = ui.label().classes("text-base").props('aria-live="polite"')
+
+    plant.on_value_change(lambda e: from_server[0] or e.value == sim.state()["plant"] or control(plant=e.value))
+    pause.on_click(lambda: control(pause=not sim.state()["paused"]))
 
     knobs, fields, editing = {}, {}, set()   # a field being typed into is not overwritten
-    with ui.row().classes("w-full gap-4 items-start flex-wrap"):
-        with ui.card().classes("items-center w-full sm:w-80"):
+
+    def add_control(key: str, label: str, short: str, scale: float, step: float, lo: float, hi: float, fmt: str,
+                    **style):
+        """A knob and a numeric field for ``key`` (shown in SI x ``scale``); ``label`` names both for
+        screen readers, ``short`` is the field's visible label."""
+        with ui.column().classes("items-center gap-1"):
+            k = Knob(round(st[key] * scale, 2), min=lo, max=hi, step=step, show_value=True,
+                     track_color="grey-3", **style)
+            _label(_testid(k, key.replace("_", "-")), label)
+            k.on_value_change(lambda e: user_value(key, e.value / scale))
+            n = ui.number(label=short, value=round(st[key] * scale, 3), min=lo,
+                          max=hi, step=step, format=fmt).classes("w-20").props("dense")
+            _label(_testid(n, key.replace("_", "-") + "-value"), label + ", typed")
+            n.on("focus", lambda e: editing.add(key))
+            n.on("blur", lambda e: editing.discard(key))
+            # the event's own value: what was typed, whatever the server-side copy holds by then
+            n.on("change", lambda e: user_value(key, _typed(e.args, scale)))
+            knobs[key] = (k, scale, step)
+            fields[key] = (n, scale, 0.5 * 10 ** -int(fmt[-2]))   # half the field's last digit
+
+    with ui.row().classes("w-full gap-3 items-start flex-wrap"):
+        with ui.card().classes("items-center w-full sm:w-80 p-3"):
             ui.label("reference [mm]").classes("font-bold")
-            with ui.row():
-                for key, label in (("x_ref", "x"), ("y_ref", "y")):
-                    with ui.column().classes("items-center"):
-                        k = ui.knob(st[key] * 1e3, min=-half_mm, max=half_mm, step=1.0, show_value=True,
-                                    size="90px", track_color="grey-3")
-                        _testid(k, key.replace("_", "-")).props(f'aria-label="{label} reference in mm"')
-                        # a knob moves in 1 mm steps: a difference under half a step is its own rounding
-                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value * 1e-3, control,
-                                                                           tol=0.5e-3))
-                        n = ui.number(label=f"{label} [mm]", value=round(st[key] * 1e3, 2), min=-half_mm, max=half_mm,
-                                      step=0.1, format="%.1f").classes("w-24").props("dense")
-                        _testid(n, key.replace("_", "-") + "-value")
-                        n.on("focus", lambda e, key=key: editing.add(key))
-                        n.on("blur", lambda e, key=key: editing.discard(key))
-                        n.on("change", lambda e, key=key, n=n: n.value is not None and _knob_to_sim(
-                            sim, key, float(n.value) * 1e-3, control))
-                        knobs[key] = (k, 1e3, 1.0)
-                        fields[key] = (n, 1e3, 0.05)
+            with ui.row().classes("gap-4"):
+                for key, axis in (("x_ref", "x"), ("y_ref", "y")):
+                    add_control(key, f"{axis} reference in mm", f"{axis} [mm]", 1e3, 1.0, -half_mm, half_mm, "%.1f",
+                                size="90px")
             ui.label("outer PID gains").classes("font-bold mt-2")
-            with ui.row():
-                for key, step in (("kp", 0.01), ("ki", 0.01), ("kd", 0.01)):
-                    with ui.column().classes("items-center"):
-                        k = ui.knob(round(st[key], 2), min=0.0, max=lim.max_gain, step=step, show_value=True,
-                                    size="70px", color="teal", track_color="grey-3")
-                        _testid(k, key).props(f'aria-label="outer {key.upper()}"')
-                        k.on_value_change(lambda e, key=key: _knob_to_sim(sim, key, e.value, control,
-                                                                           tol=0.5 * step))
-                        n = ui.number(label=key.upper(), value=st[key], min=0.0, max=lim.max_gain, step=0.01,
-                                      format="%.3f").classes("w-20").props("dense")
-                        _testid(n, key + "-value")
-                        n.on("focus", lambda e, key=key: editing.add(key))
-                        n.on("blur", lambda e, key=key: editing.discard(key))
-                        n.on("change", lambda e, key=key, n=n: n.value is not None and _knob_to_sim(
-                            sim, key, float(n.value), control))
-                        knobs[key] = (k, 1.0, step)
-                        fields[key] = (n, 1.0, 5e-4)
+            with ui.row().classes("gap-2"):
+                for key in ("kp", "ki", "kd"):
+                    add_control(key, f"outer {key.upper()}", key.upper(), 1.0, 0.01, 0.0, lim.max_gain, "%.3f",
+                                size="70px", color="teal")
             with ui.row().classes("gap-1"):
                 for label, g in _presets(sim).items():
-                    _testid(ui.button(label, on_click=lambda g=g: control(kp=g[0], ki=g[1], kd=g[2]))
-                            .props("dense flat no-caps size=sm"), "preset-" + label.replace(" ", "-"))
+                    b = ui.button(label, on_click=lambda g=g: control(kp=g[0], ki=g[1], kd=g[2]))
+                    _label(_testid(b.props("dense flat no-caps size=sm"), "preset-" + label.replace(" ", "-")),
+                           f"gains of {label}")
             ui.separator()
             dist = _testid(ui.switch("periodic disturbances", value=st["disturbances"]), "disturbances")
-            dist.on_value_change(lambda e: control(disturbances=bool(e.value)))
+            _label(dist, "periodic disturbances")
+            dist.on_value_change(lambda e: from_server[0] or control(disturbances=bool(e.value)))
             with ui.row().classes("items-center"):
                 direction = ui.select({0: "+x", 90: "+y", 180: "-x", 270: "-y", 45: "+x +y"}, value=180,
                                       label="push towards").classes("w-32")
-                push = _testid(ui.button("push"), "push")
+                _label(direction, "push direction")
+                push = _label(_testid(ui.button("push"), "push"), "push the ball")
 
                 def on_push():
                     a = math.radians(direction.value)
                     control(push={"fx": PUSH_FORCE * math.cos(a), "fy": PUSH_FORCE * math.sin(a)})
                 push.on_click(on_push)
             metrics = ui.label().classes("text-xs whitespace-pre font-mono")
-        with ui.card():
-            scene = _testid(ui.scene(width=340, height=300, grid=False, background_color="#f4f6fa"), "scene")
-            with scene:
-                plate = scene.box(p.platform.side * 1e3, p.platform.side * 1e3, p.platform.thickness * 1e3)
-                plate.material("#7fb8e6", opacity=0.8)
-                ball = scene.sphere(p.ball.radius * 1e3).material("#b8b8c8")
-                ref = scene.cylinder(6, 6, 1).material("#e53935").rotate(math.pi / 2, 0, 0)
-                scene.box(240, 240, 8).move(0, 0, -80).material("#444a55")
-            scene.move_camera(x=-170, y=-210, z=170, look_at_x=0, look_at_y=0, look_at_z=-25)
-        with _testid(ui.column().classes("grow basis-[420px] min-w-[300px] max-w-[600px]"), "scope"):
+        with ui.card().classes("items-center p-2 gap-1"):
+            scene = _testid(ui.scene(width=300, height=270, grid=False, background_color="#f4f6fa", fps=10), "scene")
+            _label(scene, "3-D view of the mechanism").props('role="img"')
+            view = MechanismView(scene, p)
+            # from the +x, -y side and above, like the multibody videos: both links and couplers show
+            scene.move_camera(x=150, y=-165, z=125, look_at_x=15, look_at_y=10, look_at_z=58)
+            x5 = _testid(ui.switch(f"tilt x{EXAGGERATION:g}", value=False), "tilt-x5")
+            _label(x5, f"exaggerate the tilt {EXAGGERATION:g} times")
+            with x5:
+                ui.tooltip(f"plate, ball, reference and motor angles drawn {EXAGGERATION:g} times larger; the "
+                           "couplers are stretched to meet the plate, so the linkage only approximately closes")
+            ui.label().classes("text-xs text-gray-600 max-w-[290px] text-center").bind_text_from(
+                x5, "value", lambda on: (f"angles x{EXAGGERATION:g}: the couplers only approximately attach"
+                                         if on else "the mechanism as the multibody model builds it"))
+        with _testid(ui.column().classes("grow basis-[320px] min-w-0 max-w-[600px] gap-1"), "scope"):
+            with ui.row().classes("items-center gap-3"):
+                freeze = _label(_testid(ui.switch("freeze", value=False), "scope-freeze"), "freeze the scopes")
+                span = ui.toggle({s_: f"{s_:g} s" for s_ in SPANS}, value=DEFAULT_SPAN).props("dense no-caps")
+                _label(_testid(span, "scope-span"), "time span of the scopes").props('role="group"')
             charts = [_chart(ui, "ball position [mm]", ["x", "x ref", "y", "y ref"]),
                       _chart(ui, "motor angle [deg]", ["θx", "θy"]),
                       _chart(ui, "platform tilt [deg]", ["αx", "αy"]),
                       _chart(ui, "motor voltage [V]", ["Vx", "Vy"])]
 
-    h_ball = (p.platform.thickness / 2 + p.ball.radius) * 1e3
-    sent, first, ticks = {"t": None}, [True], [0]
+    # what this page's scopes hold: the newest time sent, and whether they must be filled afresh
+    scope = {"t": None, "full": True, "last": -math.inf}
+    # unfrozen, or another span: the span afresh (less than all that was missed, after a long freeze)
+    freeze.on_value_change(lambda e: scope.update(full=True))
+    span.on_value_change(lambda e: scope.update(full=True))
     ui.add_body_html(APPEND_JS)
+    next_metrics = [0.0]
 
-    def update():
+    def show(el, value):
+        from_server[0] = True
+        try:
+            el.set_value(value)
+        finally:
+            from_server[0] = False
+
+    async def update():
         s = sim.state()
         status.set_text(
             (f"t = {s['t']:.2f} s" + ("  (paused)" if s["paused"] else "")) if s["ball_on_plate"]
             else f"THE BALL LEFT THE PLATE at t = {s['fell_at']:.2f} s - press reset")
         status.classes(replace="text-base text-red-300 font-bold" if not s["ball_on_plate"] else "text-base")
         pause.set_text("resume" if s["paused"] else "pause")
+        now = time.monotonic()
         for key, (k, scale, step) in knobs.items():   # another tab or the API may have changed it
-            if abs(k.value - s[key] * scale) > 0.5 * step:
-                k.set_value(round(s[key] * scale, 2))
+            # ... but not a knob this page's user is turning: their keys may still be on the way
+            if now - touched.get(key, -math.inf) > TOUCH_HOLD_S and abs(k.value - s[key] * scale) > 0.5 * step:
+                show(k, round(s[key] * scale, 2))
         for key, (n, scale, tol) in fields.items():
             if key not in editing and (n.value is None or abs(float(n.value) - s[key] * scale) > tol):
-                n.set_value(round(s[key] * scale, 3))
+                show(n, round(s[key] * scale, 3))
         if dist.value != s["disturbances"]:
-            dist.set_value(s["disturbances"])
+            show(dist, s["disturbances"])
         if plant.value != s["plant"]:
-            plant.set_value(s["plant"])
-        ax, ay = s["alpha_x"], s["alpha_y"]
-        plate.rotate(ay, -ax, 0)
-        # the ball and the reference ride on the tilted plate
-        for obj, px, py, z in ((ball, s["x"] * 1e3, s["y"] * 1e3, h_ball),
-                               (ref, s["x_ref"] * 1e3, s["y_ref"] * 1e3, p.platform.thickness * 500 + 0.6)):
-            obj.move(*plate_to_world(px, py, z, ax, ay))
-        ball.visible(s["ball_on_plate"])
-        # the scopes get only the samples they have not seen (the browser keeps the last 10 s)
-        h = sim.scope(since=sent["t"])
-        reset = len(h) > 0 and sent["t"] is not None and h[-1, 0] < sent["t"]
-        if reset:
-            h = sim.scope()
-        new = h
-        if len(new):
-            sent["t"] = float(new[-1, 0])
-            deg = 180 / math.pi
-            cols = [[new[:, 1] * 1e3, new[:, 3] * 1e3, new[:, 2] * 1e3, new[:, 4] * 1e3],
-                    [new[:, 5] * deg, new[:, 6] * deg], [new[:, 7] * deg, new[:, 8] * deg], [new[:, 9], new[:, 10]]]
-            payload = {"ids": [c.id for c in charts], "t": new[:, 0].round(3).tolist(), "now": sent["t"],
-                       "reset": bool(reset or first[0]), "span": HISTORY_SPAN,
-                       "series": [[np.round(c, 3).tolist() for c in chart] for chart in cols]}
-            first[0] = False
-            ui.run_javascript(f"ballplateAppend({json.dumps(payload)})")
-        ticks[0] += 1
-        if ticks[0] % METRICS_EVERY:       # the metrics panel is read, not watched: a few times a second
+            show(plant, s["plant"])
+        view.update(s, EXAGGERATION if x5.value else 1.0)
+        if now >= next_metrics[0]:       # the metrics panel is read, not watched: a few times a second
+            next_metrics[0] = now + METRICS_S
+            metrics.set_text(_metrics_text(sim.step_metrics()))
+        if freeze.value or now - scope["last"] < SCOPE_S:
             return
-        m = sim.step_metrics()
-        lines = []
-        for axis in ("x", "y"):
-            a = m[axis]
-            lines.append(f"{axis}  error {a['error_mm']:+6.2f} mm")
-            if "settling_time_s" in a:
-                ts_ = "-" if a["settling_time_s"] is None else f"{a['settling_time_s']:.2f} s"
-                lines.append(f"   rise {a['rise_time_s']:.2f} s, settling {ts_}")
-                lines.append(f"   overshoot {a['overshoot_pct']:.1f} %")
-        metrics.set_text("step since the last reference change\n" + "\n".join(lines))
+        payload = _scope_payload(sim, scope, float(span.value), [c.id for c in charts])
+        if payload is None:
+            return
+        scope["last"] = now
+        try:
+            # waiting for the browser to have drawn it paces this page's updates to what its browser
+            # keeps up with: a tab starved of CPU gets fewer updates, not a queue that grows until
+            # its socket times out and the page reloads (losing what was being typed)
+            await ui.run_javascript(f"ballplateAppend({json.dumps(payload, separators=(',', ':'))})",
+                                    timeout=SCOPE_ACK_S)
+        except TimeoutError:   # a browser that slow is not waited for any longer; it has the data
+            pass
 
     ui.timer(UPDATE_S, update)
+
+
+UPDATE_S = 0.04      # s, page refresh: 25 Hz asked, so that at least 20 Hz arrive
+METRICS_S = 0.4      # s between refreshes of the step-metrics panel
+SCOPE_S = 0.1        # s between scope redraws: 10 Hz moves a 5-30 s trace smoothly enough
+SCOPE_ACK_S = 5.0    # s to wait for a browser to draw a scope update before sending the next
+TOUCH_HOLD_S = 0.5   # s after a user's change during which the page does not overwrite that knob
+RECONNECT_S = 10.0   # s NiceGUI keeps a disconnected page's state (its default: 3 s)
+SPANS = (5.0, 10.0, 30.0)   # s the scopes can show (LiveSim keeps the longest)
+DEFAULT_SPAN = 10.0
+SCOPE_PIXELS = 600   # the widest the scope column gets (max-w-[600px]): no more samples than that per span
+
+
+def _typed(args, scale: float):
+    """The number a field's change event carries (a string as typed, or a list holding it), in SI;
+    None for an empty or unreadable field."""
+    if isinstance(args, list):
+        args = args[0] if args else None
+    try:
+        v = float(args)
+    except (TypeError, ValueError):
+        return None
+    return v / scale if math.isfinite(v) else None
+
+
+def _metrics_text(m: dict) -> str:
+    lines = []
+    for axis in ("x", "y"):
+        a = m[axis]
+        lines.append(f"{axis}  error {a['error_mm']:+6.2f} mm")
+        if "settling_time_s" in a:
+            ts_ = "-" if a["settling_time_s"] is None else f"{a['settling_time_s']:.2f} s"
+            lines.append(f"   rise {a['rise_time_s']:.2f} s, settling {ts_}")
+            lines.append(f"   overshoot {a['overshoot_pct']:.1f} %")
+    return "step since the last reference change\n" + "\n".join(lines)
+
+
+def scope_stride(span: float) -> int:
+    """Keep every n-th history sample so that a span holds no more samples than SCOPE_PIXELS."""
+    return max(1, math.ceil(span / (SCOPE_PIXELS * HISTORY_DT)))
+
+
+def _scope_payload(sim: LiveSim, scope: dict, span: float, ids: list) -> dict | None:
+    """The scope samples a page has not been sent yet (all of the span when it must start afresh:
+    first load, unfreeze, a new span, a reset), thinned to the span's stride; None if there are none."""
+    since = None if scope["full"] else scope["t"]
+    h = sim.scope(since=since)
+    reset = scope["full"] or (len(h) > 0 and since is not None and h[-1, 0] < since)
+    if reset and len(h):
+        h = h[h[:, 0] >= h[-1, 0] - span]
+    if not len(h):
+        return None
+    stride = scope_stride(span)
+    if stride > 1:   # on the history's own time grid, so that a stream and a full fetch pick the same samples
+        k = np.round(h[:, 0] / HISTORY_DT)
+        h = h[(k % stride == 0) | (np.abs(h[:, 0] - k * HISTORY_DT) > 1e-9)]   # off the grid: where it fell
+        if not len(h):
+            return None
+    scope.update(t=float(h[-1, 0]), full=False)
+    deg = 180 / math.pi
+    cols = [[h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3],
+            [h[:, 5] * deg, h[:, 6] * deg], [h[:, 7] * deg, h[:, 8] * deg], [h[:, 9], h[:, 10]]]
+    # 1 µm, 0.001°, 1 mV: the scopes scale their y axes to the data, so a coarser rounding shows as steps
+    return {"ids": ids, "t": h[:, 0].round(3).tolist(), "now": float(h[-1, 0]), "reset": bool(reset),
+            "span": span, "series": [[np.round(c, 3).tolist() for c in chart] for chart in cols]}
 
 
 def _presets(sim: LiveSim) -> dict:
@@ -240,59 +327,47 @@ def _presets(sim: LiveSim) -> dict:
     return {"design": (d.kp, d.ki, d.kd), **{f"test {n[-1]}": g for n, g in TUNED_GAINS.items()}}
 
 
-def plate_to_world(px: float, py: float, pz: float, ax: float, ay: float) -> tuple[float, float, float]:
-    """A point given in plate coordinates, in world axes: R = Ry(-α_x)·Rx(α_y) (the universal joint
-    turns α_x about -y outside α_y about x, as in the multibody model)."""
-    y1 = py * math.cos(ay) - pz * math.sin(ay)
-    z1 = py * math.sin(ay) + pz * math.cos(ay)
-    return (px * math.cos(ax) - z1 * math.sin(ax), y1, px * math.sin(ax) + z1 * math.cos(ax))
-
-
-def _knob_to_sim(sim: LiveSim, key: str, value: float, control, tol: float = 1e-9) -> None:
-    """Send a control's value unless the simulation already has it to within ``tol``: a knob shows
-    the state rounded to its step, and echoing that rounding back would rewrite the controller."""
-    if abs(sim.state()[key] - value) > tol:
-        control(**{key: value})
-
-
 # x blue, y green; a reference is its axis's colour, lighter and dashed (so it reads apart in the legend)
 COLOURS = {"x": "#1f77b4", "x ref": "#7fb3d9", "y": "#2ca02c", "y ref": "#8fd18f", "θx": "#1f77b4",
            "θy": "#2ca02c", "Vx": "#1f77b4", "Vy": "#2ca02c", "αx": "#1f77b4", "αy": "#2ca02c"}
 
 
 def _chart(ui, title: str, names: list[str]):
-    series = [{"name": n, "type": "line", "showSymbol": False, "data": [],
+    series = [{"name": n, "type": "line", "showSymbol": False, "data": [], "silent": True,
                "lineStyle": {"type": "dashed" if "ref" in n else "solid", "width": 2.0 if "ref" in n else 1.5},
                "itemStyle": {"color": COLOURS.get(n)}, "color": COLOURS.get(n)} for n in names]
-    return ui.echart({
-        "animation": False, "title": {"text": title, "textStyle": {"fontSize": 12}},
+    chart = ui.echart({
+        "animation": False, "title": {"text": title, "left": 40, "textStyle": {"fontSize": 12}},
         "legend": {"top": 0, "right": 0, "itemWidth": 14, "textStyle": {"fontSize": 10}},
         "grid": {"left": 45, "right": 10, "top": 30, "bottom": 38},
-        "xAxis": {"type": "value", "min": -HISTORY_SPAN, "max": 0, "name": "time [s]", "nameLocation": "middle",
-                  "nameGap": 22},
+        # the axis is the span exactly; its ends are not whole seconds, so they get no label
+        "xAxis": {"type": "value", "min": -DEFAULT_SPAN, "max": 0, "name": "time [s]", "nameLocation": "middle",
+                  "nameGap": 22, "axisLabel": {"showMinLabel": False, "showMaxLabel": False}},
         "yAxis": {"type": "value", "scale": True},
         "series": series}).classes("w-full h-44")
+    return _label(chart, f"scope: {title}").props('role="img"')
 
 
-HISTORY_SPAN = 10.0  # s shown by the scopes
-# appends the new samples to each scope in the browser and drops what is older than the span
+# appends the new samples to each scope in the browser and drops what is older than the span; the
+# samples live here, not in the chart (reading them back with getOption copies every one of them)
 APPEND_JS = """<script>
+window.ballplateScopes = {};
 function ballplateAppend(p) {
   p.ids.forEach((id, i) => {
     const el = getElement(id);
     if (!el || !el.chart) return;
-    const opt = el.chart.getOption();
-    const series = opt.series.map((s, j) => {
-      const d = p.reset ? [] : s.data;
+    let st = ballplateScopes[id];
+    if (p.reset || !st) st = ballplateScopes[id] = p.series[i].map(() => []);
+    st.forEach((d, j) => {
       const col = p.series[i][j];
       for (let k = 0; k < p.t.length; k++) d.push([p.t[k], col[k]]);
       let cut = 0;
       while (cut < d.length && d[cut][0] < p.now - p.span) cut++;
-      return {data: cut ? d.slice(cut) : d};
+      if (cut) d.splice(0, cut);
     });
-    const lo = Math.floor(p.now - p.span);   // whole seconds: clean axis labels
-    el.chart.setOption({series: series, xAxis: {min: lo, max: Math.max(lo + p.span, Math.ceil(p.now))}});
+    el.chart.setOption({series: st.map(d => ({data: d})), xAxis: {min: p.now - p.span, max: p.now}});
   });
+  return true;
 }
 </script>"""
 
@@ -313,5 +388,7 @@ def serve(sim: LiveSim, host: str = "127.0.0.1", port: int = 8080, *, allow_host
     from .guard import Guard
     app.add_middleware(Guard, allowed_hosts=allowed_hosts(host, allow_hosts), token=token)
     register(sim)
+    # a tab whose browser is starved of CPU for a few seconds misses the socket's pings; within
+    # RECONNECT_S it gets its page back as it was, later the page reloads (and loses what was typed)
     ui.run(host=host, port=port, reload=False, show=False, title="ballplate HMI", show_welcome_message=False,
-           uvicorn_logging_level="warning")
+           uvicorn_logging_level="warning", reconnect_timeout=RECONNECT_S)

@@ -26,8 +26,9 @@ from ..plants.registry import LIVE_PLANTS
 from ..sim.metrics import step_info
 
 STEP = 1e-3              # s, the control and plant step
-HISTORY_S = 10.0         # s of scope history kept
+HISTORY_S = 30.0         # s of scope history kept: the longest span the page's scopes show
 HISTORY_EVERY = 20       # steps between history samples (50 Hz)
+HISTORY_DT = STEP * HISTORY_EVERY   # s between history samples
 PUSH_FORCE = 0.1         # N, a finger push
 STEP_MIN = 1e-3          # m: a reference change smaller than the 1 mm settling band is no step
 PUSH_DURATION = 0.1      # s
@@ -78,7 +79,7 @@ class LiveSim:
         self._pushes: list[_Push] = []
         self._next_disturbance = DISTURBANCE_PERIOD
         self._disturbance_count = 0
-        self.history: deque = deque(maxlen=int(HISTORY_S / (STEP * HISTORY_EVERY)))
+        self.history: deque = deque(maxlen=int(round(HISTORY_S / HISTORY_DT)) + 1)
         self._k = 0
         self._ref_changed_at = 0.0
         self._ref_start = (self.m.x, self.m.y)
