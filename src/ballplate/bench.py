@@ -104,12 +104,13 @@ def hmi_realtime(p: Params, seconds: float) -> dict:
 
 def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
                     chromium: str = "/usr/bin/chromium") -> dict:
-    """The HMI as its users see it: a real server, ``tabs`` pages in Debian's chromium (Playwright).
+    """The HMI as its users see it: a real server, pages in Debian's chromium (Playwright).
 
-    Measures the websocket bytes per second each tab receives, the simulation's real-time factor
-    while they are open (simulated over wall time, from ``/api/state``), and the latency from typing
-    a gain into a page (Enter) until the simulation has it (polled every 10 ms), median over
-    ``knob_trials``.
+    With one tab and then with ``tabs`` tabs open, over ``seconds`` each: the websocket bytes per
+    second each tab receives and the simulation's real-time factor (simulated over wall time, from
+    ``/api/state``). With ``tabs`` tabs: the bytes per tab again with every scope at its 30 s span,
+    and the latency from typing a gain into a page (Enter) until the simulation has it (polled every
+    10 ms), median over ``knob_trials``.
     """
     import socket
     import subprocess
@@ -123,6 +124,18 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
     proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     url = f"http://127.0.0.1:{port}"
+
+    def sim_t() -> float:
+        return httpx.get(url + "/api/state", timeout=30).json()["t"]
+
+    def measure(pages, received) -> tuple[list[float], float]:
+        start = [r[0] for r in received]
+        s0, w0 = sim_t(), time.perf_counter()
+        pages[0].wait_for_timeout(seconds * 1000)
+        s1, w1 = sim_t(), time.perf_counter()
+        return [(r[0] - a) / (w1 - w0) for r, a in zip(received, start)], (s1 - s0) / (w1 - w0)
+
+    res: dict = {"hmi_tabs": tabs, "hmi_measured_s": seconds}
     try:
         for _ in range(200):
             try:
@@ -133,19 +146,23 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
             pages, received = [], []
-            for i in range(tabs):
-                page = b.new_page(viewport={"width": 1400, "height": 900})
-                received.append([0])
-                page.on("websocket", lambda ws, box=received[i]: ws.on(
-                    "framereceived", lambda f, box=box: box.__setitem__(0, box[0] + len(f))))
-                page.goto(url + "/")
-                pages.append(page)
+            for n in sorted({1, tabs}):
+                while len(pages) < n:
+                    page = b.new_page(viewport={"width": 1400, "height": 900})
+                    box = [0]
+                    received.append(box)
+                    page.on("websocket", lambda ws, box=box: ws.on(
+                        "framereceived", lambda f, box=box: box.__setitem__(0, box[0] + len(f))))
+                    page.goto(url + "/")
+                    pages.append(page)
+                pages[0].wait_for_timeout(3000)
+                rates, rt = measure(pages, received)
+                res[f"hmi_bytes_per_s_per_tab_{n}_tabs"] = rates
+                res[f"hmi_realtime_factor_{n}_tabs"] = rt
+            for page in pages:
+                page.get_by_test_id("scope-span").get_by_text("30 s").click()
             pages[0].wait_for_timeout(3000)
-            start = [r[0] for r in received]
-            s0, w0 = httpx.get(url + "/api/state").json()["t"], time.perf_counter()
-            pages[0].wait_for_timeout(seconds * 1000)
-            s1, w1 = httpx.get(url + "/api/state").json()["t"], time.perf_counter()
-            rates = [(r[0] - a) / (w1 - w0) for r, a in zip(received, start)]
+            res["hmi_bytes_per_s_per_tab_span_30_s"], _ = measure(pages, received)
             lat = []
             field = pages[0].get_by_test_id("kd-value")
             for k in range(knob_trials):
@@ -161,8 +178,10 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
     finally:
         proc.terminate()
         proc.wait(timeout=10)
-    return {"hmi_tabs": tabs, "hmi_bytes_per_s_per_tab": rates, "hmi_realtime_factor_with_tabs": (s1 - s0) / (w1 - w0),
-            "hmi_knob_latency_median_ms": float(np.median(lat)) * 1e3, "hmi_knob_latency_max_ms": max(lat) * 1e3}
+    res.update({"hmi_bytes_per_s_per_tab": res[f"hmi_bytes_per_s_per_tab_{tabs}_tabs"],
+                "hmi_realtime_factor_with_tabs": res[f"hmi_realtime_factor_{tabs}_tabs"],
+                "hmi_knob_latency_median_ms": float(np.median(lat)) * 1e3, "hmi_knob_latency_max_ms": max(lat) * 1e3})
+    return res
 
 
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
@@ -226,7 +245,7 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
         say(f"HMI simulation thread for {hmi_seconds:g} s of wall time")
         res.update(hmi_realtime(p, hmi_seconds))
     if hmi_browsers:
-        say("HMI in three chromium tabs: bytes per tab, real time, knob latency")
+        say("HMI in one and three chromium tabs: bytes per tab, real time, typed-gain latency")
         res.update(hmi_in_browsers())
     if multibody:
         say("multibody: closed loop against raw mj_step")

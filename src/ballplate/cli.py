@@ -307,6 +307,13 @@ def _cmd_bench(args) -> int:
               f"on {res['cores']} cores = {res['batch_runs_per_s']:.0f} runs/s")
     if "hmi_realtime_ratio" in res:
         print(f"HMI: simulated time / wall time = {res['hmi_realtime_ratio']:.4f} over {res['hmi_seconds']:.0f} s")
+    if "hmi_knob_latency_median_ms" in res:
+        for n in sorted({1, res["hmi_tabs"]}):
+            kb = ", ".join(f"{r / 1e3:.1f}" for r in res[f"hmi_bytes_per_s_per_tab_{n}_tabs"])
+            print(f"HMI, {n} chromium tab(s): {kb} kB/s per tab, {res[f'hmi_realtime_factor_{n}_tabs']:.3f} of real time")
+        kb = ", ".join(f"{r / 1e3:.1f}" for r in res["hmi_bytes_per_s_per_tab_span_30_s"])
+        print(f"HMI, {res['hmi_tabs']} tabs with 30 s scopes: {kb} kB/s per tab; typed gain reaches the simulation in "
+              f"{res['hmi_knob_latency_median_ms']:.0f} ms (median, max {res['hmi_knob_latency_max_ms']:.0f} ms)")
     if "multibody_realtime_factor" in res:
         print(f"multibody closed loop: {res['multibody_realtime_factor']:.1f}x real time; "
               f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate")
@@ -402,7 +409,8 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--batch-runs", type=int, default=10000, metavar="N")
     sp.add_argument("--no-multibody", action="store_true")
     sp.add_argument("--hmi-browsers", action="store_true",
-                    help="also serve the HMI to three chromium tabs: bytes per tab, real time, knob latency")
+                    help="also serve the HMI to one and three chromium tabs: bytes per tab (10 and 30 s scopes), "
+                         "real time, typed-gain latency")
     sp.add_argument("--hmi-seconds", type=_float("--hmi-seconds"), default=0.0, metavar="S",
                     help="also let the HMI's real-time loop run S s and compare its clock (default: skip)")
     sp.add_argument("--json", action="store_true")

@@ -176,7 +176,8 @@ def _page(sim: LiveSim, ui) -> None:
                 push.on_click(on_push)
             metrics = ui.label().classes("text-xs whitespace-pre font-mono")
         with ui.card().classes("items-center p-2 gap-1"):
-            scene = _testid(ui.scene(width=300, height=270, grid=False, background_color="#f4f6fa", fps=10), "scene")
+            scene = _testid(ui.scene(width=300, height=270, grid=False, background_color="#f4f6fa",
+                                     fps=round(1 / SCENE_S)), "scene")
             _label(scene, "3-D view of the mechanism").props('role="img"')
             view = MechanismView(scene, p)
             # from the +x, -y side and above, like the multibody videos: both links and couplers show
@@ -205,7 +206,7 @@ def _page(sim: LiveSim, ui) -> None:
     freeze.on_value_change(lambda e: scope.update(full=True))
     span.on_value_change(lambda e: scope.update(full=True))
     ui.add_body_html(APPEND_JS)
-    next_metrics = [0.0]
+    next_metrics, next_scene = [0.0], [0.0]
 
     def show(el, value):
         from_server[0] = True
@@ -233,7 +234,9 @@ def _page(sim: LiveSim, ui) -> None:
             show(dist, s["disturbances"])
         if plant.value != s["plant"]:
             show(plant, s["plant"])
-        view.update(s, EXAGGERATION if x5.value else 1.0)
+        if now >= next_scene[0]:         # as often as the view renders
+            next_scene[0] = now + SCENE_S
+            view.update(s, EXAGGERATION if x5.value else 1.0)
         if now >= next_metrics[0]:       # the metrics panel is read, not watched: a few times a second
             next_metrics[0] = now + METRICS_S
             metrics.set_text(_metrics_text(sim.step_metrics()))
@@ -258,6 +261,7 @@ def _page(sim: LiveSim, ui) -> None:
 UPDATE_S = 0.04      # s, page refresh: 25 Hz asked, so that at least 20 Hz arrive
 METRICS_S = 0.4      # s between refreshes of the step-metrics panel
 SCOPE_S = 0.1        # s between scope redraws: 10 Hz moves a 5-30 s trace smoothly enough
+SCENE_S = 0.1        # s between frames of the 3-D view (without a GPU a WebGL frame takes chromium 10-14 ms)
 SCOPE_ACK_S = 5.0    # s to wait for a browser to draw a scope update before sending the next
 TOUCH_HOLD_S = 0.5   # s after a user's change during which the page does not overwrite that knob
 RECONNECT_S = 10.0   # s NiceGUI keeps a disconnected page's state (its default: 3 s)

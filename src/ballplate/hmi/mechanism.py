@@ -8,6 +8,7 @@ joint's centre at ``PIVOT_HEIGHT``); :class:`MechanismView` turns it into ``ui.s
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -79,6 +80,7 @@ class MechanismView:
     def __init__(self, scene, p: Params):
         from ..plants import multibody as mb
         self.p = p
+        self.scene = scene
         mm = 1e3
         pl, b = p.platform, p.ball
         self._last: tuple | None = None
@@ -119,15 +121,22 @@ class MechanismView:
         if key == self._last:
             return
         self._last = key
+        # one message for the whole picture (NiceGUI's own batching, when this version has it):
+        # ten small ones per update were 30-40 kB/s and 200 scripts a second for the browser
+        with getattr(self.scene, "_batch_calls", contextlib.nullcontext)():
+            self._place(key)
+
+    def _place(self, key: tuple) -> None:
+        mm, p = 1e3, self.p
         tx, ty, ax, ay = key[:4]
         pts = mechanism_points(p, tx, ty, ax, ay)
-        self.plate.rotate_R(pts["R"].round(6).tolist())
+        self.plate.rotate_R(pts["R"].round(5).tolist())
         for a in "xy":
             for obj, start, end in ((self.links[a], pts[f"shaft_{a}"], pts[f"tip_{a}"]),
                                     (self.couplers[a], pts[f"tip_{a}"], pts[f"attach_{a}"])):
                 mid, rot, length = segment_pose(start * mm, end * mm)
-                obj.move(*(round(v, 2) for v in mid)).rotate_R([[round(v, 6) for v in row] for row in rot])
-                obj.scale(1.0, round(length, 2), 1.0)
+                obj.move(*(round(v, 2) for v in mid)).rotate_R([[round(v, 5) for v in row] for row in rot])
+                obj.scale(1.0, round(length, 1), 1.0)
         top = p.platform.pivot_depth * mm
         self.ball.move(key[4], key[5], top + p.ball.radius * mm).visible(key[8])
         self.ref.move(key[6], key[7], top + 0.3)
