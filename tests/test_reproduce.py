@@ -78,6 +78,30 @@ def test_report_is_self_contained(run):
         assert (out / f).stat().st_size > 1000
 
 
+def test_the_hmi_is_photographed(run):
+    # a real picture of the page (not blank, its viewport's size), and the very file in the report
+    import base64
+    import numpy as np
+    from PIL import Image
+    out, res, _ = run
+    png = out / "fig23_hmi.png"
+    img = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+    assert img.shape == (900, 1280, 3) and png.stat().st_size > 30_000
+    assert img.std() > 20 and len(np.unique(img.reshape(-1, 3)[::97], axis=0)) > 200
+    html = (out / "report.html").read_text()
+    assert base64.b64encode(png.read_bytes()).decode() in html and "Fig. 23 - the ballplate HMI" in html
+    assert res["hmi"]["screenshot"] == "fig23_hmi.png" and abs(res["hmi"]["x_m"] - res["hmi"]["x_ref_m"]) < 0.03
+
+
+def test_no_browser_no_picture_and_the_report_says_why(tmp_path, monkeypatch):
+    from ballplate.report import reproduce as R
+    monkeypatch.setenv("BALLPLATE_CHROMIUM", str(tmp_path / "no-chromium-here"))
+    res = R.reproduce(tmp_path, quick=True, progress=False, steps=[("the HMI, photographed (Fig. 23)", R._step_hmi)])
+    assert res["failed_steps"] == [] and res["hmi"]["screenshot"] is None
+    assert "chromium not found" in res["hmi"]["note"] and not (tmp_path / "fig23_hmi.png").exists()
+    assert "Not photographed: chromium not found" in (tmp_path / "report.html").read_text()
+
+
 def test_a_failing_step_is_reported_and_the_rest_runs(tmp_path):
     from ballplate.report import reproduce as R
 

@@ -299,6 +299,36 @@ def _step_videos(ctx):
     ctx["videos"] = sorted(Path(p) for p in done)
 
 
+def _step_hmi(ctx):
+    """Fig. 23: the running HMI, photographed. ``hmi.screenshot`` runs as a program: report and hmi
+    are one layer (import-linter forbids imports between them), and the HMI serves from its own
+    process. Without chromium or Playwright the report says so instead (exit status 3)."""
+    import os
+    import subprocess
+    import sys
+    path = ctx["out"] / "fig23_hmi.png"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
+    r = subprocess.run([sys.executable, "-m", "ballplate.hmi.screenshot", str(path)], capture_output=True,
+                       text=True, env=env, timeout=300)
+    if r.returncode == HMI_UNAVAILABLE:
+        ctx["hmi"] = {"screenshot": None, "note": r.stderr.strip().removeprefix("no screenshot: ") or "no browser"}
+        return
+    if r.returncode != 0:
+        raise RuntimeError((r.stderr.strip() or f"exit status {r.returncode}").splitlines()[-1])
+    info = json.loads(r.stdout.strip().splitlines()[-1])
+    ctx["hmi"] = {"screenshot": path.name, **{k: v for k, v in info.items() if k != "path"}}
+    ctx["figures"]["hmi"] = [path]
+    ctx.setdefault("captions", {})[path.name] = (
+        f"Fig. 23 - the ballplate HMI (ballplate hmi, {info['plant']} plant) in Debian's chromium at "
+        f"{info['width']}x{info['height']} px, {info['t_s'] - info['step_at_s']:.1f} s after the reference stepped to "
+        f"({info['x_ref_m'] * 1e3:.0f}, {info['y_ref_m'] * 1e3:.0f}) mm at t = {info['step_at_s']:.1f} s (the ball is at "
+        f"({info['x_m'] * 1e3:.1f}, {info['y_m'] * 1e3:.1f}) mm): knobs and typed fields for the reference and the "
+        "outer gains, the mechanism in 3-D as the multibody model builds it, and four scopes of the last 10 s")
+
+
+HMI_UNAVAILABLE = 3   # hmi.screenshot's exit status when there is no browser to take the picture with
+
+
 STEPS = [
     ("parameters and models (§IV-B)", _step_models),
     ("plant validation (Fig. 24)", _step_plant),
@@ -309,6 +339,7 @@ STEPS = [
     ("nonlinear against multibody, friction sensitivity", _step_agreement),
     ("the paper's limits: test 3's reference, test 4 at the edge", _step_limits),
     ("videos of tests 1-3 and 4-6", _step_videos),
+    ("the HMI, photographed (Fig. 23)", _step_hmi),
 ]
 
 
@@ -704,6 +735,24 @@ def agreement_section(ctx) -> str:
             + table + figs + sens)
 
 
+def hmi_section(ctx) -> str:
+    """Fig. 23 and what it shows; where no browser was at hand, why there is no picture."""
+    h = ctx.get("hmi")
+    if not h:
+        return ""
+    head = "<h2>The HMI (Fig. 23)</h2>"
+    if not h.get("screenshot"):
+        return head + f"<p>Not photographed: {html.escape(h.get('note', ''))}.</p>"
+    err = math.hypot(h["x_m"] - h["x_ref_m"], h["y_m"] - h["y_ref_m"]) * 1e3
+    text = ("Our counterpart of the paper's HMI: <code>ballplate hmi</code> serves the live simulation to a "
+            "browser, with the reference and the outer "
+            "gains by knob or typed, presets, pushes and periodic disturbances, the mechanism in 3-D (base, universal "
+            "joint, both driving links and couplers, from the multibody model's geometry; a x5 tilt view), and scopes "
+            f"of 5, 10 or 30 s that can be frozen. When the picture was taken, {h['t_s'] - h['step_at_s']:.1f} s after "
+            f"the step, the ball was {err:.1f} mm from its reference.")
+    return head + f"<p>{text}</p>" + "".join(_img(p, ctx.get("captions", {})) for p in ctx["figures"].get("hmi", []))
+
+
 def _push_summary() -> str:
     from ..sim.scenario import load_scenario
     parts = []
@@ -730,7 +779,8 @@ def write_report(ctx, rows: list[Row]) -> Path:
                 ("Tests 1-6 on the multibody plant (Fig. 29-34)", figs.get("tests_multibody", [])),
                 ("Tests 1-6 on the nonlinear plant", figs.get("tests_nonlinear", []))]
     caps = ctx.get("captions", {})
-    body = "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p, caps) for p in ps) for t, ps in sections if ps)
+    body = hmi_section(ctx) + "".join(f"<h2>{html.escape(t)}</h2>" + "".join(_img(p, caps) for p in ps)
+                                      for t, ps in sections if ps)
     body += agreement_section(ctx)
     videos = "".join(f'<h3>{html.escape(v.name)}</h3><video controls width="640" preload="none" '
                      f'poster="{html.escape(v.with_suffix(".png").name)}" src="{html.escape(v.name)}"></video>'
@@ -789,6 +839,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "failed_steps": [{"step": n, "error": e} for n, e in ctx["failures"]],
                        "plant_agreement": ctx.get("agreement"),
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
+                       "hmi": ctx.get("hmi"),
                        "elapsed_s": ctx["elapsed"], "quick": quick})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
