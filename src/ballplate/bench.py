@@ -143,6 +143,8 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
                 break
             except httpx.HTTPError:
                 time.sleep(0.3)
+        # a ball in motion (a step, then the motors' stick-slip cycle): every part of the page updates
+        httpx.post(url + "/api/control", json={"x_ref": 0.05, "y_ref": -0.03})
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
             pages, received = [], []
