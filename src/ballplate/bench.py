@@ -167,15 +167,16 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
             res["hmi_bytes_per_s_per_tab_span_30_s"], _ = measure(pages, received)
             lat = []
             field = pages[0].get_by_test_id("kd-value")
-            for k in range(knob_trials):
-                value = round(6.0 + 0.1 * (k + 1), 2)
-                field.click()
-                field.fill(str(value))
-                t0 = time.perf_counter()
-                field.press("Enter")
-                while httpx.get(url + "/api/state").json()["kd"] != value and time.perf_counter() - t0 < 5:
-                    time.sleep(0.01)
-                lat.append(time.perf_counter() - t0)
+            with httpx.Client(base_url=url) as poll:   # one connection: the latency is the page's, not TCP's
+                for k in range(knob_trials):
+                    value = round(6.0 + 0.1 * (k + 1), 2)
+                    field.click()
+                    field.fill(str(value))
+                    t0 = time.perf_counter()
+                    field.press("Enter")
+                    while poll.get("/api/state").json()["kd"] != value and time.perf_counter() - t0 < 5:
+                        time.sleep(0.01)
+                    lat.append(time.perf_counter() - t0)
             b.close()
     finally:
         proc.terminate()
