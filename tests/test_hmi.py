@@ -207,8 +207,13 @@ def server():
     proc, url = _start_server()
     yield url
     assert proc.poll() is None, "the HMI server died: " + Path(proc.log_path).read_text()[-2000:]
+    _stop_server(proc)
+
+
+def _stop_server(proc):
     proc.terminate()
     proc.wait(timeout=10)
+    Path(proc.log_path).unlink()   # kept only when something went wrong
 
 
 def test_server_refuses_what_it_does_not_expect(server):
@@ -260,8 +265,7 @@ def test_a_token_guards_everything():
         r = httpx.get(url + "/_nicegui_ws/socket.io/", params={"EIO": "4", "transport": "polling"})
         assert r.status_code == 401
     finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+        _stop_server(proc)
 
 
 def test_pushes_are_capped_in_total():
