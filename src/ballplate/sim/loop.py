@@ -27,7 +27,8 @@ FAST = pc.FAST
 # summary columns of run_batch
 CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
 SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at", "itae",
-           "push_peak", "max_voltage", "max_motor_angle")
+           "push_peak", "max_voltage", "max_motor_angle", "ripple_x", "ripple_y")
+RIPPLE_WINDOW = 2.0  # s: the ripple columns' window, as sim.runner's ball ripple
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -122,7 +123,9 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
     outside at its end), peak x, peak y (max excursion towards the reference, before ``t_window``),
     time the ball left the plate or the run diverged (NaN if never); ITAE ∫ t (|e_x| + |e_y|) dt of the
     step before ``t_window`` (m·s²); the largest distance from the reference from ``t_window`` on (the
-    pushes, m; 0 without any); the largest |V| and |θ| of the whole run (V, rad).
+    pushes, m; 0 without any); the largest |V| and |θ| of the whole run (V, rad); the ball's
+    peak-to-peak x, y over the last ``RIPPLE_WINDOW`` s before ``t_window`` (m; NaN if the run is
+    shorter than that window or the ball fell), as ``sim.runner._ripple`` for one run.
     """
     n = p_batch.shape[0]
     for j in nb.prange(n):
@@ -140,6 +143,9 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         x_w, y_w = math.nan, math.nan
         itae, push_peak, vmax, thmax = 0.0, 0.0, 0.0, 0.0
         bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)  # as runner._band
+        w_end = min(t_window, n_steps * ts + 1e-9)      # as runner.run_metrics' window
+        w_start = w_end - RIPPLE_WINDOW
+        rx_lo, rx_hi, ry_lo, ry_hi = math.inf, -math.inf, math.inf, -math.inf
         for k in range(n_steps + 1):
             xm, ym = pc.measure(kind, s, p)
             t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, pushes)
@@ -151,6 +157,9 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
                 peak_x = max(peak_x, xm if xr_f >= 0 else -xm)
                 peak_y = max(peak_y, ym if yr_f >= 0 else -ym)
                 x_w, y_w = xm, ym
+                if t >= w_start - 1e-12 and t < w_end - 1e-12:
+                    rx_lo, rx_hi = min(rx_lo, xm), max(rx_hi, xm)
+                    ry_lo, ry_hi = min(ry_lo, ym), max(ry_hi, ym)
                 itae += t * (abs(xm - xr) + abs(ym - yr)) * ts
             else:
                 push_peak = max(push_peak, math.hypot(xm - xr, ym - yr))
@@ -173,3 +182,6 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         summary[j, 8] = push_peak
         summary[j, 9] = vmax
         summary[j, 10] = thmax
+        whole = w_start >= -0.01 and math.isnan(fell) and rx_hi >= rx_lo
+        summary[j, 11] = rx_hi - rx_lo if whole else math.nan
+        summary[j, 12] = ry_hi - ry_lo if whole else math.nan

@@ -246,7 +246,7 @@ def run_metrics(res: SimResult) -> dict:
     return out
 
 
-RIPPLE_WINDOW = 2.0  # s
+RIPPLE_WINDOW = loop.RIPPLE_WINDOW  # s
 
 
 def _ripple(res: SimResult, axis: str, win_end: float) -> dict:
@@ -280,11 +280,12 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
 
-    Returns the summary (N x 11, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
+    Returns the summary (N x 13, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
     settled), peak x, peak y (m, towards the reference); the time the ball left the plate (s,
     NaN if never); the step's ITAE (m·s²), the largest deviation from the first push on (m), and the
-    largest |V| (V) and |θ| (rad) of the run.
+    largest |V| (V) and |θ| (rad) of the run; the ball's peak-to-peak x, y over the last 2 s
+    before the first push (m, ``_ripple``'s ball ripple).
     """
     p = params or default_params()
     check_plant_name(plant, "plant", BATCH_PLANTS)

@@ -1,0 +1,1 @@
+"""``ballplate sweep``: Monte-Carlo and grid sweeps of the closed loop over parameters and gains."""

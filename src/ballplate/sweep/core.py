@@ -1,0 +1,210 @@
+"""Run a sweep: chunks of runs on an executor, each chunk a parquet part, merged into ``runs.parquet``.
+
+Executors: ``local`` (the compiled batch in this process, ``sim.runner.batch_simulate``), ``dask``
+(a ``dask.distributed`` LocalCluster of ``workers`` processes, or the scheduler at ``scheduler``; each
+worker runs whole chunks with the same function). The sample table is drawn once, here, before
+anything runs (``spec.draw``), so every executor and every chunking gives the same rows.
+The multibody plant runs one run after another inside each chunk (a MuJoCo model per run).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from ..design import Gains
+from ..errors import InputError
+from ..params import Params
+from ..sim import loop
+from ..sim.controllers import design_controller
+from ..sim.runner import batch_simulate, simulate
+from ..tune import batch_quantities, run_quantities
+from .spec import SweepSpec, draw, param_sets, validate_all
+
+RESULTS = ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s")
+EXECUTORS = ("local", "dask")
+COL = {n: i for i, n in enumerate(loop.SUMMARY)}
+
+
+def default_gains(spec: SweepSpec) -> tuple[float, float, float] | None:
+    """The outer gains every run starts from: the scenario's, else the controller's design (None: LQR)."""
+    d = design_controller(spec.controller, spec.base, spec.scenario.controller)
+    if d.law != "cascade":
+        return None
+    return spec.scenario.gains.as_tuple() if spec.scenario.gains is not None else d.gains.outer.as_tuple()
+
+
+def run_gains(spec: SweepSpec, gains: list[dict]) -> np.ndarray | None:
+    g0 = default_gains(spec)
+    if g0 is None:
+        return None
+    return np.array([[g.get(k, g0[i]) for i, k in enumerate(("kp", "ki", "kd"))] for g in gains], dtype=float)
+
+
+def run_chunk(spec: SweepSpec, samples: np.ndarray, lo: int) -> dict:
+    """Runs lo .. lo+len(samples)-1: their results as columns (what a part holds). Runs on a worker."""
+    hi = lo + len(samples)
+    full = np.zeros((hi, samples.shape[1]))
+    full[lo:] = samples
+    ps, gs = param_sets(spec, full, lo, hi)
+    g = run_gains(spec, gs)
+    sc = spec.scenario
+    if spec.plant == "multibody":
+        q = _multibody_quantities(spec, ps, g)
+    else:
+        summary = batch_simulate(sc, g, plant=spec.plant, params=spec.base, param_sets=ps,
+                                 duration=spec.duration, controller=spec.controller)
+        bq = batch_quantities(summary, sc)
+        fell_at = summary[:, COL["fell_at"]]
+        q = {"settling_time_s": bq["settle"], "overshoot_pct": bq["overshoot"],
+             "push_peak_mm": bq["push_peak"] * 1e3,
+             "ball_ripple_mm": np.fmax(summary[:, COL["ripple_x"]], summary[:, COL["ripple_y"]]) * 1e3,
+             "fell": np.isfinite(fell_at), "fell_at_s": fell_at}
+    out = {"run": np.arange(lo, hi, dtype=np.int64)}
+    for j, name in enumerate(spec.names):
+        out[name] = samples[:, j].astype(float)
+    for name in RESULTS:
+        out[name] = np.asarray(q[name], dtype=bool if name == "fell" else float)
+    return out
+
+
+def _multibody_quantities(spec: SweepSpec, ps: list[Params], g) -> dict:
+    q = {k: [] for k in RESULTS}
+    ctrl = design_controller(spec.controller, spec.base, spec.scenario.controller)
+    for i, p in enumerate(ps):
+        gains = Gains(*g[i]) if g is not None else None
+        res = simulate(spec.scenario, plant="multibody", params=p, gains=gains, duration=spec.duration,
+                       controller=ctrl)
+        rq = run_quantities(res)
+        m = res.metrics()
+        rip = [a["ball_ripple_mm"] for a in m["axes"].values()]
+        q["settling_time_s"].append(rq["settle"][0])
+        q["overshoot_pct"].append(rq["overshoot"][0])
+        q["push_peak_mm"].append(rq["push_peak"][0] * 1e3)
+        q["ball_ripple_mm"].append(max(rip) if all(r is not None for r in rip) and res.fell_at is None else math.nan)
+        q["fell"].append(res.fell_at is not None)
+        q["fell_at_s"].append(res.fell_at if res.fell_at is not None else math.nan)
+    return q
+
+
+# --- parts ---------------------------------------------------------------------------------------
+def _table(cols: dict):
+    import pyarrow as pa
+    return pa.table({k: pa.array(v) for k, v in cols.items()})
+
+
+def _write_part(parts: Path, idx: int, cols: dict) -> None:
+    import pyarrow.parquet as pq
+    tmp = parts / f".part-{idx:05d}.tmp"
+    pq.write_table(_table(cols), tmp)
+    os.replace(tmp, parts / f"part-{idx:05d}.parquet")   # a part is there whole or not at all
+
+
+def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool) -> set[int]:
+    """The chunks already done (``--resume``), after checking the parts belong to this spec."""
+    meta = {"spec": spec.digest(), "n_runs": spec.n_runs, "chunk": spec.chunk}
+    mfile = parts / "sweep.json"
+    if parts.exists():
+        old = json.loads(mfile.read_text()) if mfile.exists() else None
+        if not resume:
+            raise InputError(f"--out: {str(parts)!r} holds an unfinished sweep; pass --resume to continue it, "
+                             "or choose another --out")
+        if old != meta:
+            raise InputError(f"--resume: the parts in {str(parts)!r} belong to another spec (or chunk size); "
+                             "choose another --out")
+        return {int(p.stem.split("-")[1]) for p in parts.glob("part-*.parquet")}
+    parts.mkdir(parents=True)
+    mfile.write_text(json.dumps(meta))
+    return set()
+
+
+def run_sweep(spec: SweepSpec, out: Path, *, executor: str = "local", workers: int = 2,
+              scheduler: str | None = None, resume: bool = False, progress: bool = True):
+    """Run every chunk not yet in ``out/parts`` and return the merged table (pyarrow), in run order."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from tqdm import tqdm
+    if executor not in EXECUTORS:
+        raise InputError(f"--executor: must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    samples = draw(spec)
+    validate_all(spec, samples)
+    parts = Path(out) / "parts"
+    done = _prepare_parts(spec, parts, resume)
+    n, c = spec.n_runs, spec.chunk
+    todo = [i for i in range((n + c - 1) // c) if i not in done]
+    initial = sum(min(c, n - i * c) for i in done)
+    with tqdm(total=n, initial=initial, desc="sweep", unit="run", disable=not progress) as bar:
+        if executor == "local":
+            for i in todo:
+                lo, hi = i * c, min(n, (i + 1) * c)
+                _write_part(parts, i, run_chunk(spec, samples[lo:hi], lo))
+                bar.update(hi - lo)
+        else:
+            _run_dask(spec, samples, todo, parts, bar, workers, scheduler)
+    files = sorted(parts.glob("part-*.parquet"))
+    table = pa.concat_tables([pq.read_table(f) for f in files])
+    if table.num_rows != n:
+        raise InputError(f"--resume: {table.num_rows} rows in {str(parts)!r}, expected {n}")
+    return table
+
+
+def _run_dask(spec, samples, todo, parts, bar, workers, scheduler):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise InputError("--executor: dask needs dask.distributed (pip install 'dask[distributed]')") from None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=20)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"--scheduler: cannot reach {scheduler!r}: {exc}") from None
+        cluster = None
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        c, n = spec.chunk, spec.n_runs
+        sp = client.scatter(spec, broadcast=True)
+        futs = {}
+        for i in todo:
+            lo, hi = i * c, min(n, (i + 1) * c)
+            futs[client.submit(run_chunk, sp, samples[lo:hi], lo, pure=False)] = (i, hi - lo)
+        for fut in as_completed(list(futs)):
+            i, m = futs[fut]
+            _write_part(parts, i, fut.result())
+            bar.update(m)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def finish(out: Path) -> None:
+    """The parts are merged into runs.parquet: remove them."""
+    shutil.rmtree(Path(out) / "parts", ignore_errors=True)
+
+
+# --- what a sweep tells ----------------------------------------------------------------------------
+def columns(table) -> dict[str, np.ndarray]:
+    return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def success(cols: dict) -> np.ndarray:
+    """A run succeeds when the ball stays on the plate and the step settles."""
+    return ~cols["fell"] & np.isfinite(cols["settling_time_s"])
+
+
+def worst(cols: dict, k: int = 5) -> list[int]:
+    """The k worst runs: those that fell (earliest first), then the unsettled (largest push peak first),
+    then the slowest to settle."""
+    fell, st = cols["fell"], cols["settling_time_s"]
+    fa = np.where(fell, cols["fell_at_s"], np.inf)
+    key = np.lexsort((-np.nan_to_num(cols["push_peak_mm"]), -np.nan_to_num(st, nan=np.inf), fa,
+                      ~fell & np.isfinite(st), ~fell))
+    return [int(i) for i in key[:k]]

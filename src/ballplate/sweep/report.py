@@ -1,0 +1,148 @@
+"""What a finished sweep writes: runs.parquet, summary.json, summary.txt, the plots, and for each of
+the worst runs a params file and the ``ballplate simulate`` command that replays it alone."""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..design import Gains  # noqa: E402
+from ..params import params_toml  # noqa: E402
+from ..report.figures import json_safe  # noqa: E402
+from ..sim.runner import simulate  # noqa: E402
+from .core import columns, default_gains, run_gains, success, worst  # noqa: E402
+from .spec import SweepSpec, draw, param_sets  # noqa: E402
+
+N_WORST = 5
+
+
+def write_results(spec: SweepSpec, table, tmp: Path, out: Path, *, wall_s: float | None = None) -> dict:
+    """Everything into ``tmp`` (a staged folder that becomes ``out``); returns the summary."""
+    import pyarrow.parquet as pq
+    pq.write_table(table, tmp / "runs.parquet")
+    cols = columns(table)
+    ok = success(cols)
+    n = len(ok)
+    samples = draw(spec)
+    wl = worst(cols, N_WORST)
+    worst_rows, traj = [], []
+    g_all = default_gains(spec)
+    for rank, i in enumerate(wl, 1):
+        (p,), (g,) = param_sets(spec, samples, i, i + 1)
+        gains = run_gains(spec, [g])
+        (tmp / f"worst_{rank}.toml").write_text(f"# sweep run {i}: " + ", ".join(
+            f"{k} = {cols[k][i]:.6g}" for k in spec.names) + "\n" + params_toml(p))
+        cmd = ["ballplate", "simulate", spec.scenario_arg, "--params", str(out / f"worst_{rank}.toml"),
+               "--controller", spec.controller, "--plant", spec.plant]
+        if gains is not None:
+            cmd += ["--gains", ",".join(repr(float(x)) for x in gains[0])]
+        if spec.duration is not None:
+            cmd += ["--duration", repr(spec.duration)]
+        res = simulate(spec.scenario, plant=spec.plant, params=p, controller=spec.controller,
+                       gains=Gains(*gains[0]) if gains is not None else None, duration=spec.duration)
+        traj.append((i, res))
+        worst_rows.append({"rank": rank, "run": i, **{k: float(cols[k][i]) for k in spec.names},
+                           **{k: (bool(cols[k][i]) if k == "fell" else float(cols[k][i]))
+                              for k in ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell",
+                                        "fell_at_s")},
+                           "params": f"worst_{rank}.toml", "replay": shlex.join(cmd)})
+    st = cols["settling_time_s"][ok]
+    summary = {
+        "scenario": spec.scenario.name, "plant": spec.plant, "controller": spec.controller,
+        "outer_gains": list(g_all) if g_all is not None else None,
+        "runs": n, "seed": spec.seed, "varied": {v.name: {"dist": v.dist, "args": list(v.args)} for v in spec.vary},
+        "success_rate": float(ok.mean()) if n else math.nan,
+        "fell": int(cols["fell"].sum()), "unsettled": int((~cols["fell"] & ~np.isfinite(cols["settling_time_s"])).sum()),
+        "settling_time_s": _stats(st), "overshoot_pct": _stats(cols["overshoot_pct"][ok]),
+        "push_peak_mm": _stats(cols["push_peak_mm"][ok]), "ball_ripple_mm": _stats(cols["ball_ripple_mm"][ok]),
+        "worst": worst_rows, "wall_s": wall_s,
+        "success": "the ball stays on the plate and the step settles (2 % band, at least 1 mm)",
+    }
+    (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
+    (tmp / "summary.txt").write_text(summary_text(summary))
+    _plots(spec, cols, ok, traj, tmp)
+    return summary
+
+
+def _stats(x: np.ndarray) -> dict:
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return {"n": 0}
+    return {"n": int(x.size), "mean": float(x.mean()), "p5": float(np.percentile(x, 5)),
+            "median": float(np.median(x)), "p95": float(np.percentile(x, 95)), "max": float(x.max())}
+
+
+def summary_text(s: dict) -> str:
+    lines = [f"sweep: {s['runs']} runs of {s['scenario']} on the {s['plant']} plant, controller {s['controller']}, "
+             f"seed {s['seed']}",
+             f"success rate {100 * s['success_rate']:.2f} % ({s['fell']} fell, {s['unsettled']} did not settle)"]
+    for k in ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm"):
+        v = s[k]
+        if v.get("n"):
+            lines.append(f"  {k:16s} median {v['median']:.4g}  p95 {v['p95']:.4g}  max {v['max']:.4g}  (successful runs)")
+    lines.append("worst runs (replay each alone with its command):")
+    for w in s["worst"]:
+        vals = ", ".join(f"{k} = {w[k]:.6g}" for k in s["varied"])
+        what = (f"fell at {w['fell_at_s']:.3g} s" if w["fell"] else
+                "did not settle" if not math.isfinite(w["settling_time_s"]) else f"settled in {w['settling_time_s']:.3g} s")
+        lines.append(f"  {w['rank']}. run {w['run']}: {what}; {vals}")
+        lines.append(f"     {w['replay']}")
+    if s.get("wall_s") is not None:
+        lines.append(f"wall time {s['wall_s']:.1f} s ({s['runs'] / s['wall_s']:.1f} runs/s)")
+    return "\n".join(lines) + "\n"
+
+
+def _plots(spec: SweepSpec, cols: dict, ok: np.ndarray, traj, tmp: Path) -> None:
+    names = spec.names
+    if names:
+        fig, axs = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4), squeeze=False)
+        for ax, name in zip(axs[0], names):
+            x = cols[name]
+            edges = np.unique(np.quantile(x, np.linspace(0, 1, 13)))
+            if len(edges) < 2:
+                edges = np.array([x.min() - 0.5, x.max() + 0.5])
+            idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+            mids = (edges[:-1] + edges[1:]) / 2
+            rate = [ok[idx == b].mean() * 100 if (idx == b).any() else np.nan for b in range(len(mids))]
+            ax.plot(mids, rate, "o-")
+            ax.set_ylim(-3, 103)
+            ax.set_xlabel(f"{name} [SI]")
+            ax.set_ylabel("success [%]")
+            ax.grid(alpha=0.3)
+        fig.suptitle("success rate against each varied parameter (equal-count bins)")
+        fig.tight_layout()
+        fig.savefig(tmp / "success_rate.png", dpi=110)
+        plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    st = cols["settling_time_s"][ok]
+    if st.size:
+        ax.hist(st, bins=40)
+    ax.set_xlabel("settling time [s] (the slower axis, successful runs)")
+    ax.set_ylabel("runs")
+    ax.set_title(f"settling time, {ok.sum()} of {len(ok)} runs settled")
+    fig.tight_layout()
+    fig.savefig(tmp / "settling_time.png", dpi=110)
+    plt.close(fig)
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for i, res in traj:
+        for ax, axis in zip(axs, ("x", "y")):
+            ax.plot(res.t, res.col(axis) * 1e3, lw=0.9, label=f"run {i}")
+    for ax, axis in zip(axs, ("x", "y")):
+        if traj:
+            ax.plot(traj[0][1].t, traj[0][1].col(f"{axis}_ref") * 1e3, "k--", lw=0.8, label="reference")
+        ax.set_ylabel(f"{axis} [mm]")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=7, ncol=3)
+    axs[-1].set_xlabel("time [s]")
+    fig.suptitle("the worst runs, replayed")
+    fig.tight_layout()
+    fig.savefig(tmp / "worst_runs.png", dpi=110)
+    plt.close(fig)

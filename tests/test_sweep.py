@@ -1,0 +1,131 @@
+"""ballplate sweep: spec checks, the batch's ripple column, executors that agree, resume, replays."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from ballplate.errors import InputError
+from ballplate.params import default_params
+from ballplate.sim import loop
+from ballplate.sim.runner import batch_simulate, simulate
+from ballplate.sim.scenario import load_scenario
+from ballplate.sweep import core
+from ballplate.sweep.spec import draw, spec_from_dict
+
+SPEC = {"scenario": "test1", "plant": "nonlinear", "controller": "paper", "runs": 64, "seed": 7,
+        "chunk": 16, "duration": 6.0,
+        "vary": {"motor.friction_torque": {"dist": "uniform", "low": 0.0, "high": 0.04},
+                 "ball.mass": {"dist": "normal", "mean": 0.032882, "std": 0.003}}}
+
+
+def _spec(**kw):
+    d = {**SPEC, **kw}
+    return spec_from_dict(d)
+
+
+def test_batch_ripple_equals_simulate():
+    sc = load_scenario("test1")
+    p = default_params().with_overrides({"motor": {"friction_torque": 0.03}})
+    s = batch_simulate(sc, params=p, duration=12.0)
+    m = simulate(sc, params=p, duration=12.0).metrics()
+    for axis in ("x", "y"):
+        got = s[0, loop.SUMMARY.index(f"ripple_{axis}")] * 1e3
+        assert got > 0.05     # friction leaves the ball moving: a ripple worth comparing
+        assert got == pytest.approx(m["axes"][axis]["ball_ripple_mm"], rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"runz": 3}, "spec.runz: unknown key"),
+    ({"vary": {"ball.weight": {"dist": "uniform", "low": 0, "high": 1}}}, "vary.ball.weight: unknown"),
+    ({"vary": {"gains.kq": {"dist": "uniform", "low": 0, "high": 1}}}, "vary.gains.kq: unknown gain"),
+    ({"vary": {"ball.mass": {"dist": "beta", "a": 1}}}, "vary.ball.mass.dist: must be one of"),
+    ({"vary": {"ball.mass": {"dist": "uniform", "low": 0.03}}}, "missing high"),
+    ({"runs": 0}, "spec.runs: must be a whole number"),
+    ({"plant": "rigid"}, "spec.plant: must be one of"),
+])
+def test_bad_spec_refused_in_one_line(bad, words):
+    with pytest.raises(InputError) as e:
+        spec_from_dict({**SPEC, **bad})
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_out_of_range_draw_refused_before_running(tmp_path, monkeypatch):
+    spec = _spec(vary={"ball.mass": {"dist": "normal", "mean": 0.001, "std": 0.01}})
+    monkeypatch.setattr(core, "run_chunk", lambda *a: pytest.fail("ran"))
+    with pytest.raises(InputError, match=r"vary: run \d+ .*ball.mass: must be"):
+        core.run_sweep(spec, tmp_path / "o", progress=False)
+    assert not (tmp_path / "o").exists()
+
+
+def test_draws_do_not_depend_on_chunking():
+    a, b = draw(_spec(chunk=16)), draw(_spec(chunk=5))
+    assert np.array_equal(a, b) and a.shape == (64, 2)
+    assert not np.array_equal(a, draw(_spec(seed=8)))
+    g = draw(_spec(runs=3, vary={"gains.kd": {"dist": "grid", "values": [7.0, 8.0]},
+                                  "ball.mass": {"dist": "uniform", "low": 0.03, "high": 0.035}}))
+    assert g[:, 0].tolist() == [7.0] * 3 + [8.0] * 3 and np.array_equal(g[:3, 1], g[3:, 1])
+
+
+def _same_rows(a, b) -> bool:
+    """Same columns, types and values (NaN equal to NaN), whatever the parts' chunking."""
+    return a.schema == b.schema and all(
+        np.array_equal(a.column(n).to_numpy(), b.column(n).to_numpy(),
+                       equal_nan=a.column(n).type != "bool" and a.column(n).type != "int64")
+        for n in a.column_names)
+
+
+def test_local_and_dask_give_identical_rows(tmp_path):
+    local = core.run_sweep(_spec(chunk=64), tmp_path / "local", progress=False)
+    dask = core.run_sweep(_spec(chunk=16), tmp_path / "dask", executor="dask", workers=2, progress=False)
+    assert local.num_rows == 64 and local.column_names[:3] == ["run", "motor.friction_torque", "ball.mass"]
+    assert _same_rows(local, dask)
+    st = local.column("settling_time_s").to_numpy()
+    assert np.isfinite(st).sum() > 10 and len(np.unique(st[np.isfinite(st)])) > 5   # the runs differ
+
+
+def test_resume_runs_only_missing_chunks(tmp_path, monkeypatch):
+    spec = _spec(runs=8, chunk=4, duration=2.0)
+    out = tmp_path / "o"
+    full = core.run_sweep(spec, out, progress=False)
+    (out / "parts" / "part-00001.parquet").unlink()          # the interruption
+    with pytest.raises(InputError, match="--resume"):
+        core.run_sweep(spec, out, progress=False)
+    with pytest.raises(InputError, match="another spec"):
+        core.run_sweep(_spec(runs=8, chunk=4, duration=2.0, seed=9), out, resume=True, progress=False)
+    calls = []
+    real = core.run_chunk
+    monkeypatch.setattr(core, "run_chunk", lambda s, x, lo: calls.append(lo) or real(s, x, lo))
+    again = core.run_sweep(spec, out, resume=True, progress=False)
+    assert calls == [4] and _same_rows(again, full)
+
+
+def test_cli_sweep_writes_results_and_replays_the_worst(tmp_path, run_cli):
+    spec = tmp_path / "s.toml"
+    spec.write_text('scenario = "test1"\nruns = 6\nseed = 2\nchunk = 3\nduration = 12.0\n[vary]\n'
+                    '"motor.friction_torque" = { dist = "uniform", low = 0.0, high = 0.04 }\n')
+    out = tmp_path / "out"
+    rc, so, se = run_cli("sweep", str(spec), "--out", str(out), "--json")
+    assert rc == 0, se
+    import json
+    s = json.loads(so)
+    names = {p.name for p in out.iterdir()}
+    assert {"runs.parquet", "summary.json", "summary.txt", "success_rate.png", "settling_time.png",
+            "worst_runs.png", "worst_1.toml"} <= names and "parts" not in names
+    rows = pq.read_table(out / "runs.parquet")
+    assert rows.num_rows == 6 and rows.column("fell").type == "bool"
+    w = s["worst"][0]
+    assert w["settling_time_s"] == max(rows.column("settling_time_s").to_pylist())
+    args = w["replay"].split()[1:] + ["--json"]
+    rc, so2, se2 = run_cli(*args)
+    assert rc == 0, se2
+    m = json.loads(so2)
+    assert max(a["settling_time_s"] for a in m["axes"].values()) == pytest.approx(w["settling_time_s"], abs=1e-9)
+    assert max(a["ball_ripple_mm"] for a in m["axes"].values()) == pytest.approx(w["ball_ripple_mm"], rel=1e-9)
+    rc, _, se = run_cli("sweep", str(spec), "--out", str(tmp_path / "x"), "--workers", "2")
+    assert rc == 2 and se.count("\n") == 1 and "--executor dask" in se
+    spec.write_text('runs = 6\n[vary]\n"ball.mass" = { dist = "uniform", low = -1.0, high = 0.0 }\n')
+    rc, _, se = run_cli("sweep", str(spec), "--out", str(tmp_path / "y"))
+    assert rc == 2 and se.count("\n") == 1 and "ball.mass" in se and not (tmp_path / "y").exists()
