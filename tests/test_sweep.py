@@ -129,3 +129,24 @@ def test_cli_sweep_writes_results_and_replays_the_worst(tmp_path, run_cli):
     spec.write_text('runs = 6\n[vary]\n"ball.mass" = { dist = "uniform", low = -1.0, high = 0.0 }\n')
     rc, _, se = run_cli("sweep", str(spec), "--out", str(tmp_path / "y"))
     assert rc == 2 and se.count("\n") == 1 and "ball.mass" in se and not (tmp_path / "y").exists()
+
+
+def test_sensor_and_driver_models_are_seeded_and_shared_by_every_loop():
+    sc = load_scenario("test1")
+    p0 = default_params()
+    noisy = p0.with_overrides({"sensor": {"touch_noise": 5e-5, "seed": 3}})
+    r1, r2 = simulate(sc, params=noisy, duration=10.0), simulate(sc, params=noisy, duration=10.0)
+    assert np.array_equal(r1.data, r2.data, equal_nan=True)                      # reproducible
+    r3 = simulate(sc, params=noisy.with_overrides({"sensor": {"seed": 4}}), duration=10.0)
+    r0 = simulate(sc, params=p0, duration=10.0)
+    rip = [r.metrics()["axes"]["x"]["ball_ripple_mm"] for r in (r0, r1, r3)]
+    assert rip[1] > 1.5 * rip[0] and rip[1] != rip[2]                              # noise acts, per seed
+    b = batch_simulate(sc, params=p0, param_sets=[p0, noisy], duration=10.0)
+    assert b[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=1e-6)  # batch = one run
+    assert b[0, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[0], rel=1e-9)
+    pwm = simulate(sc, params=p0.with_overrides({"driver": {"pwm_bits": 8, "dead_band": 0.2},
+                                                 "sensor": {"encoder_counts": 1024}}), duration=3.0)
+    v = pwm.col("volt_x")
+    step = 12.0 / 255
+    assert np.allclose(v / step, np.round(v / step), atol=1e-9) and not np.any((np.abs(v) > 0) & (np.abs(v) < 0.2 - step))
+    assert len(np.unique(v)) > 5

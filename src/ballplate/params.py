@@ -68,9 +68,9 @@ PAPER_MOTOR = "C23-L40-10"
 
 
 def _num(unit: str, doc: str, *, positive: bool = True, minimum: float | None = None,
-         maximum: float | None = None) -> Any:
+         maximum: float | None = None, **kw) -> Any:
     return field(metadata={"unit": unit, "doc": doc, "positive": positive, "min": minimum,
-                           "max": maximum})
+                           "max": maximum}, **kw)
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,23 @@ class Sensor:
     measurement frame; ``"platform"``: resolved in the platform's own axes (a touch panel's reading).
     """
     frame: str = field(metadata={"unit": "", "doc": "axes the ball position is resolved in: world | platform"})
+    touch_noise: float = _num("m", "resistive touch panel: white noise on each axis, standard deviation (0: ideal)",
+                              positive=False, minimum=0.0, maximum=0.01, default=0.0)
+    touch_resolution: float = _num("m", "touch panel quantisation step of the reported position (0: ideal)",
+                                   positive=False, minimum=0.0, maximum=0.01, default=0.0)
+    encoder_counts: float = _num("counts/rev", "motor-angle encoder, counts per revolution (0: ideal)",
+                                 positive=False, minimum=0.0, maximum=1e9, default=0.0)
+    seed: float = _num("-", "seed of the sensor noise (a run's noise is a function of it and the sample)",
+                       positive=False, minimum=0.0, maximum=2.0**53, default=0.0)
+
+
+@dataclass(frozen=True)
+class Driver:
+    """The motor driver between the controller's voltage and the motor (off by default: ideal)."""
+    pwm_bits: float = _num("bit", "PWM duty resolution: the voltage is rounded to supply/(2^bits - 1) (0: ideal)",
+                           positive=False, minimum=0.0, maximum=32.0, default=0.0)
+    dead_band: float = _num("V", "driver dead band: a command below it gives 0 V (0: none)",
+                            positive=False, minimum=0.0, maximum=100.0, default=0.0)
 
 
 @dataclass(frozen=True)
@@ -156,6 +173,7 @@ class Params:
     identified_motor: IdentifiedMotor
     environment: Environment
     sensor: Sensor
+    driver: Driver = field(default_factory=Driver)
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
@@ -200,6 +218,7 @@ def default_params() -> Params:
         identified_motor=IdentifiedMotor(gain=1796.0, pole=61.41),
         environment=Environment(gravity=9.80665),
         sensor=Sensor(frame="world"),
+        driver=Driver(),
     )
 
 
@@ -273,8 +292,7 @@ def _validate_section(name: str, obj: Any) -> None:
 def validate(p: Params) -> Params:
     """Check every field of ``p`` and the geometry; return ``p`` or raise :class:`InputError`."""
     for s in _SECTIONS:
-        if s != "sensor":
-            _validate_section(s, getattr(p, s))
+        _validate_section(s, getattr(p, s))
     if p.sensor.frame not in SENSOR_FRAMES:
         raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {p.sensor.frame!r}")
     lk, pl = p.linkage, p.platform
@@ -308,15 +326,12 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
             if not isinstance(preset, str):
                 raise InputError(f"motor.preset: expected a string, one of {', '.join(MOTOR_PRESETS)}")
             current = motor_preset(preset)  # a supply_voltage given beside it is applied (and checked) below
-        if sname == "sensor":
-            frame = svalue.get("frame", current.frame)
-            if set(svalue) - {"frame"}:
-                raise InputError(f"sensor.{_short(next(iter(set(svalue) - {'frame'})))}: unknown key; allowed: frame")
+        if sname == "sensor" and "frame" in svalue:
+            frame = svalue.pop("frame")
             if frame not in SENSOR_FRAMES:
                 raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {_short(frame)}")
-            sections[sname] = Sensor(frame=frame)
-            continue
-        allowed = {f.name for f in fields(current)} - {"name"}
+            current = replace(current, frame=frame)
+        allowed = {f.name for f in fields(current)} - {"name", "frame"}
         for key in svalue:
             if key not in allowed:
                 extra = ", preset" if sname == "motor" else ""
@@ -380,7 +395,7 @@ def params_toml(p: Params | None = None) -> str:
             out.append(f"# preset = \"{PAPER_MOTOR}\"  # load a datasheet winding first; allowed: "
                        + ", ".join(MOTOR_PRESETS))
         for f in fields(sec):
-            if sname == "sensor":
+            if f.name == "frame":
                 out.append(f'{f.name} = "{getattr(sec, f.name)}"  # {f.metadata["doc"]}')
                 continue
             if f.name == "name":

@@ -10,12 +10,13 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from . import lqr, pid
+from . import hardware, lqr, pid
 
 CASCADE, LQR = 0, 1
 LAWS = {"cascade": CASCADE, "lqr": LQR}
 CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in pid.CONTROLLER_FIELDS] + [("law", np.float64)]
-                            + [(n, np.float64, shape) for n, shape, _, _ in lqr.LQR_FIELDS])
+                            + [(n, np.float64, shape) for n, shape, _, _ in lqr.LQR_FIELDS]
+                            + [(n, np.float64) for n, _, _ in hardware.HARDWARE_FIELDS])
 STATE_SHAPE = (4, lqr.ZINT + 1)
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 import control as ct
 import numpy as np
 
-from ..control import CascadeGains, ControllerOptions, controller_records, law
+from ..control import CascadeGains, ControllerOptions, controller_records, hardware, law
 from ..design import Gains, KalmanNoise, LqrWeights, Spec, design_cascade, design_loop, design_lqr_axis
 from ..errors import InputError
 from ..params import Params, _short
@@ -67,6 +67,7 @@ class ControllerDesign:
         g = self.gains or CascadeGains(Gains(0.0, 0.0, 0.0), Gains(0.0, 0.0, 0.0))
         rec = controller_records([(g, self.options_for(options))] * n, p)
         rec["outer_setpoint_weight"] = self.setpoint_weight
+        hardware.fill(rec, p)     # the sensors and the driver of p (ideal by default)
         if self.law == "lqr":
             rec["law"] = law.LQR
             for a, d in enumerate(self.lqr):

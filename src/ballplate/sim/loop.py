@@ -17,7 +17,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..control import law
+from ..control import hardware, law
 from ..plants import compiled as pc
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
@@ -54,14 +54,17 @@ def push_at(t, pushes):
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
 def sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes):
-    """Sample ``k``: the references and the push at t = k·T_s, then the cascade on the measurement.
+    """Sample ``k``: the references and the push at t = k·T_s, then the controller on what the sensors
+    report of the measurement (``control.hardware.sense``), through the driver (``hardware.drive``).
 
-    Returns (t, x_ref, y_ref, f_x, f_y, V_x, V_y).
+    Returns (t, x_ref, y_ref, f_x, f_y, V_x, V_y): the voltages the driver applies.
     """
     t = k * c.sample_time
     xr, yr = reference_at(t, ref_t, ref_x, ref_y)
     fx, fy = push_at(t, pushes)
-    vx, vy, _, _ = law.controller_step(cs, c, xm, ym, thx, thy, xr, yr)
+    xs, ys, ths_x, ths_y = hardware.sense(k, c, xm, ym, thx, thy)
+    vx, vy, _, _ = law.controller_step(cs, c, xs, ys, ths_x, ths_y, xr, yr)
+    vx, vy = hardware.drive(c, vx, vy)
     return t, xr, yr, fx, fy, vx, vy
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import CascadeGains, ControllerOptions
-from ..control import law
+from ..control import hardware, law
 from ..design import Gains
 from ..errors import InputError
 from ..models.constants import plant_records
@@ -305,6 +305,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     g = np.broadcast_to(g, (n, 3))
     prec = np.ascontiguousarray(np.broadcast_to(prec, (n,)))
     crec = ctrl.records(opts, p, n)
+    if param_sets:
+        hardware.fill(crec, param_sets)   # each run's own sensors, driver and noise seed
     if ctrl.law == "cascade":
         crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
     kind = pc.KIND_NAMES[plant]
