@@ -1,0 +1,557 @@
+"""``ballplate export c``: the controller record (``control.law.CONTROLLER_DTYPE``) as a C99 module.
+
+The C mirrors ``control.pid`` (cascade: derivative on the measurement or the error, filter
+N·s/(s+N) by backward Euler, clamping anti-windup, saturation, set-point weight) and ``control.lqr``
+(Kalman filter form, integral, feedback, torque compensation) line by line, and reads every number
+from one ``static const`` struct whose members are the record's fields, generated from the dtype: a
+field added to the record that the C does not read stops the generator (:func:`render` checks every
+field name against the step code), so the export cannot silently drop part of a controller.
+
+Files written: ``ballplate_ctrl.h/.c`` (the controller), ``ballplate_hil.h/.c`` (the HIL frames,
+``export.hil``), ``PROTOCOL.md``, ``example_arduino.ino``, ``host_test.c``,
+``hil_host_controller.c`` (a POSIX UDP controller for the HIL bridge), ``Makefile`` and
+``controller.json`` (the record, exactly, for ``ballplate sil``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..control import ControllerOptions, law, lqr, pid
+from ..design import Gains
+from ..errors import InputError
+from ..params import Params, default_params
+from ..sim.controllers import check_controller_name, design_controller
+from . import hil
+from .toolchain import CFLAGS
+
+FORMAT = "ballplate-export"
+FORMAT_VERSION = 1
+FILES = ("ballplate_ctrl.h", "ballplate_ctrl.c", "ballplate_hil.h", "ballplate_hil.c", "PROTOCOL.md",
+         "example_arduino.ino", "host_test.c", "hil_host_controller.c", "Makefile", "controller.json")
+
+_UNITS = {n: (u, d) for n, u, d in pid.CONTROLLER_FIELDS}
+_UNITS.update({n: (u, d) for n, _, u, d in lqr.LQR_FIELDS})
+_UNITS["law"] = ("-", "0: cascade PID, 1: LQR with Kalman filter")
+
+
+def _lit(v: float, float32: bool) -> str:
+    """A C literal that reads back as exactly ``v`` (double) or float32(v) (with the f suffix)."""
+    v = float(v)
+    if not math.isfinite(v):
+        raise InputError(f"controller: a record value is not finite ({v!r}); nothing to export")
+    if float32:
+        s = str(np.float32(v))   # the shortest text that reads back as this float32
+        return (s if any(ch in s for ch in ".e") else s + ".0") + "f"
+    s = repr(v)
+    return s if any(ch in s for ch in ".en") else s + ".0"
+
+
+def _init(a, float32: bool, indent: str) -> str:
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 0:
+        return _lit(a, float32)
+    inner = [_init(x, float32, indent + "  ") for x in a]
+    if a.ndim == 1:
+        return "{" + ", ".join(inner) + "}"
+    return "{\n" + ",\n".join(indent + "  " + s for s in inner) + "\n" + indent + "}"
+
+
+def _config_struct(rec) -> tuple[str, str]:
+    """The typedef of the config struct (one member per record field, with its unit) and its
+    member list, both from ``law.CONTROLLER_DTYPE``."""
+    lines = []
+    for name in law.CONTROLLER_DTYPE.names:
+        shape = law.CONTROLLER_DTYPE[name].shape
+        dims = "".join(f"[{n}]" for n in shape)
+        unit, desc = _UNITS[name]
+        lines.append(f"    real_t {name}{dims};  /* {unit}: {desc} */")
+    return "typedef struct {\n" + "\n".join(lines) + "\n} bp_config;", ""
+
+
+_STEP = r"""
+/* --- the cascade PID: control.pid, line by line -------------------------------------------------- */
+enum { BP_OUTER_X = 0, BP_INNER_X = 1, BP_OUTER_Y = 2, BP_INNER_Y = 3 };
+enum { BP_INTEGRAL = 0, BP_PREVIOUS = 1, BP_FILTERED = 2 };
+
+/* One sample of one PID (control.pid.pid_update): e the error, ep the error the P term sees, meas the
+   measurement (for the derivative on the measurement). Returns the output, limited to [lo, hi] when
+   saturate is set, with clamping anti-windup (the integral update is undone when the output is limited
+   and the error would drive it further into the limit). */
+static real_t bp_pid(real_t s[3], real_t kp, real_t ki, real_t kd, real_t e, real_t ep, real_t meas,
+                     int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
+{
+    const real_t dsig = dmeas ? -meas : e;
+    const real_t raw = (dsig - s[BP_PREVIOUS]) / ts;
+    real_t dterm, integ, u;
+    s[BP_PREVIOUS] = dsig;
+    if (n_filt > ZERO) {
+        /* K_D N s / (s + N), backward Euler */
+        s[BP_FILTERED] = (s[BP_FILTERED] + kd * n_filt * ts * raw) / (ONE + n_filt * ts);
+        dterm = s[BP_FILTERED];
+    } else {
+        dterm = kd * raw;
+    }
+    integ = s[BP_INTEGRAL] + ki * e * ts;
+    u = kp * ep + integ + dterm;
+    if (saturate) {
+        if (u > hi) {
+            if (e > ZERO) integ = s[BP_INTEGRAL];
+            u = hi;
+        } else if (u < lo) {
+            if (e < ZERO) integ = s[BP_INTEGRAL];
+            u = lo;
+        }
+    }
+    s[BP_INTEGRAL] = integ;
+    return u;
+}
+
+/* Both axes' cascade (control.pid.cascade_step). Outer: theta_ref = -PID(x_ref - x) (X/theta < 0,
+   eq. 6), its P term on w*x_ref - x; inner: V = PID(theta_ref - theta). */
+static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
+                       const ballplate_refs *r, ballplate_out *o)
+{
+    const int dmeas = P->derivative_on_measurement > HALF;
+    const int sat = P->saturate > HALF;
+    const real_t ts = P->sample_time, thmax = P->max_motor_angle, vmax = P->max_voltage;
+    const real_t w = P->outer_setpoint_weight;
+    real_t ux, uy, ex, ey;
+    ux = bp_pid(st->pid[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
+                w * r->x_ref - m->x, m->x, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
+    ex = -ux - m->theta_x;
+    o->volt_x = bp_pid(st->pid[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
+                       dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
+    uy = bp_pid(st->pid[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
+                w * r->y_ref - m->y, m->y, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
+    ey = -uy - m->theta_y;
+    o->volt_y = bp_pid(st->pid[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
+                       dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
+    o->theta_ref_x = -ux;
+    o->theta_ref_y = -uy;
+}
+
+/* --- the LQR with its Kalman filter: control.lqr, line by line ----------------------------------- */
+/* One axis: correct the prediction with (pos, theta), the voltage from the estimate, then predict. */
+static real_t bp_lqr_axis(real_t est[BP_NE], real_t *zint, const bp_config *P, int a, real_t pos,
+                          real_t th, real_t r)
+{
+    real_t e0 = pos, e1 = th, xh[BP_NE], u, err, z_next, acc;
+    const real_t z = *zint, vmax = P->max_voltage;
+    int i, j;
+    for (i = 0; i < BP_NE; i++) {
+        e0 -= P->lqr_cm[a][0][i] * est[i];
+        e1 -= P->lqr_cm[a][1][i] * est[i];
+    }
+    for (i = 0; i < BP_NE; i++)
+        xh[i] = est[i] + P->lqr_m[a][i][0] * e0 + P->lqr_m[a][i][1] * e1;
+    u = P->lqr_uss[a] * r - P->lqr_k[a][BP_NX] * z - P->lqr_kd[a] * xh[BP_NX];
+    for (i = 0; i < BP_NX; i++)
+        u -= P->lqr_k[a][i] * (xh[i] - P->outer_setpoint_weight * P->lqr_xss[a][i] * r);
+    err = pos - r;
+    z_next = z + P->sample_time * err;
+    if (P->saturate > HALF) {
+        /* clamping anti-windup: hold the integral while V is limited and it would push further */
+        if (u > vmax) {
+            u = vmax;
+            if (-P->lqr_k[a][BP_NX] * err > ZERO) z_next = z;
+        } else if (u < -vmax) {
+            u = -vmax;
+            if (-P->lqr_k[a][BP_NX] * err < ZERO) z_next = z;
+        }
+    }
+    *zint = z_next;
+    for (i = 0; i < BP_NE; i++) {
+        acc = P->lqr_bd[a][i] * u;
+        for (j = 0; j < BP_NE; j++)
+            acc += P->lqr_ad[a][i][j] * xh[j];
+        est[i] = acc;
+    }
+    return u;
+}
+
+static void bp_lqr(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
+                   const ballplate_refs *r, ballplate_out *o)
+{
+    o->volt_x = bp_lqr_axis(st->est[0], &st->integ[0], P, 0, m->x, m->theta_x, r->x_ref);
+    o->volt_y = bp_lqr_axis(st->est[1], &st->integ[1], P, 1, m->y, m->theta_y, r->y_ref);
+    o->theta_ref_x = ZERO;   /* an LQR has no motor-angle reference */
+    o->theta_ref_y = ZERO;
+}
+
+/* --- the API ------------------------------------------------------------------------------------ */
+void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_real y,
+                         ballplate_real theta_x, ballplate_real theta_y)
+{
+    int i, j;
+    for (i = 0; i < 4; i++)
+        for (j = 0; j < 3; j++)
+            st->pid[i][j] = ZERO;
+    /* as if the references had been at the start position before t = 0 (control.pid.pid_reset) */
+    st->pid[BP_OUTER_X][BP_PREVIOUS] = -x;
+    st->pid[BP_OUTER_Y][BP_PREVIOUS] = -y;
+    st->pid[BP_INNER_X][BP_PREVIOUS] = -theta_x;
+    st->pid[BP_INNER_Y][BP_PREVIOUS] = -theta_y;
+    /* the estimate starts at the measured ball and motor angle, at rest (control.lqr.lqr_reset) */
+    for (i = 0; i < 2; i++) {
+        for (j = 0; j < BP_NE; j++)
+            st->est[i][j] = ZERO;
+        st->integ[i] = ZERO;
+    }
+    st->est[0][0] = x;
+    st->est[0][2] = theta_x;
+    st->est[1][0] = y;
+    st->est[1][2] = theta_y;
+}
+
+void ballplate_ctrl_step(ballplate_ctrl_state *st, const ballplate_meas *m, const ballplate_refs *r,
+                         ballplate_out *o)
+{
+    const bp_config *P = &BP_CONFIG;
+    if (P->law > HALF)
+        bp_lqr(st, P, m, r, o);
+    else
+        bp_cascade(st, P, m, r, o);
+}
+
+unsigned ballplate_ctrl_state_size(void)
+{
+    return (unsigned)sizeof(ballplate_ctrl_state);
+}
+
+unsigned ballplate_ctrl_real_size(void)
+{
+    return (unsigned)sizeof(ballplate_real);
+}
+"""
+
+
+def _check_every_field_used(code: str) -> None:
+    # the record is the controller: a field the C never reads is a part of it the board would lack
+    missing = [n for n in law.CONTROLLER_DTYPE.names if f"P->{n}" not in code]
+    if missing:
+        raise RuntimeError(f"export: the C step does not read the record's field(s) {', '.join(missing)}")
+
+
+def _header(meta: dict, float32: bool, rec) -> str:
+    real = "float" if float32 else "double"
+    ts = float(rec["sample_time"])
+    return f"""/* ballplate_ctrl.h: the {meta['controller']} controller of ballplate, both axes, as C99.
+ *
+ * {_provenance(meta)}
+ *
+ * Call ballplate_ctrl_init() once with the first measurement, then ballplate_ctrl_step() every
+ * BALLPLATE_CTRL_SAMPLE_TIME_S seconds, and drive the motors with the voltages it returns.
+ * SI units throughout: m, rad, V. No heap, no globals (the gains are const data), no libm calls.
+ */
+#ifndef BALLPLATE_CTRL_H
+#define BALLPLATE_CTRL_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+typedef {real} ballplate_real;
+
+#define BALLPLATE_CTRL_SAMPLE_TIME_S {_lit(ts, float32)}       /* s: the period the gains were made for */
+#define BALLPLATE_CTRL_SAMPLE_TIME_US {int(round(ts * 1e6))}UL  /* us: the same, for micros() loops */
+#define BALLPLATE_CTRL_MAX_VOLTAGE_V {_lit(rec['max_voltage'], float32)}     /* V: the supply (the output's limit) */
+#define BALLPLATE_CTRL_FLOAT32 {1 if float32 else 0}
+
+/* What the controller measures (the ball as the sensor reports it, plate axes). */
+typedef struct {{
+    ballplate_real x;        /* m: ball position along the plate's x axis */
+    ballplate_real y;        /* m: ball position along y */
+    ballplate_real theta_x;  /* rad: x motor's shaft angle */
+    ballplate_real theta_y;  /* rad: y motor's shaft angle */
+}} ballplate_meas;
+
+/* Where the ball should be. */
+typedef struct {{
+    ballplate_real x_ref;    /* m */
+    ballplate_real y_ref;    /* m */
+}} ballplate_refs;
+
+/* What the controller asks for. */
+typedef struct {{
+    ballplate_real volt_x;       /* V: x motor's voltage, within +-BALLPLATE_CTRL_MAX_VOLTAGE_V when saturating */
+    ballplate_real volt_y;       /* V: y motor's voltage */
+    ballplate_real theta_ref_x;  /* rad: the outer loop's motor-angle reference (0 for the LQR) */
+    ballplate_real theta_ref_y;  /* rad */
+}} ballplate_out;
+
+/* The controller's memory: fixed size, owned by the caller (a static or a stack variable). */
+typedef struct {{
+    /* per PID (outer x, inner x, outer y, inner y): integral (rad or V), the derivative's last input
+       (m or rad), the filtered derivative term (rad or V) */
+    ballplate_real pid[4][3];
+    /* per axis: the Kalman prediction of (x m, x' m/s, theta rad, theta' rad/s, i A, d N*m) */
+    ballplate_real est[2][{lqr.NE}];
+    /* per axis: the integral of the ball error, m*s */
+    ballplate_real integ[2];
+}} ballplate_ctrl_state;
+
+/* Start at this measurement (m, m, rad, rad): as if the references had been here before t = 0. */
+void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_real y,
+                         ballplate_real theta_x, ballplate_real theta_y);
+/* One sample: the measurement and references in, the voltages (and theta references) out. */
+void ballplate_ctrl_step(ballplate_ctrl_state *st, const ballplate_meas *m, const ballplate_refs *r,
+                         ballplate_out *o);
+/* sizeof(ballplate_ctrl_state) and sizeof(ballplate_real): lets a host binding check its layout. */
+unsigned ballplate_ctrl_state_size(void);
+unsigned ballplate_ctrl_real_size(void);
+
+#ifdef __cplusplus
+}}
+#endif
+#endif
+"""
+
+
+def _provenance(meta: dict) -> str:
+    return (f"Generated by ballplate {meta['ballplate_version']} on {meta['date']} from the "
+            f"'{meta['controller']}' design (params: {meta['params_source']}); regenerate with "
+            f"`ballplate export c --controller {meta['controller']}` rather than editing.")
+
+
+def _source(rec, meta: dict, float32: bool) -> str:
+    typedef, _ = _config_struct(rec)
+    values = []
+    for name in law.CONTROLLER_DTYPE.names:
+        values.append(f"    /* .{name} */ " + _init(rec[name], float32, "    "))
+    lit = lambda v: _lit(v, float32)   # noqa: E731
+    body = f"""/* ballplate_ctrl.c: the {meta['controller']} controller, both axes.
+ *
+ * {_provenance(meta)}
+ */
+#include "ballplate_ctrl.h"
+
+typedef ballplate_real real_t;
+#define ZERO {lit(0.0)}
+#define ONE {lit(1.0)}
+#define HALF {lit(0.5)}
+#define BP_NX {lqr.NX}   /* the plant's states per axis: x, x', theta, theta', i */
+#define BP_NE {lqr.NE}   /* the estimator's: and the shaft torque d */
+
+/* Every field of the controller record (ballplate.control.law.CONTROLLER_DTYPE), with its unit. */
+{typedef}
+
+/* The numbers of the design (const: they live in flash on a board). */
+static const bp_config BP_CONFIG = {{
+{(','+chr(10)).join(values)}
+}};
+"""
+    code = body + _STEP
+    _check_every_field_used(_STEP)
+    return code
+
+
+def _makefile() -> str:
+    flags = " ".join(CFLAGS)
+    return f"""# Host build of the exported controller: a shared library (for ctypes, `ballplate sil`), a tiny
+# test of it, and a UDP controller for `ballplate hil`. The board builds ballplate_ctrl.c (and
+# ballplate_hil.c for the HIL frames) with its own toolchain.
+CC ?= cc
+CFLAGS ?= {flags}
+
+all: libballplate_ctrl.so host_test hil_host_controller
+
+libballplate_ctrl.so: ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballplate_hil.h
+\t$(CC) $(CFLAGS) -shared -fPIC -o $@ ballplate_ctrl.c ballplate_hil.c
+
+host_test: host_test.c ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballplate_hil.h
+\t$(CC) $(CFLAGS) -o $@ host_test.c ballplate_ctrl.c ballplate_hil.c
+
+# POSIX sockets: the only file that needs more than C99
+hil_host_controller: hil_host_controller.c ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballplate_hil.h
+\t$(CC) $(CFLAGS) -D_POSIX_C_SOURCE=200809L -o $@ hil_host_controller.c ballplate_ctrl.c ballplate_hil.c
+
+test: host_test
+\t./host_test
+
+clean:
+\trm -f libballplate_ctrl.so host_test hil_host_controller
+
+.PHONY: all test clean
+"""
+
+
+def _host_test(rec) -> str:
+    return r"""/* host_test.c: the exported controller on the host. Exit 0 when every check holds. */
+#include <stdio.h>
+#include "ballplate_ctrl.h"
+#include "ballplate_hil.h"
+
+static int fails = 0;
+#define CHECK(cond, what) do { if (!(cond)) { printf("FAIL: %s\n", what); fails++; } } while (0)
+
+int main(void)
+{
+    ballplate_ctrl_state st;
+    ballplate_meas m = {0, 0, 0, 0};
+    ballplate_refs r = {0, 0};
+    ballplate_out o;
+    ballplate_hil_meas hm = {7u, 123456u, 0.05f, -0.02f, 0.1f, -0.2f, 0.05f, 0.0f}, hm2;
+    ballplate_hil_volt hv = {7u, 3.5f, -12.0f}, hv2;
+    unsigned char buf[BALLPLATE_HIL_MEAS_SIZE];
+    int k;
+
+    /* at rest at the reference: nothing to do */
+    ballplate_ctrl_init(&st, 0, 0, 0, 0);
+    ballplate_ctrl_step(&st, &m, &r, &o);
+    CHECK(o.volt_x == 0 && o.volt_y == 0, "at rest on the reference the voltages are zero");
+    /* the ball 20 mm out along +x: the x motor acts, y stays quiet */
+    m.x = (ballplate_real)0.02;
+    ballplate_ctrl_init(&st, m.x, 0, 0, 0);
+    for (k = 0; k < 50; k++) ballplate_ctrl_step(&st, &m, &r, &o);
+    CHECK(o.volt_x != 0 && o.volt_x == o.volt_x, "a displaced ball drives the x motor");
+    CHECK(o.volt_y == 0, "and leaves the y motor alone");
+    CHECK(o.volt_x <= BALLPLATE_CTRL_MAX_VOLTAGE_V && o.volt_x >= -BALLPLATE_CTRL_MAX_VOLTAGE_V,
+          "within the supply");
+    /* the HIL frames: the CRC's check value, and a round trip */
+    CHECK(ballplate_hil_crc32((const unsigned char *)"123456789", 9) == 0xCBF43926UL, "CRC-32 check value");
+    CHECK(ballplate_hil_pack_meas(&hm, buf) == BALLPLATE_HIL_MEAS_SIZE, "pack a measurement");
+    CHECK(ballplate_hil_unpack_meas(buf, BALLPLATE_HIL_MEAS_SIZE, &hm2) == 0 && hm2.seq == 7u
+          && hm2.t_us == 123456u && hm2.x == 0.05f && hm2.theta_y == -0.2f, "unpack it");
+    buf[10] ^= 1;
+    CHECK(ballplate_hil_unpack_meas(buf, BALLPLATE_HIL_MEAS_SIZE, &hm2) == BALLPLATE_HIL_BAD_CRC, "a flipped bit");
+    CHECK(ballplate_hil_pack_volt(&hv, buf) == BALLPLATE_HIL_VOLT_SIZE, "pack voltages");
+    CHECK(ballplate_hil_unpack_volt(buf, BALLPLATE_HIL_VOLT_SIZE, &hv2) == 0 && hv2.volt_y == -12.0f, "unpack them");
+    printf("%s: x motor %g V after 50 samples with the ball 20 mm out\n", fails ? "FAILED" : "ok", (double)o.volt_x);
+    return fails ? 1 : 0;
+}
+"""
+
+
+def _arduino(meta: dict) -> str:
+    return f"""/* example_arduino.ino: the exported {meta['controller']} controller on an Arduino-style board.
+ *
+ * {_provenance(meta)}
+ *
+ * Fill in the three hooks for your hardware; the rest is the sample loop. Copy ballplate_ctrl.h and
+ * ballplate_ctrl.c next to this sketch. SI units at the controller: m, rad, V. An 8-bit AVR's double
+ * is a float: export with --float32 for it (and check the deviation `ballplate sil` reports).
+ */
+#include "ballplate_ctrl.h"
+
+static ballplate_ctrl_state ctrl;      /* the sketch owns the controller's memory */
+static unsigned long next_us;
+
+/* --- user hooks ------------------------------------------------------------------------------- */
+/* The ball (m, plate axes, from the touch panel or camera) and the motor shaft angles (rad, from
+   the encoders), all at this instant. */
+static void read_sensors(ballplate_meas *m)
+{{
+    m->x = 0;          /* e.g. (analogRead(A0) - 512) * metres_per_count */
+    m->y = 0;
+    m->theta_x = 0;    /* e.g. encoder_count_x * 2 * PI / counts_per_rev */
+    m->theta_y = 0;
+}}
+
+/* Where the ball should be (m): fixed here, or from a serial command. */
+static void read_references(ballplate_refs *r)
+{{
+    r->x_ref = 0;
+    r->y_ref = 0;
+}}
+
+/* One motor's voltage (V) as PWM duty on an H-bridge: the duty is |V| / supply, the sign the direction. */
+static void write_motor(int pwm_pin, int dir_pin, ballplate_real volts)
+{{
+    ballplate_real duty = (volts < 0 ? -volts : volts) / BALLPLATE_CTRL_MAX_VOLTAGE_V;
+    if (duty > 1) duty = 1;
+    digitalWrite(dir_pin, volts < 0 ? LOW : HIGH);
+    analogWrite(pwm_pin, (int)(duty * 255));
+}}
+
+/* --- the sample loop -------------------------------------------------------------------------- */
+void setup()
+{{
+    ballplate_meas m;
+    pinMode(3, OUTPUT); pinMode(4, OUTPUT); pinMode(5, OUTPUT); pinMode(7, OUTPUT);
+    read_sensors(&m);
+    ballplate_ctrl_init(&ctrl, m.x, m.y, m.theta_x, m.theta_y);
+    next_us = micros();
+}}
+
+void loop()
+{{
+    ballplate_meas m;
+    ballplate_refs r;
+    ballplate_out o;
+    /* the gains hold for this period only: wait for it, don't run as fast as possible */
+    while ((long)(micros() - next_us) < 0) {{ }}
+    next_us += BALLPLATE_CTRL_SAMPLE_TIME_US;
+    read_sensors(&m);
+    read_references(&r);
+    ballplate_ctrl_step(&ctrl, &m, &r, &o);
+    write_motor(3, 4, o.volt_x);
+    write_motor(5, 7, o.volt_y);
+}}
+"""
+
+
+def make_record(controller: str = "paper", params: Params | None = None, *, gains: Gains | None = None,
+                sample_time: float = 1e-3) -> tuple[np.ndarray, dict]:
+    """The controller's record (one row of ``law.CONTROLLER_DTYPE``) and its design's description."""
+    check_controller_name(controller, "--controller")
+    p = params or default_params()
+    try:
+        opts = ControllerOptions(sample_time=sample_time)
+    except InputError as exc:
+        raise InputError(f"--sample-time:{str(exc).split(':', 1)[1]}") from None
+    if gains is not None and controller == "lqr":
+        raise InputError("--gains: the lqr controller has no PID gains (choose --controller paper or pid)")
+    d = design_controller(controller, p, opts, outer_gains=gains)
+    return d.records(opts, p), d.describe()
+
+
+def render(rec, meta: dict, *, float32: bool = False) -> dict[str, str]:
+    """Every exported file's text, from one record (a row of ``law.CONTROLLER_DTYPE``)."""
+    fields = {n: np.asarray(rec[n], dtype=float).tolist() for n in law.CONTROLLER_DTYPE.names}
+    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta, "float32": bool(float32),
+                "cflags": list(CFLAGS), "record": fields}
+    return {
+        "ballplate_ctrl.h": _header(meta, float32, rec),
+        "ballplate_ctrl.c": _source(rec, meta, float32),
+        "ballplate_hil.h": hil.C_HEADER,
+        "ballplate_hil.c": hil.C_SOURCE,
+        "PROTOCOL.md": hil.protocol_markdown(),
+        "example_arduino.ino": _arduino(meta),
+        "host_test.c": _host_test(rec),
+        "hil_host_controller.c": hil.C_HOST_CONTROLLER,
+        "Makefile": _makefile(),
+        "controller.json": json.dumps(manifest, indent=2, default=_jsonable) + "\n",
+    }
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, complex):
+        return [o.real, o.imag]
+    return str(o)
+
+
+def export_c(out: Path, controller: str = "paper", params: Params | None = None, *, params_source: str = "defaults",
+             gains: Gains | None = None, sample_time: float = 1e-3, float32: bool = False,
+             date: str | None = None) -> list[Path]:
+    """Write the C module and its companions (:data:`FILES`) into the folder ``out`` (which must
+    exist; the CLI stages it so that it is written whole or not at all). Returns the paths."""
+    rec, design = make_record(controller, params, gains=gains, sample_time=sample_time)
+    meta = {"controller": controller, "params_source": params_source, "ballplate_version": __version__,
+            "date": date or _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "design": design}
+    out = Path(out)
+    written = []
+    for name, text in render(rec[0], meta, float32=float32).items():
+        (out / name).write_text(text)
+        written.append(out / name)
+    return written

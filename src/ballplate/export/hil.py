@@ -1,0 +1,585 @@
+"""Hardware in the loop: a plant in real time, an external controller over UDP (``ballplate hil``).
+
+Frame layout, version 1 (every field little-endian; floats IEEE-754 binary32):
+
+=======  ======  =====================================================================
+offset   type    field
+=======  ======  =====================================================================
+0        u8[2]   magic ``B`` ``P`` (0x42 0x50)
+2        u8      version, 1
+3        u8      type: 1 measurement (bridge -> controller), 2 voltages (controller -> bridge)
+4        u32     sequence number: the sample k; a voltage frame echoes the k it answers
+8        ...     payload
+n-4      u32     CRC-32 (zlib.crc32: reflected 0xEDB88320, init and final xor 0xFFFFFFFF) of bytes 0..n-5
+=======  ======  =====================================================================
+
+Measurement payload (frame 40 bytes): u32 t_us (t = k·T_s in µs), f32 x, y (m, the ball as the
+sensor reports it), θ_x, θ_y (rad, the motor shafts), x_ref, y_ref (m). Voltage payload (frame 20
+bytes): f32 V_x, V_y (V).
+
+Timing, per sample k at wall time t0 + k·T_s: the bridge sends measurement k, waits for voltage
+frame k until ``deadline`` · T_s after the send, then holds the voltage over the plant's step to
+k+1. A voltage frame for an earlier k is *late* (counted, not applied); no frame k by the deadline
+is *missing*, and the bridge then holds the last voltage it applied (``on_silence="hold"``) or
+applies 0 V (``"zero"``); a frame with a bad size, magic, version, type or CRC is *corrupt*
+(counted, dropped). A controller re-initialises on sequence 0. When the bridge finds itself a whole
+period behind its schedule (the machine stalled) it counts an *overrun* and restarts the schedule
+from now instead of sending a burst of catch-up frames. The bridge binds loopback
+(127.0.0.1) unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+import select
+import socket
+import struct
+import time
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+MAGIC = b"BP"
+VERSION = 1
+TYPE_MEAS, TYPE_VOLT = 1, 2
+_HEAD = struct.Struct("<2sBBI")
+_MEAS = struct.Struct("<I6f")
+_VOLT = struct.Struct("<2f")
+_CRC = struct.Struct("<I")
+MEAS_SIZE = _HEAD.size + _MEAS.size + _CRC.size      # 40
+VOLT_SIZE = _HEAD.size + _VOLT.size + _CRC.size      # 20
+OK, BAD_SIZE, BAD_MAGIC, BAD_VERSION, BAD_TYPE, BAD_CRC = 0, -1, -2, -3, -4, -5
+
+
+def _frame(kind: int, seq: int, payload: bytes) -> bytes:
+    body = _HEAD.pack(MAGIC, VERSION, kind, seq & 0xFFFFFFFF) + payload
+    return body + _CRC.pack(zlib.crc32(body))
+
+
+def pack_meas(seq: int, t: float, x: float, y: float, thx: float, thy: float, xr: float, yr: float) -> bytes:
+    return _frame(TYPE_MEAS, seq, _MEAS.pack(int(round(t * 1e6)) & 0xFFFFFFFF, x, y, thx, thy, xr, yr))
+
+
+def pack_volt(seq: int, vx: float, vy: float) -> bytes:
+    return _frame(TYPE_VOLT, seq, _VOLT.pack(vx, vy))
+
+
+def _check(buf: bytes, kind: int, size: int) -> int:
+    if len(buf) != size:
+        return BAD_SIZE
+    magic, ver, typ, _ = _HEAD.unpack_from(buf)
+    if magic != MAGIC:
+        return BAD_MAGIC
+    if ver != VERSION:
+        return BAD_VERSION
+    if typ != kind:
+        return BAD_TYPE
+    if _CRC.unpack_from(buf, size - 4)[0] != zlib.crc32(buf[:size - 4]):
+        return BAD_CRC
+    return OK
+
+
+def unpack_meas(buf: bytes):
+    """(status, seq, (t_s, x, y, θx, θy, x_ref, y_ref)); status :data:`OK` or a BAD_* code."""
+    st = _check(buf, TYPE_MEAS, MEAS_SIZE)
+    if st != OK:
+        return st, None, None
+    seq = _HEAD.unpack_from(buf)[3]
+    t_us, *vals = _MEAS.unpack_from(buf, _HEAD.size)
+    return OK, seq, (t_us * 1e-6, *vals)
+
+
+def unpack_volt(buf: bytes):
+    """(status, seq, (V_x, V_y))."""
+    st = _check(buf, TYPE_VOLT, VOLT_SIZE)
+    if st != OK:
+        return st, None, None
+    return OK, _HEAD.unpack_from(buf)[3], _VOLT.unpack_from(buf, _HEAD.size)
+
+
+# --- the board side, in C (exported next to the controller) ---------------------------------------
+C_HEADER = r"""/* ballplate_hil.h: the HIL frames of `ballplate hil`, version 1 (see PROTOCOL.md).
+ * Little-endian on the wire whatever the board's byte order; floats IEEE-754 binary32.
+ * C99, <stdint.h> only: no heap, no globals. */
+#ifndef BALLPLATE_HIL_H
+#define BALLPLATE_HIL_H
+
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BALLPLATE_HIL_VERSION 1
+#define BALLPLATE_HIL_TYPE_MEAS 1
+#define BALLPLATE_HIL_TYPE_VOLT 2
+#define BALLPLATE_HIL_MEAS_SIZE 40   /* bytes */
+#define BALLPLATE_HIL_VOLT_SIZE 20   /* bytes */
+/* unpack's results */
+#define BALLPLATE_HIL_OK 0
+#define BALLPLATE_HIL_BAD_SIZE (-1)
+#define BALLPLATE_HIL_BAD_MAGIC (-2)
+#define BALLPLATE_HIL_BAD_VERSION (-3)
+#define BALLPLATE_HIL_BAD_TYPE (-4)
+#define BALLPLATE_HIL_BAD_CRC (-5)
+
+/* bridge -> controller */
+typedef struct {
+    uint32_t seq;        /* the sample k (0: start, re-initialise the controller) */
+    uint32_t t_us;       /* us: k * T_s */
+    float x, y;          /* m: the ball, plate axes */
+    float theta_x;       /* rad: motor shafts */
+    float theta_y;
+    float x_ref, y_ref;  /* m: references */
+} ballplate_hil_meas;
+
+/* controller -> bridge */
+typedef struct {
+    uint32_t seq;          /* the k of the measurement it answers */
+    float volt_x, volt_y;  /* V */
+} ballplate_hil_volt;
+
+/* CRC-32 as zlib.crc32 (reflected polynomial 0xEDB88320, init and final xor 0xFFFFFFFF). */
+uint32_t ballplate_hil_crc32(const uint8_t *p, uint32_t n);
+/* Pack into buf (at least the frame's size); return the frame's size. */
+int ballplate_hil_pack_meas(const ballplate_hil_meas *m, uint8_t *buf);
+int ballplate_hil_pack_volt(const ballplate_hil_volt *v, uint8_t *buf);
+/* Unpack n bytes; return BALLPLATE_HIL_OK or a BALLPLATE_HIL_BAD_* code (out untouched then). */
+int ballplate_hil_unpack_meas(const uint8_t *buf, uint32_t n, ballplate_hil_meas *m);
+int ballplate_hil_unpack_volt(const uint8_t *buf, uint32_t n, ballplate_hil_volt *v);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
+"""
+
+C_SOURCE = r"""/* ballplate_hil.c: pack and unpack the HIL frames (PROTOCOL.md), byte by byte so that the
+ * board's byte order and struct padding never reach the wire. */
+#include "ballplate_hil.h"
+
+uint32_t ballplate_hil_crc32(const uint8_t *p, uint32_t n)
+{
+    uint32_t crc = 0xFFFFFFFFUL, i;
+    int b;
+    for (i = 0; i < n; i++) {
+        crc ^= p[i];
+        for (b = 0; b < 8; b++)
+            crc = (crc & 1UL) ? (crc >> 1) ^ 0xEDB88320UL : crc >> 1;
+    }
+    return crc ^ 0xFFFFFFFFUL;
+}
+
+static void put_u32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)(v & 0xFFu);
+    p[1] = (uint8_t)((v >> 8) & 0xFFu);
+    p[2] = (uint8_t)((v >> 16) & 0xFFu);
+    p[3] = (uint8_t)((v >> 24) & 0xFFu);
+}
+
+static uint32_t get_u32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+}
+
+/* a float's bits through a union: C99's defined way to reinterpret them */
+static void put_f32(uint8_t *p, float f)
+{
+    union { float f; uint32_t u; } v;
+    v.f = f;
+    put_u32(p, v.u);
+}
+
+static float get_f32(const uint8_t *p)
+{
+    union { float f; uint32_t u; } v;
+    v.u = get_u32(p);
+    return v.f;
+}
+
+static void put_head(uint8_t *buf, uint8_t type, uint32_t seq)
+{
+    buf[0] = 0x42u;   /* 'B' */
+    buf[1] = 0x50u;   /* 'P' */
+    buf[2] = BALLPLATE_HIL_VERSION;
+    buf[3] = type;
+    put_u32(buf + 4, seq);
+}
+
+static int check(const uint8_t *buf, uint32_t n, uint32_t size, uint8_t type)
+{
+    if (n != size) return BALLPLATE_HIL_BAD_SIZE;
+    if (buf[0] != 0x42u || buf[1] != 0x50u) return BALLPLATE_HIL_BAD_MAGIC;
+    if (buf[2] != BALLPLATE_HIL_VERSION) return BALLPLATE_HIL_BAD_VERSION;
+    if (buf[3] != type) return BALLPLATE_HIL_BAD_TYPE;
+    if (get_u32(buf + size - 4) != ballplate_hil_crc32(buf, size - 4)) return BALLPLATE_HIL_BAD_CRC;
+    return BALLPLATE_HIL_OK;
+}
+
+int ballplate_hil_pack_meas(const ballplate_hil_meas *m, uint8_t *buf)
+{
+    put_head(buf, BALLPLATE_HIL_TYPE_MEAS, m->seq);
+    put_u32(buf + 8, m->t_us);
+    put_f32(buf + 12, m->x);
+    put_f32(buf + 16, m->y);
+    put_f32(buf + 20, m->theta_x);
+    put_f32(buf + 24, m->theta_y);
+    put_f32(buf + 28, m->x_ref);
+    put_f32(buf + 32, m->y_ref);
+    put_u32(buf + 36, ballplate_hil_crc32(buf, 36));
+    return BALLPLATE_HIL_MEAS_SIZE;
+}
+
+int ballplate_hil_pack_volt(const ballplate_hil_volt *v, uint8_t *buf)
+{
+    put_head(buf, BALLPLATE_HIL_TYPE_VOLT, v->seq);
+    put_f32(buf + 8, v->volt_x);
+    put_f32(buf + 12, v->volt_y);
+    put_u32(buf + 16, ballplate_hil_crc32(buf, 16));
+    return BALLPLATE_HIL_VOLT_SIZE;
+}
+
+int ballplate_hil_unpack_meas(const uint8_t *buf, uint32_t n, ballplate_hil_meas *m)
+{
+    int st = check(buf, n, BALLPLATE_HIL_MEAS_SIZE, BALLPLATE_HIL_TYPE_MEAS);
+    if (st != BALLPLATE_HIL_OK) return st;
+    m->seq = get_u32(buf + 4);
+    m->t_us = get_u32(buf + 8);
+    m->x = get_f32(buf + 12);
+    m->y = get_f32(buf + 16);
+    m->theta_x = get_f32(buf + 20);
+    m->theta_y = get_f32(buf + 24);
+    m->x_ref = get_f32(buf + 28);
+    m->y_ref = get_f32(buf + 32);
+    return BALLPLATE_HIL_OK;
+}
+
+int ballplate_hil_unpack_volt(const uint8_t *buf, uint32_t n, ballplate_hil_volt *v)
+{
+    int st = check(buf, n, BALLPLATE_HIL_VOLT_SIZE, BALLPLATE_HIL_TYPE_VOLT);
+    if (st != BALLPLATE_HIL_OK) return st;
+    v->seq = get_u32(buf + 4);
+    v->volt_x = get_f32(buf + 8);
+    v->volt_y = get_f32(buf + 12);
+    return BALLPLATE_HIL_OK;
+}
+"""
+
+C_HOST_CONTROLLER = r"""/* hil_host_controller.c: the exported controller as the external controller of `ballplate hil`,
+ * on the host, over UDP (POSIX sockets; a board does the same with its network stack).
+ *
+ *   hil_host_controller PORT [--drop-every N] [--silent-after K] [--idle-exit S]
+ *
+ * Binds 127.0.0.1:PORT (0: any free port; the port is printed on the first line of stdout), answers
+ * each measurement frame with a voltage frame to its sender. --drop-every N leaves every Nth answer
+ * out and --silent-after K stops answering from sample K on (both to test the bridge's handling of
+ * missing frames). Exits after S s (default 2) without frames, printing its counts on stderr. */
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <sys/time.h>
+#include "ballplate_ctrl.h"
+#include "ballplate_hil.h"
+
+int main(int argc, char **argv)
+{
+    struct sockaddr_in me, peer;
+    socklen_t plen;
+    ballplate_ctrl_state st;
+    ballplate_hil_meas hm;
+    ballplate_hil_volt hv;
+    ballplate_meas m;
+    ballplate_refs r;
+    ballplate_out o;
+    uint8_t in[64], out[BALLPLATE_HIL_VOLT_SIZE];
+    struct timeval tv;
+    long drop_every = 0, silent_after = -1, frames = 0, corrupt = 0, dropped = 0;
+    double idle = 2.0;
+    int fd, i, started = 0;
+    ssize_t n;
+
+    if (argc < 2) {
+        fprintf(stderr, "usage: %s PORT [--drop-every N] [--silent-after K] [--idle-exit S]\n", argv[0]);
+        return 2;
+    }
+    for (i = 2; i + 1 < argc; i += 2) {
+        if (!strcmp(argv[i], "--drop-every")) drop_every = atol(argv[i + 1]);
+        else if (!strcmp(argv[i], "--silent-after")) silent_after = atol(argv[i + 1]);
+        else if (!strcmp(argv[i], "--idle-exit")) idle = atof(argv[i + 1]);
+        else { fprintf(stderr, "unknown option %s\n", argv[i]); return 2; }
+    }
+    fd = socket(AF_INET, SOCK_DGRAM, 0);
+    if (fd < 0) { perror("socket"); return 1; }
+    memset(&me, 0, sizeof me);
+    me.sin_family = AF_INET;
+    me.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    me.sin_port = htons((unsigned short)atoi(argv[1]));
+    if (bind(fd, (struct sockaddr *)&me, sizeof me) < 0) { perror("bind"); return 1; }
+    plen = sizeof me;
+    getsockname(fd, (struct sockaddr *)&me, &plen);
+    printf("port %d\n", ntohs(me.sin_port));
+    fflush(stdout);
+    tv.tv_sec = (long)idle;
+    tv.tv_usec = (long)((idle - (double)(long)idle) * 1e6);
+    setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    for (;;) {
+        plen = sizeof peer;
+        n = recvfrom(fd, in, sizeof in, 0, (struct sockaddr *)&peer, &plen);
+        if (n < 0) break;   /* idle: the bridge is done */
+        if (ballplate_hil_unpack_meas(in, (uint32_t)n, &hm) != BALLPLATE_HIL_OK) { corrupt++; continue; }
+        frames++;
+        m.x = hm.x; m.y = hm.y; m.theta_x = hm.theta_x; m.theta_y = hm.theta_y;
+        r.x_ref = hm.x_ref; r.y_ref = hm.y_ref;
+        if (hm.seq == 0 || !started) {
+            ballplate_ctrl_init(&st, m.x, m.y, m.theta_x, m.theta_y);
+            started = 1;
+        }
+        ballplate_ctrl_step(&st, &m, &r, &o);
+        if ((drop_every > 0 && (long)(hm.seq % (unsigned long)drop_every) == drop_every - 1)
+            || (silent_after >= 0 && (long)hm.seq >= silent_after)) {
+            dropped++;
+            continue;
+        }
+        hv.seq = hm.seq;
+        hv.volt_x = (float)o.volt_x;
+        hv.volt_y = (float)o.volt_y;
+        ballplate_hil_pack_volt(&hv, out);
+        sendto(fd, out, sizeof out, 0, (struct sockaddr *)&peer, plen);
+    }
+    fprintf(stderr, "frames %ld corrupt %ld dropped %ld\n", frames, corrupt, dropped);
+    return 0;
+}
+"""
+
+
+def protocol_markdown() -> str:
+    return f"""# ballplate HIL protocol, version {VERSION}
+
+`ballplate hil --udp HOST:PORT` runs a plant in real time and exchanges one UDP datagram each way per
+sample with an external controller at HOST:PORT. The board side of the frames is `ballplate_hil.c`
+(`ballplate_hil_pack_*`, `ballplate_hil_unpack_*`, `ballplate_hil_crc32`); `hil_host_controller.c`
+is a complete controller for the host.
+
+All fields little-endian; floats IEEE-754 binary32.
+
+| offset | type | field |
+| --- | --- | --- |
+| 0 | u8[2] | magic `B` `P` (0x42 0x50) |
+| 2 | u8 | version, {VERSION} |
+| 3 | u8 | type: {TYPE_MEAS} measurement (bridge → controller), {TYPE_VOLT} voltages (controller → bridge) |
+| 4 | u32 | sequence number: the sample k; a voltage frame echoes the k it answers |
+| 8 | … | payload |
+| n−4 | u32 | CRC-32 of bytes 0…n−5 (zlib.crc32: reflected polynomial 0xEDB88320, init and final xor 0xFFFFFFFF; check value of "123456789": 0xCBF43926) |
+
+Measurement payload ({MEAS_SIZE}-byte frame): u32 `t_us` (k·T_s in µs), f32 `x`, `y` (m, the ball as
+the sensor reports it, plate axes), `theta_x`, `theta_y` (rad, the motor shafts), `x_ref`, `y_ref` (m).
+
+Voltage payload ({VOLT_SIZE}-byte frame): f32 `volt_x`, `volt_y` (V).
+
+## Timing
+
+Sample k is sent at wall time t0 + k·T_s. The bridge waits for voltage frame k until a deadline
+(default 0.8·T_s after the send) and holds that voltage over the plant's step to k+1.
+
+- **late**: a voltage frame for an earlier k: counted, not applied;
+- **missing**: no voltage frame k by the deadline: the bridge holds the last voltage it applied
+  (`--on-silence hold`, the default) or applies 0 V (`--on-silence zero`);
+- **corrupt**: wrong size, magic, version, type or CRC: counted, dropped.
+
+The controller re-initialises (`ballplate_ctrl_init` with the measurement) on sequence number 0.
+The bridge binds 127.0.0.1 (loopback only) unless `--bind` names another address.
+"""
+
+
+# --- the bridge -------------------------------------------------------------------------------------
+def parse_hostport(text: str, flag: str) -> tuple[str, int]:
+    """'HOST:PORT' -> (host, port), an InputError naming ``flag`` otherwise."""
+    if not isinstance(text, str) or text.count(":") != 1:
+        raise InputError(f"{flag}: expected HOST:PORT, e.g. 127.0.0.1:9000, got {text!r}")
+    host, port = text.split(":")
+    try:
+        port_n = int(port)
+    except ValueError:
+        raise InputError(f"{flag}: the port must be a whole number, got {port!r}") from None
+    if not 0 <= port_n <= 65535:
+        raise InputError(f"{flag}: the port must be 0-65535, got {port_n}")
+    try:
+        ipaddress.IPv4Address(host)
+    except ValueError:
+        raise InputError(f"{flag}: expected an IPv4 address such as 127.0.0.1, got {host!r}") from None
+    return host, port_n
+
+
+def is_loopback(host: str) -> bool:
+    return ipaddress.IPv4Address(host).is_loopback
+
+
+@dataclass
+class HilStats:
+    samples: int
+    sample_time: float
+    missing: int
+    late: int
+    corrupt: int
+    overruns: int             # times the schedule was a whole period behind and restarted from now
+    periods: np.ndarray       # s: wall time between successive measurement sends
+    send_lag: np.ndarray      # s: each send's wall time after its schedule t0 + k·T_s
+
+    def as_dict(self) -> dict:
+        def pct(a, q):
+            return float(np.percentile(a, q)) * 1e6 if len(a) else None
+        return {"samples": self.samples, "sample_time_s": self.sample_time,
+                "rate_hz": 1.0 / self.sample_time,
+                "missing_frames": self.missing, "late_frames": self.late, "corrupt_frames": self.corrupt,
+                "overruns": self.overruns,
+                "missed_frame_rate": self.missing / self.samples if self.samples else None,
+                "period_us": {"p50": pct(self.periods, 50), "p99": pct(self.periods, 99),
+                              "max": float(self.periods.max()) * 1e6 if len(self.periods) else None,
+                              "min": float(self.periods.min()) * 1e6 if len(self.periods) else None},
+                "jitter_us": {"p50": pct(np.abs(self.periods - self.sample_time), 50),
+                              "p99": pct(np.abs(self.periods - self.sample_time), 99),
+                              "max": float(np.abs(self.periods - self.sample_time).max()) * 1e6
+                              if len(self.periods) else None},
+                "send_lag_us": {"p50": pct(self.send_lag, 50), "p99": pct(self.send_lag, 99),
+                                "max": float(self.send_lag.max()) * 1e6 if len(self.send_lag) else None}}
+
+
+SPIN_S = 3e-4   # the last stretch before a sample is spun, not slept: sleep overshoots by ~60 µs
+
+
+def _wait_until(target: float) -> None:
+    while True:
+        left = target - time.perf_counter()
+        if left <= 0:
+            return
+        if left > SPIN_S:
+            time.sleep(left - SPIN_S)
+
+
+def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: float = 1e-3,
+            duration: float | None = None, on_silence: str = "hold", deadline: float = 0.8,
+            bind: tuple[str, int] = ("127.0.0.1", 0)):
+    """Run ``plant`` (a ``plants.Plant``) in real time against the controller at ``controller_addr``.
+
+    References and pushes from ``scenario`` at t = k·T_s, as ``sim.loop.sample``. Returns
+    (rows of ``sim.loop.COLUMNS``, fell_at, fell_position, :class:`HilStats`).
+    """
+    from ..sim import loop
+    if on_silence not in ("hold", "zero"):
+        raise InputError(f"--on-silence: must be hold or zero, got {on_silence!r}")
+    if not 0.05 <= deadline <= 0.95:
+        raise InputError(f"deadline: a fraction of the sample time from 0.05 to 0.95, got {deadline!r}")
+    ts = float(sample_time)
+    dur = float(duration if duration is not None else scenario.duration)
+    n = int(round(dur / ts))
+    ref_t, ref_x, ref_y = scenario.ref_arrays()
+    pushes = scenario.push_array()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(bind)
+    except OSError as exc:
+        sock.close()
+        raise InputError(f"--bind: cannot bind {bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
+    sock.setblocking(False)
+    # the plant's first step compiles (numba): take it before the clock starts, then start afresh
+    plant.reset(None)
+    plant.step((0.0, 0.0), (0.0, 0.0), ts)
+    plant.platform_angles()
+    m = plant.reset(None)
+    rows = []
+    periods = np.empty(n + 1)
+    lags = np.empty(n + 1)
+    missing = late = corrupt = overruns = 0
+    held = (0.0, 0.0)
+    fell_at = fell_pos = None
+    t0 = time.perf_counter() + 0.01
+    last_send = None
+    try:
+        for k in range(n + 1):
+            target = t0 + k * ts
+            if time.perf_counter() - target > ts:
+                # a whole period behind (the machine stalled): start the schedule again from now
+                # rather than send a burst of catch-up frames
+                overruns += 1
+                t0 = time.perf_counter() - k * ts
+                target = t0 + k * ts
+            _wait_until(target)
+            t = k * ts
+            xr, yr = loop.reference_at(t, ref_t, ref_x, ref_y)
+            fx, fy = loop.push_at(t, pushes)
+            sent = time.perf_counter()
+            sock.sendto(pack_meas(k, t, m.x, m.y, m.theta_x, m.theta_y, xr, yr), controller_addr)
+            lags[k] = sent - target
+            periods[k] = sent - last_send if last_send is not None else math.nan
+            last_send = sent
+            got = None
+            end = sent + deadline * ts
+            while got is None:
+                left = end - time.perf_counter()
+                if left <= 0 or not select.select([sock], [], [], left)[0]:
+                    break
+                while True:   # everything that is there: stale frames first
+                    try:
+                        buf = sock.recv(256)
+                    except BlockingIOError:
+                        break
+                    st, seq, volts = unpack_volt(buf)
+                    if st != OK or seq > k:
+                        corrupt += 1
+                    elif seq < k:
+                        late += 1
+                    else:
+                        got = volts
+            if got is None:
+                missing += 1
+                v = held if on_silence == "hold" else (0.0, 0.0)
+            else:
+                v = held = (float(got[0]), float(got[1]))
+            ax, ay = plant.platform_angles()
+            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, v[0], v[1], fx, fy, math.nan))
+            if not plant.ball_on_plate():
+                fell_at, fell_pos = t, plant.plate_position()
+                break
+            if k < n:
+                m = plant.step(v, (fx, fy), ts)
+    finally:
+        sock.close()
+    k_done = len(rows)
+    stats = HilStats(k_done, ts, missing, late, corrupt, overruns, periods[1:k_done], lags[:k_done])
+    data = np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS))
+    return data, fell_at, fell_pos, stats
+
+
+def build_host_controller(export_dir, build_dir) -> "Path":
+    """Compile ``hil_host_controller.c`` of an export (warnings are errors) into ``build_dir``."""
+    import subprocess
+    from pathlib import Path
+    from .toolchain import CFLAGS, find_compiler
+    cc = find_compiler()
+    if cc is None:
+        raise InputError("hil: no C compiler (cc or gcc) on this machine; install gcc (Debian: apt-get install gcc libc6-dev)")
+    src, exe = Path(export_dir), Path(build_dir) / "hil_host_controller"
+    r = subprocess.run([cc, *CFLAGS, "-D_POSIX_C_SOURCE=200809L", "-o", str(exe), str(src / "hil_host_controller.c"),
+                        str(src / "ballplate_ctrl.c"), str(src / "ballplate_hil.c")], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise InputError(f"hil: hil_host_controller.c does not compile: {r.stderr.strip().splitlines()[0] if r.stderr else r.returncode}")
+    return exe
+
+
+def start_host_controller(exe, *args: str):
+    """Start the host controller on a free loopback port: (process, port). The caller stops it."""
+    import subprocess
+    proc = subprocess.Popen([str(exe), "0", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline().split()
+    if len(line) != 2 or line[0] != "port":
+        proc.kill()
+        raise RuntimeError(f"hil_host_controller did not report its port: {line!r}")
+    return proc, int(line[1])

@@ -1,0 +1,222 @@
+"""Software in the loop: the exported C controller, compiled and loaded with ctypes, in place of the
+Python one (``ballplate sil``).
+
+:func:`closed_loop` is the runner's generic loop (``sim.runner.simulate`` for any ``plants.Plant``)
+with the controller step passed in: references and pushes at t = k·T_s (``sim.loop.reference_at``,
+``push_at``), the controller on the measurement, then the plant's step. :func:`run_sil` runs it twice
+on the same scenario and plant, once with the C step and once with ``control.law.controller_step`` on
+the very record the C was generated from (``controller.json``), and reports the largest gap.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..control import CascadeGains, ControllerOptions, law
+from ..design import Gains
+from ..errors import InputError
+from ..params import Params, default_params
+from ..plants import make_plant
+from ..sim import loop
+from ..sim.runner import SimResult, check_budget, run_metrics
+from ..sim.scenario import Scenario
+from . import ccode
+from .toolchain import CFLAGS, find_compiler
+
+
+def read_manifest(export_dir) -> dict:
+    d = Path(export_dir)
+    f = d / "controller.json"
+    if not d.is_dir():
+        raise InputError(f"DIR: {str(d)!r} is not a folder (make one with `ballplate export c --out DIR`)")
+    if not f.is_file():
+        raise InputError(f"DIR: {str(d)!r} holds no controller.json (make it with `ballplate export c --out DIR`)")
+    try:
+        m = json.loads(f.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"DIR: cannot read {str(f)!r}: {exc}") from None
+    if not isinstance(m, dict) or m.get("format") != ccode.FORMAT or m.get("format_version") != ccode.FORMAT_VERSION:
+        raise InputError(f"DIR: {str(f)!r} is not a ballplate export of format version {ccode.FORMAT_VERSION}")
+    return m
+
+
+def record_from_manifest(m: dict) -> np.ndarray:
+    """The one-row ``law.CONTROLLER_DTYPE`` record the export was generated from (exact: JSON floats
+    round-trip)."""
+    rec = np.zeros(1, dtype=law.CONTROLLER_DTYPE)
+    fields = m.get("record", {})
+    for name in law.CONTROLLER_DTYPE.names:
+        if name not in fields:
+            raise InputError(f"DIR: controller.json lacks the record's field {name!r}")
+        try:
+            rec[0][name] = np.asarray(fields[name], dtype=float)
+        except (ValueError, TypeError):
+            raise InputError(f"DIR: controller.json's field {name!r} does not fit its shape") from None
+    return rec.view(np.recarray)
+
+
+def build_library(export_dir, build_dir=None) -> Path:
+    """Compile the exported controller (and its HIL frames) into a shared library, with the flags of
+    ``CFLAGS`` plus ``-shared -fPIC``; warnings are errors. Returns the library's path."""
+    cc = find_compiler()
+    if cc is None:
+        raise InputError("sil: no C compiler (cc or gcc) on this machine; install gcc (Debian: apt-get install gcc libc6-dev)")
+    src = Path(export_dir)
+    out = Path(build_dir or tempfile.mkdtemp(prefix="ballplate-sil-"))
+    lib = out / "libballplate_ctrl.so"
+    cmd = [cc, *CFLAGS, "-shared", "-fPIC", "-o", str(lib), str(src / "ballplate_ctrl.c"),
+           str(src / "ballplate_hil.c")]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:200])
+        raise InputError(f"DIR: the exported C does not compile with {' '.join(CFLAGS)}: {first}")
+    return lib
+
+
+class CController:
+    """The compiled ``ballplate_ctrl`` through ctypes, with the Python controller's call signature."""
+
+    def __init__(self, lib_path, float32: bool):
+        self.lib = ctypes.CDLL(str(lib_path))
+        real = ctypes.c_float if float32 else ctypes.c_double
+        self.real = real
+
+        class Meas(ctypes.Structure):
+            _fields_ = [(n, real) for n in ("x", "y", "theta_x", "theta_y")]
+
+        class Refs(ctypes.Structure):
+            _fields_ = [(n, real) for n in ("x_ref", "y_ref")]
+
+        class Out(ctypes.Structure):
+            _fields_ = [(n, real) for n in ("volt_x", "volt_y", "theta_ref_x", "theta_ref_y")]
+
+        size = self.lib.ballplate_ctrl_state_size()
+        if self.lib.ballplate_ctrl_real_size() != ctypes.sizeof(real):
+            raise InputError("DIR: the library's real type does not match controller.json's float32 flag")
+        self.state = ctypes.create_string_buffer(size)   # opaque here: the C owns its layout
+        self.meas, self.refs, self.out = Meas(), Refs(), Out()
+        self.lib.ballplate_ctrl_init.argtypes = [ctypes.c_void_p, real, real, real, real]
+        self.lib.ballplate_ctrl_init.restype = None
+        self.lib.ballplate_ctrl_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(Meas), ctypes.POINTER(Refs),
+                                                 ctypes.POINTER(Out)]
+        self.lib.ballplate_ctrl_step.restype = None
+        self._pm, self._pr, self._po = ctypes.byref(self.meas), ctypes.byref(self.refs), ctypes.byref(self.out)
+
+    def reset(self, x, y, thx, thy) -> None:
+        self.lib.ballplate_ctrl_init(self.state, x, y, thx, thy)
+
+    def step(self, x, y, thx, thy, xr, yr):
+        m, r, o = self.meas, self.refs, self.out
+        m.x, m.y, m.theta_x, m.theta_y = x, y, thx, thy
+        r.x_ref, r.y_ref = xr, yr
+        self.lib.ballplate_ctrl_step(self.state, self._pm, self._pr, self._po)
+        return o.volt_x, o.volt_y, o.theta_ref_x, o.theta_ref_y
+
+
+class PyController:
+    """``control.law`` on a record, with :class:`CController`'s interface."""
+
+    def __init__(self, rec):
+        self.rec = rec
+        self.cs = law.new_state()
+
+    def reset(self, x, y, thx, thy) -> None:
+        law.controller_reset(self.cs, x, y, thx, thy)
+
+    def step(self, x, y, thx, thy, xr, yr):
+        return law.controller_step(self.cs, self.rec[0], x, y, thx, thy, xr, yr)
+
+
+def closed_loop(sc: Scenario, plant, ctrl, sample_time: float, n_steps: int):
+    """The generic loop of ``sim.runner.simulate`` with ``ctrl`` as the controller. Returns (rows of
+    ``loop.COLUMNS``, fell_at, fell_position)."""
+    ts = sample_time
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    pushes = sc.push_array()
+    m = plant.reset(None)
+    ctrl.reset(m.x, m.y, m.theta_x, m.theta_y)
+    rows = []
+    fell_at = fell_pos = None
+    for k in range(n_steps + 1):
+        t = k * ts
+        xr, yr = loop.reference_at(t, ref_t, ref_x, ref_y)
+        fx, fy = loop.push_at(t, pushes)
+        vx, vy, _, _ = ctrl.step(m.x, m.y, m.theta_x, m.theta_y, xr, yr)
+        vx, vy = float(vx), float(vy)
+        ax, ay = plant.platform_angles()
+        fn = plant.normal_force((vx, vy), (fx, fy), ts)
+        rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, vx, vy, fx, fy, fn))
+        if not plant.ball_on_plate():
+            fell_at, fell_pos = t, plant.plate_position()
+            break
+        if k < n_steps:
+            m = plant.step((vx, vy), (fx, fy), ts)
+    return np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS)), fell_at, fell_pos
+
+
+def _result(sc, pname, data, fell_at, fell_pos, rec, name) -> SimResult:
+    r = rec[0]
+    gains = None
+    if int(r["law"]) == law.CASCADE:
+        gains = CascadeGains(Gains(r["outer_kp"], r["outer_ki"], r["outer_kd"]),
+                             Gains(r["inner_kp"], r["inner_ki"], r["inner_kd"]))
+    opts = ControllerOptions(derivative="measurement" if r["derivative_on_measurement"] > 0.5 else "error",
+                             filter_n=float(r["inner_filter_n"]) or None, outer_filter_n=float(r["outer_filter_n"]) or None,
+                             sample_time=float(r["sample_time"]), saturate=bool(r["saturate"] > 0.5))
+    return SimResult(sc, pname, data, fell_at, fell_pos, gains, opts, name)
+
+
+def max_deviation_mm(a: np.ndarray, b: np.ndarray) -> float:
+    """max |x_a − x_b|, |y_a − y_b| over the samples both runs have, mm."""
+    n = min(len(a), len(b))
+    if n == 0:
+        return math.nan
+    return float(np.max(np.abs(a[:n, 1:3] - b[:n, 1:3]))) * 1e3
+
+
+def run_sil(export_dir, scenario: Scenario, plant: str = "nonlinear", *, params: Params | None = None,
+            duration: float | None = None, lib_path=None) -> dict:
+    """The exported controller against ``plant`` on ``scenario``: ``simulate``'s metrics plus
+    ``max_deviation_vs_python_mm`` (the same loop with the Python controller on the same record)."""
+    man = read_manifest(export_dir)
+    rec = record_from_manifest(man)
+    p = params or default_params()
+    ts = float(rec[0]["sample_time"])
+    dur = float(duration if duration is not None else scenario.duration)
+    n_steps = check_budget(dur, ts)
+    lib = lib_path or build_library(export_dir)
+    cctrl = CController(lib, bool(man.get("float32")))
+    name = str(man.get("controller", "exported"))
+    data_c, fell_c, pos_c = closed_loop(scenario, make_plant(plant, p), cctrl, ts, n_steps)
+    data_py, _, _ = closed_loop(scenario, make_plant(plant, p), PyController(rec), ts, n_steps)
+    from dataclasses import replace
+    sc = replace(scenario, duration=dur)
+    res = _result(sc, plant, data_c, fell_c, pos_c, rec, f"{name} (exported C)")
+    out = run_metrics(res)
+    out["max_deviation_vs_python_mm"] = max_deviation_mm(data_c, data_py)
+    out["samples_compared"] = int(min(len(data_c), len(data_py)))
+    out["float32"] = bool(man.get("float32"))
+    out["export"] = {k: man.get(k) for k in ("controller", "params_source", "ballplate_version", "date")}
+    return out
+
+
+def step_deviation(cctrl: CController, rec, meas: np.ndarray, refs: np.ndarray) -> float:
+    """Largest |output_C − output_Python| (V, rad) over one recorded sequence of measurements (rows
+    x, y, θx, θy) and references (rows x_ref, y_ref), both controllers started at the first row."""
+    py = PyController(rec)
+    m0 = meas[0]
+    cctrl.reset(*m0)
+    py.reset(*m0)
+    worst = 0.0
+    for mrow, rrow in zip(meas, refs):
+        a = cctrl.step(*mrow, *rrow)
+        b = py.step(*mrow, *rrow)
+        worst = max(worst, max(abs(float(u) - float(v)) for u, v in zip(a, b)))
+    return worst
