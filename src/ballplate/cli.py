@@ -740,9 +740,138 @@ def _register_analyze(sub) -> None:
                     help="keep the motors' dry friction in the batch runs (default: off, as in the linear maps)")
     sp.set_defaults(func=_cmd_analyze)
 
+def _cmd_export(args) -> int:
+    from pathlib import Path
+    from .export.ccode import FILES, export_c
+    from .params import check_number, load_params
+    from .report.outdir import check_out_dir, staged
+    from .sim.controllers import check_controller_name
+    if not args.out or not args.out.strip():
+        raise InputError("--out: expected a folder name, got nothing")
+    check_out_dir(args.out, "--out")
+    controller = check_controller_name(args.controller, "--controller")
+    check_number("--sample-time", args.sample_time, unit="s", minimum=1e-5, maximum=0.05)
+    if args.gains is not None and not args.gains.strip():
+        raise InputError("--gains: expected KP,KI,KD (three numbers), got nothing")
+    gains = _gains(args.gains) if args.gains else None
+    p = load_params(args.params)
+    source = str(Path(args.params).resolve()) if args.params else "ballplate's defaults"
+    with staged(args.out, "--out") as tmp:
+        export_c(tmp, controller, p, params_source=source, gains=gains, sample_time=args.sample_time,
+                 float32=args.float32)
+    print(f"wrote {args.out}/: {', '.join(FILES)} ({controller}, {'float' if args.float32 else 'double'}, "
+          f"T_s = {args.sample_time:g} s); build the host test with `make -C {args.out} test`")
+    return 0
+
+
+def _cmd_sil(args) -> int:
+    from .export.sil import run_sil
+    from .params import check_number, load_params
+    from .sim.scenario import load_scenario
+    p = load_params(args.params)
+    sc = load_scenario(args.scenario, p)
+    if args.duration is not None:
+        check_number("--duration", args.duration, unit="s", minimum=0.01, maximum=3600.0)
+    m = run_sil(args.dir, sc, args.plant or sc.plant, params=p, duration=args.duration)
+    if args.json:
+        from .report.figures import json_safe
+        json.dump(json_safe(m), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        _print_metrics(m)
+        print(f"  exported C against the Python controller: max deviation {m['max_deviation_vs_python_mm']:.3e} mm "
+              f"over {m['samples_compared']} samples ({'float' if m['float32'] else 'double'})")
+    return 0
+
+
+def _cmd_hil(args) -> int:
+    from .control import ControllerOptions
+    from .export.hil import is_loopback, parse_hostport, run_hil
+    from .params import check_number, load_params
+    from .plants import make_plant
+    from .sim.runner import SimResult, check_budget, run_metrics
+    from .sim.scenario import load_scenario
+    host, port = parse_hostport(args.udp, "--udp")
+    if port == 0:
+        raise InputError("--udp: the controller's port cannot be 0")
+    bind = parse_hostport(args.bind, "--bind")
+    if not is_loopback(host) and is_loopback(bind[0]):
+        raise InputError(f"--udp: {host} is not loopback; the bridge binds 127.0.0.1 unless --bind names "
+                         "an address of this machine")
+    check_number("--sample-time", args.sample_time, unit="s", minimum=1e-4, maximum=0.05)
+    p = load_params(args.params)
+    sc = load_scenario(args.scenario, p)
+    if args.duration is not None:
+        check_number("--duration", args.duration, unit="s", minimum=0.01, maximum=3600.0)
+    check_budget(args.duration or sc.duration, args.sample_time)
+    plant = make_plant(args.plant, p)
+    data, fell_at, fell_pos, stats = run_hil((host, port), sc, plant, sample_time=args.sample_time,
+                                             duration=args.duration, on_silence=args.on_silence, bind=bind)
+    from dataclasses import replace
+    res = SimResult(replace(sc, duration=args.duration or sc.duration), args.plant, data, fell_at, fell_pos, None,
+                    ControllerOptions(sample_time=args.sample_time), f"external over UDP {host}:{port}")
+    m = run_metrics(res)
+    m["hil"] = stats.as_dict()
+    if args.json:
+        from .report.figures import json_safe
+        json.dump(json_safe(m), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        _print_metrics(m)
+        h = m["hil"]
+        print(f"  HIL at {h['rate_hz']:g} Hz, {h['samples']} samples: missing {h['missing_frames']} "
+              f"({h['missed_frame_rate'] * 100:.3f} %), late {h['late_frames']}, corrupt {h['corrupt_frames']}; "
+              f"period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/{h['period_us']['max']:.0f} us")
+    return 0
+
+
+def _register_export(sub) -> None:
+    from .plants.registry import PLANTS
+    from .sim.controllers import CONTROLLER_NAMES
+    sp = sub.add_parser("export", help="the controller as code for a board: `export c` writes a C99 module",
+                        description="Write the controller (both axes, gains and matrices baked in) as a C99 module, "
+                                    "with the HIL frames, PROTOCOL.md, an Arduino-style example, a host Makefile.")
+    sp.add_argument("language", choices=("c",))
+    sp.add_argument("--controller", default="paper", help=f"one of {', '.join(CONTROLLER_NAMES)} (default paper)")
+    sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains of a cascade (default: the design's)")
+    sp.add_argument("--sample-time", type=_float("--sample-time"), default=1e-3, metavar="S",
+                    help="controller period in s (default 0.001)")
+    sp.add_argument("--float32", action="store_true", help="float arithmetic and constants (default: double)")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--out", metavar="DIR", required=True)
+    sp.set_defaults(func=_cmd_export)
+
+    sp = sub.add_parser("sil", help="software in the loop: the exported C controller against a plant",
+                        description="Compile an export (cc -std=c99 -Wall -Wextra -Werror -pedantic), load it with "
+                                    "ctypes and run it in place of the Python controller.")
+    sp.add_argument("dir", metavar="DIR", help="a folder written by `ballplate export c`")
+    sp.add_argument("scenario", metavar="SCENARIO|FILE")
+    sp.add_argument("--plant", choices=tuple(PLANTS), help="default: the scenario's")
+    sp.add_argument("--duration", type=_float("--duration"), metavar="S")
+    sp.add_argument("--params", metavar="FILE", help="the plant's parameters (default: ballplate's)")
+    sp.add_argument("--json", action="store_true", help="simulate's metrics plus max_deviation_vs_python_mm")
+    sp.set_defaults(func=_cmd_sil)
+
+    sp = sub.add_parser("hil", help="hardware in the loop: a plant in real time, the controller over UDP",
+                        description="Run a plant in real time, sending measurement frames to an external "
+                                    "controller and applying the voltages it answers (PROTOCOL.md of an export).")
+    sp.add_argument("--udp", metavar="HOST:PORT", required=True, help="the controller's address")
+    sp.add_argument("--bind", metavar="HOST:PORT", default="127.0.0.1:0",
+                    help="the bridge's own address (default 127.0.0.1:0: loopback, any port)")
+    sp.add_argument("--plant", choices=tuple(PLANTS), default="nonlinear")
+    sp.add_argument("--scenario", default="test1", metavar="NAME|FILE", help="references and pushes (default test1)")
+    sp.add_argument("--duration", type=_float("--duration"), metavar="S", help="default: the scenario's")
+    sp.add_argument("--sample-time", type=_float("--sample-time"), default=1e-3, metavar="S",
+                    help="must be the exported controller's (default 0.001)")
+    sp.add_argument("--on-silence", choices=("hold", "zero"), default="hold",
+                    help="a missing voltage frame: hold the last voltage (default) or apply 0 V")
+    sp.add_argument("--params", metavar="FILE")
+    sp.add_argument("--json", action="store_true", help="the run's metrics plus the frame counts and timing")
+    sp.set_defaults(func=_cmd_hil)
+
 
 _EXTRA: list = [_register_sim, _register_control, _register_tune, _register_analyze, _register_validate_reproduce_bench,
-                _register_hmi]
+                _register_hmi, _register_export]
 
 
 def main(argv: list[str] | None = None) -> int:
