@@ -1,0 +1,258 @@
+"""The C export (issue 14): the generated module compiles warning-free, reproduces the Python
+controller sample by sample and in closed loop (software in the loop), and drives a plant in real time
+over UDP (the HIL bridge)."""
+
+import ctypes
+import re
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ballplate.export import ccode, hil, sil, toolchain
+from ballplate.sim.runner import simulate
+from ballplate.sim.scenario import Push, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+CC = toolchain.find_compiler()
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on this machine")
+TESTS = [f"test{i}" for i in range(1, 7)]
+SIL_S = 3.0
+
+
+def _export(tmp_path_factory, controller, *, float32=False, gains=None):
+    d = tmp_path_factory.mktemp(f"{controller}{'32' if float32 else '64'}")
+    ccode.export_c(d, controller, gains=gains, float32=float32)
+    return d, sil.build_library(d, d)
+
+
+@pytest.fixture(scope="module")
+def exports(tmp_path_factory):
+    """(dir, library) per (controller, float32); the paper cascade also with each scenario's gains."""
+    out = {}
+    for name in ("paper", "pid", "lqr"):
+        for f32 in (False, True):
+            out[name, f32] = _export(tmp_path_factory, name, float32=f32)
+    for t in TESTS:
+        g = load_scenario(t).gains
+        if g is not None:
+            out[("paper", t)] = _export(tmp_path_factory, "paper", gains=g)
+    return out
+
+
+def _cli(capsys, *args):
+    """The CLI in this process (a subprocess costs seconds of imports): (returncode, stdout, stderr)."""
+    from ballplate.cli import main
+    try:
+        rc = main(list(args))
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _paper_for(exports, test):
+    return exports.get(("paper", test), exports["paper", False])
+
+
+def _with_push(sc):
+    # a push inside a short run, so that the comparisons see a disturbance too
+    return replace(sc, duration=SIL_S, pushes=(Push(1.5, 0.1, -0.1, 0.05),))
+
+
+# --- the generated code -------------------------------------------------------------------------
+@pytest.mark.parametrize("float32", [False, True])
+def test_export_compiles_warning_free_and_its_host_test_passes(tmp_path, float32):
+    ccode.export_c(tmp_path, "pid", float32=float32)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(ccode.FILES)
+    flags = [*toolchain.CFLAGS]
+    for target, srcs, extra in (("lib.so", ["ballplate_ctrl.c", "ballplate_hil.c"], ["-shared", "-fPIC"]),
+                                ("host_test", ["host_test.c", "ballplate_ctrl.c", "ballplate_hil.c"], []),
+                                ("hilc", ["hil_host_controller.c", "ballplate_ctrl.c", "ballplate_hil.c"],
+                                 ["-D_POSIX_C_SOURCE=200809L"])):
+        r = subprocess.run([CC, *flags, *extra, "-o", target, *srcs], cwd=tmp_path, capture_output=True, text=True)
+        assert r.returncode == 0 and r.stderr == "", r.stderr
+    r = subprocess.run(["./host_test"], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout
+    c = (tmp_path / "ballplate_ctrl.c").read_text()
+    h = (tmp_path / "ballplate_ctrl.h").read_text()
+    # only our headers, no heap, no mutable file-scope data; float: f-suffixed constants, no double
+    for text in (c, h, (tmp_path / "ballplate_hil.c").read_text(), (tmp_path / "ballplate_hil.h").read_text()):
+        assert set(re.findall(r"#include\s*[<\"]([^>\"]+)", text)) <= {"ballplate_ctrl.h", "ballplate_hil.h",
+                                                                      "math.h", "stdint.h"}
+        assert "malloc" not in text and "free(" not in text
+    # no globals: the objects hold no writable data (.data, .bss), only code and const data
+    for src in ("ballplate_ctrl.c", "ballplate_hil.c"):
+        subprocess.run([CC, *flags, "-c", "-o", "x.o", src], cwd=tmp_path, check=True)
+        syms = subprocess.run(["nm", "x.o"], cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+        assert not re.findall(r"^\S*\s+[bBdDcC]\s", syms, re.M), syms
+    assert "static const bp_config BP_CONFIG" in c
+    consts = re.findall(r"\*/ (-?[0-9][^,\n}]*)", c.split("BP_CONFIG = {", 1)[1])
+    assert consts and all(v.endswith("f") for v in consts) == float32
+    assert ("typedef float ballplate_real;" in h) == float32
+    # which design made it, in the comment
+    assert "'pid' design" in c and "ballplate 0.1.0" in c and "params: defaults" in c
+
+
+def test_generator_refuses_a_record_field_the_c_does_not_read():
+    ccode._check_every_field_used(ccode._STEP)
+    with pytest.raises(RuntimeError, match="lqr_kd"):
+        ccode._check_every_field_used(ccode._STEP.replace("P->lqr_kd", "P->lqr_k"))
+
+
+def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
+    # the tightest check: the same measurement sequence into both, output by output
+    for name in ("paper", "pid", "lqr"):
+        d, lib = exports[name, False]
+        man = sil.read_manifest(d)
+        rec = sil.record_from_manifest(man)
+        res = simulate(_with_push(load_scenario("test1")), plant="nonlinear", controller=name)
+        meas = res.data[:, [1, 2, 5, 6]]
+        refs = res.data[:, [3, 4]]
+        worst = sil.step_deviation(sil.CController(lib, False), rec, meas, refs)
+        assert worst < 1e-9, (name, worst)
+
+
+# --- software in the loop -----------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["paper", "pid", "lqr"])
+def test_sil_double_reproduces_python_on_tests_1_to_6(exports, name):
+    for t in TESTS:
+        d, lib = _paper_for(exports, t) if name == "paper" else exports[name, False]
+        m = sil.run_sil(d, load_scenario(t), "nonlinear", duration=SIL_S, lib_path=lib)
+        assert m["samples_compared"] == int(SIL_S / 1e-3) + 1, (t, m["samples_compared"])
+        assert m["max_deviation_vs_python_mm"] < 1e-6, (t, m["max_deviation_vs_python_mm"])
+        assert m["ball_on_plate"], t
+
+
+@pytest.mark.parametrize("name", ["paper", "pid", "lqr"])
+def test_sil_float32_stays_within_005_mm(exports, name):
+    d, lib = exports[name, True]
+    m = sil.run_sil(d, _with_push(load_scenario("test1")), "nonlinear", lib_path=lib)
+    # above double's rounding (so float arithmetic really ran), below the bound
+    assert 1e-9 < m["max_deviation_vs_python_mm"] < 0.05, m["max_deviation_vs_python_mm"]
+
+
+def test_sil_reference_loop_is_the_runners_generic_loop(exports):
+    # the Python side of the SIL comparison is simulate()'s own loop, not a look-alike
+    d, _ = exports["pid", False]
+    rec = sil.record_from_manifest(sil.read_manifest(d))
+    sc = _with_push(load_scenario("test1"))
+    from ballplate.plants import make_plant
+    mine, _, _ = sil.closed_loop(sc, make_plant("nonlinear"), sil.PyController(rec), 1e-3, int(SIL_S / 1e-3))
+    ref = simulate(sc, plant="nonlinear", controller="pid", compiled=False).data
+    assert mine.shape == ref.shape
+    assert np.max(np.abs(mine[:, :13] - ref[:, :13])) < 1e-12
+
+
+def test_sil_cli_json_and_bad_input(exports, capsys, tmp_path):
+    d, _ = exports["lqr", False]
+    import json
+    rc, out, err = _cli(capsys, "sil", str(d), "test2", "--plant", "nonlinear", "--duration", "1", "--json")
+    assert rc == 0, err
+    m = json.loads(out)
+    assert m["max_deviation_vs_python_mm"] < 1e-6 and m["samples_compared"] == 1001
+    assert m["plant"] == "nonlinear" and m["axes"]["x"]["reference_mm"] == pytest.approx(-60.0)
+    rc, out, err = _cli(capsys, "sil", str(tmp_path), "test1")
+    assert rc == 2 and err.count("\n") == 1 and "DIR:" in err and "controller.json" in err
+    bad = tmp_path / "bad"
+    ccode.export_c(bad.mkdir() or bad, "paper")
+    (bad / "ballplate_ctrl.c").write_text((bad / "ballplate_ctrl.c").read_text() + "\nstatic int unused;\n")
+    rc, out, err = _cli(capsys, "sil", str(bad), "test1", "--duration", "0.1")
+    assert rc == 2 and err.count("\n") == 1 and "does not compile" in err
+
+
+def test_export_cli_writes_whole_or_nothing(capsys, tmp_path):
+    rc, out, err = _cli(capsys, "export", "c", "--controller", "lqr", "--gains", "1,2,3", "--out", str(tmp_path / "x"))
+    assert rc == 2 and "--gains" in err and err.count("\n") == 1
+    assert not (tmp_path / "x").exists()
+    rc, out, err = _cli(capsys, "export", "c", "--sample-time", "-1", "--out", str(tmp_path / "x"))
+    assert rc == 2 and "--sample-time" in err and not (tmp_path / "x").exists()
+    rc, out, err = _cli(capsys, "export", "c", "--controller", "pid", "--float32", "--out", str(tmp_path / "x"))
+    assert rc == 0, err
+    assert sorted(p.name for p in (tmp_path / "x").iterdir()) == sorted(ccode.FILES)
+
+
+# --- hardware in the loop -----------------------------------------------------------------------
+def test_hil_frames_agree_between_python_and_c(exports):
+    _, lib_path = exports["paper", False]
+    lib = ctypes.CDLL(str(lib_path))
+    lib.ballplate_hil_crc32.restype = ctypes.c_uint32
+    lib.ballplate_hil_crc32.argtypes = [ctypes.c_char_p, ctypes.c_uint32]
+    import zlib
+    for data in (b"123456789", b"", bytes(range(256))):
+        assert lib.ballplate_hil_crc32(data, len(data)) == zlib.crc32(data)
+
+    class Volt(ctypes.Structure):
+        _fields_ = [("seq", ctypes.c_uint32), ("volt_x", ctypes.c_float), ("volt_y", ctypes.c_float)]
+
+    class Meas(ctypes.Structure):
+        _fields_ = [("seq", ctypes.c_uint32), ("t_us", ctypes.c_uint32)] + [
+            (n, ctypes.c_float) for n in ("x", "y", "theta_x", "theta_y", "x_ref", "y_ref")]
+
+    buf = ctypes.create_string_buffer(64)
+    v = Volt(41, 3.25, -11.5)
+    assert lib.ballplate_hil_pack_volt(ctypes.byref(v), buf) == hil.VOLT_SIZE
+    assert hil.unpack_volt(buf.raw[:hil.VOLT_SIZE]) == (hil.OK, 41, (3.25, -11.5))
+    assert buf.raw[:hil.VOLT_SIZE] == hil.pack_volt(41, 3.25, -11.5)
+    frame = hil.pack_meas(7, 0.007, 0.05, -0.02, 0.125, -0.25, 0.05, 0.0)
+    m = Meas()
+    assert lib.ballplate_hil_unpack_meas(frame, len(frame), ctypes.byref(m)) == hil.OK
+    assert (m.seq, m.t_us, m.x, m.theta_y) == (7, 7000, np.float32(0.05), -0.25)
+    broken = bytearray(frame)
+    broken[13] ^= 0x10
+    assert lib.ballplate_hil_unpack_meas(bytes(broken), len(broken), ctypes.byref(m)) == hil.BAD_CRC
+    assert hil.unpack_meas(bytes(broken))[0] == hil.BAD_CRC
+    assert hil.unpack_meas(frame[:-1])[0] == hil.BAD_SIZE
+    assert hil.unpack_meas(b"XP" + frame[2:])[0] == hil.BAD_MAGIC
+    assert hil.unpack_volt(frame)[0] == hil.BAD_SIZE
+
+
+def _hil(export_dir, *args, duration, on_silence="hold"):
+    exe = hil.build_host_controller(export_dir, export_dir)
+    proc, port = hil.start_host_controller(exe, "--idle-exit", "1", *args)
+    try:
+        from ballplate.plants import make_plant
+        sc = load_scenario("test1")
+        return hil.run_hil(("127.0.0.1", port), sc, make_plant("nonlinear"), duration=duration,
+                           on_silence=on_silence)
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_hil_over_loopback_udp_balances_the_ball(exports):
+    d, _ = exports["lqr", False]
+    data, fell_at, _, stats = _hil(d, duration=3.0)
+    assert fell_at is None and stats.samples == 3001
+    # a loaded machine loses some frames; most must arrive, and the ball must reach its reference
+    assert stats.missing < 0.25 * stats.samples, stats.as_dict()
+    assert stats.corrupt == 0
+    assert abs(data[-1, 1] - 0.05) < 5e-3 and abs(data[-1, 2] - 0.05) < 5e-3, data[-1, :3]
+
+
+def test_hil_dropped_frames_are_counted_and_held_or_zeroed(exports):
+    d, _ = exports["pid", False]
+    data, _, _, stats = _hil(d, "--drop-every", "4", "--silent-after", "400", duration=0.6)
+    # every 4th answer dropped before sample 400, none after: at least 100 + 201 missing
+    assert stats.missing >= 100 + 201, stats.as_dict()
+    v = data[:, 9:11]
+    assert np.all(v[401:] == v[400]) and np.any(v[400] != 0), v[395:405]      # held
+    data, _, _, stats = _hil(d, "--silent-after", "400", duration=0.6, on_silence="zero")
+    v = data[:, 9:11]
+    assert np.all(v[400:] == 0.0) and np.any(v[300:400] != 0.0)               # zeroed
+    assert stats.missing >= 201
+
+
+def test_hil_cli_refuses_bad_addresses(capsys):
+    for args, flag in ((["--udp", "localhost"], "--udp"), (["--udp", "127.0.0.1:99999"], "--udp"),
+                       (["--udp", "10.1.2.3:9000"], "--udp"), (["--udp", "127.0.0.1:9000", "--bind", "x:1"], "--bind"),
+                       (["--udp", "127.0.0.1:9000", "--sample-time", "0"], "--sample-time")):
+        rc, out, err = _cli(capsys, "hil", *args)
+        assert rc == 2 and err.startswith(f"ballplate: error: {flag}") and err.count("\n") == 1, (args, err)
+
+
+def test_ci_installs_the_c_compiler():
+    apt = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if "apt-get install" in ln]
+    assert apt and "gcc" in apt[0].split() and "libc6-dev" in apt[0].split()
