@@ -8,6 +8,8 @@
   python-control the compiled step, so only its simulation loop is charged.
 - The batch API: many 20 s nonlinear runs with different outer gains, in parallel.
 - The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``.
+- HIL (``--hil-seconds``): the exported C controller over loopback UDP against the nonlinear plant in
+  real time at 1 kHz: missed, late and corrupt frames, the sample period's p50/p99/max.
 """
 
 from __future__ import annotations
@@ -165,12 +167,45 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
             "hmi_knob_latency_median_ms": float(np.median(lat)) * 1e3, "hmi_knob_latency_max_ms": max(lat) * 1e3}
 
 
+def bench_hil(p: Params | None = None, seconds: float = 60.0, controller: str = "paper",
+              sample_time: float = 1e-3) -> dict:
+    """HIL over loopback UDP: the exported controller (host build, ``hil_host_controller``) against
+    the nonlinear plant in real time on test 1 for ``seconds``: frame counts, the sample period's
+    percentiles and jitter, and whether the ball stayed on and reached its reference."""
+    import tempfile
+    from .export import ccode, hil
+    from .plants import make_plant
+    p = p or default_params()
+    sc = load_scenario("test1")
+    with tempfile.TemporaryDirectory(prefix="ballplate-hil-") as d:
+        ccode.export_c(d, controller, p, sample_time=sample_time)
+        exe = hil.build_host_controller(d, d)
+        proc, port = hil.start_host_controller(exe, "--idle-exit", "2")
+        try:
+            data, fell_at, _, stats = hil.run_hil(("127.0.0.1", port), sc, make_plant("nonlinear", p),
+                                                  sample_time=sample_time, duration=seconds)
+        finally:
+            proc.kill()
+            proc.wait()
+    t = data[:, 0]
+    before_push = t < min(sc.first_event_after_start, t[-1] + 1e-9)
+    err = np.hypot(data[before_push, 1] - data[before_push, 3], data[before_push, 2] - data[before_push, 4])
+    return {"hil_controller": controller, "hil_seconds": seconds, "hil_ball_on_plate": fell_at is None,
+            "hil_error_before_first_push_mm": float(err[-1]) * 1e3 if len(err) else None,
+            "hil_final_error_mm": float(np.hypot(data[-1, 1] - data[-1, 3], data[-1, 2] - data[-1, 4])) * 1e3,
+            "hil": stats.as_dict(), "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0]}
+
+
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
-              hmi_seconds: float = 0.0, hmi_browsers: bool = False, progress=None) -> dict:
+              hmi_seconds: float = 0.0, hmi_browsers: bool = False, progress=None, hil_seconds: float = 0.0,
+              hil_only: bool = False) -> dict:
     p = params or default_params()
+    say = progress or (lambda msg: None)
+    if hil_only:
+        say(f"HIL over loopback UDP for {hil_seconds:g} s")
+        return bench_hil(p, hil_seconds)
     sc = load_scenario("test1")
     duration = 20.0
-    say = progress or (lambda msg: None)
     say("compiling / warming up")
     simulate(sc, duration=1.0)
     # ours: the fused loop, timed without the Python set-up around it
@@ -231,6 +266,9 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     if multibody:
         say("multibody: closed loop against raw mj_step")
         res.update(bench_multibody(p))
+    if hil_seconds > 0:
+        say(f"HIL over loopback UDP for {hil_seconds:g} s")
+        res.update(bench_hil(p, hil_seconds))
     return res
 
 

@@ -319,13 +319,28 @@ def _cmd_bench(args) -> int:
         raise InputError(f"--batch-runs: must be >= 0, got {args.batch_runs}")
     if args.hmi_seconds < 0:
         raise InputError(f"--hmi-seconds: must be >= 0, got {args.hmi_seconds}")
+    if args.hil_seconds < 0 or args.hil_seconds > 3600:
+        raise InputError(f"--hil-seconds: must be from 0 to 3600, got {args.hil_seconds:g}")
+    if args.hil_only and args.hil_seconds <= 0:
+        raise InputError("--hil-only: needs --hil-seconds S (e.g. 60)")
     res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
                     hmi_seconds=args.hmi_seconds, hmi_browsers=args.hmi_browsers,
-                    progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True))
+                    progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True),
+                    hil_seconds=args.hil_seconds, hil_only=args.hil_only)
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
+    if "hil" in res:
+        h = res["hil"]
+        print(f"HIL over loopback UDP, {res['hil_seconds']:g} s at {h['rate_hz']:g} Hz ({res['cores']} cores, load "
+              f"{res['load_average_1min']:.1f}): missing {h['missing_frames']} of {h['samples']} "
+              f"({h['missed_frame_rate'] * 100:.3f} %), late {h['late_frames']}, corrupt {h['corrupt_frames']}, "
+              f"overruns {h['overruns']}; period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/"
+              f"{h['period_us']['max']:.0f} us; ball on plate {res['hil_ball_on_plate']}, "
+              f"{res['hil_final_error_mm']:.2f} mm from the reference at the end")
+        if args.hil_only:
+            return 0
     print(f"nonlinear closed loop, test 1, {res['simulated_s']:g} s at {res['step_s'] * 1e3:g} ms steps:")
     print(f"  ballplate (compiled)                {res['nonlinear_run_ms']:9.2f} ms   "
           f"({res['nonlinear_realtime_factor']:.0f}x real time)")
@@ -437,6 +452,9 @@ def _register_validate_reproduce_bench(sub) -> None:
                     help="also serve the HMI to three chromium tabs: bytes per tab, real time, knob latency")
     sp.add_argument("--hmi-seconds", type=_float("--hmi-seconds"), default=0.0, metavar="S",
                     help="also let the HMI's real-time loop run S s and compare its clock (default: skip)")
+    sp.add_argument("--hil-seconds", type=_float("--hil-seconds"), default=0.0, metavar="S",
+                    help="also run the exported controller over loopback UDP in real time for S s (e.g. 60)")
+    sp.add_argument("--hil-only", action="store_true", help="only the HIL measurement")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_bench)
 
