@@ -69,19 +69,25 @@ def test_draws_do_not_depend_on_chunking():
     assert g[:, 0].tolist() == [7.0] * 3 + [8.0] * 3 and np.array_equal(g[:3, 1], g[3:, 1])
 
 
-def _same_rows(a, b) -> bool:
-    """Same columns, types and values (NaN equal to NaN), whatever the parts' chunking."""
-    return a.schema == b.schema and all(
-        np.array_equal(a.column(n).to_numpy(), b.column(n).to_numpy(),
-                       equal_nan=a.column(n).type != "bool" and a.column(n).type != "int64")
-        for n in a.column_names)
+def _same_rows(a, b, rtol: float = 0.0) -> bool:
+    """Same columns, types and values (NaN equal to NaN), whatever the parts' chunking; floats to
+    ``rtol`` (0: bitwise)."""
+    def same(n):
+        x, y = a.column(n).to_numpy(), b.column(n).to_numpy()
+        if a.column(n).type in ("bool", "int64") or rtol == 0.0:
+            return np.array_equal(x, y, equal_nan=a.column(n).type not in ("bool", "int64"))
+        return np.allclose(x, y, rtol=rtol, atol=0.0, equal_nan=True)
+    return a.schema == b.schema and all(same(n) for n in a.column_names)
 
 
 def test_local_and_dask_give_identical_rows(tmp_path):
     local = core.run_sweep(_spec(chunk=64), tmp_path / "local", progress=False)
     dask = core.run_sweep(_spec(chunk=16), tmp_path / "dask", executor="dask", workers=2, progress=False)
     assert local.num_rows == 64 and local.column_names[:3] == ["run", "motor.friction_torque", "ball.mass"]
-    assert _same_rows(local, dask)
+    # the same draws and the same kernel: equal to 1e-12. Not always to the bit: a numba function
+    # compiled in this process and the same function loaded from numba's cache by a worker can round
+    # one ulp apart (measured: 4e-13 in overshoot_pct on a cold cache; bitwise once it is warm)
+    assert _same_rows(local, dask, rtol=1e-12)
     st = local.column("settling_time_s").to_numpy()
     assert np.isfinite(st).sum() > 10 and len(np.unique(st[np.isfinite(st)])) > 5   # the runs differ
 
