@@ -74,7 +74,8 @@ def _config_struct(rec) -> tuple[str, str]:
         shape = law.CONTROLLER_DTYPE[name].shape
         dims = "".join(f"[{n}]" for n in shape)
         unit, desc = _UNITS[name]
-        lines.append(f"    real_t {name}{dims};  /* {unit}: {desc} */")
+        ctype = "est_t" if name.startswith("lqr_") else "real_t"
+        lines.append(f"    {ctype} {name}{dims};  /* {unit}: {desc} */")
     return "typedef struct {\n" + "\n".join(lines) + "\n} bp_config;", ""
 
 
@@ -142,11 +143,12 @@ static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballp
 
 /* --- the LQR with its Kalman filter: control.lqr, line by line ----------------------------------- */
 /* One axis: correct the prediction with (pos, theta), the voltage from the estimate, then predict. */
-static real_t bp_lqr_axis(real_t est[BP_NE], real_t *zint, const bp_config *P, int a, real_t pos,
-                          real_t th, real_t r)
+static real_t bp_lqr_axis(est_t est[BP_NE], est_t *zint, const bp_config *P, int a, real_t pos_in,
+                          real_t th_in, real_t r_in)
 {
-    real_t e0 = pos, e1 = th, xh[BP_NE], u, err, z_next, acc;
-    const real_t z = *zint, vmax = P->max_voltage;
+    const est_t pos = (est_t)pos_in, th = (est_t)th_in, r = (est_t)r_in;
+    est_t e0 = pos, e1 = th, xh[BP_NE], u, err, z_next, acc;
+    const est_t z = *zint, vmax = (est_t)P->max_voltage;
     int i, j;
     for (i = 0; i < BP_NE; i++) {
         e0 -= P->lqr_cm[a][0][i] * est[i];
@@ -158,15 +160,15 @@ static real_t bp_lqr_axis(real_t est[BP_NE], real_t *zint, const bp_config *P, i
     for (i = 0; i < BP_NX; i++)
         u -= P->lqr_k[a][i] * (xh[i] - P->outer_setpoint_weight * P->lqr_xss[a][i] * r);
     err = pos - r;
-    z_next = z + P->sample_time * err;
+    z_next = z + (est_t)P->sample_time * err;
     if (P->saturate > HALF) {
         /* clamping anti-windup: hold the integral while V is limited and it would push further */
         if (u > vmax) {
             u = vmax;
-            if (-P->lqr_k[a][BP_NX] * err > ZERO) z_next = z;
+            if (-P->lqr_k[a][BP_NX] * err > 0.0) z_next = z;
         } else if (u < -vmax) {
             u = -vmax;
-            if (-P->lqr_k[a][BP_NX] * err < ZERO) z_next = z;
+            if (-P->lqr_k[a][BP_NX] * err < 0.0) z_next = z;
         }
     }
     *zint = z_next;
@@ -176,7 +178,7 @@ static real_t bp_lqr_axis(real_t est[BP_NE], real_t *zint, const bp_config *P, i
             acc += P->lqr_ad[a][i][j] * xh[j];
         est[i] = acc;
     }
-    return u;
+    return (real_t)u;
 }
 
 static void bp_lqr(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
@@ -295,9 +297,9 @@ typedef struct {{
        (m or rad), the filtered derivative term (rad or V) */
     ballplate_real pid[4][3];
     /* per axis: the Kalman prediction of (x m, x' m/s, theta rad, theta' rad/s, i A, d N*m) */
-    ballplate_real est[2][{lqr.NE}];
+    double est[2][{lqr.NE}];   /* double in a float build too (see ballplate_ctrl.c) */
     /* per axis: the integral of the ball error, m*s */
-    ballplate_real integ[2];
+    double integ[2];
 }} ballplate_ctrl_state;
 
 /* Start at this measurement (m, m, rad, rad): as if the references had been here before t = 0. */
@@ -327,7 +329,7 @@ def _source(rec, meta: dict, float32: bool) -> str:
     typedef, _ = _config_struct(rec)
     values = []
     for name in EXPORTED:
-        values.append(f"    /* .{name} */ " + _init(rec[name], float32, "    "))
+        values.append(f"    /* .{name} */ " + _init(rec[name], float32 and not name.startswith("lqr_"), "    "))
     lit = lambda v: _lit(v, float32)   # noqa: E731
     body = f"""/* ballplate_ctrl.c: the {meta['controller']} controller, both axes.
  *
@@ -336,6 +338,10 @@ def _source(rec, meta: dict, float32: bool) -> str:
 #include "ballplate_ctrl.h"
 
 typedef ballplate_real real_t;
+/* The LQR's Kalman filter and integral run in double even in a float build: at rest the motors'
+   stick-slip feeds float's rounding back through the estimate (measured on tests 1, 4 and 6, 12 s:
+   0.18 mm off the double controller with a float filter, 3e-5 mm with this one). */
+typedef double est_t;
 #define ZERO {lit(0.0)}
 #define ONE {lit(1.0)}
 #define HALF {lit(0.5)}
