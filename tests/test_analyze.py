@@ -166,11 +166,11 @@ def test_pid_is_the_registrys_controller_and_the_runs_use_it():
     assert spec.inner.as_tuple() == pytest.approx(want.as_tuple(), rel=1e-9)
     d = design_controller("pid", P)
     assert spec.outer_setpoint_weight == d.setpoint_weight == 0.0 and spec.inner_plant is LOADED
-    assert spec.outer_filter_n == d.outer_filter_n
-    # the nonlinear runs use exactly these gains, weight and filter
+    assert spec.outer_filter_n == d.outer_filter_n and spec.outer_rate_limit == d.outer_rate_limit > 0
+    # the nonlinear runs use exactly these gains, weight, filter and rate limit
     c = controller_design(spec).records(load_scenario("test1").controller, P)[0]
-    assert (c["inner_kp"], c["outer_kd"], c["outer_filter_n"], c["outer_setpoint_weight"]) == pytest.approx(
-        (spec.inner.kp, spec.outer.kd, spec.outer_filter_n, 0.0))
+    assert (c["inner_kp"], c["outer_kd"], c["outer_filter_n"], c["outer_setpoint_weight"], c["outer_rate_limit"]) == \
+        pytest.approx((spec.inner.kp, spec.outer.kd, spec.outer_filter_n or 0.0, 0.0, spec.outer_rate_limit))
 
 
 def test_a_filtered_derivative_is_in_the_loop_and_the_map():

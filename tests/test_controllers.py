@@ -207,3 +207,23 @@ def test_the_hmi_runs_and_switches_named_controllers():
     with pytest.raises(InputError):        # all or nothing: a bad gain leaves the controller as it was
         sim.control({"controller": "paper", "kp": -1.0})
     assert sim.state()["controller"] == before
+
+
+def test_pid_limits_the_rate_of_its_motor_angle_reference():
+    # a push's velocity kick would make θ_ref jump; the pid design lets it move at most 20 rad/s
+    from ballplate.sim.controllers import PID_OUTER_RATE_LIMIT
+    rec = design_controller("pid", P).records(load_scenario("test1").controller, P)[0]
+    assert rec["outer_rate_limit"] == PID_OUTER_RATE_LIMIT > 0
+    cs = law.new_state()
+    law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
+    ts = rec["sample_time"]
+    refs = [law.controller_step(cs, rec, x, 0.0, 0.0, 0.0, 0.05, 0.0)[2] for x in [0.0] * 5 + [-0.04] * 50]
+    steps = np.abs(np.diff([0.0] + refs))
+    assert steps.max() <= PID_OUTER_RATE_LIMIT * ts * (1 + 1e-12)
+    assert steps.max() >= 0.99 * PID_OUTER_RATE_LIMIT * ts     # the kick hits the limit
+    # ... and the paper's controller has none: the same kick jumps
+    prec = design_controller("paper", P).records(load_scenario("test1").controller, P)[0]
+    cs = law.new_state()
+    law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
+    prefs = [law.controller_step(cs, prec, x, 0.0, 0.0, 0.0, 0.05, 0.0)[2] for x in [0.0] * 5 + [-0.04] * 50]
+    assert np.abs(np.diff([0.0] + prefs)).max() > 10 * PID_OUTER_RATE_LIMIT * ts

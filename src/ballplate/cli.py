@@ -566,7 +566,8 @@ def _cmd_controllers(args) -> int:
             o, i = d["outer"], d["inner"]
             print(f"       outer {o['kp']:.4g}, {o['ki']:.4g}, {o['kd']:.4g}; inner {i['kp']:.4g}, {i['ki']:.4g}, "
                   f"{i['kd']:.4g}; set-point weight {d['setpoint_weight']:g}"
-                  + (f"; outer derivative filter {d['outer_filter_n']:g} rad/s" if d.get("outer_filter_n") else ""))
+                  + (f"; outer derivative filter {d['outer_filter_n']:g} rad/s" if d.get("outer_filter_n") else "")
+                  + (f"; θ_ref rate within {d['outer_rate_limit']:g} rad/s" if d.get("outer_rate_limit") else ""))
             print(f"       inner loop designed on {d['inner_plant']}")
         else:
             dom = max(d["axes"]["x"]["poles_s"], key=lambda z: z[0])

@@ -52,6 +52,8 @@ class LoopSpec:
     inner_design_plant: ct.TransferFunction | None = None
     outer_filter_n: float | None = None
     controller: str = "paper"
+    outer_rate_limit: float | None = None   # θ_ref's rate limit (rad/s): in the nonlinear runs only; the
+    #                                         linear loops are the small-signal loop, which it leaves alone
 
 
 def loop_spec(p: Params, controller: str = "paper", gains: Gains | None = None,
@@ -80,7 +82,8 @@ def loop_spec(p: Params, controller: str = "paper", gains: Gains | None = None,
     analysed = inner_plant if inner_plant is not None else (loaded_motor if (controller == "pid" and loaded_motor
                                                                              is not None) else design_plant)
     return LoopSpec(d.gains.outer, d.gains.inner, analysed, b, outer_setpoint_weight=d.setpoint_weight,
-                    inner_design_plant=design_plant, outer_filter_n=d.outer_filter_n, controller=controller)
+                    inner_design_plant=design_plant, outer_filter_n=d.outer_filter_n, controller=controller,
+                    outer_rate_limit=d.outer_rate_limit)
 
 
 def outer_derivative_tf(spec: LoopSpec) -> ct.TransferFunction:

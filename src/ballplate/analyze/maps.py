@@ -162,7 +162,7 @@ def controller_design(spec: LoopSpec):
     from ..control import CascadeGains
     from ..sim.controllers import ControllerDesign
     return ControllerDesign(spec.controller, "cascade", CascadeGains(spec.outer, spec.inner), spec.outer_setpoint_weight,
-                            outer_filter_n=spec.outer_filter_n)
+                            outer_filter_n=spec.outer_filter_n, outer_rate_limit=spec.outer_rate_limit)
 
 
 def classify(summary: np.ndarray) -> list[str]:

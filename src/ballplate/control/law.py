@@ -2,7 +2,7 @@
 
 ``CONTROLLER_DTYPE`` = the PID's fields (``control.pid.CONTROLLER_FIELDS``), ``law`` and the LQR's
 matrices (``control.lqr.LQR_FIELDS``). ``law`` 0 is the cascade PID (Fig. 19), 1 the LQR with a
-Kalman filter. The memory (:func:`new_state`) is 4 × 9: the PID uses columns 0-2, the LQR 3-8.
+Kalman filter. The memory (:func:`new_state`) is 4 × 11: the PID uses columns 0-2 and 10, the LQR 3-9.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ LAWS = {"cascade": CASCADE, "lqr": LQR}
 CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in pid.CONTROLLER_FIELDS] + [("law", np.float64)]
                             + [(n, np.float64, shape) for n, shape, _, _ in lqr.LQR_FIELDS]
                             + [(n, np.float64) for n, _, _ in hardware.HARDWARE_FIELDS])
-STATE_SHAPE = (4, lqr.ZINT + 1)
+STATE_SHAPE = (4, pid.LAST_OUTPUT + 1)
+assert lqr.ZINT < pid.LAST_OUTPUT   # the two laws' memories do not overlap
 
 
 def new_state() -> np.ndarray:

@@ -26,9 +26,11 @@ CONTROLLER_FIELDS = (
     ("max_motor_angle", "rad", "limit of θ_ref"),
     ("max_voltage", "V", "limit of V (the supply)"),
     ("outer_setpoint_weight", "-", "outer P acts on w·x_ref - x (1: the paper's PID; 0: I-PD, no zero from P)"),
+    ("outer_rate_limit", "rad/s", "limit of θ_ref's rate of change (0: none)"),
 )
 OUTER_X, INNER_X, OUTER_Y, INNER_Y = range(4)
 INTEGRAL, PREVIOUS, FILTERED = range(3)
+LAST_OUTPUT = 10   # column of an outer row: its last (rate-limited) output; past the LQR's columns 3-9
 FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
 
 
@@ -70,10 +72,21 @@ def pid_reset(cs, x, y, thx, thy):
     """Start as if the references had been at the start position (0) before t = 0: the derivative
     inputs are -x, -θ on the measurement and 0 - x, 0 - θ on the error alike."""
     cs[:, :3] = 0.0
+    cs[OUTER_X, LAST_OUTPUT] = 0.0
+    cs[OUTER_Y, LAST_OUTPUT] = 0.0
     cs[OUTER_X, PREVIOUS] = -x
     cs[OUTER_Y, PREVIOUS] = -y
     cs[INNER_X, PREVIOUS] = -thx
     cs[INNER_Y, PREVIOUS] = -thy
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _slew(cs, k, u, du):
+    """``u`` within ``du`` of loop ``k``'s last output, remembered."""
+    last = cs[k, LAST_OUTPUT]
+    u = min(max(u, last - du), last + du)
+    cs[k, LAST_OUTPUT] = u
+    return u
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -84,18 +97,24 @@ def cascade_step(cs, c, x, y, thx, thy, xr, yr):
     The outer PID runs on the negated output -θ_ref so that its limits are symmetric. Its P term acts
     on w·x_ref - x (set-point weight w, Åström & Hägglund's two-degree-of-freedom PID): w = 1 is the
     paper's loop; w = 0 removes the zero -K_I/K_P from the reference path, so a step follows the
-    designed poles alone (the disturbance response is the same for every w).
+    designed poles alone (the disturbance response is the same for every w). With
+    ``outer_rate_limit`` > 0 the outer output moves at most that fast (rad/s): a push's velocity kick
+    then cannot turn into a θ_ref step that whips the plate off the ball.
     """
     dmeas = c.derivative_on_measurement > 0.5
     sat = c.saturate > 0.5
     ts, thmax, vmax, w = c.sample_time, c.max_motor_angle, c.max_voltage, c.outer_setpoint_weight
     ux = pid_update(cs, OUTER_X, c.outer_kp, c.outer_ki, c.outer_kd, xr - x, w * xr - x, x, dmeas,
                     c.outer_filter_n, ts, -thmax, thmax, sat)
+    if c.outer_rate_limit > 0.0:
+        ux = _slew(cs, OUTER_X, ux, c.outer_rate_limit * ts)
     ex = -ux - thx
     vx = pid_update(cs, INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, ex, ex, thx, dmeas, c.inner_filter_n,
                     ts, -vmax, vmax, sat)
     uy = pid_update(cs, OUTER_Y, c.outer_kp, c.outer_ki, c.outer_kd, yr - y, w * yr - y, y, dmeas,
                     c.outer_filter_n, ts, -thmax, thmax, sat)
+    if c.outer_rate_limit > 0.0:
+        uy = _slew(cs, OUTER_Y, uy, c.outer_rate_limit * ts)
     ey = -uy - thy
     vy = pid_update(cs, INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, ey, ey, thy, dmeas, c.inner_filter_n,
                     ts, -vmax, vmax, sat)

@@ -117,8 +117,17 @@ static real_t bp_pid(real_t s[3], real_t kp, real_t ki, real_t kd, real_t e, rea
     return u;
 }
 
+/* u within du of the last output *last, remembered (control.pid._slew: theta_ref's rate limit). */
+static real_t bp_slew(real_t *last, real_t u, real_t du)
+{
+    if (u < *last - du) u = *last - du;
+    if (u > *last + du) u = *last + du;
+    *last = u;
+    return u;
+}
+
 /* Both axes' cascade (control.pid.cascade_step). Outer: theta_ref = -PID(x_ref - x) (X/theta < 0,
-   eq. 6), its P term on w*x_ref - x; inner: V = PID(theta_ref - theta). */
+   eq. 6), its P term on w*x_ref - x, its rate within outer_rate_limit; inner: V = PID(theta_ref - theta). */
 static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
                        const ballplate_refs *r, ballplate_out *o)
 {
@@ -129,11 +138,15 @@ static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballp
     real_t ux, uy, ex, ey;
     ux = bp_pid(st->pid[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
                 w * r->x_ref - m->x, m->x, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
+    if (P->outer_rate_limit > ZERO)
+        ux = bp_slew(&st->last_out[0], ux, P->outer_rate_limit * ts);
     ex = -ux - m->theta_x;
     o->volt_x = bp_pid(st->pid[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
                        dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
     uy = bp_pid(st->pid[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
                 w * r->y_ref - m->y, m->y, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
+    if (P->outer_rate_limit > ZERO)
+        uy = bp_slew(&st->last_out[1], uy, P->outer_rate_limit * ts);
     ey = -uy - m->theta_y;
     o->volt_y = bp_pid(st->pid[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
                        dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
@@ -203,6 +216,8 @@ void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_r
     st->pid[BP_OUTER_Y][BP_PREVIOUS] = -y;
     st->pid[BP_INNER_X][BP_PREVIOUS] = -theta_x;
     st->pid[BP_INNER_Y][BP_PREVIOUS] = -theta_y;
+    st->last_out[0] = ZERO;
+    st->last_out[1] = ZERO;
     /* the estimate starts at the measured ball and motor angle, at rest (control.lqr.lqr_reset) */
     for (i = 0; i < 2; i++) {
         for (j = 0; j < BP_NE; j++)
@@ -296,6 +311,8 @@ typedef struct {{
     /* per PID (outer x, inner x, outer y, inner y): integral (rad or V), the derivative's last input
        (m or rad), the filtered derivative term (rad or V) */
     ballplate_real pid[4][3];
+    /* per axis: the outer loop's last output (rad), for theta_ref's rate limit */
+    ballplate_real last_out[2];
     /* per axis: the Kalman prediction of (x m, x' m/s, theta rad, theta' rad/s, i A, d N*m) */
     double est[2][{lqr.NE}];   /* double in a float build too (see ballplate_ctrl.c) */
     /* per axis: the integral of the ball error, m*s */

@@ -6,8 +6,8 @@ whose ``records`` every loop (fused, batch, multibody, generic, HMI) runs throug
 - ``pid``: the same pole placement with the inner loop designed on the motor *loaded by the
   platform* (identified from the nonlinear plant, ``sim.identify.loaded_motor_tf``), and a
   two-degree-of-freedom outer PID: set-point weight 0 on the P term (I-PD), so that a reference step
-  sees the designed poles without the PID's zero; θ_ref within the motor-angle limit, V within the
-  supply, clamping anti-windup. Its outer spec leaves room for the real inner loop's lag: see
+  sees the designed poles without the PID's zero; θ_ref within the motor-angle limit and its rate
+  within :data:`PID_OUTER_RATE_LIMIT`, V within the supply, clamping anti-windup. Its outer spec leaves room for the real inner loop's lag: see
   :data:`PID_OUTER_SPEC`.
 - ``lqr``: per axis a discrete LQR with integral action and a stationary Kalman filter on the
   derived mechanism linearised at the centre (``design.design_lqr_axis``); the filter also estimates
@@ -35,14 +35,15 @@ INNER_SPEC = Spec(5.0, 0.2, 10.0)      # §IV-E's inner spec (eq. 25-30)
 # hunts 1.0° peak to peak at 2.5 Hz (test 1, nonlinear plant); 0.1 s gives K_P = 113 V/rad, 0.15°.
 PID_INNER_SPEC = Spec(5.0, 0.1, 10.0)
 # The outer loop of `pid`: poles placed for Mp 5 %, t_s 2.6 s on the ideal inner loop (the paper asks
-# 3.5 s of it and the real inner loop's lag then costs it), and the outer derivative filtered at
-# N = 60 rad/s. Why the filter: a push gives the ball a velocity kick, K_D turns it into a θ_ref step,
-# and the stiff inner loop whips the plate so hard that the ball loses contact; on the multibody
-# plant, test 3 (the ball 75 mm out on both axes) then throws it off with the unfiltered derivative
-# (push peaks 15 mm) and keeps it with N = 60 (push peaks 16-17 mm). Measured on test 1: t_s 2.82 s,
-# overshoot 4.8 %, motor ripple 0.28 deg.
+# 3.5 s of it and the real inner loop's lag then costs it), and θ_ref's rate limited to 20 rad/s.
+# Why the limit: a push gives the ball a velocity kick, K_D turns it into a θ_ref step, and the stiff
+# inner loop whips the plate so hard that the ball loses contact; on the multibody plant, test 3 (the
+# ball 75 mm out on both axes) then throws it off. A derivative filter (N = 60 rad/s) keeps the ball
+# but slows every response (test 1's push peaks 16.6 mm); the rate limit acts only on such kicks:
+# test 1's push peaks 15.4 mm, test 3 kept (multibody plant; 40 rad/s loses test 3, 8 rad/s gives 21 mm).
 PID_OUTER_SPEC = Spec(5.0, 2.6, 10.0)
-PID_OUTER_FILTER_N = 60.0
+PID_OUTER_FILTER_N = None
+PID_OUTER_RATE_LIMIT = 20.0   # rad/s
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,7 @@ class ControllerDesign:
     lqr: tuple | None = None                  # lqr: the x and y axes' design_lqr_axis dicts
     notes: dict = field(default_factory=dict)
     outer_filter_n: float | None = None       # cascade: the design's outer derivative filter, rad/s
+    outer_rate_limit: float | None = None     # cascade: the limit of θ_ref's rate, rad/s
 
     def options_for(self, options: ControllerOptions) -> ControllerOptions:
         """``options`` with the design's own outer derivative filter where they name none."""
@@ -67,6 +69,7 @@ class ControllerDesign:
         g = self.gains or CascadeGains(Gains(0.0, 0.0, 0.0), Gains(0.0, 0.0, 0.0))
         rec = controller_records([(g, self.options_for(options))] * n, p)
         rec["outer_setpoint_weight"] = self.setpoint_weight
+        rec["outer_rate_limit"] = self.outer_rate_limit or 0.0
         hardware.fill(rec, p)     # the sensors and the driver of p (ideal by default)
         if self.law == "lqr":
             rec["law"] = law.LQR
@@ -89,6 +92,7 @@ class ControllerDesign:
             d["inner"] = dict(zip(("kp", "ki", "kd"), self.gains.inner.as_tuple()))
             d["setpoint_weight"] = self.setpoint_weight
             d["outer_filter_n"] = self.outer_filter_n
+            d["outer_rate_limit"] = self.outer_rate_limit
         if self.lqr is not None:
             d["axes"] = {ax: {"k": a["k"].tolist(), "poles_s": _s_plane(a["poles"], a["ts"]),
                               "observer_poles_s": _s_plane(a["observer_poles"], a["ts"])}
@@ -118,7 +122,7 @@ def _pid(p: Params, options: ControllerOptions) -> ControllerDesign:
                                    "inner_spec": f"Mp {PID_INNER_SPEC.overshoot_pct:g} %, ts {PID_INNER_SPEC.settling_time:g} s",
                                    "outer_spec": f"Mp {PID_OUTER_SPEC.overshoot_pct:g} %, ts "
                                                  f"{PID_OUTER_SPEC.settling_time:g} s on the ideal inner loop"},
-                            outer_filter_n=PID_OUTER_FILTER_N)
+                            outer_filter_n=PID_OUTER_FILTER_N, outer_rate_limit=PID_OUTER_RATE_LIMIT)
 
 
 def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights(),
