@@ -157,6 +157,7 @@ def test_identify_writes_a_snippet_design_uses(tmp_path, capsys):
     (["design", "--inner-plant", "missing.toml"], "missing.toml"),
     (["tune", "--generations", "0"], "--generations"),
     (["tune", "--controller", "lqr"], "--controller"),
+    (["tune", "--seed", "-1"], "--seed"),
 ])
 def test_bad_controller_inputs_are_one_line(argv, words, capsys):
     with pytest.raises(SystemExit) if "fuzzy" in argv or argv[-1] == "lqr" else _nothing():
@@ -227,3 +228,28 @@ def test_pid_limits_the_rate_of_its_motor_angle_reference():
     law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
     prefs = [law.controller_step(cs, prec, x, 0.0, 0.0, 0.0, 0.05, 0.0)[2] for x in [0.0] * 5 + [-0.04] * 50]
     assert np.abs(np.diff([0.0] + prefs)).max() > 10 * PID_OUTER_RATE_LIMIT * ts
+
+
+@pytest.mark.parametrize("rows, words", [
+    ([(i * 1e-3, 0.0, 0.0) for i in range(50)], "never changes"),                       # no step at all
+    ([(i * 1e-3, 12.0, -0.5 * i) for i in range(50)], "fit no motor model"),   # turns against its voltage
+])
+def test_identify_refuses_data_without_a_step_in_one_line(tmp_path, capsys, rows, words):
+    f = tmp_path / "bad.csv"
+    f.write_text("time_s,voltage_V,speed_rad/s\n" + "\n".join(f"{t},{v},{w}" for t, v, w in rows))
+    assert main(["identify", "motor", "--csv", str(f)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and len(err.splitlines()) == 1
+
+
+def test_identify_reads_a_long_measured_log(tmp_path):
+    # 200,000 samples at 10 µs (2 s of a 100 kHz logger): past the 1 MB of a params file, well within a CSV's
+    k, pole, ts = 1796.0, 61.41, 1e-5
+    t = np.arange(200_000) * ts
+    a = math.exp(-pole * ts)
+    speed = 12.0 * k / pole * (1 - a ** np.arange(len(t)))           # the exact ZOH response to a 12 V step
+    f = tmp_path / "long.csv"
+    f.write_text("time_s,voltage_V,speed_rad/s\n" + "\n".join(f"{x:.5f},12,{w:.6f}" for x, w in zip(t, speed)))
+    assert f.stat().st_size > 1_000_000
+    r = identify_motor(p=P, csv_path=f)
+    assert r["first"]["gain"] == pytest.approx(k, rel=1e-3) and r["first"]["pole"] == pytest.approx(pole, rel=1e-3)

@@ -111,7 +111,10 @@ def _inner_plant(choice: str, p):
         return ct.tf([k], [1.0, pole, 0.0]), f"{k:.4g}/(s (s + {pole:.4g})): the motor loaded by the platform (fit {fit:.1f} %)"
     if not choice.strip():
         raise InputError("--inner-plant: expected paper, loaded or a params file, got nothing")
-    im = load_params(choice).identified_motor
+    try:
+        im = load_params(choice).identified_motor
+    except InputError as exc:
+        raise InputError("--inner-plant: " + str(exc).split(": ", 1)[-1]) from None
     return ct.tf([im.gain], [1.0, im.pole, 0.0]), f"{im.gain:.4g}/(s (s + {im.pole:.4g})): [identified_motor] of {choice}"
 
 
@@ -431,7 +434,10 @@ def _cmd_reproduce(args) -> int:
           f"({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}) in {res['elapsed_s']:.0f} s")
     for f in res["failed_steps"]:
         print(f"  step failed: {f['step']}: {f['error']}")
-    if res["failed_steps"]:
+    broken = [r for r in res["comparisons"] if r["status"] == "error"]
+    for r in broken:
+        print(f"  rows failed: {r['quantity']}: {r['note']}")
+    if res["failed_steps"] or broken:
         return 1
     if args.strict and (counts.get("fails") or counts.get("differs")):
         print(f"  --strict: {counts.get('fails', 0)} rows fail and {counts.get('differs', 0)} differ from the paper")
@@ -626,12 +632,14 @@ def _cmd_tune(args) -> int:
             raise InputError("--out: expected a folder name, got nothing")
         check_out_dir(args.out, "--out")
     plant = args.plant or sc.plant
+    if not 0 <= args.seed < 2**32:
+        raise InputError(f"--seed: must be a whole number from 0 to 4294967295, got {args.seed}")
     try:
         r = tune(sc, plant=plant, controller=args.controller, cost=args.cost, params=p,
                  max_overshoot_pct=args.max_overshoot, popsize=args.popsize, generations=args.generations,
                  seed=args.seed, progress=not args.json)
     except InputError as exc:
-        raise InputError(f"--{exc}") from None
+        raise InputError("--" + str(exc).replace("max_overshoot", "max-overshoot", 1)) from None
     g = r.gains
     cmd = (f"ballplate simulate {args.scenario} --plant {plant} --controller {args.controller} "
            f"--gains {g[0]:.6g},{g[1]:.6g},{g[2]:.6g}")
@@ -675,11 +683,11 @@ def _register_tune(sub) -> None:
                     help="the plant to meet the spec on (multibody: searched on nonlinear, replayed on multibody)")
     sp.add_argument("--controller", choices=("pid", "paper"), default="pid")
     sp.add_argument("--cost", choices=tuple(COSTS), default="settle",
-                    help="; ".join(f"{k}: {v}" for k, v in COSTS.items()))
+                    help="; ".join(f"{k}: {v}" for k, v in COSTS.items()).replace("%", "%%"))
     sp.add_argument("--max-overshoot", type=_float("--max-overshoot"), default=5.0, metavar="PCT")
     sp.add_argument("--popsize", type=int, default=10, metavar="N", help="population per gain (default 10)")
     sp.add_argument("--generations", type=int, default=20, metavar="N")
-    sp.add_argument("--seed", type=int, default=1)
+    sp.add_argument("--seed", type=int, default=1, help="the search's random seed, 0 to 4294967295")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--out", metavar="DIR", help="write tuned.toml: the scenario with the tuned gains")
     sp.add_argument("--json", action="store_true")
@@ -865,6 +873,11 @@ def _cmd_hil(args) -> int:
         print(f"  HIL at {h['rate_hz']:g} Hz, {h['samples']} samples: missing {h['missing_frames']} "
               f"({h['missed_frame_rate'] * 100:.3f} %), late {h['late_frames']}, corrupt {h['corrupt_frames']}; "
               f"period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/{h['period_us']['max']:.0f} us")
+    if h["samples"] and h["missing_frames"] + h["late_frames"] >= h["samples"]:
+        # no voltage frame ever arrived in time: the run says nothing about a controller
+        sys.stderr.write(f"ballplate: no controller answered at {host}:{port} in time ({h['samples']} samples); "
+                         "is it running and sending to this bridge?\n")
+        return 1
     return 0
 
 

@@ -352,19 +352,21 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
 MAX_INPUT_BYTES = 1_000_000   # a params or scenario file is a few kB
 
 
-def read_text_file(path: Path, flag: str) -> str:
+def read_text_file(path: Path, flag: str, *, max_bytes: int = MAX_INPUT_BYTES, kind: str = "TOML") -> str:
     """The UTF-8 text of a small input file, or an InputError (missing, unreadable, binary, huge)."""
+    path = Path(path)
     try:
         with open(path, "rb") as f:
-            raw = f.read(MAX_INPUT_BYTES + 1)
+            raw = f.read(max_bytes + 1)
     except OSError as exc:
         raise InputError(f"{flag}: cannot read {_short(str(path))}: {exc.strerror}") from None
-    if len(raw) > MAX_INPUT_BYTES:
-        raise InputError(f"{flag}: {path.name} is larger than {MAX_INPUT_BYTES // 1000} kB; not a params or scenario file")
+    if len(raw) > max_bytes:
+        raise InputError(f"{flag}: {_short(path.name)} is larger than {max_bytes // 1000:,} kB; not a {kind} file "
+                         "this command reads")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise InputError(f"{flag}: {path.name} is not a UTF-8 text (TOML) file") from None
+        raise InputError(f"{flag}: {_short(path.name)} is not a UTF-8 text ({kind}) file") from None
 
 
 def load_params(path: str | Path | None = None) -> Params:

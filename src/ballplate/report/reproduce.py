@@ -572,7 +572,8 @@ def build_rows(ctx) -> list[Row]:
             r6, r4 = m6["axes"]["x"]["rise_time_s"], m4["axes"]["x"]["rise_time_s"]
             out.append(claim_row(f"test6 ({plant}): fast underdamped, overshoots (Fig. 34)", "fast, with overshoot",
                                  {"rise_time_s": r6, "overshoot_pct": m6["axes"]["x"]["overshoot_pct"]}, "",
-                                 r6 < r4 and m6["axes"]["x"]["overshoot_pct"] > 5))
+                                 r6 is not None and r4 is not None and r6 < r4
+                                 and (m6["axes"]["x"]["overshoot_pct"] or 0.0) > 5))
             st6 = max(a["settling_time_s"] or math.inf for a in m6["axes"].values())
             re6, im6 = max(ctx["design"]["tuned"]["test6"]["ideal_inner"]["poles"]) if "design" in ctx else (math.nan, 0)
             zeta6 = -re6 / math.hypot(re6, im6)
@@ -893,7 +894,10 @@ def learned_section(ctx) -> str:
     return ("<h2>A learned controller beside them</h2><p>A linear policy of motor-angle references at 100 Hz, trained "
             f"by augmented random search on test 1 (nonlinear plant, BallPlate-v0's vector environment): "
             f"{t['iterations']} iterations, {t['env_steps']:,} environment steps, {t['training_s']:.0f} s; "
-            "tests 2 and 3 are new to it. Nonlinear plant, datasheet friction.</p><table><tr><th>test</th>"
+            "tests 2 and 3 are new to it. Nonlinear plant, datasheet friction."
+            + (" Quick mode: 5 iterations only, so the policy is barely trained (the path is checked, not the "
+               "result); run without --quick for the trained one." if ctx.get("quick") else "")
+            + "</p><table><tr><th>test</th>"
             "<th>controller</th><th>ball on plate</th><th>verdict</th><th>settling [s]</th><th>error before the "
             "first push [mm]</th><th>push peaks [mm]</th></tr>" + trs + "</table>")
 
@@ -929,7 +933,12 @@ def write_report(ctx, rows: list[Row]) -> Path:
                      f'poster="{html.escape(v.with_suffix(".png").name)}" src="{html.escape(v.name)}"></video>'
                      for v in ctx.get("videos", []))
     fails = "".join(f"<li><b>{html.escape(n)}</b>: <pre>{html.escape(e)}</pre></li>" for n, e in ctx["failures"])
-    disc = "".join("<p>" + re.sub(r"`([^`]+)`", r"<code>\1</code>", p) + "</p>" for p in discussion(ctx) if p)
+    if ctx.get("controller", "paper") == "paper":
+        disc = "".join("<p>" + re.sub(r"`([^`]+)`", r"<code>\1</code>", p) + "</p>" for p in discussion(ctx) if p)
+    else:   # the discussion reasons about the paper's gains and numbers: it would misread another controller's
+        disc = (f"<p>The discussion is written for the paper's controller, whose numbers the rows compare with; "
+                f"it is left out here: tests 1-6 ran with <b>{html.escape(ctx['controller'])}</b>, and the rows, "
+                "figures and the sections below show what that changes.</p>")
     cname = ctx.get("controller", "paper")
     ran_with = (f"Tests 1-6 and the videos ran with the <b>{html.escape(cname)}</b> controller"
                 + ("." if cname == "paper" else " (not the paper's: the rows show what it changes)."))

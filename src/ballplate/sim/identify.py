@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
-from scipy.signal import cont2discrete, dlsim
+from scipy.signal import cont2discrete, lfilter
 
 from ..errors import InputError
 from ..params import Params, read_text_file
@@ -38,10 +38,12 @@ def simulate_first_order(k: float, p: float, u, ts: float, y0: float = 0.0) -> n
     """Response of K/(s + p) to the zero-order-held input samples ``u`` (exact discretisation)."""
     a = math.exp(-p * ts)
     b = k / p * (1.0 - a)
+    # y[i+1] = a y[i] + b u[i], as one IIR filter (C speed for a million samples), started at y0
+    u = np.asarray(u, float)
     y = np.empty(len(u))
     y[0] = y0
-    for i in range(len(u) - 1):
-        y[i + 1] = a * y[i] + b * u[i]
+    if len(u) > 1:
+        y[1:] = lfilter([b], [1.0, -a], u[:-1], zi=[a * y0])[0]
     return y
 
 
@@ -116,8 +118,13 @@ def simulate_second_order(k: float, p1: float, p2: float, u, ts: float) -> np.nd
     a_c = np.array([[0.0, 1.0], [-p1 * p2, -(p1 + p2)]])
     ad, bd, cd, dd, _ = cont2discrete((a_c, np.array([[0.0], [k]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))), ts,
                                       method="zoh")
-    _, y, _ = dlsim((ad, bd, cd, dd, ts), np.asarray(u, float))
-    return np.squeeze(y)
+    # the exact discrete transfer function, by hand (z² - tr z + det; numerator c·adj(zI - A)·b),
+    # run as one IIR filter
+    tr, det = ad[0, 0] + ad[1, 1], ad[0, 0] * ad[1, 1] - ad[0, 1] * ad[1, 0]
+    c, b = cd[0], bd[:, 0]
+    n1 = c @ b
+    n0 = c[0] * (ad[0, 1] * b[1] - ad[1, 1] * b[0]) + c[1] * (ad[1, 0] * b[0] - ad[0, 0] * b[1])
+    return lfilter([0.0, n1, n0], [1.0, -tr, det], np.asarray(u, float))
 
 
 def identify_second_order(u, y, ts: float, first: dict | None = None) -> dict:
@@ -155,6 +162,7 @@ ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180, "rev": 2 * math.pi}
 SPEED_UNITS = {"rad/s": 1.0, "rad_s": 1.0, "deg/s": math.pi / 180, "deg_s": math.pi / 180,
                "rpm": 2 * math.pi / 60}
 MAX_ROWS = 1_000_000
+MAX_CSV_BYTES = 64_000_000   # a million rows of a few columns
 
 
 def _column(name: str) -> tuple[str, str]:
@@ -168,7 +176,7 @@ def read_step_csv(path: str | Path) -> dict:
     """A measured motor response: columns time, voltage and speed or angle, each with its unit in the
     header (``time_s, voltage_V, angle_deg`` or ``speed_rpm`` …), uniformly sampled. Returns SI
     arrays ``t``, ``u``, ``speed`` (from the angle by central differences when only the angle is given)."""
-    text = read_text_file(path, "--csv")
+    text = read_text_file(path, "--csv", max_bytes=MAX_CSV_BYTES, kind="CSV")
     rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")))
     if len(rows) < 3:
         raise InputError("--csv: needs a header and at least 2 rows of data")
@@ -218,8 +226,17 @@ def identify_motor(*, p: Params, loaded: bool = False, plant: str = "nonlinear",
         d = motor_step_data(p)
         source = "12 V step on the motor model, eq. (8)-(11)"
     ts = float(d["t"][1] - d["t"][0])
-    first = identify_first_order(d["u"], d["speed"], ts)
-    second = identify_second_order(d["u"], d["speed"], ts, first)
+    if csv_path is not None and (np.ptp(d["u"]) == 0.0 and abs(d["u"][0]) == 0.0 or np.ptp(d["speed"]) == 0.0):
+        raise InputError("--csv: the voltage or the speed never changes: nothing to identify (record a step)")
+    try:
+        first = identify_first_order(d["u"], d["speed"], ts)
+        if not (first["gain"] > 0 and first["pole"] > 0 and np.isfinite(first["fit_percent"])):
+            raise ValueError("no first-order model with a stable pole fits")
+        second = identify_second_order(d["u"], d["speed"], ts, first)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise InputError(f"--csv: the data fit no motor model ({exc}); is it a voltage step and the speed it "
+                         "caused, with the units in the header?" if csv_path is not None else
+                         f"identify: no motor model fits ({exc})") from None
     return {"source": source, "first": {k: first[k] for k in ("gain", "pole", "fit_percent")},
             "second": {k: second[k] for k in ("gain", "poles", "fit_percent")},
             "data": {"t": d["t"], "u": d["u"], "speed": d["speed"], "first_hat": first["y_hat"],
