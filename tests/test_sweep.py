@@ -69,6 +69,18 @@ def test_draws_do_not_depend_on_chunking():
     assert g[:, 0].tolist() == [7.0] * 3 + [8.0] * 3 and np.array_equal(g[:3, 1], g[3:, 1])
 
 
+def test_run_i_is_the_same_whatever_the_sweeps_size():
+    small, big = draw(_spec(runs=32)), draw(_spec(runs=64))
+    assert np.array_equal(small, big[:32])
+    # and the draws follow their distributions: the uniform within its bounds, the normal about its mean
+    s = _spec(runs=2000)
+    d = draw(s)
+    lo, hi = s.vary[0].args
+    assert lo <= d[:, 0].min() and d[:, 0].max() <= hi and abs(d[:, 0].mean() - (lo + hi) / 2) < 0.03 * (hi - lo)
+    mean, std = s.vary[1].args
+    assert abs(d[:, 1].mean() - mean) < 4 * std / np.sqrt(2000) and abs(d[:, 1].std() - std) < 0.1 * std
+
+
 def _same_rows(a, b, rtol: float = 0.0) -> bool:
     """Same columns, types and values (NaN equal to NaN), whatever the parts' chunking; floats to
     ``rtol`` (0: bitwise)."""

@@ -17,10 +17,12 @@
     "ball.mass" = { dist = "normal", mean = 0.032882, std = 0.003 }
     "gains.kd" = { dist = "grid", values = [-0.3, -0.4] }
 
-Draws: one ``numpy.random.Generator(seed)``; for each uniform/normal entry, in the order written,
-``runs`` values; grid entries form a cartesian product, and run ``i`` is grid point ``i // runs`` with
-draw ``i % runs``. The whole table is drawn before anything runs, so it does not depend on the
-chunks or the executor, and every drawn parameter set goes through ``Params``' own validation first.
+Draws: draw ``i`` (of ``runs``) comes from its own ``numpy.random.Generator`` seeded with
+``(seed, i)``, one value per uniform/normal entry in the order written, so run ``i`` is the same
+whatever the sweep's size (a sweep can grow, and sweeps of different sizes compare run by run);
+grid entries form a cartesian product, and run ``i`` is grid point ``i // runs`` with draw
+``i % runs``. The whole table is drawn before anything runs, so it does not depend on the chunks or
+the executor, and every drawn parameter set goes through ``Params``' own validation first.
 """
 
 from __future__ import annotations
@@ -192,14 +194,15 @@ def load_spec(path: str | Path) -> SweepSpec:
 
 
 def draw(spec: SweepSpec) -> np.ndarray:
-    """The sample table, n_runs x len(vary) (SI), from ``Generator(seed)``: see the module docstring."""
-    rng = np.random.default_rng(spec.seed)
-    cols = {}
-    for v in spec.vary:
-        if v.dist == "uniform":
-            cols[v.name] = rng.uniform(v.args[0], v.args[1], spec.runs)
-        elif v.dist == "normal":
-            cols[v.name] = rng.normal(v.args[0], v.args[1], spec.runs)
+    """The sample table, n_runs x len(vary) (SI), draw i from ``Generator((seed, i))``: see the module
+    docstring."""
+    drawn = [v for v in spec.vary if v.dist in ("uniform", "normal")]
+    cols = {v.name: np.empty(spec.runs) for v in drawn}
+    for i in range(spec.runs):
+        rng = np.random.default_rng([spec.seed, i])
+        for v in drawn:
+            cols[v.name][i] = (rng.uniform(v.args[0], v.args[1]) if v.dist == "uniform"
+                               else rng.normal(v.args[0], v.args[1]))
     grid = spec.grid
     gnames = [v.name for v in spec.vary if v.dist == "grid"]
     out = np.zeros((spec.n_runs, len(spec.vary)))
