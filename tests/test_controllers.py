@@ -10,7 +10,7 @@ import pytest
 
 from ballplate.cli import main
 from ballplate.control import law
-from ballplate.design import Gains, design_loop, Spec
+from ballplate.design import design_loop, Spec
 from ballplate.params import default_params
 from ballplate.sim.controllers import CONTROLLERS, design_controller
 from ballplate.sim.identify import identify_motor, read_step_csv, identify_first_order

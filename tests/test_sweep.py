@@ -1,7 +1,5 @@
 """ballplate sweep: spec checks, the batch's ripple column, executors that agree, resume, replays."""
 
-import math
-from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq

@@ -14,7 +14,7 @@ overshoots anyway. That is why the measurement placement is the default; ``error
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -94,34 +94,6 @@ def controller_record(g: "CascadeGains", opts: "ControllerOptions", p: Params) -
 
 
 @dataclass
-class CascadeController:
-    """Both axes' cascade, sampled every ``options.sample_time``; the compiled ``cascade_step`` inside."""
-    gains: CascadeGains
-    options: ControllerOptions = field(default_factory=ControllerOptions)
-    params: Params = field(default_factory=default_params)
-
-    def __post_init__(self):
-        self._rec = controller_record(self.gains, self.options, self.params)
-        self.cs = law.new_state()
-
-    @property
-    def record(self):
-        return self._rec[0]
-
-    def set_outer_gains(self, g: Gains) -> None:
-        """Change the outer gains on the fly (the HMI knobs); integrator state is kept."""
-        self.gains = CascadeGains(g, self.gains.inner)
-        self._rec[0]["outer_kp"], self._rec[0]["outer_ki"], self._rec[0]["outer_kd"] = g.as_tuple()
-
-    def reset(self, m) -> None:
-        law.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
-
-    def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
-        """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
-        return np.array(law.controller_step(self.cs, self._rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))
-
-
-@dataclass
 class RecordController:
     """Any controller record of ``control.law`` (cascade PID or LQR) stepped from Python, sample by
     sample: what the HMI runs. ``rec`` is a one-row array of ``law.CONTROLLER_DTYPE``."""
@@ -150,3 +122,16 @@ class RecordController:
     def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
         """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
         return np.array(law.controller_step(self.cs, self.rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))
+
+
+class CascadeController(RecordController):
+    """The cascade of ``gains`` as a :class:`RecordController` (the record built by ``controller_record``)."""
+
+    def __init__(self, gains: CascadeGains, options: ControllerOptions | None = None, params: Params | None = None):
+        self.gains = gains
+        super().__init__(controller_record(gains, options or ControllerOptions(), params or default_params()))
+
+    def set_outer_gains(self, g: Gains) -> None:
+        """Change the outer gains on the fly; integrator state is kept."""
+        super().set_outer_gains(g)
+        self.gains = CascadeGains(g, self.gains.inner)

@@ -113,7 +113,7 @@ class MechanismView:
 
     def update(self, s: dict, gain: float = 1.0) -> None:
         """Place everything for state ``s``; ``gain`` multiplies every angle (the x5 view)."""
-        mm, p = 1e3, self.p
+        mm = 1e3
         # what is drawn, rounded to what a few pixels show: an unchanged picture sends nothing
         key = (round(s["theta_x"] * gain, 4), round(s["theta_y"] * gain, 4), round(s["alpha_x"] * gain, 4),
                round(s["alpha_y"] * gain, 4), round(s["x"] * mm, 1), round(s["y"] * mm, 1),
