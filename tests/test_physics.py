@@ -10,7 +10,7 @@ import pytest
 
 from ballplate.errors import InputError
 from ballplate.models import eom
-from ballplate.models.constants import plant_records
+from ballplate.models.constants import plant_records, refresh_derived
 from ballplate.models.derivation import STATE_ARGS, derive, lambdified
 from ballplate.params import default_params
 from ballplate.plants import NonlinearPlant
@@ -66,6 +66,7 @@ def test_small_angles_reduce_to_eq1():
     # motors too heavy to move: the plate stays at its angle, and eq. (1) is what is left
     recs = plant_records([P])
     recs[0]["rotor_inertia"] = 1e6      # beyond any motor a user may enter: set in the record itself
+    refresh_derived(recs)
     rec = recs[0]
     for alpha_motor in (1e-3, -2e-3):
         al, be = eom.platform_angles(alpha_motor, 0.0, rec)
@@ -80,6 +81,7 @@ def _free_mechanism(gravity: float):
     for k, v in (("friction_torque", 0.0), ("viscous_damping", 0.0), ("torque_constant", 0.0),
                  ("back_emf_constant", 0.0), ("gravity", gravity)):
         recs[0][k] = v                  # an ideal mechanism, past what a user may enter
+    refresh_derived(recs)
     return recs[0]
 
 
@@ -196,7 +198,9 @@ def test_the_unablated_lambdified_model_passes(multibody_open_loop, truth):
 
 # --- closed loop: nonlinear against multibody on the paper's tests ---------------------------------
 def _contact_end(res):
-    lost = np.flatnonzero(res.col("normal_force") <= 0.0)
+    # "no force" within the contact solver's noise: once the ball lifts, MuJoCo's contact force is
+    # ±1e-12 N, and which sample first shows -0.0 rather than +1e-15 is rounding, not physics
+    lost = np.flatnonzero(res.col("normal_force") <= 1e-3 * P.ball.mass * P.environment.gravity)
     return res.t[lost[0]] if len(lost) else math.inf
 
 

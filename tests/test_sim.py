@@ -324,3 +324,76 @@ def test_batch_over_parameter_sets():
         assert row[0] == pytest.approx(res.col("x")[i_end], abs=1e-12)
     with pytest.raises(InputError):
         batch_simulate(sc, np.ones((2, 3)), param_sets=sets, duration=1.0)
+
+
+# --- the lockstep (SIMD) batch against the one-run kernel -----------------------------------------
+def _mixed_sets(n):
+    """Parameter sets that differ where the lanes differ: friction on and off, ball mass, touch noise."""
+    rng = np.random.default_rng(7)
+    return [P.with_overrides({"ball": {"mass": float(rng.uniform(0.026, 0.04))},
+                              "motor": {"friction_torque": 0.0 if i % 3 == 0 else P.motor.friction_torque},
+                              "sensor": {"touch_noise": 0.0 if i % 2 else 5e-5, "seed": float(i)}})
+            for i in range(n)]
+
+
+def test_lockstep_batch_equals_one_run_at_a_time():
+    from ballplate.plants.lanes import LANES
+    from ballplate.sim.runner import batch_simulate
+    sc = load_scenario("test1")
+    n = LANES + 5                                      # a partial last block
+    sets = _mixed_sets(n)
+    gains = np.tile([16.483, 17.898, 7.831], (n, 1))
+    gains[4] = (60.0, 0.0, 0.5)                        # this one falls, while its block runs on
+    a = batch_simulate(sc, gains, param_sets=sets, duration=12.0, lockstep=True)
+    b = batch_simulate(sc, gains, param_sets=sets, duration=12.0, lockstep=False)
+    assert np.isfinite(a[4, 6]) and np.isnan(np.delete(a[:, 6], 4)).all()
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    # positions and times to rounding (the settling times are sample instants: equal)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True)
+
+
+@pytest.mark.parametrize("name", ["test1", "test3"])
+def test_lockstep_trajectories_equal_the_fused_loop(name):
+    """Every sample of 20 s runs (three controllers in one block, each lane its own parameters and
+    controller designed from them) within 1e-9 m of the one-run kernel (issue 13 asks 1e-6 m;
+    measured 1e-15 to 5e-11 m, the most where pid's motor sticks and slips)."""
+    from ballplate.control import hardware
+    from ballplate.models.constants import plant_records
+    from ballplate.plants import compiled as pc
+    from ballplate.sim import loop
+    from ballplate.sim.controllers import design_controller
+    sc = load_scenario(name)
+    names = ["paper", "pid", "lqr"] * 2
+    sets = _mixed_sets(len(names))
+    crec = np.concatenate([design_controller(c, q).records(sc.controller, q, 1) for c, q in zip(names, sets)]).view(np.recarray)
+    hardware.fill(crec, sets)
+    prec = plant_records(sets)
+    n_steps = int(round(20.0 / sc.controller.sample_time))
+    traj = np.full((len(names), n_steps + 1, 2), np.nan)
+    summary = np.zeros((len(names), len(loop.SUMMARY)))
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    loop.run_batch_lanes(np.zeros(pc.NS), prec, crec, ref_t, ref_x, ref_y, sc.push_array(), n_steps,
+                         pc.substeps(sc.controller.sample_time), 0.02, sc.first_event_after_start, summary, traj)
+    for i, (c, q) in enumerate(zip(names, sets)):
+        res = simulate(replace(sc, duration=20.0), plant="nonlinear", params=q, controller=c)
+        m = min(len(res.t), n_steps + 1)
+        dev = np.nanmax(np.abs(traj[i, :m] - np.c_[res.col("x"), res.col("y")][:m]))
+        assert dev <= 1e-9, (c, dev)
+        assert np.isnan(traj[i, m:]).all()             # a lane is recorded while its ball is on the plate
+
+
+def test_vectorisable_sincos_is_libm_to_two_ulp():
+    import numba as nb
+
+    from ballplate.plants.trig import sincos
+
+    @nb.njit
+    def both(x):
+        s, c = np.empty_like(x), np.empty_like(x)
+        for i in range(x.size):
+            s[i], c[i] = sincos(x[i])
+        return s, c
+    x = np.r_[np.linspace(-4.0, 4.0, 400_001), np.linspace(-1e5, 1e5, 400_001), [0.0, -0.0, 1e-300]]
+    s, c = both(x)
+    assert np.max(np.abs(s - np.sin(x)) / np.spacing(np.maximum(np.abs(np.sin(x)), 1e-300))) <= 2.0
+    assert np.max(np.abs(c - np.cos(x)) / np.spacing(np.abs(np.cos(x)))) <= 2.0

@@ -30,6 +30,30 @@ def _numba_cache_dir() -> str:
 
 _os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
 
+
+def _wide_simd() -> None:
+    """Let numba's LLVM use 512-bit vectors where the processor has AVX-512.
+
+    LLVM prefers 256-bit vectors on AVX-512 processors by default. The batch's lockstep plant
+    (``plants.lanes``) is SIMD code over runs: 8 lanes instead of 4 make the 10,000-run batch about
+    1.25x faster (measured on a Sapphire Rapids core). Left alone when the user sets
+    ``NUMBA_CPU_FEATURES`` (or ``BALLPLATE_SIMD=256``), when numba was imported before us (its
+    configuration is read then), or on processors without AVX-512.
+    """
+    import sys
+    if "NUMBA_CPU_FEATURES" in _os.environ or _os.environ.get("BALLPLATE_SIMD") == "256" or "numba" in sys.modules:
+        return
+    try:
+        import llvmlite.binding as ll
+        features = ll.get_host_cpu_features()
+    except Exception:  # noqa: BLE001 - no feature list: numba's own default stands
+        return
+    if features.get("avx512f"):
+        _os.environ["NUMBA_CPU_FEATURES"] = features.flatten() + ",-prefer-256-bit"
+
+
+_wide_simd()
+
 from .errors import InputError  # noqa: E402
 from .params import Params, default_params, load_params, motor_preset  # noqa: E402
 

@@ -6,7 +6,8 @@
   Python (a subprocess with ``NUMBA_DISABLE_JIT=1`` executes the very same source), which is how a
   python-control user writes a model. The trajectories must agree. A second figure gives
   python-control the compiled step, so only its simulation loop is charged.
-- The batch API: many 20 s nonlinear runs with different outer gains, in parallel.
+- The batch API: many 20 s nonlinear runs with different outer gains, in parallel: the lockstep
+  (SIMD) kernel, and the one-run-at-a-time kernel on 2,000 of the same runs (speed and agreement).
 - The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``.
 - The Gymnasium vector env (``ballplate.gym``): environment steps per second, N platforms at once,
   random motor-angle actions, the autoresets included.
@@ -25,6 +26,7 @@ from .control import CascadeGains, controller_record, law
 from .params import Params, default_params
 from .plants import NonlinearPlant
 from .plants import compiled as pc
+from .plants import lanes
 from .sim import loop
 from .sim.runner import batch_simulate, simulate
 from .sim.scenario import load_scenario
@@ -301,10 +303,26 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
         g = np.c_[rng.uniform(0.8, 1.2, batch_runs) * d.kp, rng.uniform(0.0, 1.2, batch_runs) * d.ki,
                   rng.uniform(0.5, 1.2, batch_runs) * d.kd]
         batch_simulate(sc, g[:2], duration=0.5)
+        batch_simulate(sc, g[:2], duration=0.5, lockstep=False)
         t0 = time.perf_counter()
         summary = batch_simulate(sc, g, duration=duration, progress=progress is not None)
         t_batch = time.perf_counter() - t0
+        # the one-run-at-a-time kernel (the batch before the lockstep one) on the first runs, same work
+        n_ref = min(batch_runs, 2000)
+        say(f"batch: the same {n_ref} runs one at a time (the reference kernel)")
+        t0 = time.perf_counter()
+        ref = batch_simulate(sc, g[:n_ref], duration=duration, lockstep=False)
+        t_ref = time.perf_counter() - t0
+        pos = [loop.SUMMARY.index(c) for c in ("x_window", "y_window", "peak_x", "peak_y", "push_peak")]
+        dev = float(np.nanmax(np.abs(summary[:n_ref][:, pos] - ref[:, pos])))
+        features = os.environ.get("NUMBA_CPU_FEATURES", "")
         res.update({"batch_runs": batch_runs, "batch_s": t_batch, "batch_runs_per_s": batch_runs / t_batch,
+                    "batch_ratio_to_one_run": batch_runs / t_batch * t_fused,
+                    "batch_one_at_a_time_runs_per_s": n_ref / t_ref,
+                    "batch_lockstep_speedup": (batch_runs / t_batch) / (n_ref / t_ref),
+                    "batch_max_deviation_vs_one_at_a_time_m": dev,
+                    "batch_lanes": lanes.LANES,
+                    "batch_512_bit_simd": "-prefer-256-bit" in features,   # see ballplate._wide_simd
                     "batch_settled_fraction": float(np.mean(np.isfinite(summary[:, 2]))),
                     "cores": os.cpu_count()})
     if hmi_seconds > 0:

@@ -356,7 +356,12 @@ def _cmd_bench(args) -> int:
           f"speedup {res['speedup_vs_python_control_compiled_model']:.0f}x")
     if "batch_runs_per_s" in res:
         print(f"batch: {res['batch_runs']} x {res['simulated_s']:g} s nonlinear runs in {res['batch_s']:.1f} s "
-              f"on {res['cores']} cores = {res['batch_runs_per_s']:.0f} runs/s")
+              f"on {res['cores']} cores = {res['batch_runs_per_s']:.0f} runs/s "
+              f"({res['batch_ratio_to_one_run']:.2f}x one run's rate; {res['batch_lanes']} runs in lockstep, "
+              f"{'512' if res['batch_512_bit_simd'] else '256'}-bit SIMD)")
+        print(f"  one run at a time: {res['batch_one_at_a_time_runs_per_s']:.0f} runs/s; lockstep "
+              f"{res['batch_lockstep_speedup']:.2f}x faster, summaries within "
+              f"{res['batch_max_deviation_vs_one_at_a_time_m']:.1e} m")
     if "vector_env_steps_per_s" in res:
         print(f"Gymnasium vector env: {res['vector_env_n']} nonlinear platforms, {res['vector_env_step_s'] * 1e3:g} ms "
               f"steps: {res['vector_env_steps_per_s']:,.0f} env steps/s on {res['vector_env_threads']} threads "

@@ -34,7 +34,7 @@ LAST_OUTPUT = 10   # column of an outer row: its last (rate-limited) output; pas
 FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
 
 
-@nb.njit(cache=True, fastmath=FAST)
+@nb.njit(cache=True, fastmath=FAST, inline="always")
 def pid_update(cs, k, kp, ki, kd, e, ep, meas, dmeas, n_filt, ts, lo, hi, saturate):
     """One sample of PID ``k`` on error ``e`` (``ep``: the error the P term sees, e unless a set-point
     weight applies); returns the (limited) output.
@@ -89,7 +89,7 @@ def _slew(cs, k, u, du):
     return u
 
 
-@nb.njit(cache=True, fastmath=FAST)
+@nb.njit(cache=True, fastmath=FAST, inline="always")
 def cascade_step(cs, c, x, y, thx, thy, xr, yr):
     """One sample of both axes' cascade (Fig. 19): returns (V_x, V_y, θref_x, θref_y).
 

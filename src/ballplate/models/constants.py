@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import Params
+from . import eom
 from .ball import ball_plant_gain
 
 #: (name, unit, meaning) of every field of the plant record
@@ -33,6 +34,7 @@ PLANT_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("gravity", "m/s^2", "g"),
     ("resistance", "ohm", "R, armature"),
     ("inductance", "H", "L_a, armature"),
+    ("inv_inductance", "1/H", "1/L_a (derived: the armature's rate divides by L_a four times a substep)"),
     ("torque_constant", "N*m/A", "K_t"),
     ("back_emf_constant", "V*s/rad", "K_b"),
     ("viscous_damping", "N*m*s/rad", "b, motor viscous friction"),
@@ -43,7 +45,10 @@ PLANT_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("identified_pole", "1/s", "p of eq. (23)"),
     ("sensor_world", "-", "1: ball position resolved in world axes (Transform Sensor); 0: plate axes"),
 )
-PLANT_DTYPE = np.dtype([(name, np.float64) for name, _, _ in PLANT_FIELDS])
+#: the record also holds the equations' subexpressions of the parameters alone (``models.eom``'s
+#: ``DERIVED_FIELDS``, generated with it), computed once per record by :func:`refresh_derived`
+PLANT_DTYPE = np.dtype([(name, np.float64) for name, _, _ in PLANT_FIELDS]
+                       + [(name, np.float64) for name in eom.DERIVED_FIELDS])
 
 
 def ball_height(p: Params) -> float:
@@ -91,4 +96,14 @@ def plant_records(ps: list[Params]) -> np.ndarray:
             sensor_world=1.0 if p.sensor.frame == "world" else 0.0)
         for k, v in values.items():
             rec[i][k] = v
-    return rec.view(np.recarray)  # records read by attribute, compiled or not
+    rec = rec.view(np.recarray)  # records read by attribute, compiled or not
+    refresh_derived(rec)
+    return rec
+
+
+def refresh_derived(recs: np.ndarray) -> None:
+    """Recompute the derived fields of plant records after any of their other fields changed."""
+    for r in np.atleast_1d(recs).view(np.recarray):
+        r["inv_inductance"] = 1.0 / r["inductance"]
+        for k, v in eom.derived_constants(r).items():
+            r[k] = v

@@ -233,17 +233,40 @@ def _emit(assignments, printer, indent="    "):
     return [f"{indent}{str(name)} = {printer.doprint(expr)}" for name, expr in assignments]
 
 
-def _elimination(n: int, nz: set[tuple[int, int]], rhs: list[str], indent="    ") -> list[str]:
+def _modified_pivots(n: int, nz: set[tuple[int, int]]) -> set[int]:
+    """The pivots m_k_k that the elimination (``_elimination``) updates before it inverts them."""
+    nz, out = set(nz), set()
+    for k in range(n):
+        for i in range(k + 1, n):
+            if (i, k) in nz:
+                for j in range(k + 1, n):
+                    if (k, j) in nz:
+                        nz.add((i, j))
+                        if i == j:
+                            out.add(i)
+    return out
+
+
+def _elimination(n: int, nz: set[tuple[int, int]], rhs: list[str], indent="    ",
+                 const_pivots: dict[int, str] | None = None) -> list[str]:
     """Straight-line Gaussian elimination (no pivoting: the pivots are inertias, never zero) on the
     n x n matrix named m_i_j (entries absent from ``nz`` are structural zeros) for each right-hand side
-    named rhs_i; leaves the solutions in ``{rhs}_i``."""
+    named rhs_i; leaves the solutions in ``{rhs}_i``. Each pivot is inverted once (``v_k``) and then
+    multiplied: a division costs several multiplications, and the solve had one per eliminated entry
+    and per unknown and right-hand side. ``const_pivots``: pivots that depend on the parameters alone,
+    whose inverse the record holds (field name), so the solve does not divide by them at all."""
     lines = []
     nz = set(nz)
+    const_pivots = const_pivots or {}
     for k in range(n):
+        if k in const_pivots:
+            lines.append(f"{indent}v_{k} = p.{const_pivots[k]}")
+        else:
+            lines.append(f"{indent}v_{k} = 1.0 / m_{k}_{k}")
         for i in range(k + 1, n):
             if (i, k) not in nz:
                 continue
-            lines.append(f"{indent}f_{i}_{k} = m_{i}_{k} / m_{k}_{k}")
+            lines.append(f"{indent}f_{i}_{k} = m_{i}_{k} * v_{k}")
             for j in range(k + 1, n):
                 if (k, j) in nz:
                     lines.append(f"{indent}m_{i}_{j} = {'m_%d_%d - ' % (i, j) if (i, j) in nz else '-'}f_{i}_{k} * m_{k}_{j}")
@@ -253,7 +276,7 @@ def _elimination(n: int, nz: set[tuple[int, int]], rhs: list[str], indent="    "
     for i in reversed(range(n)):
         for r_ in rhs:
             terms = "".join(f" - m_{i}_{j} * {r_}_{j}" for j in range(i + 1, n) if (i, j) in nz)
-            lines.append(f"{indent}{r_}_{i} = ({r_}_{i}{terms}) / m_{i}_{i}")
+            lines.append(f"{indent}{r_}_{i} = ({r_}_{i}{terms}) * v_{i}")
     return lines
 
 
@@ -286,6 +309,41 @@ def _trig_substitution(syms: dict) -> dict:
     return sub
 
 
+class _Hoist:
+    """Subexpressions of the parameters alone, moved out of the equations into the record.
+
+    The compiled functions run four times a substep for every run; a product or quotient of lengths
+    and masses is the same each time. Each such CSE term becomes a derived field of the plant record
+    (``DERIVED_FIELDS``, computed once per record by the generated ``derived_constants``) that the
+    equations read instead of recomputing: fewer flops, and no division by a constant in the loop.
+    """
+
+    def __init__(self, params: set):
+        self.params = params
+        self.fields: list[str] = []
+        self.lines: list[str] = []   # derived_constants' body
+
+    def split(self, repl, prefix: str, printer):
+        const, out = set(), []
+        self.lines.append(f"    # {prefix}")
+        for sym, e in repl:
+            if e.free_symbols <= self.params | const:
+                const.add(sym)
+                name = f"{prefix}_{sym}"
+                self.fields.append(name)
+                self.lines.append(f"    {sym} = {printer.doprint(e)}")
+                self.lines.append(f"    out[{name!r}] = {sym}")
+                out.append((sym, sm.Symbol(f"p.{name}")))
+            else:
+                out.append((sym, e))
+        return out, const
+
+    def constant(self, name: str, expr_src: str):
+        """One more derived field from an expression in this section's names."""
+        self.fields.append(name)
+        self.lines.append(f"    out[{name!r}] = {expr_src}")
+
+
 def generate_source(dv: Derivation | None = None) -> str:
     """The source of ``models/eom.py`` from the derivation."""
     dv = dv or derive()
@@ -294,6 +352,7 @@ def generate_source(dv: Derivation | None = None) -> str:
     out = [HEADER]
     # names of the plain symbols as the code reads them
     param_sub = {s[n]: sm.Symbol(f"p.{n}") for n in P_NAMES}
+    hoist = _Hoist(set(param_sub.values()))
     trig = _trig_substitution(s)
     angles = {s[a] for a in ("th_x", "th_y", "al", "be")}
 
@@ -313,14 +372,15 @@ def generate_source(dv: Derivation | None = None) -> str:
     for name, cl in (("al", dv.closure[0]), ("be", dv.closure[1])):
         a_, b_, c_ = _angle_solution(cl, s[name])
         repl, red = sm.cse([prep(a_), prep(b_), prep(c_)], symbols=sm.numbered_symbols(f"c{name}_"))
+        repl, _ = hoist.split(repl, "trig", pr)
         out += _emit(repl, pr)
         out.append(f"    a_, b_, c_ = {pr.doprint(red[0])}, {pr.doprint(red[1])}, {pr.doprint(red[2])}")
-        out.append("    rho = math.sqrt(a_ * a_ + b_ * b_)")
-        out.append("    q = -c_ / rho")
+        out.append("    ir = 1.0 / math.sqrt(a_ * a_ + b_ * b_)")
+        out.append("    q = -c_ * ir")
         out.append("    r = 1.0 - q * q")
         out.append("    sq = math.sqrt(r) if r >= 0.0 else math.nan")
-        out.append(f"    c_{name} = (a_ * q + b_ * sq) / rho")
-        out.append(f"    s_{name} = (b_ * q - a_ * sq) / rho")
+        out.append(f"    c_{name} = (a_ * q + b_ * sq) * ir")
+        out.append(f"    s_{name} = (b_ * q - a_ * sq) * ir")
     out.append("    return s_al, c_al, s_be, c_be\n\n")
     out.append("@nb.njit(**JIT)\ndef platform_angles(th_x, th_y, p):")
     out.append('    """(α, β), rad: the universal joint\'s angles at motor angles θ (NaN past the linkage\'s reach)."""')
@@ -330,6 +390,7 @@ def generate_source(dv: Derivation | None = None) -> str:
     targs = ", ".join(TRIG_ARGS)
     # dependent speeds
     repl, red = sm.cse([prep(e) for e in dv.dependent_speeds], symbols=sm.numbered_symbols("d_"))
+    repl, _ = hoist.split(repl, "rates", pr)
     out.append(f"@nb.njit(**JIT)\ndef platform_rates({targs}, w_x, w_y, p):")
     out.append('    """(α̇, β̇) from the motor speeds (the velocity constraints), rad/s."""')
     out += _emit(repl, pr)
@@ -347,12 +408,21 @@ def generate_source(dv: Derivation | None = None) -> str:
                 nz.add((i, j))
     fnames = [f"f_{i}" for i in range(n)]
     repl, red = sm.cse(entries + [prep(ff[i]) for i in range(n)], symbols=sm.numbered_symbols("k_"))
+    repl, const = hoist.split(repl, "acc", pr)
     body = _emit(repl, pr) + [f"    {nm} = {pr.doprint(e)}" for nm, e in zip(names + fnames, red)]
+    # pivots of the parameters alone (the ball's m + I/r² rows), never updated by the elimination
+    const_pivots = {}
+    modified = _modified_pivots(n, nz)
+    for nm, e in zip(names, red):
+        i, j = (int(v) for v in nm.split("_")[1:])
+        if i == j and i not in modified and e.free_symbols <= const | hoist.params:
+            const_pivots[i] = f"acc_v_{i}"
+            hoist.constant(f"acc_v_{i}", f"1.0 / ({pr.doprint(e)})")
     args = f"{targs}, x, y, w_x, w_y, v_x, v_y, u_al, u_be, F_x, F_y, tau_x, tau_y, p"
     out.append(f"@nb.njit(**JIT)\ndef accelerations({args}):")
     out.append('    """u̇ = (ω̇_x, ω̇_y, v̇_x, v̇_y, u̇_α, u̇_β): M(q)·u̇ = f(q, u, F, τ) solved (see the derivation)."""')
     out += body
-    out += _elimination(n, nz, ["f"])
+    out += _elimination(n, nz, ["f"], const_pivots=const_pivots)
     out.append("    return " + ", ".join(f"f_{i}" for i in range(n)) + "\n\n")
     # the response to unit motor torques (what friction needs): same matrix, unit right-hand sides
     out.append(f"@nb.njit(**JIT)\ndef accelerations_and_mobility({args}):")
@@ -360,7 +430,7 @@ def generate_source(dv: Derivation | None = None) -> str:
     out += body
     out += [f"    e_{i} = {1.0 if i == 0 else 0.0}" for i in range(n)]
     out += [f"    g_{i} = {1.0 if i == 1 else 0.0}" for i in range(n)]
-    out += _elimination(n, nz, ["f", "e", "g"])
+    out += _elimination(n, nz, ["f", "e", "g"], const_pivots=const_pivots)
     out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), ("
                + ", ".join(f"e_{i}, g_{i}" for i in range(n)) + ")\n\n")
 
@@ -380,7 +450,15 @@ def generate_source(dv: Derivation | None = None) -> str:
                "ud_v_x, ud_v_y, ud_u_al, ud_u_be, p):")
     out.append('    """The plate\'s normal force on the ball, N, from the state and u̇ (< 0: the ball would lift off)."""')
     out += _emit(repl, pr)
-    out.append(f"    return {pr.doprint(red[0])}\n")
+    out.append(f"    return {pr.doprint(red[0])}\n\n")
+    # the derived fields, and the function that fills them
+    out.append("#: the plant record's fields computed from the others (``models.constants`` adds them)")
+    out.append("DERIVED_FIELDS = (" + "".join(f"{f!r}, " for f in hoist.fields) + ")\n\n")
+    out.append("def derived_constants(p):")
+    out.append('    """The values of :data:`DERIVED_FIELDS` for record ``p`` (plain Python, once per record)."""')
+    out.append("    out = {}")
+    out += hoist.lines
+    out.append("    return out\n")
     return "\n".join(out)
 
 

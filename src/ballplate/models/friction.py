@@ -27,22 +27,17 @@ GAUSS_SEIDEL_SWEEPS = 12  # W is nearly diagonal (the motors couple only through
 
 
 @nb.njit(cache=True, inline="always")
-def _clamp(v, lim):
-    return lim if v > lim else (-lim if v < -lim else v)
-
-
-@nb.njit(cache=True)
 def dry_friction_torques(w_free_x, w_free_y, w00, w01, w10, w11, h, limit):
     """(f_x, f_y): the dry-friction torques for the coming step of length ``h`` (see module docstring).
 
     ``w_free``: the motor speeds the step would end with without dry friction (rad/s); ``w``: the
     mobility ∂ω̇/∂τ (row-major, 1/(kg·m²)); ``limit``: T_f (N·m). Projected Gauss-Seidel on the
-    2 x 2 box-constrained problem (W is symmetric positive definite, so it converges).
+    2 x 2 box-constrained problem (W is symmetric positive definite, so it converges). No branch, no
+    early exit (a zero ``limit`` clamps both to 0): the batch's lanes run it as SIMD code.
     """
-    if limit <= 0.0:
-        return 0.0, 0.0
     fx, fy = 0.0, 0.0
+    g00, g11 = 1.0 / (h * w00), 1.0 / (h * w11)  # the sweeps' divisors, inverted once
     for _ in range(GAUSS_SEIDEL_SWEEPS):
-        fx = _clamp(fx - (w_free_x + h * (w00 * fx + w01 * fy)) / (h * w00), limit)
-        fy = _clamp(fy - (w_free_y + h * (w10 * fx + w11 * fy)) / (h * w11), limit)
+        fx = min(max(fx - (w_free_x + h * (w00 * fx + w01 * fy)) * g00, -limit), limit)
+        fy = min(max(fy - (w_free_y + h * (w10 * fx + w11 * fy)) * g11, -limit), limit)
     return fx, fy

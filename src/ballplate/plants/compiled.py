@@ -17,6 +17,7 @@ import numba as nb
 import numpy as np
 
 from ..models import eom
+from . import trig
 from ..models.friction import dry_friction_torques
 
 NS = 10
@@ -39,9 +40,17 @@ def _motor_torques(s, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _kinematics(s, p):
-    """Sines and cosines of θ_x, θ_y, α, β (the closed linkage) and the joint's rates (α̇, β̇)."""
-    stx, ctx, sty, cty = math.sin(s[4]), math.cos(s[4]), math.sin(s[7]), math.cos(s[7])
+def _kinematics(s, p, poly=False):
+    """Sines and cosines of θ_x, θ_y, α, β (the closed linkage) and the joint's rates (α̇, β̇).
+
+    ``poly``: the motor angles' sines and cosines from ``trig.sincos`` (a polynomial the compiler can
+    vectorise, ``plants.lanes``) instead of libm's.
+    """
+    if poly:
+        stx, ctx = trig.sincos(s[4])
+        sty, cty = trig.sincos(s[7])
+    else:
+        stx, ctx, sty, cty = math.sin(s[4]), math.cos(s[4]), math.sin(s[7]), math.cos(s[7])
     sal, cal, sbe, cbe = eom.platform_trig(stx, ctx, sty, cty, p)
     ua, ub = eom.platform_rates(stx, ctx, sty, cty, sal, cal, sbe, cbe, s[5], s[8], p)
     return (stx, ctx, sty, cty, sal, cal, sbe, cbe), ua, ub
@@ -50,16 +59,17 @@ def _kinematics(s, p):
 @nb.njit(cache=True, fastmath=FAST, inline="always")
 def _rates(s, a, vx, vy, p):
     """ds/dt from the mechanism's accelerations ``a`` and the armature circuits, eq. (8) with (11)."""
-    dix = (vx - p.resistance * s[6] - p.back_emf_constant * s[5]) / p.inductance
-    diy = (vy - p.resistance * s[9] - p.back_emf_constant * s[8]) / p.inductance
+    dix = (vx - p.resistance * s[6] - p.back_emf_constant * s[5]) * p.inv_inductance
+    diy = (vy - p.resistance * s[9] - p.back_emf_constant * s[8]) * p.inv_inductance
     return (s[1], a[2], s[3], a[3], s[5], a[0], dix, s[8], a[1], diy)
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p):
+def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p, poly=False):
     """ds/dt for motor voltages (V), a push on the ball in plate axes (N) and dry-friction torques (N·m).
 
-    The result is a 10-tuple (values in registers: the integrator makes no arrays).
+    The result is a 10-tuple (values in registers: the integrator makes no arrays). ``poly``: see
+    ``_kinematics``.
     """
     if kind == LINEAR:
         # eq. (21)-(22): ẍ = -(5gd/7L)·θ (plus the push on the rolling ball), eq. (24): θ̈ = -p θ̇ + K V
@@ -67,7 +77,7 @@ def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p):
         b, kp, pole = p.linear_ball_gain, p.identified_gain, p.identified_pole
         return (s[1], -b * s[4] + fx / m_eff, s[3], -b * s[7] + fy / m_eff,
                 s[5], -pole * s[5] + kp * vx, 0.0, s[8], -pole * s[8] + kp * vy, 0.0)
-    t, ua, ub = _kinematics(s, p)
+    t, ua, ub = _kinematics(s, p, poly)
     tx, ty = _motor_torques(s, p)
     a = eom.accelerations(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3],
                           ua, ub, fx, fy, tx + dry_x, ty + dry_y, p)
@@ -82,25 +92,26 @@ def _axpy(a, c, b):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _substep(kind, st, vx, vy, fx, fy, h, dry, p):
+def _substep(kind, st, vx, vy, fx, fy, h, dry, p, poly=False, with_normal=True):
     """One RK4 substep (inputs held) and, with ``dry``, the dry friction's correction
-    (``models.friction``). Returns (end state, the plate's normal force on the ball at the start, N).
+    (``models.friction``). Returns (end state, the plate's normal force on the ball at the start, N;
+    NaN without ``with_normal``, which the batch does not record).
 
     The first stage also yields the mobility W = ∂u̇/∂τ that the friction needs and the full u̇ that
-    the normal force needs, so neither costs an evaluation of its own.
+    the normal force needs, so neither costs an evaluation of its own. ``poly``: see ``_kinematics``.
     """
     if kind == LINEAR:
         k1 = derivatives(kind, st, vx, vy, fx, fy, 0.0, 0.0, p)
         normal = p.ball_mass * p.gravity
     else:
-        t, ua, ub = _kinematics(st, p)
+        t, ua, ub = _kinematics(st, p, poly)
         tx, ty = _motor_torques(st, p)
         a, w = eom.accelerations_and_mobility(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2],
                                               st[5], st[8], st[1], st[3], ua, ub, fx, fy, tx, ty, p)
         k1 = _rates(st, a, vx, vy, p)
-    k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p)
-    k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p)
-    k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p)
+    k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p, poly)
     free = _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
     if kind == LINEAR:
         return free, normal
@@ -126,6 +137,8 @@ def _substep(kind, st, vx, vy, fx, fy, h, dry, p):
                 th_y = st[7]
         end = (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y,
                th_x, w_x, free[6], th_y, w_y, free[9])
+    if not with_normal:
+        return end, math.nan
     normal = eom.normal_force(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2], st[5], st[8], st[1],
                               st[3], ua, ub, a[0] + w[0] * f1 + w[1] * f2, a[1] + w[2] * f1 + w[3] * f2,
                               a[2] + w[4] * f1 + w[5] * f2, a[3] + w[6] * f1 + w[7] * f2,
@@ -162,17 +175,29 @@ def platform_angles(kind, s, p):
     return eom.platform_angles(s[4], s[7], p)
 
 
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def measure_state(x, y, th_x, th_y, p, poly=False):
+    """The nonlinear plant's sensor reading (x, y), m, for the ball at (x, y) on the plate and the motors
+    at θ: plate coordinates, or (``p.sensor_world``) the joint-to-ball vector resolved in world axes,
+    which is what a Simscape Transform Sensor reports by default. ``poly``: see ``_kinematics``."""
+    if p.sensor_world == 0.0:
+        return x, y
+    if poly:
+        stx, ctx = trig.sincos(th_x)
+        sty, cty = trig.sincos(th_y)
+    else:
+        stx, ctx, sty, cty = math.sin(th_x), math.cos(th_x), math.sin(th_y), math.cos(th_y)
+    sal, cal, sbe, cbe = eom.platform_trig(stx, ctx, sty, cty, p)
+    return eom.ball_world(x, y, sal, cal, sbe, cbe, p)
+
+
 @nb.njit(cache=True, fastmath=FAST)
 def measure(kind, s, p):
-    """The ball position the sensor reports, (x, y) in m.
-
-    Plate coordinates, or (``p.sensor_world``) the joint-to-ball vector resolved in world axes, which
-    is what a Simscape Transform Sensor reports by default.
-    """
-    if kind == LINEAR or p.sensor_world == 0.0:
+    """The ball position the sensor reports, (x, y) in m (``measure_state``; the linear plant's sensor
+    reads the plate coordinates)."""
+    if kind == LINEAR:
         return s[0], s[2]
-    sal, cal, sbe, cbe = eom.platform_trig(math.sin(s[4]), math.cos(s[4]), math.sin(s[7]), math.cos(s[7]), p)
-    return eom.ball_world(s[0], s[2], sal, cal, sbe, cbe, p)
+    return measure_state(s[0], s[2], s[4], s[7], p)
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -187,7 +212,13 @@ def normal_force(kind, s, vx, vy, fx, fy, dt, n_sub, p):
 @nb.njit(cache=True)
 def on_plate(s, p):
     """False once the ball's centre is past the plate's edge, or the state is no number (diverged)."""
-    return abs(s[0]) <= p.half_side and abs(s[2]) <= p.half_side and np.isfinite(s[4]) and np.isfinite(s[7])
+    return on_plate_at(s[0], s[2], s[4], s[7], p.half_side)
+
+
+@nb.njit(cache=True, inline="always")
+def on_plate_at(x, y, th_x, th_y, half_side):
+    """``on_plate`` from the ball's plate coordinates (m) and the motor angles (rad)."""
+    return abs(x) <= half_side and abs(y) <= half_side and np.isfinite(th_x) and np.isfinite(th_y)
 
 
 @nb.njit(cache=True)

@@ -1,7 +1,8 @@
 """The sampling loop, compiled: one controller sample (``sample``) shared by every path.
 
 - ``run_compiled``: the whole closed loop in numba for the compiled plants (``plants.compiled``);
-- ``run_batch``: many such loops in parallel, keeping a summary per run;
+- ``run_batch``: many such loops in parallel, keeping a summary per run; ``run_batch_lanes`` the same
+  for the nonlinear plant with ``plants.lanes``' runs in lockstep (SIMD);
 - ``sim.multibody_loop.run_multibody``: the MuJoCo plant, MuJoCo's calls in Python, the rest compiled;
 - the runner's generic loop (any object satisfying ``plants.Plant``) calls ``sample`` too.
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..control import hardware, law
 from ..plants import compiled as pc
+from ..plants import lanes
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
            "force_x", "force_y", "normal_force")
@@ -62,10 +64,17 @@ def sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes):
     t = k * c.sample_time
     xr, yr = reference_at(t, ref_t, ref_x, ref_y)
     fx, fy = push_at(t, pushes)
+    vx, vy = control(k, cs, c, xm, ym, thx, thy, xr, yr)
+    return t, xr, yr, fx, fy, vx, vy
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def control(k, cs, c, xm, ym, thx, thy, xr, yr):
+    """``sample``'s controller part, for callers that know the references already (the lockstep
+    batch, whose runs share them): sensors, law, driver. Returns the voltages (V)."""
     xs, ys, ths_x, ths_y = hardware.sense(k, c, xm, ym, thx, thy)
     vx, vy, _, _ = law.controller_step(cs, c, xs, ys, ths_x, ths_y, xr, yr)
-    vx, vy = hardware.drive(c, vx, vy)
-    return t, xr, yr, fx, fy, vx, vy
+    return hardware.drive(c, vx, vy)
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
@@ -116,10 +125,80 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, rec
     return row, -1
 
 
+# --- the batch's per-run summary, shared by the one-run and the lockstep kernels ----------------------
+# accumulator slots: last exit from the band (x, y), peak towards the reference (x, y), time it fell,
+# x, y at the window's end, ITAE, push peak, max |V|, max |θ|, ripple min/max x, min/max y
+A_OUT_X, A_OUT_Y, A_PEAK_X, A_PEAK_Y, A_FELL, A_XW, A_YW, A_ITAE, A_PUSH, A_VMAX, A_THMAX = range(11)
+A_RX_LO, A_RX_HI, A_RY_LO, A_RY_HI = 11, 12, 13, 14
+NACC = 15
+
+
+@nb.njit(cache=True, inline="always")
+def _acc_init(acc):
+    for i in range(NACC):
+        acc[i] = 0.0
+    acc[A_FELL] = acc[A_XW] = acc[A_YW] = math.nan
+    acc[A_RX_LO] = acc[A_RY_LO] = math.inf
+    acc[A_RX_HI] = acc[A_RY_HI] = -math.inf
+
+
+@nb.njit(cache=True, inline="always")
+def _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y):
+    """The step window's constants: final reference, band half-widths (as runner._band), the ripple
+    window (as runner.run_metrics')."""
+    xr_f, yr_f = reference_at(t_window, ref_t, ref_x, ref_y)
+    bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)
+    w_end = min(t_window, n_steps * ts + 1e-9)
+    return xr_f, yr_f, bx, by, w_end - RIPPLE_WINDOW, w_end
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, thx, thy, t_window, xr_f, yr_f, bx, by, w_start, w_end):
+    """Fold one sample into a run's accumulators."""
+    if t < t_window:
+        if abs(xm - xr_f) > bx:
+            acc[A_OUT_X] = t
+        if abs(ym - yr_f) > by:
+            acc[A_OUT_Y] = t
+        acc[A_PEAK_X] = max(acc[A_PEAK_X], xm if xr_f >= 0 else -xm)
+        acc[A_PEAK_Y] = max(acc[A_PEAK_Y], ym if yr_f >= 0 else -ym)
+        acc[A_XW], acc[A_YW] = xm, ym
+        if t >= w_start - 1e-12 and t < w_end - 1e-12:
+            acc[A_RX_LO], acc[A_RX_HI] = min(acc[A_RX_LO], xm), max(acc[A_RX_HI], xm)
+            acc[A_RY_LO], acc[A_RY_HI] = min(acc[A_RY_LO], ym), max(acc[A_RY_HI], ym)
+        acc[A_ITAE] += t * (abs(xm - xr) + abs(ym - yr)) * ts
+    else:
+        acc[A_PUSH] = max(acc[A_PUSH], math.hypot(xm - xr, ym - yr))
+    acc[A_VMAX] = max(acc[A_VMAX], abs(vx), abs(vy))
+    acc[A_THMAX] = max(acc[A_THMAX], abs(thx), abs(thy))
+
+
+@nb.njit(cache=True, inline="always")
+def _acc_finish(acc, out, ts, n_steps, t_window, w_start):
+    """A run's summary row (:data:`SUMMARY`) from its accumulators."""
+    fell = acc[A_FELL]
+    t_last = min(t_window, n_steps * ts) - ts
+    out[0] = acc[A_XW]
+    out[1] = acc[A_YW]
+    out[2] = math.nan if (acc[A_OUT_X] >= t_last or not math.isnan(fell)) else acc[A_OUT_X] + ts
+    out[3] = math.nan if (acc[A_OUT_Y] >= t_last or not math.isnan(fell)) else acc[A_OUT_Y] + ts
+    out[4] = acc[A_PEAK_X]
+    out[5] = acc[A_PEAK_Y]
+    out[6] = fell
+    out[7] = acc[A_ITAE]
+    out[8] = acc[A_PUSH]
+    out[9] = acc[A_VMAX]
+    out[10] = acc[A_THMAX]
+    whole = w_start >= -0.01 and math.isnan(fell) and acc[A_RX_HI] >= acc[A_RX_LO]
+    out[11] = acc[A_RX_HI] - acc[A_RX_LO] if whole else math.nan
+    out[12] = acc[A_RY_HI] - acc[A_RY_LO] if whole else math.nan
+
+
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
 def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, t_window,
               summary):
-    """Many closed loops in parallel (one per row of ``p_batch``/``c_batch``), keeping a summary.
+    """Many closed loops in parallel (one per row of ``p_batch``/``c_batch``), keeping a summary; one
+    run at a time (any plant; the nonlinear batch goes through :func:`run_batch_lanes`).
 
     summary columns (:data:`SUMMARY`): x, y at ``t_window`` (the end of the reference-step window),
     settling time x, y (last exit from the band around the reference before ``t_window``; NaN if
@@ -137,54 +216,87 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         ts = c.sample_time
         s = s0.copy()
         cs = np.zeros(CS_SHAPE)
+        acc = np.empty(NACC)
+        _acc_init(acc)
         xm, ym = pc.measure(kind, s, p)
         law.controller_reset(cs, xm, ym, s[4], s[7])
-        last_out_x, last_out_y = 0.0, 0.0
-        peak_x, peak_y = 0.0, 0.0
-        fell = math.nan
-        xr_f, yr_f = reference_at(t_window, ref_t, ref_x, ref_y)
-        x_w, y_w = math.nan, math.nan
-        itae, push_peak, vmax, thmax = 0.0, 0.0, 0.0, 0.0
-        bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)  # as runner._band
-        w_end = min(t_window, n_steps * ts + 1e-9)      # as runner.run_metrics' window
-        w_start = w_end - RIPPLE_WINDOW
-        rx_lo, rx_hi, ry_lo, ry_hi = math.inf, -math.inf, math.inf, -math.inf
+        xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
         for k in range(n_steps + 1):
             xm, ym = pc.measure(kind, s, p)
             t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, pushes)
-            if t < t_window:
-                if abs(xm - xr_f) > bx:
-                    last_out_x = t
-                if abs(ym - yr_f) > by:
-                    last_out_y = t
-                peak_x = max(peak_x, xm if xr_f >= 0 else -xm)
-                peak_y = max(peak_y, ym if yr_f >= 0 else -ym)
-                x_w, y_w = xm, ym
-                if t >= w_start - 1e-12 and t < w_end - 1e-12:
-                    rx_lo, rx_hi = min(rx_lo, xm), max(rx_hi, xm)
-                    ry_lo, ry_hi = min(ry_lo, ym), max(ry_hi, ym)
-                itae += t * (abs(xm - xr) + abs(ym - yr)) * ts
-            else:
-                push_peak = max(push_peak, math.hypot(xm - xr, ym - yr))
-            vmax = max(vmax, abs(vx), abs(vy))
-            thmax = max(thmax, abs(s[4]), abs(s[7]))
+            _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], t_window, xr_f, yr_f, bx, by, w_start, w_end)
             if not pc.on_plate(s, p):
-                fell = t
+                acc[A_FELL] = t
                 break
             if k < n_steps:
                 pc.plant_step(kind, s, vx, vy, fx, fy, ts, n_sub, p)
-        t_last = min(t_window, n_steps * ts) - ts
-        summary[j, 0] = x_w
-        summary[j, 1] = y_w
-        summary[j, 2] = math.nan if (last_out_x >= t_last or not math.isnan(fell)) else last_out_x + ts
-        summary[j, 3] = math.nan if (last_out_y >= t_last or not math.isnan(fell)) else last_out_y + ts
-        summary[j, 4] = peak_x
-        summary[j, 5] = peak_y
-        summary[j, 6] = fell
-        summary[j, 7] = itae
-        summary[j, 8] = push_peak
-        summary[j, 9] = vmax
-        summary[j, 10] = thmax
-        whole = w_start >= -0.01 and math.isnan(fell) and rx_hi >= rx_lo
-        summary[j, 11] = rx_hi - rx_lo if whole else math.nan
-        summary[j, 12] = ry_hi - ry_lo if whole else math.nan
+        _acc_finish(acc, summary[j], ts, n_steps, t_window, w_start)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=FAST)
+def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, t_window,
+                    summary, traj):
+    """:func:`run_batch` for the nonlinear plant, ``plants.lanes.LANES`` runs in lockstep per block (the
+    plant as SIMD code; the controllers, sensors and summaries per run as before). Same summary.
+
+    ``traj``: (n, n_steps + 1, 2) to record each run's measured x, y per sample (tests), or (0, 0, 2).
+    A run that leaves the plate stops being controlled and recorded; its lane is parked at rest.
+    """
+    n = p_batch.shape[0]
+    L = lanes.LANES
+    for b in nb.prange((n + L - 1) // L):
+        X = np.zeros(lanes.NROWS * L)
+        P = np.zeros(lanes.NPARAMS * L)
+        cs = np.zeros((L, CS_SHAPE[0], CS_SHAPE[1]))
+        acc = np.empty((L, NACC))
+        alive = np.zeros(L, np.bool_)
+        dry = False
+        for l in range(L):
+            j = min(b * L + l, n - 1)      # a last, partial block repeats its last run in the spare lanes
+            lanes.pack_params(P, l, p_batch[j])
+            for i in range(pc.NS):
+                X[i * L + l] = s0[i]
+            alive[l] = b * L + l < n
+            dry = dry or p_batch[j].friction_torque > 0.0
+        lanes.measure(X, P)
+        c0 = c_batch[b * L]
+        ts = c0.sample_time
+        xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
+        for l in range(L):
+            _acc_init(acc[l])
+            law.controller_reset(cs[l], X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l], s0[4], s0[7])
+        h = ts / n_sub
+        for k in range(n_steps + 1):
+            running = False
+            t = k * ts
+            xr, yr = reference_at(t, ref_t, ref_x, ref_y)   # shared by the block's runs
+            fx, fy = push_at(t, pushes)
+            for l in range(L):
+                if not alive[l]:
+                    continue
+                j = b * L + l
+                xm, ym = X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l]
+                thx, thy = X[4 * L + l], X[7 * L + l]
+                vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr)
+                _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, t_window, xr_f, yr_f, bx, by,
+                            w_start, w_end)
+                if traj.shape[0] > 0:
+                    traj[j, k, 0], traj[j, k, 1] = xm, ym
+                if not pc.on_plate_at(X[0 * L + l], X[2 * L + l], thx, thy, p_batch[j].half_side):
+                    acc[l, A_FELL] = t
+                    alive[l] = False
+                    for i in range(lanes.R_MEAS):   # parked: at rest, no input (its numbers are never read)
+                        X[i * L + l] = 0.0
+                    continue
+                running = True
+                X[lanes.R_VOLT * L + l], X[(lanes.R_VOLT + 1) * L + l] = vx, vy
+                X[lanes.R_PUSH * L + l], X[(lanes.R_PUSH + 1) * L + l] = fx, fy
+            if not running or k == n_steps:
+                break
+            for _ in range(n_sub):
+                lanes.substep(X, P, h, dry)
+            lanes.measure(X, P)
+        for l in range(L):
+            j = b * L + l
+            if j < n:
+                _acc_finish(acc[l], summary[j], ts, n_steps, t_window, w_start)

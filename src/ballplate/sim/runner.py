@@ -264,10 +264,14 @@ def _nan_none(v):
     return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
 
 
+_NO_TRAJ = np.zeros((0, 0, 2))
+
+
 def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
                    params: Params | None = None, param_sets: list[Params] | None = None,
                    options: ControllerOptions | None = None, duration: float | None = None,
-                   progress: bool = False, controller: "str | ControllerDesign" = "paper") -> np.ndarray:
+                   progress: bool = False, controller: "str | ControllerDesign" = "paper",
+                   lockstep: bool = True) -> np.ndarray:
     """Run the scenario once per gain set and/or parameter set, in parallel, compiled.
 
     Parameters
@@ -279,6 +283,9 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
+    lockstep : the nonlinear plant's runs stepped ``plants.lanes.LANES`` at a time as SIMD code
+        (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
+        tested against). The two agree to rounding.
 
     Returns the summary (N x 13, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
@@ -322,7 +329,11 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     with tqdm(total=n, desc="batch", unit="run", disable=not progress) as bar:
         for i in range(0, n, chunk):
             j = min(n, i + chunk)
-            loop.run_batch(kind, np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, sc.push_array(),
-                           n_steps, n_sub, 0.02, t_window, summary[i:j])
+            if kind == pc.NONLINEAR and lockstep:
+                loop.run_batch_lanes(np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, sc.push_array(),
+                                     n_steps, n_sub, 0.02, t_window, summary[i:j], _NO_TRAJ)
+            else:
+                loop.run_batch(kind, np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, sc.push_array(),
+                               n_steps, n_sub, 0.02, t_window, summary[i:j])
             bar.update(j - i)
     return summary
