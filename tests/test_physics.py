@@ -295,3 +295,9 @@ def test_a_linkage_past_its_reach_is_a_reported_divergence():
     res = simulate(load_scenario("test1"), plant="nonlinear", initial_state={"theta_x": 2.5}, duration=0.5)
     m = res.metrics()
     assert m["stability"] == "diverged" and not m["ball_on_plate"]
+
+
+def test_the_compiled_equations_are_the_generators_output():
+    # eom.py is generated: edited by hand or left stale after a derivation change, it is wrong physics
+    from ballplate.models.derivation import GENERATED, generate_source
+    assert GENERATED.read_text() == generate_source(), "run: python -m ballplate.models.derivation"

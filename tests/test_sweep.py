@@ -166,3 +166,81 @@ def test_sensor_and_driver_models_are_seeded_and_shared_by_every_loop():
     step = 12.0 / 255
     assert np.allclose(v / step, np.round(v / step), atol=1e-9) and not np.any((np.abs(v) > 0) & (np.abs(v) < 0.2 - step))
     assert len(np.unique(v)) > 5
+
+
+def _sensed(p, ts, n):
+    """What the controller reads over n samples of sample time ts when the true position is x_k = k mm
+    (y_k = -k mm), through hardware.sense with the fields Params p gives."""
+    import numba as nb
+
+    from ballplate.control import hardware, law
+    from ballplate.control.cascade import CascadeGains, controller_record
+    c = controller_record(CascadeGains.designed(p), load_scenario("test1").controller, p)
+    c["sample_time"] = ts
+    hardware.fill(c, p)
+
+    @nb.njit
+    def run(c, n):
+        cs = np.zeros(law.STATE_SHAPE)
+        law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
+        out = np.empty((n, 2))
+        for k in range(n):
+            x, y, _, _ = hardware.sense(k, c, cs, k * 1e-3, -k * 1e-3, 0.0, 0.0)
+            out[k] = x, y
+        return out
+    return run(c[0], n)
+
+
+@pytest.mark.parametrize("rate, latency, ts", [(100.0, 0, 1e-3), (60.0, 2, 1e-3), (30.0, 3, 1e-3), (250.0, 1, 2e-3),
+                                               (2000.0, 3, 1e-3)])
+def test_sensor_frames_arrive_at_their_rate_and_latency(rate, latency, ts):
+    p0 = default_params()
+    p = (p0.with_overrides({"sensor": {"touch_rate": rate}}) if latency == 0 else
+         p0.with_overrides({"camera": {"frame_rate": rate, "latency_frames": latency}}))
+    k = np.arange(2000)
+    got = _sensed(p, ts, k.size)
+    # frame f is the measurement at the first sample at or after f/rate s; the controller holds the
+    # newest frame that is `latency` frames old; before any, the start position (0)
+    f = np.floor(k * ts * rate + 1e-9) - latency
+    taken_at = np.ceil(f / (ts * rate) - 1e-9)
+    want = np.where(f >= 0, taken_at * 1e-3, 0.0)
+    np.testing.assert_allclose(got[:, 0], want, atol=1e-15)
+    np.testing.assert_allclose(got[:, 1], -want, atol=1e-15)
+
+
+def test_camera_pixels_and_a_panel_at_the_loop_rate():
+    p0 = default_params()
+    got = _sensed(p0.with_overrides({"camera": {"frame_rate": 1000.0, "pixel": 2.5e-3}}), 1e-3, 100)
+    assert np.allclose(got[:, 0] / 2.5e-3, np.round(got[:, 0] / 2.5e-3)) and len(np.unique(got[:, 0])) == 41
+    # a panel as fast as the loop is the ideal sensor: the whole run identical
+    sc = load_scenario("test1")
+    a = simulate(sc, duration=6.0)
+    b = simulate(sc, params=p0.with_overrides({"sensor": {"touch_rate": 1000.0}}), duration=6.0)
+    assert np.array_equal(a.data, b.data, equal_nan=True)
+
+
+def test_a_slow_panel_under_a_fast_derivative_loses_the_ball():
+    # 100 Hz readings differenced every 1 ms: the paper's ideal derivative sees 10x spikes and throws
+    # the ball off; sampled at the panel's rate the same loop settles as without the panel model
+    from dataclasses import replace
+    sc = load_scenario("test1")
+    p = default_params().with_overrides({"sensor": {"touch_rate": 100.0}})
+    fast = simulate(sc, params=p, duration=5.0).metrics()
+    assert not fast["ball_on_plate"]
+    sc10 = replace(sc, controller=replace(sc.controller, sample_time=0.01))
+    slow, ideal = simulate(sc10, params=p, duration=8.0), simulate(sc10, duration=8.0)
+    assert slow.metrics()["ball_on_plate"] and np.array_equal(slow.data, ideal.data, equal_nan=True)
+
+
+@pytest.mark.parametrize("over, words", [
+    ({"camera": {"latency_frames": 1.5, "frame_rate": 30.0}}, "camera.latency_frames: must be a whole number"),
+    ({"camera": {"latency_frames": 11, "frame_rate": 30.0}}, "camera.latency_frames: must be <= 10"),
+    ({"camera": {"latency_frames": 2}}, "camera.frame_rate: latency_frames and pixel describe a camera"),
+    ({"camera": {"frame_rate": 0.5}}, "camera.frame_rate: must be 0 (no camera) or 1 to 10000 Hz"),
+    ({"camera": {"frame_rate": 30.0}, "sensor": {"touch_noise": 1e-4}}, "camera.frame_rate: a camera replaces"),
+    ({"sensor": {"touch_rate": -5}}, "sensor.touch_rate: must be >= 0"),
+])
+def test_bad_sensor_params_refused(over, words):
+    with pytest.raises(InputError) as e:
+        default_params().with_overrides(over)
+    assert words in str(e.value) and "\n" not in str(e.value)

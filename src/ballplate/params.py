@@ -143,10 +143,33 @@ class Sensor:
                               positive=False, minimum=0.0, maximum=0.01, default=0.0)
     touch_resolution: float = _num("m", "touch panel quantisation step of the reported position (0: ideal)",
                                    positive=False, minimum=0.0, maximum=0.01, default=0.0)
+    touch_rate: float = _num("Hz", "touch panel sample rate: a new reading every 1/rate s, held between "
+                             "(0: a reading at every controller sample)",
+                             positive=False, minimum=0.0, maximum=100000.0, default=0.0)
     encoder_counts: float = _num("counts/rev", "motor-angle encoder, counts per revolution (0: ideal)",
                                  positive=False, minimum=0.0, maximum=1e9, default=0.0)
     seed: float = _num("-", "seed of the sensor noise (a run's noise is a function of it and the sample)",
                        positive=False, minimum=0.0, maximum=2.0**53, default=0.0)
+
+
+CAMERA_MAX_LATENCY = 10   # frames: the controller's memory holds this many past frames
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A camera over the plate in place of the touch panel (off by default: frame_rate 0).
+
+    It takes a frame every 1/frame_rate s, reports the ball's position rounded to the pixel, and the
+    controller receives each frame ``latency_frames`` frames after it was taken (exposure, transfer and
+    image processing).
+    """
+    frame_rate: float = _num("Hz", "frames per second (0: no camera, the touch panel measures)",
+                             positive=False, minimum=0.0, maximum=10000.0, default=0.0)
+    latency_frames: float = _num("frames", f"whole frames between taking a frame and the controller reading it "
+                                 f"(0 to {CAMERA_MAX_LATENCY})", positive=False, minimum=0.0,
+                                 maximum=float(CAMERA_MAX_LATENCY), default=0.0)
+    pixel: float = _num("m", "the plate's length per pixel: the reported position is rounded to it (0: exact)",
+                        positive=False, minimum=0.0, maximum=0.01, default=0.0)
 
 
 @dataclass(frozen=True)
@@ -174,6 +197,7 @@ class Params:
     environment: Environment
     sensor: Sensor
     driver: Driver = field(default_factory=Driver)
+    camera: Camera = field(default_factory=Camera)
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
@@ -219,6 +243,7 @@ def default_params() -> Params:
         environment=Environment(gravity=9.80665),
         sensor=Sensor(frame="world"),
         driver=Driver(),
+        camera=Camera(),
     )
 
 
@@ -295,6 +320,20 @@ def validate(p: Params) -> Params:
         _validate_section(s, getattr(p, s))
     if p.sensor.frame not in SENSOR_FRAMES:
         raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {p.sensor.frame!r}")
+    cam, sen = p.camera, p.sensor
+    if cam.latency_frames != math.floor(cam.latency_frames):
+        raise InputError(f"camera.latency_frames: must be a whole number of frames, 0 to {CAMERA_MAX_LATENCY}, "
+                         f"got {cam.latency_frames:g}")
+    if 0.0 < cam.frame_rate < 1.0:
+        raise InputError(f"camera.frame_rate: must be 0 (no camera) or 1 to 10000 Hz, got {cam.frame_rate:g} Hz")
+    if 0.0 < sen.touch_rate < 1.0:
+        raise InputError(f"sensor.touch_rate: must be 0 (every sample) or 1 to 100000 Hz, got {sen.touch_rate:g} Hz")
+    if cam.frame_rate == 0.0 and (cam.latency_frames > 0.0 or cam.pixel > 0.0):
+        raise InputError("camera.frame_rate: latency_frames and pixel describe a camera; give its frame_rate "
+                         "(> 0 Hz) too, or leave them 0")
+    if cam.frame_rate > 0.0 and (sen.touch_noise > 0.0 or sen.touch_resolution > 0.0 or sen.touch_rate > 0.0):
+        raise InputError("camera.frame_rate: a camera replaces the touch panel; set sensor.touch_noise, "
+                         "touch_resolution and touch_rate to 0 (or camera.frame_rate to 0)")
     lk, pl = p.linkage, p.platform
     # the four-bar must close: the coupler has to span the link tip and the platform arm
     if lk.driving_link >= pl.lever_arm:

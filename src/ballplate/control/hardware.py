@@ -1,15 +1,26 @@
 """The sensors and the driver between the controller and the plant, as models (off by default).
 
-- resistive touch panel: white noise of standard deviation ``sensor.touch_noise`` on each axis, then
-  quantisation to ``sensor.touch_resolution``;
+- ball position, from one of two sensors:
+  - resistive touch panel: white noise of standard deviation ``sensor.touch_noise`` on each axis,
+    quantisation to ``sensor.touch_resolution``, a reading every 1/``sensor.touch_rate`` s;
+  - camera (``camera.frame_rate`` > 0, in place of the panel): a frame every 1/frame_rate s, the
+    position rounded to ``camera.pixel``, delivered ``camera.latency_frames`` frames late;
+  both are one model, a position sensor with noise, quantisation, its own rate and a latency in
+  frames, and the controller reads the newest frame it has received (held between frames);
 - motor-angle encoder: the angle rounded to 2π / ``sensor.encoder_counts``;
 - PWM driver: a command below ``driver.dead_band`` gives 0 V, the rest is rounded to the duty
   resolution supply / (2^``driver.pwm_bits`` - 1).
 
 They act in ``sim.loop.sample``, the one sample every loop takes (fused, batch, multibody, generic),
 from fields of the controller record (:data:`HARDWARE_FIELDS`, filled by :func:`fill`). The noise is
-a counter-based hash (splitmix64) of (seed, sample, axis): the same seed gives the same noise on
+a counter-based hash (splitmix64) of (seed, frame, axis): the same seed gives the same noise on
 every path, in any order of runs and threads, and each run of a sweep its own seed.
+
+Frames in time: the plant is known at the controller's samples, so frame f (taken at f/rate s) is the
+measurement of the first sample at or after that instant; a sensor whose rate divides the
+controller's (100 Hz panel, 1 kHz loop) is exact, another is off by less than one sample period.
+Before its first frame has arrived the controller reads the start position (the ball at rest there).
+The frames in flight live in the controller's memory, rows :data:`META` to :data:`RING_Y`.
 """
 
 from __future__ import annotations
@@ -19,15 +30,26 @@ import math
 import numba as nb
 import numpy as np
 
+from ..params import CAMERA_MAX_LATENCY
+
 #: (name, unit, meaning) of the controller record's hardware fields
 HARDWARE_FIELDS = (
-    ("hw_touch_noise", "m", "touch panel noise σ"),
-    ("hw_touch_resolution", "m", "touch panel quantisation step"),
+    ("hw_pos_noise", "m", "position sensor noise σ"),
+    ("hw_pos_step", "m", "position sensor quantisation step"),
+    ("hw_pos_rate", "Hz", "position sensor rate (0: a reading every controller sample)"),
+    ("hw_pos_latency", "frames", "frames between taking a reading and the controller receiving it"),
     ("hw_encoder_step", "rad", "encoder step 2π/counts (0: ideal)"),
     ("hw_pwm_step", "V", "PWM voltage step (0: ideal)"),
     ("hw_dead_band", "V", "driver dead band"),
     ("hw_seed", "-", "noise seed"),
 )
+
+#: rows of the controller memory (``control.law.STATE_SHAPE``) that hold the frames in flight:
+#: META (col 0 the newest frame taken, cols 1-2 the start position), then x and y of the last
+#: MAX_LATENCY + 1 frames by frame number modulo latency + 1
+META, RING_X, RING_Y = 4, 5, 6
+MEMORY_ROWS = 3
+MAX_LATENCY = CAMERA_MAX_LATENCY  # one limit: the Params validation refuses more
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -62,17 +84,53 @@ def _quantise(v, step):
 
 
 @nb.njit(cache=True, inline="always")
-def sense(k, c, x, y, thx, thy):
-    """What the controller reads at sample k: touch panel (x, y) and encoders (θx, θy)."""
-    if c.hw_touch_noise > 0.0:
+def _capture(c, f, x, y):
+    """Frame ``f`` of the position sensor for the ball at (x, y): noise, then quantisation."""
+    if c.hw_pos_noise > 0.0:
         seed = int(c.hw_seed)
-        x += c.hw_touch_noise * gauss(seed, k, 0)
-        y += c.hw_touch_noise * gauss(seed, k, 1)
-    x = _quantise(x, c.hw_touch_resolution)
-    y = _quantise(y, c.hw_touch_resolution)
+        x += c.hw_pos_noise * gauss(seed, f, 0)
+        y += c.hw_pos_noise * gauss(seed, f, 1)
+    return _quantise(x, c.hw_pos_step), _quantise(y, c.hw_pos_step)
+
+
+@nb.njit(cache=True)
+def _framed(k, c, cs, x, y):
+    """The position the controller holds at sample k from a sensor with its own rate and latency."""
+    n = int(c.hw_pos_latency) + 1                      # frames in flight, the newest included
+    newest = k if c.hw_pos_rate <= 0.0 else int(math.floor(k * c.sample_time * c.hw_pos_rate + 1e-9))
+    last = int(cs[META, 0])
+    if newest > last:                                  # frames taken since the last sample: this one's view
+        for f in range(max(last + 1, newest - n + 1), newest + 1):
+            xs, ys = _capture(c, f, x, y)
+            cs[RING_X, f % n] = xs
+            cs[RING_Y, f % n] = ys
+        cs[META, 0] = newest
+    shown = newest - (n - 1)
+    if shown < 0:
+        return cs[META, 1], cs[META, 2]
+    return cs[RING_X, shown % n], cs[RING_Y, shown % n]
+
+
+@nb.njit(cache=True, inline="always")
+def sense(k, c, cs, x, y, thx, thy):
+    """What the controller reads at sample k: ball position (x, y) and encoders (θx, θy). ``cs``: the
+    controller memory, whose rows META..RING_Y hold the position sensor's frames."""
+    if c.hw_pos_rate > 0.0 or c.hw_pos_latency > 0.0:
+        x, y = _framed(k, c, cs, x, y)
+    else:
+        x, y = _capture(c, k, x, y)
     thx = _quantise(thx, c.hw_encoder_step)
     thy = _quantise(thy, c.hw_encoder_step)
     return x, y, thx, thy
+
+
+@nb.njit(cache=True)
+def sensor_reset(cs, x, y):
+    """No frame taken yet (the first is taken at t = 0); until one arrives the start position shows."""
+    cs[META:RING_Y + 1, :] = 0.0
+    cs[META, 0] = -1.0
+    cs[META, 1] = x
+    cs[META, 2] = y
 
 
 @nb.njit(cache=True, inline="always")
@@ -88,10 +146,17 @@ def drive(c, vx, vy):
     return _drive1(vx, c), _drive1(vy, c)
 
 
+def _position_sensor(p) -> tuple[float, float, float, float]:
+    """(noise, step, rate, latency) of the position sensor Params ``p`` describes."""
+    if p.camera.frame_rate > 0.0:
+        return 0.0, p.camera.pixel, p.camera.frame_rate, p.camera.latency_frames
+    return p.sensor.touch_noise, p.sensor.touch_resolution, p.sensor.touch_rate, 0.0
+
+
 def fill(rec: np.ndarray, ps) -> None:
     """The hardware fields of controller records ``rec`` from one Params, or one per record."""
     ps = list(ps) if isinstance(ps, (list, tuple)) else [ps]
-    vals = np.array([(p.sensor.touch_noise, p.sensor.touch_resolution,
+    vals = np.array([_position_sensor(p) + (
                       2.0 * math.pi / p.sensor.encoder_counts if p.sensor.encoder_counts > 0 else 0.0,
                       p.motor.supply_voltage / (2.0**p.driver.pwm_bits - 1.0) if p.driver.pwm_bits >= 1 else 0.0,
                       p.driver.dead_band, p.sensor.seed) for p in ps])

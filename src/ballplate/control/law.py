@@ -2,7 +2,8 @@
 
 ``CONTROLLER_DTYPE`` = the PID's fields (``control.pid.CONTROLLER_FIELDS``), ``law`` and the LQR's
 matrices (``control.lqr.LQR_FIELDS``). ``law`` 0 is the cascade PID (Fig. 19), 1 the LQR with a
-Kalman filter. The memory (:func:`new_state`) is 4 × 11: the PID uses columns 0-2 and 10, the LQR 3-9.
+Kalman filter. The memory (:func:`new_state`) is 7 × 11: in rows 0-3 the PID uses columns 0-2 and
+10, the LQR 3-9; rows 4-6 hold the position sensor's frames in flight (``control.hardware``).
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ LAWS = {"cascade": CASCADE, "lqr": LQR}
 CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in pid.CONTROLLER_FIELDS] + [("law", np.float64)]
                             + [(n, np.float64, shape) for n, shape, _, _ in lqr.LQR_FIELDS]
                             + [(n, np.float64) for n, _, _ in hardware.HARDWARE_FIELDS])
-STATE_SHAPE = (4, pid.LAST_OUTPUT + 1)
+STATE_SHAPE = (4 + hardware.MEMORY_ROWS, pid.LAST_OUTPUT + 1)
 assert lqr.ZINT < pid.LAST_OUTPUT   # the two laws' memories do not overlap
+assert hardware.META == 4 and hardware.MAX_LATENCY + 1 <= STATE_SHAPE[1]   # the sensor's rows follow
 
 
 def new_state() -> np.ndarray:
@@ -31,6 +33,7 @@ def controller_reset(cs, x, y, thx, thy):
     """Both laws' memory for a start at this measurement (only the record's law reads its part)."""
     pid.pid_reset(cs, x, y, thx, thy)
     lqr.lqr_reset(cs, x, y, thx, thy)
+    hardware.sensor_reset(cs, x, y)
 
 
 @nb.njit(cache=True, inline="always")

@@ -1,11 +1,10 @@
 """Software in the loop: the exported C controller, compiled and loaded with ctypes, in place of the
 Python one (``ballplate sil``).
 
-:func:`closed_loop` is the runner's generic loop (``sim.runner.simulate`` for any ``plants.Plant``)
-with the controller step passed in: references and pushes at t = k·T_s (``sim.loop.reference_at``,
-``push_at``), the controller on the measurement, then the plant's step. :func:`run_sil` runs it twice
-on the same scenario and plant, once with the C step and once with ``control.law.controller_step`` on
-the very record the C was generated from (``controller.json``), and reports the largest gap.
+:func:`closed_loop` is the runner's generic loop (``sim.runner.closed_loop``, what ``simulate`` runs
+for any ``plants.Plant``) with the controller passed in. :func:`run_sil` runs it twice on the same
+scenario and plant, once with the C step and once with the compiled law on the very record the C was
+generated from (``controller.json``), and reports the largest gap.
 """
 
 from __future__ import annotations
@@ -24,8 +23,8 @@ from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
 from ..plants import make_plant
-from ..sim import loop
-from ..sim.runner import SimResult, check_budget, run_metrics
+from ..sim.runner import RecordControl, SimResult, check_budget, run_metrics
+from ..sim.runner import closed_loop as runner_closed_loop
 from ..sim.scenario import Scenario
 from . import ccode
 from .toolchain import CFLAGS, find_compiler
@@ -120,46 +119,24 @@ class CController:
         self.lib.ballplate_ctrl_step(self.state, self._pm, self._pr, self._po)
         return o.volt_x, o.volt_y, o.theta_ref_x, o.theta_ref_y
 
+    def control(self, k, x, y, thx, thy, xr, yr):
+        """(V_x, V_y): ``closed_loop``'s controller call (the sample index is the board's own business)."""
+        return self.step(x, y, thx, thy, xr, yr)[:2]
 
-class PyController:
-    """``control.law`` on a record, with :class:`CController`'s interface."""
 
-    def __init__(self, rec):
-        self.rec = rec
-        self.cs = law.new_state()
-
-    def reset(self, x, y, thx, thy) -> None:
-        law.controller_reset(self.cs, x, y, thx, thy)
+class PyController(RecordControl):
+    """``control.law`` on a record (ideal sensors: the manifest's record has none), with
+    :class:`CController`'s interface."""
 
     def step(self, x, y, thx, thy, xr, yr):
+        """(V_x, V_y, θref_x, θref_y): one sample of the law itself."""
         return law.controller_step(self.cs, self.rec[0], x, y, thx, thy, xr, yr)
 
 
 def closed_loop(sc: Scenario, plant, ctrl, sample_time: float, n_steps: int):
-    """The generic loop of ``sim.runner.simulate`` with ``ctrl`` as the controller. Returns (rows of
-    ``loop.COLUMNS``, fell_at, fell_position)."""
-    ts = sample_time
-    ref_t, ref_x, ref_y = sc.ref_arrays()
-    pushes = sc.push_array()
-    m = plant.reset(None)
-    ctrl.reset(m.x, m.y, m.theta_x, m.theta_y)
-    rows = []
-    fell_at = fell_pos = None
-    for k in range(n_steps + 1):
-        t = k * ts
-        xr, yr = loop.reference_at(t, ref_t, ref_x, ref_y)
-        fx, fy = loop.push_at(t, pushes)
-        vx, vy, _, _ = ctrl.step(m.x, m.y, m.theta_x, m.theta_y, xr, yr)
-        vx, vy = float(vx), float(vy)
-        ax, ay = plant.platform_angles()
-        fn = plant.normal_force((vx, vy), (fx, fy), ts)
-        rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, vx, vy, fx, fy, fn))
-        if not plant.ball_on_plate():
-            fell_at, fell_pos = t, plant.plate_position()
-            break
-        if k < n_steps:
-            m = plant.step((vx, vy), (fx, fy), ts)
-    return np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS)), fell_at, fell_pos
+    """``sim.runner.closed_loop`` (simulate's generic loop) with ``ctrl`` as the controller, from the
+    plant's rest. Returns (rows of ``loop.COLUMNS``, fell_at, fell_position)."""
+    return runner_closed_loop(sc, plant, ctrl, plant.reset(None), sample_time, n_steps)
 
 
 def _result(sc, pname, data, fell_at, fell_pos, rec, name) -> SimResult:

@@ -344,6 +344,24 @@ class _Hoist:
         self.lines.append(f"    out[{name!r}] = {expr_src}")
 
 
+def _drop_dead(lines: list[str]) -> list[str]:
+    """Drop ``name = ...`` lines whose name no later line reads (a term moved into the record leaves
+    its former inputs, and a pivot the record inverts leaves its entry, unread)."""
+    import re
+    lines = list(lines)
+    assign = re.compile(r"^\s+([A-Za-z_]\w*) = ")
+    while True:
+        dead = None
+        for i, line in enumerate(lines):
+            m = assign.match(line)
+            if m and not any(re.search(rf"\b{m.group(1)}\b", later) for later in lines[i + 1:]):
+                dead = i
+                break
+        if dead is None:
+            return lines
+        del lines[dead]
+
+
 def generate_source(dv: Derivation | None = None) -> str:
     """The source of ``models/eom.py`` from the derivation."""
     dv = dv or derive()
@@ -421,18 +439,18 @@ def generate_source(dv: Derivation | None = None) -> str:
     args = f"{targs}, x, y, w_x, w_y, v_x, v_y, u_al, u_be, F_x, F_y, tau_x, tau_y, p"
     out.append(f"@nb.njit(**JIT)\ndef accelerations({args}):")
     out.append('    """u̇ = (ω̇_x, ω̇_y, v̇_x, v̇_y, u̇_α, u̇_β): M(q)·u̇ = f(q, u, F, τ) solved (see the derivation)."""')
-    out += body
-    out += _elimination(n, nz, ["f"], const_pivots=const_pivots)
-    out.append("    return " + ", ".join(f"f_{i}" for i in range(n)) + "\n\n")
+    ret = "    return " + ", ".join(f"f_{i}" for i in range(n))
+    out += _drop_dead(body + _elimination(n, nz, ["f"], const_pivots=const_pivots) + [ret])
+    out[-1] += "\n\n"
     # the response to unit motor torques (what friction needs): same matrix, unit right-hand sides
     out.append(f"@nb.njit(**JIT)\ndef accelerations_and_mobility({args}):")
     out.append('    """As ``accelerations``, plus the mobility ∂u̇/∂(τ_x, τ_y) (6 x 2, row-major)."""')
-    out += body
-    out += [f"    e_{i} = {1.0 if i == 0 else 0.0}" for i in range(n)]
-    out += [f"    g_{i} = {1.0 if i == 1 else 0.0}" for i in range(n)]
-    out += _elimination(n, nz, ["f", "e", "g"], const_pivots=const_pivots)
-    out.append("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), ("
-               + ", ".join(f"e_{i}, g_{i}" for i in range(n)) + ")\n\n")
+    ret = ("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), ("
+           + ", ".join(f"e_{i}, g_{i}" for i in range(n)) + ")")
+    out += _drop_dead(body + [f"    e_{i} = {1.0 if i == 0 else 0.0}" for i in range(n)]
+                      + [f"    g_{i} = {1.0 if i == 1 else 0.0}" for i in range(n)]
+                      + _elimination(n, nz, ["f", "e", "g"], const_pivots=const_pivots) + [ret])
+    out[-1] += "\n\n"
 
     # energy, the ball in world axes, the contact's normal force
     repl, red = sm.cse([prep(dv.energy)], symbols=sm.numbered_symbols("k_"))

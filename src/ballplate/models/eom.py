@@ -130,7 +130,6 @@ def accelerations(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be, c_be, x, y, 
     k_6 = s_be**2
     k_7 = p.acc_k_7
     k_8 = p.acc_k_8
-    k_9 = p.acc_k_9
     k_10 = p.acc_k_10
     k_11 = k_10*s_al
     k_12 = p.acc_k_12
@@ -146,7 +145,6 @@ def accelerations(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be, c_be, x, y, 
     k_22 = -k_10*s_th_x - k_16 + 2*k_19*s_th_x - k_20*k_21
     k_23 = k_18*k_22
     k_24 = p.acc_k_24
-    k_25 = p.acc_k_25
     k_26 = p.acc_k_26
     k_27 = c_th_y*s_be
     k_28 = p.acc_k_28
@@ -184,7 +182,6 @@ def accelerations(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be, c_be, x, y, 
     k_60 = p.acc_k_60
     k_61 = p.acc_k_61
     k_62 = k_6*k_7
-    k_63 = p.acc_k_63
     k_64 = p.acc_k_64
     k_65 = p.acc_k_65
     k_66 = p.acc_k_66
@@ -197,7 +194,6 @@ def accelerations(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be, c_be, x, y, 
     k_73 = c_al*k_27
     k_74 = 2*c_be*p.driving_link*p.lever_arm*s_th_y - k_10*k_73 - k_10*s_th_y + 2*k_19*s_th_y - k_21*k_72
     k_75 = k_35*k_74
-    k_76 = p.acc_k_76
     k_77 = p.acc_k_77
     k_78 = k_20*k_77
     k_79 = k_14 - k_15
@@ -260,9 +256,7 @@ def accelerations(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be, c_be, x, y, 
     m_1_3 = -k_52*k_75
     m_1_4 = -k_30 - k_58*k_75
     m_1_5 = k_42 - k_71*k_75
-    m_2_2 = k_76
     m_2_4 = k_48
-    m_3_3 = k_76
     m_3_4 = k_50
     m_3_5 = k_52
     m_4_0 = k_22
@@ -334,7 +328,6 @@ def accelerations_and_mobility(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be,
     k_6 = s_be**2
     k_7 = p.acc_k_7
     k_8 = p.acc_k_8
-    k_9 = p.acc_k_9
     k_10 = p.acc_k_10
     k_11 = k_10*s_al
     k_12 = p.acc_k_12
@@ -350,7 +343,6 @@ def accelerations_and_mobility(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be,
     k_22 = -k_10*s_th_x - k_16 + 2*k_19*s_th_x - k_20*k_21
     k_23 = k_18*k_22
     k_24 = p.acc_k_24
-    k_25 = p.acc_k_25
     k_26 = p.acc_k_26
     k_27 = c_th_y*s_be
     k_28 = p.acc_k_28
@@ -388,7 +380,6 @@ def accelerations_and_mobility(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be,
     k_60 = p.acc_k_60
     k_61 = p.acc_k_61
     k_62 = k_6*k_7
-    k_63 = p.acc_k_63
     k_64 = p.acc_k_64
     k_65 = p.acc_k_65
     k_66 = p.acc_k_66
@@ -401,7 +392,6 @@ def accelerations_and_mobility(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be,
     k_73 = c_al*k_27
     k_74 = 2*c_be*p.driving_link*p.lever_arm*s_th_y - k_10*k_73 - k_10*s_th_y + 2*k_19*s_th_y - k_21*k_72
     k_75 = k_35*k_74
-    k_76 = p.acc_k_76
     k_77 = p.acc_k_77
     k_78 = k_20*k_77
     k_79 = k_14 - k_15
@@ -464,9 +454,7 @@ def accelerations_and_mobility(s_th_x, c_th_x, s_th_y, c_th_y, s_al, c_al, s_be,
     m_1_3 = -k_52*k_75
     m_1_4 = -k_30 - k_58*k_75
     m_1_5 = k_42 - k_71*k_75
-    m_2_2 = k_76
     m_2_4 = k_48
-    m_3_3 = k_76
     m_3_4 = k_50
     m_3_5 = k_52
     m_4_0 = k_22

@@ -72,7 +72,7 @@ def sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes):
 def control(k, cs, c, xm, ym, thx, thy, xr, yr):
     """``sample``'s controller part, for callers that know the references already (the lockstep
     batch, whose runs share them): sensors, law, driver. Returns the voltages (V)."""
-    xs, ys, ths_x, ths_y = hardware.sense(k, c, xm, ym, thx, thy)
+    xs, ys, ths_x, ths_y = hardware.sense(k, c, cs, xm, ym, thx, thy)
     vx, vy, _, _ = law.controller_step(cs, c, xs, ys, ths_x, ths_y, xr, yr)
     return hardware.drive(c, vx, vy)
 

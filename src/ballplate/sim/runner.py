@@ -134,15 +134,46 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, pushes, n_steps,
                                                 record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
-    cs = law.new_state()
-    law.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
+    data, fell_at, fell_pos = closed_loop(sc, plant_obj, RecordControl(crec), m0, ts, n_steps, record_every, progress)
+    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
+
+
+class RecordControl:
+    """The compiled law on a controller record, through the simulated sensors and driver
+    (``loop.control``): the controller of :func:`closed_loop` in ``simulate``."""
+
+    def __init__(self, rec):
+        self.rec = rec
+        self.cs = law.new_state()
+
+    def reset(self, x, y, thx, thy) -> None:
+        law.controller_reset(self.cs, x, y, thx, thy)
+
+    def control(self, k, x, y, thx, thy, xr, yr):
+        """(V_x, V_y) at sample k for this measurement and these references."""
+        return loop.control(k, self.cs, self.rec[0], x, y, thx, thy, xr, yr)
+
+
+def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, record_every: int = 1,
+                progress=None):
+    """The generic loop: any ``plants.Plant`` started at measurement ``m0``, any controller with
+    ``reset(x, y, θx, θy)`` and ``control(k, x, y, θx, θy, x_ref, y_ref) -> (V_x, V_y)`` (the compiled
+    law here; the exported C code in ``export.sil``). References and pushes at t = k·T_s, the
+    controller on the measurement, then the plant's step. Returns (rows of ``loop.COLUMNS``, the time
+    the ball left the plate or None, where it left)."""
+    ref_t, ref_x, ref_y = sc.ref_arrays()
+    pushes = sc.push_array()
+    ctrl.reset(m0.x, m0.y, m0.theta_x, m0.theta_y)
     m = m0
     show_ref = getattr(plant_obj, "set_reference", None)  # lets a recording plant mark the reference
     rows = []
     fell_at = fell_pos = None
     for k in range(n_steps + 1):
-        t, xr, yr, fx, fy, vx, vy = loop.sample(k, cs, crec[0], m.x, m.y, m.theta_x, m.theta_y, ref_t, ref_x,
-                                                ref_y, pushes)
+        t = k * ts
+        xr, yr = loop.reference_at(t, ref_t, ref_x, ref_y)
+        fx, fy = loop.push_at(t, pushes)
+        vx, vy = ctrl.control(k, m.x, m.y, m.theta_x, m.theta_y, xr, yr)
+        vx, vy = float(vx), float(vy)
         if show_ref is not None:
             show_ref(xr, yr)
         if k % record_every == 0:
@@ -156,8 +187,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
             m = plant_obj.step((vx, vy), (fx, fy), ts)
         if progress is not None and k % 500 == 0:
             progress(k / n_steps)
-    data = np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS))
-    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
+    return np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS)), fell_at, fell_pos
 
 
 def _controller(c, p: Params, opts: ControllerOptions, asked: Gains | None, scenario: Gains | None) -> ControllerDesign:
