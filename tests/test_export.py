@@ -172,6 +172,14 @@ def test_export_cli_writes_whole_or_nothing(capsys, tmp_path):
     rc, out, err = _cli(capsys, "export", "c", "--controller", "pid", "--float32", "--out", str(tmp_path / "x"))
     assert rc == 0, err
     assert sorted(p.name for p in (tmp_path / "x").iterdir()) == sorted(ccode.FILES)
+    # a second export into it would overwrite the user's hooks: refused, unless --force
+    ino = tmp_path / "x" / "example_arduino.ino"
+    ino.write_text("// my hooks\n")
+    rc, out, err = _cli(capsys, "export", "c", "--controller", "lqr", "--out", str(tmp_path / "x"))
+    assert rc == 2 and "already holds an export" in err and "--force" in err and err.count("\n") == 1
+    assert ino.read_text() == "// my hooks\n"
+    rc, out, err = _cli(capsys, "export", "c", "--controller", "lqr", "--out", str(tmp_path / "x"), "--force")
+    assert rc == 0 and ino.read_text() != "// my hooks\n"
 
 
 # --- hardware in the loop -----------------------------------------------------------------------

@@ -78,7 +78,9 @@ def test_fast_and_generic_multibody_paths_agree():
     sc = load_scenario("test2")
     a = simulate(sc, plant="multibody", duration=3.0)
     b = simulate(sc, plant="multibody", duration=3.0, compiled=False)
-    assert np.max(np.abs(a.data - b.data)) < 1e-12
+    # one law, compiled twice (inlined in the fast loop, called from Python in the generic one): the two
+    # may fuse multiply-adds differently, 1e-11 V here; a different law or plant step is far beyond
+    assert np.max(np.abs(a.data - b.data)) < 1e-9
 
 
 @pytest.mark.parametrize("name", ["test1", "test2", "test3"])

@@ -804,7 +804,11 @@ def _cmd_export(args) -> int:
     from .sim.controllers import check_controller_name
     if not args.out or not args.out.strip():
         raise InputError("--out: expected a folder name, got nothing")
-    check_out_dir(args.out, "--out")
+    out = check_out_dir(args.out, "--out")
+    there = [f for f in FILES if (out / f).exists()]
+    if there and not args.force:   # the board example's hooks are the user's code: never lose them silently
+        raise InputError(f"--out: {args.out!r} already holds an export ({', '.join(there[:3])}"
+                         f"{', ...' if len(there) > 3 else ''}); pass --force to overwrite it, or choose another folder")
     controller = check_controller_name(args.controller, "--controller")
     check_number("--sample-time", args.sample_time, unit="s", minimum=1e-5, maximum=0.05)
     if args.gains is not None and not args.gains.strip():
@@ -898,6 +902,8 @@ def _register_export(sub) -> None:
     sp.add_argument("--sample-time", type=_float("--sample-time"), default=1e-3, metavar="S",
                     help="controller period in s (default 0.001)")
     sp.add_argument("--float32", action="store_true", help="float arithmetic and constants (default: double)")
+    sp.add_argument("--force", action="store_true",
+                    help="overwrite an export already in --out (its hooks and edits are lost)")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--out", metavar="DIR", required=True)
     sp.set_defaults(func=_cmd_export)

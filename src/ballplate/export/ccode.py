@@ -88,12 +88,13 @@ enum { BP_INTEGRAL = 0, BP_PREVIOUS = 1, BP_FILTERED = 2 };
    measurement (for the derivative on the measurement). Returns the output, limited to [lo, hi] when
    saturate is set, with clamping anti-windup (the integral update is undone when the output is limited
    and the error would drive it further into the limit). */
-static real_t bp_pid(real_t s[3], real_t kp, real_t ki, real_t kd, real_t e, real_t ep, real_t meas,
-                     int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
+static real_t bp_pid(real_t s[3], est_t *integral, real_t kp, real_t ki, real_t kd, real_t e, real_t ep,
+                     real_t meas, int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
 {
     const real_t dsig = dmeas ? -meas : e;
     const real_t raw = (dsig - s[BP_PREVIOUS]) / ts;
-    real_t dterm, integ, u;
+    real_t dterm, u;
+    est_t integ;
     s[BP_PREVIOUS] = dsig;
     if (n_filt > ZERO) {
         /* K_D N s / (s + N), backward Euler */
@@ -102,18 +103,18 @@ static real_t bp_pid(real_t s[3], real_t kp, real_t ki, real_t kd, real_t e, rea
     } else {
         dterm = kd * raw;
     }
-    integ = s[BP_INTEGRAL] + ki * e * ts;
-    u = kp * ep + integ + dterm;
+    integ = *integral + (est_t)(ki * e * ts);
+    u = kp * ep + (real_t)integ + dterm;
     if (saturate) {
         if (u > hi) {
-            if (e > ZERO) integ = s[BP_INTEGRAL];
+            if (e > ZERO) integ = *integral;
             u = hi;
         } else if (u < lo) {
-            if (e < ZERO) integ = s[BP_INTEGRAL];
+            if (e < ZERO) integ = *integral;
             u = lo;
         }
     }
-    s[BP_INTEGRAL] = integ;
+    *integral = integ;
     return u;
 }
 
@@ -136,19 +137,19 @@ static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballp
     const real_t ts = P->sample_time, thmax = P->max_motor_angle, vmax = P->max_voltage;
     const real_t w = P->outer_setpoint_weight;
     real_t ux, uy, ex, ey;
-    ux = bp_pid(st->pid[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
+    ux = bp_pid(st->pid[BP_OUTER_X], &st->pid_integral[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
                 w * r->x_ref - m->x, m->x, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
     if (P->outer_rate_limit > ZERO)
         ux = bp_slew(&st->last_out[0], ux, P->outer_rate_limit * ts);
     ex = -ux - m->theta_x;
-    o->volt_x = bp_pid(st->pid[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
+    o->volt_x = bp_pid(st->pid[BP_INNER_X], &st->pid_integral[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
                        dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
-    uy = bp_pid(st->pid[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
+    uy = bp_pid(st->pid[BP_OUTER_Y], &st->pid_integral[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
                 w * r->y_ref - m->y, m->y, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
     if (P->outer_rate_limit > ZERO)
         uy = bp_slew(&st->last_out[1], uy, P->outer_rate_limit * ts);
     ey = -uy - m->theta_y;
-    o->volt_y = bp_pid(st->pid[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
+    o->volt_y = bp_pid(st->pid[BP_INNER_Y], &st->pid_integral[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
                        dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
     o->theta_ref_x = -ux;
     o->theta_ref_y = -uy;
@@ -208,9 +209,11 @@ void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_r
                          ballplate_real theta_x, ballplate_real theta_y)
 {
     int i, j;
-    for (i = 0; i < 4; i++)
+    for (i = 0; i < 4; i++) {
         for (j = 0; j < 3; j++)
             st->pid[i][j] = ZERO;
+        st->pid_integral[i] = 0.0;
+    }
     /* as if the references had been at the start position before t = 0 (control.pid.pid_reset) */
     st->pid[BP_OUTER_X][BP_PREVIOUS] = -x;
     st->pid[BP_OUTER_Y][BP_PREVIOUS] = -y;
@@ -308,9 +311,11 @@ typedef struct {{
 
 /* The controller's memory: fixed size, owned by the caller (a static or a stack variable). */
 typedef struct {{
-    /* per PID (outer x, inner x, outer y, inner y): integral (rad or V), the derivative's last input
-       (m or rad), the filtered derivative term (rad or V) */
+    /* per PID (outer x, inner x, outer y, inner y): the derivative's last input (m or rad), the
+       filtered derivative term (rad or V) (column 0 unused) */
     ballplate_real pid[4][3];
+    /* per PID: its integral (rad or V), double in a float build too (see ballplate_ctrl.c) */
+    double pid_integral[4];
     /* per axis: the outer loop's last output (rad), for theta_ref's rate limit */
     ballplate_real last_out[2];
     /* per axis: the Kalman prediction of (x m, x' m/s, theta rad, theta' rad/s, i A, d N*m) */
@@ -355,9 +360,10 @@ def _source(rec, meta: dict, float32: bool) -> str:
 #include "ballplate_ctrl.h"
 
 typedef ballplate_real real_t;
-/* The LQR's Kalman filter and integral run in double even in a float build: at rest the motors'
-   stick-slip feeds float's rounding back through the estimate (measured on tests 1, 4 and 6, 12 s:
-   0.18 mm off the double controller with a float filter, 3e-5 mm with this one). */
+/* The LQR's Kalman filter and integral, and the PIDs' integrals, run in double even in a float
+   build: at rest the motors' stick-slip feeds float's rounding back through the estimate (measured on
+   tests 1, 4 and 6, 12 s: 0.18 mm off the double controller with a float filter, 3e-5 mm with this
+   one), and a float integral drifts under test 5's sustained oscillation. */
 typedef double est_t;
 #define ZERO {lit(0.0)}
 #define ONE {lit(1.0)}

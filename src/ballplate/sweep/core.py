@@ -138,6 +138,13 @@ def run_sweep(spec: SweepSpec, out: Path, *, executor: str = "local", workers: i
     n, c = spec.n_runs, spec.chunk
     todo = [i for i in range((n + c - 1) // c) if i not in done]
     initial = sum(min(c, n - i * c) for i in done)
+    if progress and todo:
+        import sys
+        left = n - initial
+        secs, how = estimate_seconds(spec, samples, left)
+        where = "on this machine" if executor == "local" else "on this machine's cores (a cluster divides it)"
+        print(f"sweep: {left:,} runs x {spec.duration or spec.scenario.duration:g} s on the {spec.plant} plant; estimated "
+              f"{_human(secs)} {where} ({how})", file=sys.stderr, flush=True)
     with tqdm(total=n, initial=initial, desc="sweep", unit="run", disable=not progress) as bar:
         if executor == "local":
             for i in todo:
@@ -151,6 +158,30 @@ def run_sweep(spec: SweepSpec, out: Path, *, executor: str = "local", workers: i
     if table.num_rows != n:
         raise InputError(f"--resume: {table.num_rows} rows in {str(parts)!r}, expected {n}")
     return table
+
+
+def estimate_seconds(spec: SweepSpec, samples: np.ndarray, runs: int) -> tuple[float, str]:
+    """The sweep's time, extrapolated from a short timed batch of its own first runs (compiled code
+    loaded first, so its one-off cost is not extrapolated). Returns (seconds, how it was measured)."""
+    import time
+    from dataclasses import replace
+    dur = spec.duration or spec.scenario.duration
+    run_chunk(replace(spec, duration=min(dur, 0.01)), samples[:1], 0)   # loads or compiles the kernels
+    m = min(len(samples), 64 if spec.plant != "multibody" else 1)
+    cal = replace(spec, duration=min(dur, 2.0 if spec.plant != "multibody" else 0.5))
+    t0 = time.perf_counter()
+    run_chunk(cal, samples[:m], 0)
+    dt = time.perf_counter() - t0
+    rate = m * cal.duration / dt                         # simulated run-seconds per wall second
+    return runs * dur / rate, f"timed {m} runs x {cal.duration:g} s: {rate / dur:,.0f} runs/s"
+
+
+def _human(secs: float) -> str:
+    if secs < 90:
+        return f"{secs:.0f} s"
+    if secs < 5400:
+        return f"{secs / 60:.0f} min"
+    return f"{secs / 3600:.1f} h"
 
 
 def _run_dask(spec, samples, todo, parts, bar, workers, scheduler):
