@@ -174,7 +174,7 @@ static real_t bp_lqr_axis(est_t est[BP_NE], est_t *zint, const bp_config *P, int
     for (i = 0; i < BP_NX; i++)
         u -= P->lqr_k[a][i] * (xh[i] - P->outer_setpoint_weight * P->lqr_xss[a][i] * r);
     err = pos - r;
-    z_next = z + (est_t)P->sample_time * err;
+    z_next = z + BP_TS_EST * err;   /* not the float field: 1e-3 s is 4.7e-8 off in float */
     if (P->saturate > HALF) {
         /* clamping anti-windup: hold the integral while V is limited and it would push further */
         if (u > vmax) {
@@ -368,6 +368,7 @@ typedef double est_t;
 #define ZERO {lit(0.0)}
 #define ONE {lit(1.0)}
 #define HALF {lit(0.5)}
+#define BP_TS_EST {_lit(float(rec['sample_time']), False)}   /* s: the sample time in double, for the LQR's integral */
 #define BP_NX {lqr.NX}   /* the plant's states per axis: x, x', theta, theta', i */
 #define BP_NE {lqr.NE}   /* the estimator's: and the shaft torque d */
 
