@@ -167,8 +167,9 @@ def estimate_seconds(spec: SweepSpec, samples: np.ndarray, runs: int) -> tuple[f
     from dataclasses import replace
     dur = spec.duration or spec.scenario.duration
     run_chunk(replace(spec, duration=min(dur, 0.01)), samples[:1], 0)   # loads or compiles the kernels
-    m = min(len(samples), 64 if spec.plant != "multibody" else 1)
-    cal = replace(spec, duration=min(dur, 2.0 if spec.plant != "multibody" else 0.5))
+    # enough work (~0.2 s on 2 cores) that a batch's fixed cost (designs, records: ~20 ms) is small in it
+    m = min(len(samples), 256 if spec.plant != "multibody" else 1)
+    cal = replace(spec, duration=min(dur, 4.0 if spec.plant != "multibody" else 0.5))
     t0 = time.perf_counter()
     run_chunk(cal, samples[:m], 0)
     dt = time.perf_counter() - t0
