@@ -340,7 +340,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
         if rows.shape[0] not in (1, n):
             raise InputError(f"{name}: {rows.shape[0]} rows; give 1 or {n}")
     g = np.broadcast_to(g, (n, 3))
-    prec = np.ascontiguousarray(np.broadcast_to(prec, (n,)))
+    prec = np.array(np.broadcast_to(prec, (n,)))   # writable, as every caller of the kernels passes (one compiled signature)
     crec = ctrl.records(opts, p, n)
     if param_sets:
         hardware.fill(crec, param_sets)   # each run's own sensors, driver and noise seed
