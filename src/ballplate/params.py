@@ -148,7 +148,7 @@ class Sensor:
                              positive=False, minimum=0.0, maximum=100000.0, default=0.0)
     encoder_counts: float = _num("counts/rev", "motor-angle encoder, counts per revolution (0: ideal)",
                                  positive=False, minimum=0.0, maximum=1e9, default=0.0)
-    seed: float = _num("-", "seed of the sensor noise (a run's noise is a function of it and the sample)",
+    seed: float = _num("-", "seed of the sensor noise (a run's noise is a function of it and the frame)",
                        positive=False, minimum=0.0, maximum=2.0**53, default=0.0)
 
 

@@ -19,7 +19,7 @@ from ..params import params_toml  # noqa: E402
 from ..report.figures import json_safe  # noqa: E402
 from ..sim.runner import simulate  # noqa: E402
 from .core import columns, default_gains, run_gains, success, worst  # noqa: E402
-from .spec import SweepSpec, draw, param_sets  # noqa: E402
+from .spec import SweepSpec, _param_field, draw, param_sets  # noqa: E402
 
 N_WORST = 5
 
@@ -100,6 +100,16 @@ def summary_text(s: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _unit(name: str) -> str:
+    """The SI unit of a varied parameter (``ballplate params``' own), or of an outer gain."""
+    from ..control.pid import CONTROLLER_FIELDS
+    gains = {f"gains.{n[len('outer_'):]}": u for n, u, _ in CONTROLLER_FIELDS if n in ("outer_kp", "outer_ki", "outer_kd")}
+    if name in gains:
+        return gains[name]
+    f = _param_field(name)
+    return f.metadata.get("unit", "SI") if f is not None else "SI"
+
+
 def _plots(spec: SweepSpec, cols: dict, ok: np.ndarray, traj, tmp: Path) -> None:
     names = spec.names
     if names:
@@ -114,7 +124,7 @@ def _plots(spec: SweepSpec, cols: dict, ok: np.ndarray, traj, tmp: Path) -> None
             rate = [ok[idx == b].mean() * 100 if (idx == b).any() else np.nan for b in range(len(mids))]
             ax.plot(mids, rate, "o-")
             ax.set_ylim(-3, 103)
-            ax.set_xlabel(f"{name} [SI]")
+            ax.set_xlabel(f"{name} [{_unit(name)}]")
             ax.set_ylabel("success [%]")
             ax.grid(alpha=0.3)
         fig.suptitle("success rate against each varied parameter (equal-count bins)")
