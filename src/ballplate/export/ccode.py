@@ -82,13 +82,13 @@ def _config_struct(rec) -> tuple[str, str]:
 _STEP = r"""
 /* --- the cascade PID: control.pid, line by line -------------------------------------------------- */
 enum { BP_OUTER_X = 0, BP_INNER_X = 1, BP_OUTER_Y = 2, BP_INNER_Y = 3 };
-enum { BP_INTEGRAL = 0, BP_PREVIOUS = 1, BP_FILTERED = 2 };
+enum { BP_PREVIOUS = 0, BP_FILTERED = 1 };   /* the integral is kept apart, in double */
 
 /* One sample of one PID (control.pid.pid_update): e the error, ep the error the P term sees, meas the
    measurement (for the derivative on the measurement). Returns the output, limited to [lo, hi] when
    saturate is set, with clamping anti-windup (the integral update is undone when the output is limited
    and the error would drive it further into the limit). */
-static real_t bp_pid(real_t s[3], est_t *integral, real_t kp, real_t ki, real_t kd, real_t e, real_t ep,
+static real_t bp_pid(real_t s[2], est_t *integral, real_t kp, real_t ki, real_t kd, real_t e, real_t ep,
                      real_t meas, int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
 {
     const real_t dsig = dmeas ? -meas : e;
@@ -210,7 +210,7 @@ void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_r
 {
     int i, j;
     for (i = 0; i < 4; i++) {
-        for (j = 0; j < 3; j++)
+        for (j = 0; j < 2; j++)
             st->pid[i][j] = ZERO;
         st->pid_integral[i] = 0.0;
     }
@@ -312,8 +312,8 @@ typedef struct {{
 /* The controller's memory: fixed size, owned by the caller (a static or a stack variable). */
 typedef struct {{
     /* per PID (outer x, inner x, outer y, inner y): the derivative's last input (m or rad), the
-       filtered derivative term (rad or V) (column 0 unused) */
-    ballplate_real pid[4][3];
+       filtered derivative term (rad or V) */
+    ballplate_real pid[4][2];
     /* per PID: its integral (rad or V), double in a float build too (see ballplate_ctrl.c) */
     double pid_integral[4];
     /* per axis: the outer loop's last output (rad), for theta_ref's rate limit */

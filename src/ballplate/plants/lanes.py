@@ -19,7 +19,6 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numba as nb
-import numpy as np
 
 from ..models.constants import PLANT_DTYPE
 from . import compiled as pc
@@ -91,8 +90,3 @@ def measure(X, P):
         x, y = pc.measure_state(X[0 * L + l], X[2 * L + l], X[4 * L + l], X[7 * L + l], p, True)
         X[R_MEAS * L + l] = x
         X[(R_MEAS + 1) * L + l] = y
-
-
-def new_block() -> tuple[np.ndarray, np.ndarray]:
-    """An empty block and parameter block (for tests and callers outside compiled code)."""
-    return np.zeros(NROWS * LANES), np.zeros(NPARAMS * LANES)

@@ -4,7 +4,8 @@
 - ``run_batch``: many such loops in parallel, keeping a summary per run; ``run_batch_lanes`` the same
   for the nonlinear plant with ``plants.lanes``' runs in lockstep (SIMD);
 - ``sim.multibody_loop.run_multibody``: the MuJoCo plant, MuJoCo's calls in Python, the rest compiled;
-- the runner's generic loop (any object satisfying ``plants.Plant``) calls ``sample`` too.
+- the runner's generic loop (``sim.runner.closed_loop``, any ``plants.Plant``) calls ``control``, the
+  controller part of ``sample``, as the lockstep batch does.
 
 Record columns (:data:`COLUMNS`), SI: t, x, y (as the sensor reports them), x_ref, y_ref, theta_x,
 theta_y, alpha_x (the joint's α, tilted by the x motor), alpha_y (β), volt_x, volt_y, force_x, force_y
@@ -241,6 +242,7 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
 
     ``traj``: (n, n_steps + 1, 2) to record each run's measured x, y per sample (tests), or (0, 0, 2).
     A run that leaves the plate stops being controlled and recorded; its lane is parked at rest.
+    The runs share one sample time (``batch_simulate`` gives them one): a block steps as its first run.
     """
     n = p_batch.shape[0]
     L = lanes.LANES
