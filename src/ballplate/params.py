@@ -182,6 +182,17 @@ class Driver:
 
 
 @dataclass(frozen=True)
+class Contact:
+    """The ball's contact with the plate, one law for both plants (``models.contact``): rolling without
+    slip while the plate pushes on the ball, flight when it would have to pull, a landing that
+    re-establishes rolling with a normal restitution."""
+    restitution: float = _num("-", "normal coefficient of restitution of a landing (0: the ball stays on the plate "
+                              "when it lands, as the Simscape Spatial Contact Force's defaults give for this ball "
+                              "(1e6 N/m, 1e3 N*s/m: damping ratio 2.8); 1: elastic)",
+                              positive=False, minimum=0.0, maximum=1.0, default=0.0)
+
+
+@dataclass(frozen=True)
 class Environment:
     gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)", minimum=0.1, maximum=100.0)
 
@@ -198,6 +209,7 @@ class Params:
     sensor: Sensor
     driver: Driver = field(default_factory=Driver)
     camera: Camera = field(default_factory=Camera)
+    contact: Contact = field(default_factory=Contact)
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
@@ -244,6 +256,7 @@ def default_params() -> Params:
         sensor=Sensor(frame="world"),
         driver=Driver(),
         camera=Camera(),
+        contact=Contact(),
     )
 
 

@@ -544,7 +544,7 @@ def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: f
             else:
                 v = held = (float(got[0]), float(got[1]))
             ax, ay = plant.platform_angles()
-            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, v[0], v[1], fx, fy, math.nan))
+            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, v[0], v[1], fx, fy, math.nan, plant.gap()))
             if not plant.ball_on_plate():
                 fell_at, fell_pos = t, plant.plate_position()
                 break

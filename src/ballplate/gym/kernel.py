@@ -30,7 +30,7 @@ N_OBS = 12
 #: status of an environment after a step
 RUNNING, OFF_PLATE, DIVERGED, TIME_LIMIT = 0, 1, 2, 3
 #: recorded columns: those of ``sim.loop.COLUMNS``
-N_REC = 14
+N_REC = 15
 # indices of the threshold array ``th``: motor angle (rad), ball speed (m/s), motor speed (rad/s)
 TH_THETA, TH_SPEED, TH_OMEGA = 0, 1, 2
 # indices of the reward weights ``w``: effort weight, fall penalty, error scale (m), action scale
@@ -181,6 +181,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
         thx, thy = sj[4], sj[7]
         vx, vy = drive(mode, cs[j], c, a0, a1, thx, thy)
         al, be, xr, yr = 0.0, 0.0, 0.0, 0.0
+        gap = sj[pc.S_GAP]
         if recording:
             al, be = pc.platform_angles(kind, sj, p)
             xr, yr = reference_at(t, ref_t, ref_x, ref_y)
@@ -189,7 +190,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
             row = rec[j, r]
             row[0], row[1], row[2], row[3], row[4] = t, meas[j, 0], meas[j, 1], xr, yr
             row[5], row[6], row[7], row[8] = thx, thy, al, be
-            row[9], row[10], row[11], row[12], row[13] = vx, vy, fx, fy, fn
+            row[9], row[10], row[11], row[12], row[13], row[14] = vx, vy, fx, fy, fn, gap
         k[j] += 1
         ran += 1
         xm, ym = pc.measure(kind, sj, p)

@@ -44,6 +44,8 @@ PLANT_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("identified_gain", "rad/s^2/V", "K of eq. (23): the linear plant's motor"),
     ("identified_pole", "1/s", "p of eq. (23)"),
     ("sensor_world", "-", "1: ball position resolved in world axes (Transform Sensor); 0: plate axes"),
+    ("restitution", "-", "normal coefficient of restitution of a landing (models.contact)"),
+    ("ball_spin_inertia", "kg*m^2", "I_b = k m r^2 (derived: the flying ball's spin energy)"),
 )
 #: the record also holds the equations' subexpressions of the parameters alone (``models.eom``'s
 #: ``DERIVED_FIELDS``, generated with it), computed once per record by :func:`refresh_derived`
@@ -93,7 +95,7 @@ def plant_records(ps: list[Params]) -> np.ndarray:
             back_emf_constant=m.back_emf_constant, viscous_damping=m.viscous_damping,
             friction_torque=m.friction_torque, half_side=pl.side / 2.0, linear_ball_gain=ball_plant_gain(p),
             identified_gain=p.identified_motor.gain, identified_pole=p.identified_motor.pole,
-            sensor_world=1.0 if p.sensor.frame == "world" else 0.0)
+            sensor_world=1.0 if p.sensor.frame == "world" else 0.0, restitution=p.contact.restitution)
         for k, v in values.items():
             rec[i][k] = v
     rec = rec.view(np.recarray)  # records read by attribute, compiled or not
@@ -105,5 +107,6 @@ def refresh_derived(recs: np.ndarray) -> None:
     """Recompute the derived fields of plant records after any of their other fields changed."""
     for r in np.atleast_1d(recs).view(np.recarray):
         r["inv_inductance"] = 1.0 / r["inductance"]
+        r["ball_spin_inertia"] = r["ball_inertia_factor"] * r["ball_mass"] * r["ball_radius"] ** 2
         for k, v in eom.derived_constants(r).items():
             r[k] = v

@@ -61,10 +61,30 @@ class Derivation:
     ball_world: tuple[sm.Expr, sm.Expr]        # the ball centre in world axes (x, y)
     normal_force: sm.Expr       # the plate's push on the ball along P.z, N (in terms of u̇: ud_* symbols)
     symbols: dict[str, sm.Symbol]
+    # rolling only: the landing (see ``derive``) and the ball's spin, for the change of phase
+    landing_momentum: tuple[sm.Expr, ...] = ()   # the generalized momenta of the rolling model's
+    #                                              independent speeds, at pre-impact (flight) speeds
+    ball_spin: tuple[sm.Expr, ...] = ()          # the rolling ball's angular velocity, world axes
 
 
-def derive(*, ablate: str | None = None) -> Derivation:
+def derive(*, ablate: str | None = None, phase: str = "rolling") -> Derivation:
     """Derive the equations of motion (see the module docstring).
+
+    ``phase="flight"``: the same mechanism with the ball off the plate. Its centre C = x·P.x + y·P.y +
+    z·P.z gains the coordinate z (h while it touches) and the speed v_z = ż; nothing constrains its
+    spin. The ball enters as a particle: a homogeneous sphere under forces through its centre (gravity,
+    the push) keeps its angular velocity in N, so its rotation decouples from everything else and the
+    plants carry it as three constants (state rows ``spin_*``). Coordinates (θ_x, θ_y, x, y, z), speeds
+    (ω_x, ω_y, v_x, v_y, v_z), seven rows: five of Kane's and the two acceleration constraints.
+
+    The rolling phase also yields the landing (``landing_momentum``): a ball arriving at the plate
+    (z = h, ż < 0) is an impact whose contact impulses (normal, tangential, torsional: the no-slip,
+    no-spin contact of the rolling model) do no work on any motion the rolling model allows. So the
+    rolling model's generalized momenta p_r = Σ m v·v_r + H·ω_r (v_r, ω_r its partial velocities, the
+    dependent speeds eliminated) are the same just before and just after: M u⁺ = (p(u⁻), 0) with M the
+    rolling mass matrix (its first four rows are ∂p/∂u, the last two the velocity constraints B u = 0).
+    This is the perfectly plastic landing of a rough sphere (rolling re-established, restitution 0);
+    the plants add the normal restitution as an impulse of the flight model (``models.contact``).
 
     ``ablate`` derives a deliberately wrong model, for tests that must tell it apart from the right
     one: ``"ball_rotation"`` (the ball's spin ignores the plate's rotation: ω_B = (-ẏ/r, ẋ/r, 0), the
@@ -95,15 +115,25 @@ def derive(*, ablate: str | None = None) -> Derivation:
     speeds = {th_x.diff(t): w_x, th_y.diff(t): w_y, x.diff(t): v_x, y.diff(t): v_y,
               al.diff(t): u_al, be.diff(t): u_be}
 
-    # the ball: centre C at (x, y, h) in P, rolling without slip or spin relative to the plate
-    c = o.locatenew("C", x * pf.x + y * pf.y + h * pf.z)
-    c.set_vel(n_frame, c.pos_from(o).dt(n_frame).subs(speeds))
-    ball_frame = me.ReferenceFrame("B")
-    rolling = (-v_y / r) * pf.x + (v_x / r) * pf.y
-    ball_frame.set_ang_vel(n_frame, rolling if ablate == "ball_rotation" else pf.ang_vel_in(n_frame) + rolling)
     i_b = k_i * m * r**2
-    unit = me.outer(pf.x, pf.x) + me.outer(pf.y, pf.y) + me.outer(pf.z, pf.z)  # isotropic sphere
-    ball = me.RigidBody("ball", c, ball_frame, m, (i_b * unit, c))
+    if phase == "flight":
+        # the ball off the plate: its centre free in P's axes, its spin decoupled (see the docstring)
+        z, v_z = me.dynamicsymbols("z v_z")
+        speeds[z.diff(t)] = v_z
+        c = o.locatenew("C", x * pf.x + y * pf.y + z * pf.z)
+        c.set_vel(n_frame, c.pos_from(o).dt(n_frame).subs(speeds))
+        ball = me.Particle("ball", c, m)
+    elif phase == "rolling":
+        # the ball: centre C at (x, y, h) in P, rolling without slip or spin relative to the plate
+        c = o.locatenew("C", x * pf.x + y * pf.y + h * pf.z)
+        c.set_vel(n_frame, c.pos_from(o).dt(n_frame).subs(speeds))
+        ball_frame = me.ReferenceFrame("B")
+        rolling = (-v_y / r) * pf.x + (v_x / r) * pf.y
+        ball_frame.set_ang_vel(n_frame, rolling if ablate == "ball_rotation" else pf.ang_vel_in(n_frame) + rolling)
+        unit = me.outer(pf.x, pf.x) + me.outer(pf.y, pf.y) + me.outer(pf.z, pf.z)  # isotropic sphere
+        ball = me.RigidBody("ball", c, ball_frame, m, (i_b * unit, c))
+    else:
+        raise ValueError(f"phase: 'rolling' or 'flight', got {phase!r}")
 
     # the plate: a box with its centre of mass z_p above O
     pc = o.locatenew("Pc", z_p * pf.z)
@@ -152,8 +182,11 @@ def derive(*, ablate: str | None = None) -> Derivation:
 
     closure = [sm.expand(sm.expand_trig(q.pos_from(a).magnitude()**2 - l**2)) for a, q in ((a_x, q_x), (a_y, q_y))]
     vel_cons = [sm.diff(cl, t).subs(speeds) for cl in closure]
-    kd = [qq.diff(t) - uu for qq, uu in zip((th_x, th_y, x, y, al, be), (w_x, w_y, v_x, v_y, u_al, u_be))]
-    kane = me.KanesMethod(n_frame, q_ind=[th_x, th_y, x, y], u_ind=[w_x, w_y, v_x, v_y], kd_eqs=kd,
+    q_ind, u_ind = [th_x, th_y, x, y], [w_x, w_y, v_x, v_y]
+    if phase == "flight":
+        q_ind, u_ind = q_ind + [z], u_ind + [v_z]
+    kd = [qq.diff(t) - uu for qq, uu in zip(q_ind + [al, be], u_ind + [u_al, u_be])]
+    kane = me.KanesMethod(n_frame, q_ind=q_ind, u_ind=u_ind, kd_eqs=kd,
                           q_dependent=[al, be], configuration_constraints=closure,
                           u_dependent=[u_al, u_be], velocity_constraints=vel_cons)
     kane.kanes_equations(bodies, loads)
@@ -164,22 +197,67 @@ def derive(*, ablate: str | None = None) -> Derivation:
         pt = b.masscenter if isinstance(b, me.RigidBody) else b.point
         energy += b.mass * g * pt.pos_from(o).dot(n_frame.z)
     cw = c.pos_from(o)
-    # the contact's normal force N: m a_C = N P.z + (tangential contact force) + F - m g N.z, along P.z
-    # (the paper assumes the ball always touches the plate; N < 0 says when that stops being true)
-    ud = {uu.diff(t): sm.Symbol("ud_" + str(uu.func), real=True) for uu in (w_x, w_y, v_x, v_y, u_al, u_be)}
-    acc_c = c.acc(n_frame).subs(ud).subs(speeds)
-    normal = m * acc_c.dot(pf.z) + m * g * n_frame.z.dot(pf.z)
+    extra = {}
+    if phase == "rolling":
+        # the contact's normal force N: m a_C = N P.z + (tangential contact force) + F - m g N.z, along
+        # P.z (the paper assumes the ball always touches the plate; N < 0 says when that stops being true)
+        ud = {uu.diff(t): sm.Symbol("ud_" + str(uu.func), real=True) for uu in (w_x, w_y, v_x, v_y, u_al, u_be)}
+        acc_c = c.acc(n_frame).subs(ud).subs(speeds)
+        normal = m * acc_c.dot(pf.z) + m * g * n_frame.z.dot(pf.z)
+        extra["symbols"] = {str(v): v for v in ud.values()}
+        extra["landing_momentum"], spin_syms = _landing_momentum(bodies, ball, pf, n_frame, u_ind, [u_al, u_be],
+                                                                 dep)
+        extra["symbols"].update({str(v): v for v in spin_syms})
+        extra["ball_spin"] = tuple(ball.frame.ang_vel_in(n_frame).dot(e) for e in (n_frame.x, n_frame.y, n_frame.z))
+    else:
+        normal = sm.Integer(0)     # no contact in flight
+        extra["symbols"] = {}
 
     # dynamic symbols -> plain symbols for code generation and numeric evaluation
     plain = {f: sm.Symbol(str(f.func), real=True) for f in (th_x, th_y, x, y, al, be, w_x, w_y, v_x, v_y, u_al, u_be)}
+    if phase == "flight":
+        plain.update({f: sm.Symbol(str(f.func), real=True) for f in (z, v_z)})
     rep = lambda e: me.msubs(e, plain)  # noqa: E731
     syms = {**{str(k.func): v for k, v in plain.items()}, **p, "F_x": F_x, "F_y": F_y, "tau_x": tau_x,
-            "tau_y": tau_y}
+            "tau_y": tau_y, **extra["symbols"]}
     return Derivation(mass_matrix=rep(kane.mass_matrix), forcing=rep(kane.forcing),
                       closure=(rep(closure[0]), rep(closure[1])),
                       dependent_speeds=(rep(dep[u_al]), rep(dep[u_be])), energy=rep(energy),
                       ball_world=(rep(cw.dot(n_frame.x)), rep(cw.dot(n_frame.y))),
-                      normal_force=rep(normal), symbols={**syms, **{str(v): v for v in ud.values()}})
+                      normal_force=rep(normal), symbols=syms,
+                      landing_momentum=tuple(rep(e) for e in extra.get("landing_momentum", ())),
+                      ball_spin=tuple(rep(e) for e in extra.get("ball_spin", ())))
+
+
+SPIN_NAMES = ("spin_x", "spin_y", "spin_z")   # the flying ball's angular velocity, world axes, rad/s
+
+
+def _landing_momentum(bodies, ball, pf, n_frame, u_ind, u_dep, dep):
+    """The rolling model's generalized momenta of its independent speeds (see ``derive``), evaluated
+    at the velocities just before a landing: every body's rolling velocity, except that the ball's
+    centre also moves along the plate's normal at v_z (the gap's rate) and the ball spins at its own
+    angular velocity (spin_x, spin_y, spin_z in world axes). Returns (4 expressions, spin symbols)."""
+    v_z = sm.Symbol("v_z", real=True)
+    spin = sm.symbols(SPIN_NAMES, real=True)
+    spin_pre = spin[0] * n_frame.x + spin[1] * n_frame.y + spin[2] * n_frame.z
+    u_all = list(u_ind) + list(u_dep)
+    momenta = []
+    for uk in u_all:
+        total = sm.Integer(0)
+        for b in bodies:
+            if isinstance(b, me.RigidBody):
+                v, w = b.masscenter.vel(n_frame), b.frame.ang_vel_in(n_frame)
+                v_pre, w_pre = (v + v_z * pf.z, spin_pre) if b is ball else (v, w)
+                total += b.mass * v_pre.dot(v.diff(uk, n_frame)) + b.inertia[0].dot(w_pre).dot(w.diff(uk, n_frame))
+            else:
+                v = b.point.vel(n_frame)
+                total += b.mass * v.dot(v.diff(uk, n_frame))
+        momenta.append(total)
+    # the dependent speeds eliminated: p̃_r = p_r + Σ_d (∂u_d/∂u_r) p_d, as Kane's rows combine them
+    n_ind = len(u_ind)
+    out = tuple(momenta[r] + sum(sm.diff(dep[ud], u_ind[r]) * momenta[n_ind + i] for i, ud in enumerate(u_dep))
+                for r in range(n_ind))
+    return out, spin
 
 
 STATE_ARGS = ("th_x", "th_y", "x", "y", "al", "be", "w_x", "w_y", "v_x", "v_y", "u_al", "u_be")
@@ -362,8 +440,8 @@ def _drop_dead(lines: list[str]) -> list[str]:
         del lines[dead]
 
 
-def generate_source(dv: Derivation | None = None) -> str:
-    """The source of ``models/eom.py`` from the derivation."""
+def generate_source(dv: Derivation | None = None, fv: Derivation | None = None) -> str:
+    """The source of ``models/eom.py`` from the derivation (``dv`` rolling, ``fv`` flight)."""
     dv = dv or derive()
     s = dv.symbols
     pr = _printer()
@@ -469,6 +547,7 @@ def generate_source(dv: Derivation | None = None) -> str:
     out.append('    """The plate\'s normal force on the ball, N, from the state and u̇ (< 0: the ball would lift off)."""')
     out += _emit(repl, pr)
     out.append(f"    return {pr.doprint(red[0])}\n\n")
+    out += _contact_functions(dv, fv or derive(phase="flight"), prep, hoist, pr, targs)
     # the derived fields, and the function that fills them
     out.append("#: the plant record's fields computed from the others (``models.constants`` adds them)")
     out.append("DERIVED_FIELDS = (" + "".join(f"{f!r}, " for f in hoist.fields) + ")\n\n")
@@ -478,6 +557,76 @@ def generate_source(dv: Derivation | None = None) -> str:
     out += hoist.lines
     out.append("    return out\n")
     return "\n".join(out)
+
+
+def _solve(mm: sm.Matrix, rhs: dict[str, list], prep, hoist: _Hoist, pr, prefix: str) -> list[str]:
+    """Straight-line code solving M·u = rhs for each named right-hand side (lists of expressions;
+    a number is a constant entry), results in ``{name}_i``; CSE shared across M and every rhs."""
+    n = mm.shape[0]
+    entries, names, nz = [], [], set()
+    for i in range(n):
+        for j in range(n):
+            if mm[i, j] != 0:
+                entries.append(prep(mm[i, j]))
+                names.append(f"m_{i}_{j}")
+                nz.add((i, j))
+    sym_rhs = [(f"{k}_{i}", prep(e)) for k, col in rhs.items() for i, e in enumerate(col) if not isinstance(e, float)]
+    repl, red = sm.cse(entries + [e for _, e in sym_rhs], symbols=sm.numbered_symbols(f"{prefix}_"))
+    repl, _ = hoist.split(repl, prefix, pr)
+    body = _emit(repl, pr) + [f"    {nm} = {pr.doprint(e)}" for nm, e in zip(names + [nm for nm, _ in sym_rhs], red)]
+    body += [f"    {k}_{i} = {e!r}" for k, col in rhs.items() for i, e in enumerate(col) if isinstance(e, float)]
+    return body + _elimination(n, nz, list(rhs))
+
+
+def _contact_functions(dv: Derivation, fv: Derivation, prep, hoist: _Hoist, pr, targs: str) -> list[str]:
+    """The generated code of the flight phase and of the changes of phase (``models.contact`` uses it)."""
+    out = []
+    # the rolling ball's spin (world axes): the flight's initial spin at lift-off
+    repl, red = sm.cse([prep(e) for e in dv.ball_spin], symbols=sm.numbered_symbols("k_"))
+    out.append(f"@nb.njit(**JIT)\ndef ball_spin({targs}, v_x, v_y, u_al, u_be, p):")
+    out.append('    """The rolling ball\'s angular velocity in world axes, rad/s (ω_P plus rolling, the derivation)."""')
+    out += _emit(repl, pr)
+    out.append("    return " + ", ".join(pr.doprint(e) for e in red) + "\n\n")
+    # the landing: rolling mass matrix, right-hand side the pre-impact generalized momenta
+    land_args = f"{targs}, x, y, w_x, w_y, v_x, v_y, u_al, u_be, v_z, spin_x, spin_y, spin_z, p"
+    out.append(f"@nb.njit(**JIT)\ndef landing_speeds({land_args}):")
+    out.append('    """Rolling speeds (ω_x, ω_y, v_x, v_y, u_α, u_β) just after a perfectly plastic landing of the ball\n'
+               '    arriving with these speeds, gap rate v_z and spin (world axes): M u⁺ = (p(u⁻), 0), the derivation."""')
+    rhs = {"f": list(dv.landing_momentum) + [0.0, 0.0]}
+    out += _drop_dead(_solve(dv.mass_matrix, rhs, prep, hoist, pr, "ld")
+                      + ["    return " + ", ".join(f"f_{i}" for i in range(6))])
+    out[-1] += "\n\n"
+    # the flight: accelerations and the mobility (friction), and the response to a normal impulse
+    n = fv.mass_matrix.shape[0]
+    fl_args = f"{targs}, x, y, z, w_x, w_y, v_x, v_y, v_z, u_al, u_be, F_x, F_y, tau_x, tau_y, p"
+    out.append(f"@nb.njit(**JIT)\ndef flight_accelerations_and_mobility({fl_args}):")
+    out.append('    """The ball in flight: u̇ = (ω̇_x, ω̇_y, v̇_x, v̇_y, v̇_z, u̇_α, u̇_β) and the mobility ∂u̇/∂(τ_x, τ_y)\n'
+               '    (7 x 2, row-major), from the flight derivation."""')
+    rhs = {"f": list(fv.forcing), "e": [1.0 if i == 0 else 0.0 for i in range(n)],
+           "g": [1.0 if i == 1 else 0.0 for i in range(n)]}
+    ret = ("    return (" + ", ".join(f"f_{i}" for i in range(n)) + "), ("
+           + ", ".join(f"e_{i}, g_{i}" for i in range(n)) + ")")
+    out += _drop_dead(_solve(fv.mass_matrix, rhs, prep, hoist, pr, "fl") + [ret])
+    out[-1] += "\n\n"
+    out.append(f"@nb.njit(**JIT)\ndef flight_impulse_response({targs}, x, y, z, p):")
+    out.append('    """Δu of the flight model for a unit normal impulse between plate and ball (N·s): its generalized\n'
+               '    impulse is 1 on v_z alone, v_z being the contact points\' normal relative speed."""')
+    rhs = {"e": [1.0 if i == 4 else 0.0 for i in range(n)]}
+    out += _drop_dead(_solve(fv.mass_matrix, rhs, prep, hoist, pr, "fi")
+                      + ["    return " + ", ".join(f"e_{i}" for i in range(n))])
+    out[-1] += "\n\n"
+    repl, red = sm.cse([prep(e) for e in fv.ball_world], symbols=sm.numbered_symbols("k_"))
+    out.append("@nb.njit(**JIT)\ndef flight_ball_world(x, y, z, s_al, c_al, s_be, c_be, p):")
+    out.append('    """The flying ball\'s centre relative to the joint, resolved in world axes (x, y), m."""')
+    out += _emit(repl, pr)
+    out.append(f"    return {pr.doprint(red[0])}, {pr.doprint(red[1])}\n\n")
+    repl, red = sm.cse([prep(fv.energy)], symbols=sm.numbered_symbols("k_"))
+    out.append(f"@nb.njit(cache=True)\ndef flight_energy({targs}, x, y, z, w_x, w_y, v_x, v_y, v_z, u_al, u_be, p):")
+    out.append('    """Kinetic plus potential energy with the ball in flight, J, less the ball\'s spin energy (constant\n'
+               '    in flight: ``models.contact`` adds it)."""')
+    out += _emit(repl, pr)
+    out.append(f"    return {pr.doprint(red[0])}\n\n")
+    return out
 
 
 GENERATED = Path(__file__).with_name("eom.py")

@@ -55,6 +55,10 @@ class Plant(Protocol):
     def ball_on_plate(self) -> bool:
         """False once the ball is off the plate or the plant's state has diverged."""
 
+    def gap(self) -> float:
+        """The ball's height above touching the plate, along the plate's normal, m (0 or a little below
+        while it touches; positive in flight). NaN where a plant cannot tell."""
+
     def normal_force(self, volts, force, dt: float) -> float:
         """The plate's normal force on the ball now (N), with these inputs about to be held for ``dt``;
         at or below zero the ball is leaving the surface. NaN where a plant cannot tell."""

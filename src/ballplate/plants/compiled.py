@@ -1,12 +1,18 @@
 """The compiled plants: the linear one of eq. (21)-(24) and the nonlinear mechanism of ``models.eom``.
 
-State ``s`` (10 floats, SI): 0 x, 1 ẋ, 2 y, 3 ẏ (ball on the plate, plate axes), 4 θ_x, 5 ω_x, 6 i_x
-(x motor: angle, speed, armature current), 7 θ_y, 8 ω_y, 9 i_y. The linear plant leaves the currents
-at zero (its motor is the identified tf (24)). ``p`` is a record of ``models.constants.PLANT_DTYPE``.
+State ``s`` (:data:`NS` floats, SI): 0 x, 1 ẋ, 2 y, 3 ẏ (the ball's centre in plate axes and the rates
+of those coordinates), 4 θ_x, 5 ω_x, 6 i_x (x motor: angle, speed, armature current), 7 θ_y, 8 ω_y,
+9 i_y; then the contact (``models.contact``): 10 gap (the ball's height above touching, along the
+plate's normal, m; 0 while it rolls), 11 its rate (m/s), 12-14 the flying ball's spin in world axes
+(rad/s), 15 airborne (0: rolling, 1: in flight). The linear plant leaves the currents at zero (its
+motor is the identified tf (24)) and its ball never flies. ``p`` is a record of
+``models.constants.PLANT_DTYPE``.
 
 Integration: classical RK4 with the inputs held over each substep (at most ``MAX_SUBSTEP``); the
 motors' dry friction is then found for the substep by ``models.friction`` and applied as a torque held
-over it.
+over it. The nonlinear plant changes phase at substep boundaries: it lifts off at the start of a
+substep whose normal force is negative, and lands inside a substep at the instant its gap closes
+(found by regula falsi on the flight's own RK4), the rest of the substep in the new phase.
 """
 
 from __future__ import annotations
@@ -18,9 +24,12 @@ import numpy as np
 
 from ..models import eom
 from . import trig
+from ..models.contact import REST_SPEED
 from ..models.friction import dry_friction_torques
 
-NS = 10
+NS = 16
+NR = 10          # the rolling phase's rows (0-9): what its RK4 integrates
+S_GAP, S_GAP_RATE, S_SPIN, S_AIR = 10, 11, 12, 15
 LINEAR, NONLINEAR = 0, 1
 KIND_NAMES = {"linear": LINEAR, "nonlinear": NONLINEAR}
 MAX_SUBSTEP = 1e-3  # s: the armature pole R/L_a = 1400 1/s needs h·λ below RK4's 2.8 (stability)
@@ -154,16 +163,175 @@ def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, p):
     Returns the plate's normal force on the ball at the start of the step (N; m·g on the linear plant).
     """
     h = dt / n_sub
-    st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
     dry = kind != LINEAR and p.friction_torque > 0.0
     normal = math.nan
+    if kind == LINEAR:
+        st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+        for i in range(n_sub):
+            st, fn = _substep(kind, st, vx, vy, fx, fy, h, dry, p)
+            if i == 0:
+                normal = fn
+        for i in range(NR):
+            s[i] = st[i]
+        return normal
     for i in range(n_sub):
-        st, fn = _substep(kind, st, vx, vy, fx, fy, h, dry, p)
+        fn = hybrid_substep(s, vx, vy, fx, fy, h, dry, p, False)
         if i == 0:
             normal = fn
-    for i in range(NS):
-        s[i] = st[i]
     return normal
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def hybrid_substep(s, vx, vy, fx, fy, h, dry, p, poly):
+    """One substep of the nonlinear plant, ``s`` (:data:`NS` floats) advanced in place, with its changes
+    of phase (``models.contact``). Returns the normal force at the substep's start (N; 0 in flight)."""
+    if s[S_AIR] == 0.0:
+        st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+        end, normal = _substep(NONLINEAR, st, vx, vy, fx, fy, h, dry, p, poly)
+        if not normal < 0.0:          # pushing (or NaN: a diverged state, reported by the loops)
+            for i in range(NR):
+                s[i] = end[i]
+            return normal
+        lift_off(s, p, poly)          # the plate would have to pull: the ball flies from here
+    _flight_span(s, vx, vy, fx, fy, h, dry, p, poly)
+    return 0.0
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def lift_off(s, p, poly):
+    """Rolling -> flight, continuously: same position and speeds, gap 0 and not closing, the spin the
+    rolling ball had (``eom.ball_spin``)."""
+    t, ua, ub = _kinematics(s, p, poly)
+    sx, sy, sz = eom.ball_spin(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[1], s[3], ua, ub, p)
+    s[S_GAP], s[S_GAP_RATE] = 0.0, 0.0
+    s[S_SPIN], s[S_SPIN + 1], s[S_SPIN + 2] = sx, sy, sz
+    s[S_AIR] = 1.0
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def land(s, p, poly):
+    """The impact of a landing (``models.contact``): plastic compression to rolling
+    (``eom.landing_speeds``), then Newton's restitution as a normal impulse of the flight model when
+    the bounce would leave faster than ``REST_SPEED``. ``s`` at the touch (gap 0), updated in place."""
+    t, ua, ub = _kinematics(s, p, poly)
+    arrive = -s[S_GAP_RATE]
+    wx, wy, bx, by, ua2, ub2 = eom.landing_speeds(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2],
+                                                  s[5], s[8], s[1], s[3], ua, ub, s[S_GAP_RATE], s[S_SPIN],
+                                                  s[S_SPIN + 1], s[S_SPIN + 2], p)
+    s[5], s[8], s[1], s[3] = wx, wy, bx, by
+    s[S_GAP], s[S_GAP_RATE] = 0.0, 0.0
+    s[S_AIR] = 0.0
+    leave = p.restitution * arrive
+    if leave > REST_SPEED:
+        sx, sy, sz = eom.ball_spin(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], bx, by, ua2, ub2, p)
+        r = eom.flight_impulse_response(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2],
+                                        p.ball_height, p)
+        lam = leave / r[4]
+        s[5], s[8], s[1], s[3] = wx + lam * r[0], wy + lam * r[1], bx + lam * r[2], by + lam * r[3]
+        s[S_GAP_RATE] = leave
+        s[S_SPIN], s[S_SPIN + 1], s[S_SPIN + 2] = sx, sy, sz
+        s[S_AIR] = 1.0
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _flight_tuple(s):
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11])
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def _flight_span(s, vx, vy, fx, fy, h, dry, p, poly):
+    """``h`` s of flight from ``s`` (in place); a touch-down inside it is found (regula falsi on the
+    gap over the fraction of the span, each trial the flight's own substep from the start), landed
+    (:func:`land`), and the rest of the span run in the phase the landing leaves."""
+    st = _flight_tuple(s)
+    end = _flight_substep(st, vx, vy, fx, fy, h, dry, p, poly)
+    if end[10] >= 0.0:
+        _put_flight(s, end)
+        return
+    lo, g_lo, hi, g_hi = 0.0, st[10], 1.0, end[10]
+    at = end
+    for _ in range(4):
+        tau = lo + (hi - lo) * g_lo / (g_lo - g_hi)
+        at = _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly)
+        if at[10] >= 0.0:
+            lo, g_lo = tau, at[10]
+        else:
+            hi, g_hi = tau, at[10]
+    tau = lo + (hi - lo) * g_lo / (g_lo - g_hi)
+    at = _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly)
+    _put_flight(s, at)
+    land(s, p, poly)
+    rest = (1.0 - tau) * h
+    if rest <= 0.0:
+        return
+    if s[S_AIR] == 0.0:
+        st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+        fin, _ = _substep(NONLINEAR, st, vx, vy, fx, fy, rest, dry, p, poly, False)
+        for i in range(NR):
+            s[i] = fin[i]
+    else:
+        fin = _flight_substep(_flight_tuple(s), vx, vy, fx, fy, rest, dry, p, poly)
+        _put_flight(s, fin)
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _put_flight(s, st):
+    for i in range(12):
+        s[i] = st[i]
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def flight_derivatives(s, vx, vy, fx, fy, dry_x, dry_y, p, poly=False):
+    """ds/dt (12 rows: the rolling ten, then gap and gap rate) of the flight phase, and the mobility
+    ∂u̇/∂τ (``eom.flight_accelerations_and_mobility``)."""
+    t, ua, ub = _kinematics(s, p, poly)
+    tx, ty = _motor_torques(s, p)
+    a, w = eom.flight_accelerations_and_mobility(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2],
+                                                 p.ball_height + s[10], s[5], s[8], s[1], s[3], s[11], ua, ub,
+                                                 fx, fy, tx + dry_x, ty + dry_y, p)
+    dix = (vx - p.resistance * s[6] - p.back_emf_constant * s[5]) * p.inv_inductance
+    diy = (vy - p.resistance * s[9] - p.back_emf_constant * s[8]) * p.inv_inductance
+    return (s[1], a[2], s[3], a[3], s[5], a[0], dix, s[8], a[1], diy, s[11], a[4]), w
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _axpy12(a, c, b):
+    """a + c·b for 12-tuples."""
+    return (a[0] + c * b[0], a[1] + c * b[1], a[2] + c * b[2], a[3] + c * b[3], a[4] + c * b[4],
+            a[5] + c * b[5], a[6] + c * b[6], a[7] + c * b[7], a[8] + c * b[8], a[9] + c * b[9],
+            a[10] + c * b[10], a[11] + c * b[11])
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def _flight_substep(st, vx, vy, fx, fy, h, dry, p, poly):
+    """One RK4 substep of the flight phase (12-tuple ``st``), then the dry friction's correction as in
+    the rolling phase (``_substep``) with the flight model's mobility."""
+    k1, w = flight_derivatives(st, vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k2, _ = flight_derivatives(_axpy12(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k3, _ = flight_derivatives(_axpy12(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k4, _ = flight_derivatives(_axpy12(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    free = _axpy12(_axpy12(_axpy12(_axpy12(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+    if not dry:
+        return free
+    lim = p.friction_torque
+    f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
+    dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
+    dv_x, dv_y = h * (w[4] * f1 + w[5] * f2), h * (w[6] * f1 + w[7] * f2)
+    dv_z = h * (w[8] * f1 + w[9] * f2)
+    hh = 0.5 * h
+    th_x, w_x = free[4] + hh * dw_x, free[5] + dw_x
+    th_y, w_y = free[7] + hh * dw_y, free[8] + dw_y
+    stuck = lim * (1.0 - 1e-12)
+    if abs(f1) < stuck:
+        w_x = 0.0
+        if st[5] == 0.0:
+            th_x = st[4]
+    if abs(f2) < stuck:
+        w_y = 0.0
+        if st[8] == 0.0:
+            th_y = st[7]
+    return (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y, th_x, w_x, free[6],
+            th_y, w_y, free[9], free[10] + hh * dv_z, free[11] + dv_z)
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -176,10 +344,11 @@ def platform_angles(kind, s, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def measure_state(x, y, th_x, th_y, p, poly=False):
-    """The nonlinear plant's sensor reading (x, y), m, for the ball at (x, y) on the plate and the motors
-    at θ: plate coordinates, or (``p.sensor_world``) the joint-to-ball vector resolved in world axes,
-    which is what a Simscape Transform Sensor reports by default. ``poly``: see ``_kinematics``."""
+def measure_state(x, y, th_x, th_y, gap, p, poly=False):
+    """The nonlinear plant's sensor reading (x, y), m, for the ball at (x, y) on the plate, ``gap`` above
+    touching it, and the motors at θ: plate coordinates, or (``p.sensor_world``) the joint-to-ball
+    vector resolved in world axes, which is what a Simscape Transform Sensor reports by default.
+    ``poly``: see ``_kinematics``."""
     if p.sensor_world == 0.0:
         return x, y
     if poly:
@@ -188,6 +357,8 @@ def measure_state(x, y, th_x, th_y, p, poly=False):
     else:
         stx, ctx, sty, cty = math.sin(th_x), math.cos(th_x), math.sin(th_y), math.cos(th_y)
     sal, cal, sbe, cbe = eom.platform_trig(stx, ctx, sty, cty, p)
+    if gap != 0.0:
+        return eom.flight_ball_world(x, y, p.ball_height + gap, sal, cal, sbe, cbe, p)
     return eom.ball_world(x, y, sal, cal, sbe, cbe, p)
 
 
@@ -197,7 +368,7 @@ def measure(kind, s, p):
     reads the plate coordinates)."""
     if kind == LINEAR:
         return s[0], s[2]
-    return measure_state(s[0], s[2], s[4], s[7], p)
+    return measure_state(s[0], s[2], s[4], s[7], s[S_GAP], p)
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -223,9 +394,16 @@ def on_plate_at(x, y, th_x, th_y, half_side):
 
 @nb.njit(cache=True)
 def mechanical_energy(s, p):
-    """Kinetic plus potential energy of the mechanism (``models.eom.energy``), J."""
+    """Kinetic plus potential energy of the mechanism and the ball (``models.eom.energy``; in flight
+    ``eom.flight_energy`` plus the ball's spin energy), J."""
     t, ua, ub = _kinematics(s, p)
-    return eom.energy(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3], ua, ub, p)
+    if s[S_AIR] == 0.0:
+        return eom.energy(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3],
+                          ua, ub, p)
+    spin2 = s[S_SPIN] ** 2 + s[S_SPIN + 1] ** 2 + s[S_SPIN + 2] ** 2
+    return (eom.flight_energy(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], p.ball_height + s[S_GAP],
+                              s[5], s[8], s[1], s[3], s[S_GAP_RATE], ua, ub, p)
+            + 0.5 * p.ball_spin_inertia * spin2)
 
 
 # --- the Python objects ---------------------------------------------------------------------------
@@ -250,12 +428,16 @@ class CompiledPlant:
         return self.name
 
     def reset(self, state: dict | None = None):
-        """Start from rest; ``state`` may set ``x``, ``y`` (m, plate axes), ``theta_x``, ``theta_y`` (rad)."""
+        """Start from rest; ``state`` may set ``x``, ``y`` (m, plate axes), ``theta_x``, ``theta_y`` (rad),
+        and ``gap`` (m: the ball held that high above the plate, let go at rest; nonlinear plant)."""
         self.state[:] = 0.0
         self.t = 0.0
         for key, idx in (("x", 0), ("y", 2), ("theta_x", 4), ("theta_y", 7)):
             if state and key in state:
                 self.state[idx] = float(state[key])
+        if state and float(state.get("gap", 0.0)) > 0.0 and self.kind_code == NONLINEAR:
+            self.state[S_GAP] = float(state["gap"])
+            self.state[S_AIR] = 1.0
         return self.measure()
 
     def n_sub(self, dt: float) -> int:
@@ -276,6 +458,10 @@ class CompiledPlant:
     def platform_angles(self) -> tuple[float, float]:
         a, b = platform_angles(self.kind_code, self.state, self.record)
         return float(a), float(b)
+
+    def gap(self) -> float:
+        """The ball's height above touching the plate, along its normal, m (0 while it rolls)."""
+        return float(self.state[S_GAP])
 
     def plate_position(self) -> tuple[float, float]:
         return float(self.state[0]), float(self.state[2])

@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numba as nb
+import numpy as np
 
 from ..models.constants import PLANT_DTYPE
 from . import compiled as pc
@@ -26,8 +27,9 @@ from . import compiled as pc
 LANES = 32  # four AVX-512 registers of float64 per vector step; a block of 32 runs in lockstep
 #: rows of a block: the state (``compiled`` order), the held inputs, what the sensor measures
 ROWS = ("x", "vx", "y", "vy", "theta_x", "omega_x", "i_x", "theta_y", "omega_y", "i_y",
-        "volt_x", "volt_y", "push_x", "push_y", "meas_x", "meas_y")
-R_VOLT, R_PUSH, R_MEAS = 10, 12, 14
+        "gap", "gap_rate", "spin_x", "spin_y", "spin_z", "airborne",
+        "volt_x", "volt_y", "push_x", "push_y", "meas_x", "meas_y", "normal")
+R_VOLT, R_PUSH, R_MEAS, R_NORMAL = 16, 18, 20, 22
 NROWS = len(ROWS)
 NPARAMS = len(PLANT_DTYPE.names)
 # No reassociation here: the reduction in trig.sincos relies on the order of its subtractions.
@@ -56,10 +58,42 @@ def pack_params(P, lane, rec):
         P[i * LANES + lane] = v
 
 
+@nb.njit(cache=True)
+def substep(X, E, P, h, dry):
+    """Every lane of block ``X`` one substep of ``h`` s forward, with its held inputs and, with ``dry``,
+    the motors' dry friction. ``E``: a scratch block of :data:`NROWS` rows.
+
+    Every lane takes the rolling step in lockstep (:func:`_rolling`, SIMD); the lanes whose ball is in
+    flight or lifts off (negative normal force at the start) are then stepped one by one by the
+    one-run kernel's ``compiled.hybrid_substep``, from the state they started with."""
+    _rolling(X, E, P, h, dry)
+    _phases(X, E, P, h, dry)
+
+
 @nb.njit(cache=True, fastmath=LANE_FAST, error_model="numpy")
-def substep(X, P, h, dry):
-    """Every lane of block ``X`` one RK4 substep of ``h`` s forward, with its held inputs and, with
-    ``dry``, the motors' dry friction (``compiled._substep``, the same function)."""
+def _phases(X, E, P, h, dry):
+    """Take the rolling end states ``E`` where they hold; step the others with their phase changes."""
+    L = LANES
+    s = np.empty(pc.NS)
+    for l in range(X.shape[0] // NROWS):
+        if X[pc.S_AIR * L + l] == 0.0 and not E[R_NORMAL * L + l] < 0.0:
+            for i in range(pc.NR):
+                X[i * L + l] = E[i * L + l]
+            X[R_NORMAL * L + l] = E[R_NORMAL * L + l]
+            continue
+        p = lane_params(P, l)
+        for i in range(pc.NS):
+            s[i] = X[i * L + l]
+        X[R_NORMAL * L + l] = pc.hybrid_substep(s, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
+                                                X[(R_PUSH + 1) * L + l], h, dry, p, True)
+        for i in range(pc.NS):
+            X[i * L + l] = s[i]
+
+
+@nb.njit(cache=True, fastmath=LANE_FAST, error_model="numpy")
+def _rolling(X, E, P, h, dry):
+    """Every lane's rolling RK4 substep (``compiled._substep``, the same function) into ``E``, with the
+    normal force at its start in row ``normal``; ``X`` is left as it is."""
     L = LANES
     # the bound read from the array, not the constant: with a constant trip count LLVM's cost model
     # declines to vectorise (measured: 790 against 250 ns a lane-substep)
@@ -67,9 +101,10 @@ def substep(X, P, h, dry):
         p = lane_params(P, l)
         st = (X[0 * L + l], X[1 * L + l], X[2 * L + l], X[3 * L + l], X[4 * L + l],
               X[5 * L + l], X[6 * L + l], X[7 * L + l], X[8 * L + l], X[9 * L + l])
-        end, _ = pc._substep(pc.NONLINEAR, st, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
-                             X[(R_PUSH + 1) * L + l], h, dry, p, True, False)
-        X[0 * L + l] = end[0]
+        end, fn = pc._substep(pc.NONLINEAR, st, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
+                              X[(R_PUSH + 1) * L + l], h, dry, p, True, True)
+        E[R_NORMAL * L + l] = fn
+        E[0 * L + l] = end[0]
         X[1 * L + l] = end[1]
         X[2 * L + l] = end[2]
         X[3 * L + l] = end[3]
@@ -87,6 +122,7 @@ def measure(X, P):
     L = LANES
     for l in range(X.shape[0] // NROWS):
         p = lane_params(P, l)
-        x, y = pc.measure_state(X[0 * L + l], X[2 * L + l], X[4 * L + l], X[7 * L + l], p, True)
+        x, y = pc.measure_state(X[0 * L + l], X[2 * L + l], X[4 * L + l], X[7 * L + l], X[pc.S_GAP * L + l], p,
+                                True)
         X[R_MEAS * L + l] = x
         X[(R_MEAS + 1) * L + l] = y

@@ -36,6 +36,7 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering on machines 
 import mujoco  # noqa: E402
 
 from ..errors import InputError  # noqa: E402
+from ..models.contact import mujoco_solref  # noqa: E402
 from ..params import Params, default_params  # noqa: E402
 from .base import Measurement  # noqa: E402
 
@@ -71,6 +72,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     eq = f'solref="{tc} 1" solimp="{RIGID_IMP}"' if rigid_joints else EQUALITY_MUJOCO_DEFAULT
     friction = f'solreffriction="{tc} 1" solimpfriction="{RIGID_IMP}"'
     p = p or default_params()
+    contact_ref = mujoco_solref(p.contact.restitution, timestep)   # models.contact: one law in both plants
     pl, lk, b, m = p.platform, p.linkage, p.ball, p.motor
     big_l, d, l, t = pl.lever_arm, lk.driving_link, lk.coupler, pl.thickness
     half = pl.side / 2
@@ -128,7 +130,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
       <body name="platform">
         <joint name="tilt_y" type="hinge" axis="1 0 0" damping="1e-6"/>
         <geom name="plate" type="box" pos="0 0 {top - t / 2}" size="{half} {half} {t / 2}" mass="{pl.mass}" material="glass"
-              friction="{c['friction']}" solref="{tc} 1" solimp="{c['solimp']}" condim="{c['condim']}"/>
+              friction="{c['friction']}" solref="{contact_ref}" solimp="{c['solimp']}" condim="{c['condim']}"/>
         <site name="ref" pos="0 0 {top + 0.0002}" type="cylinder" size="0.012 0.0002" rgba="1 0.2 0.2 0.8"/>
         <site name="attach_x" pos="{big_l} 0 0" size="0.002"/>
         <site name="attach_y" pos="0 {big_l} 0" size="0.002"/>
@@ -140,7 +142,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
       <freejoint name="ball_free"/>
       <inertial pos="0 0 0" mass="{b.mass}" diaginertia="{i_ball} {i_ball} {i_ball}"/>
       <geom name="ball_geom" type="sphere" size="{b.radius}" mass="{b.mass}" rgba="0.8 0.8 0.85 1"
-            friction="{c['friction']}" solref="{tc} 1" solimp="{c['solimp']}" condim="{c['condim']}"/>
+            friction="{c['friction']}" solref="{contact_ref}" solimp="{c['solimp']}" condim="{c['condim']}"/>
     </body>
   </worldbody>
   <equality>
@@ -202,12 +204,12 @@ class MultibodyPlant:
         self._world = self.params.sensor.frame == "world"
         h = self.model.opt.timestep
         decay = math.exp(-self._r * h / self._la)
-        # [R, L_a, K_t, K_b, half side, world sensor?, current decay over a step, mean-current factor]
         # [R, L_a, K_t, K_b, half side, world sensor?, current decay over a step, mean-current factor,
-        #  ball mass, gravity]
+        #  ball mass, gravity, the ball centre's height over the tilt axes when it touches]
         self._mb = np.array([self._r, self._la, self._kt, self._kb, self.params.platform.side / 2,
                              1.0 if self._world else 0.0, decay, (1.0 - decay) * self._la / (self._r * h),
-                             self.params.ball.mass, self.params.environment.gravity])
+                             self.params.ball.mass, self.params.environment.gravity,
+                             self.params.platform.pivot_depth + self.params.ball.radius])
         ball_dof = int(mj.jnt_dofadr[jid("ball_free")])
         # [ball body, platform body, qpos of motor x, motor y, tilt x, tilt y, dof of motor x, motor y, ball dof]
         self._idx = np.array([self.ids.ball_body, self.ids.platform, *self._qadr, *self._vadr, ball_dof],
@@ -324,6 +326,12 @@ class MultibodyPlant:
         x, y = self.plate_position()
         return abs(x) <= half and abs(y) <= half
 
+    def gap(self) -> float:
+        """The ball centre's height in the platform's axes less its height when touching, m (MuJoCo's
+        contact is soft: a little below 0 while it touches; positive in flight)."""
+        d = self.data
+        return float(gap_state(self._mb, self._idx, d.xpos, d.xmat))
+
     def normal_force(self, volts=None, force=None, dt: float = 0.0) -> float:
         """The contact's normal force on the ball (N), from the ball's last acceleration."""
         return float(normal_force_state(self._mb, self._idx, self.data.qacc, self.data.xmat))
@@ -397,6 +405,16 @@ def normal_force_state(mb, idx, qacc, xmat):
     pl, dof = idx[1], idx[8]
     m, g = mb[8], mb[9]
     return m * (qacc[dof] * xmat[pl, 2] + qacc[dof + 1] * xmat[pl, 5] + (qacc[dof + 2] + g) * xmat[pl, 8])
+
+
+@nb.njit(cache=True)
+def gap_state(mb, idx, xpos, xmat):
+    """The ball's gap to the plate along the plate's normal, m (``MultibodyPlant.gap``)."""
+    b, pl = idx[0], idx[1]
+    rx = xpos[b, 0] - xpos[pl, 0]
+    ry = xpos[b, 1] - xpos[pl, 1]
+    rz = xpos[b, 2] - xpos[pl, 2]
+    return xmat[pl, 2] * rx + xmat[pl, 5] * ry + xmat[pl, 8] * rz - mb[10]
 
 
 @nb.njit(cache=True)

@@ -9,7 +9,9 @@
 
 Record columns (:data:`COLUMNS`), SI: t, x, y (as the sensor reports them), x_ref, y_ref, theta_x,
 theta_y, alpha_x (the joint's α, tilted by the x motor), alpha_y (β), volt_x, volt_y, force_x, force_y
-(the push, plate axes), normal_force (the plate's normal force on the ball, N).
+(the push, plate axes), normal_force (the plate's normal force on the ball, N; 0 in flight), gap (the
+ball's height above touching the plate, m: 0 while it rolls on the compiled plant, a little below 0
+in MuJoCo's soft contact, positive in flight).
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from ..plants import compiled as pc
 from ..plants import lanes
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
-           "force_x", "force_y", "normal_force")
-UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N", "N")
+           "force_x", "force_y", "normal_force", "gap")
+UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N", "N", "m")
 FAST = pc.FAST
 # summary columns of run_batch
 CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
@@ -79,7 +81,7 @@ def control(k, cs, c, xm, ym, thx, thy, xr, yr):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _record(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn):
+def _record(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn, gap):
     rec[row, 0] = t
     rec[row, 1] = xm
     rec[row, 2] = ym
@@ -94,6 +96,7 @@ def _record(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn):
     rec[row, 11] = fx
     rec[row, 12] = fy
     rec[row, 13] = fn
+    rec[row, 14] = gap
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -113,7 +116,7 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, rec
         recording = k % record_every == 0 and row < rec.shape[0]
         if recording:
             al, be = pc.platform_angles(kind, s, p)
-            _record(rec, row, t, xm, ym, xr, yr, s[4], s[7], al, be, vx, vy, fx, fy, math.nan)
+            _record(rec, row, t, xm, ym, xr, yr, s[4], s[7], al, be, vx, vy, fx, fy, math.nan, s[pc.S_GAP])
             row += 1
         if not pc.on_plate(s, p):
             return row, k
@@ -248,6 +251,7 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
     L = lanes.LANES
     for b in nb.prange((n + L - 1) // L):
         X = np.zeros(lanes.NROWS * L)
+        E = np.zeros(lanes.NROWS * L)
         P = np.zeros(lanes.NPARAMS * L)
         cs = np.zeros((L, CS_SHAPE[0], CS_SHAPE[1]))
         acc = np.empty((L, NACC))
@@ -296,7 +300,7 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
             if not running or k == n_steps:
                 break
             for _ in range(n_sub):
-                lanes.substep(X, P, h, dry)
+                lanes.substep(X, E, P, h, dry)
             lanes.measure(X, P)
         for l in range(L):
             j = b * L + l

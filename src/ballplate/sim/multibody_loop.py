@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 
 from ..control import law
-from ..plants.multibody import actuate, measure_state, normal_force_state
+from ..plants.multibody import actuate, gap_state, measure_state, normal_force_state
 from .loop import COLUMNS, _record, sample
 
 
@@ -23,7 +23,7 @@ def _multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qac
     t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes)
     if k % record_every == 0:
         _record(rec, k // record_every, t, xm, ym, xr, yr, thx, thy, qpos[idx[4]], qpos[idx[5]], vx, vy, fx, fy,
-                normal_force_state(mb, idx, qacc, xmat))
+                normal_force_state(mb, idx, qacc, xmat), gap_state(mb, idx, xpos, xmat))
     io[0], io[1], io[2], io[3] = xr, yr, px, py
     if not (abs(px) <= mb[4] and abs(py) <= mb[4]):
         return True

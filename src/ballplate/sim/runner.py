@@ -179,7 +179,7 @@ def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, reco
         if k % record_every == 0:
             ax, ay = plant_obj.platform_angles()
             fn = plant_obj.normal_force((vx, vy), (fx, fy), ts)
-            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, vx, vy, fx, fy, fn))
+            rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, vx, vy, fx, fy, fn, plant_obj.gap()))
         if not plant_obj.ball_on_plate():
             fell_at, fell_pos = t, plant_obj.plate_position()
             break
