@@ -197,24 +197,25 @@ def test_the_unablated_lambdified_model_passes(multibody_open_loop, truth):
 
 
 # --- closed loop: nonlinear against multibody on the paper's tests ---------------------------------
-def _contact_end(res):
-    # "no force" within the contact solver's noise: once the ball lifts, MuJoCo's contact force is
-    # ±1e-12 N, and which sample first shows -0.0 rather than +1e-15 is rounding, not physics
-    lost = np.flatnonzero(res.col("normal_force") <= 1e-3 * P.ball.mass * P.environment.gravity)
-    return res.t[lost[0]] if len(lost) else math.inf
+def _hops(res):
+    from ballplate.sim.metrics import hops
+    return hops(res.t, res.col("gap"))
 
 
 @pytest.mark.parametrize("name", [f"test{i}" for i in range(1, 7)])
 def test_plants_agree_without_friction(name):
+    # whole runs, hops and landings included (models.contact): the ball's flight is modelled in both
     sc = load_scenario(name)
     a = simulate(sc, plant="nonlinear", params=P0)
     b = simulate(sc, plant="multibody", params=P0)
-    # the rolling model holds while the ball touches the plate; both plants must say when it stops
-    t_a, t_b = _contact_end(a), _contact_end(b)
-    assert (math.isinf(t_a) and math.isinf(t_b)) or abs(t_a - t_b) < 0.01
-    n = min(len(a.t), len(b.t), int(np.searchsorted(a.t, t_a)))
-    dev = max(np.max(np.abs(a.col(c)[:n] - b.col(c)[:n])) for c in ("x", "y"))
-    assert dev < 0.5e-3
+    assert a.fell_at is None and b.fell_at is None and len(a.t) == len(b.t)
+    ha, hb = _hops(a), _hops(b)
+    assert len(ha) == len(hb)
+    for x, y in zip(ha, hb):
+        assert x["t_s"] == pytest.approx(y["t_s"], abs=0.005)
+    dev = max(np.max(np.abs(a.col(c) - b.col(c))) for c in ("x", "y"))
+    # test 3's ball is thrown 67 mm high (its last push): 2 mm there, 0.5 mm elsewhere
+    assert dev < (2e-3 if name == "test3" else 0.5e-3)
 
 
 @pytest.mark.parametrize("name", ["test1", "test2", "test4", "test6"])
@@ -232,11 +233,10 @@ def test_plants_agree_with_friction(name):
             assert sa == pytest.approx(sb, rel=0.05)
         ra, rb = ma["axes"][ax]["motor_ripple_deg"], mb["axes"][ax]["motor_ripple_deg"]
         assert ra == pytest.approx(rb, rel=0.2, abs=0.01)
-    # the pushes' peaks, while the ball still touches the plate
-    lost = ma["contact"]["lost_at_s"] or math.inf
-    for da, db in zip(ma["disturbances"], mb["disturbances"]):
-        if da["t_s"] + 0.5 < lost:
-            assert da["peak_deviation_mm"] == pytest.approx(db["peak_deviation_mm"], rel=0.1)
+    # the pushes' peaks, hops and all
+    assert ma["ball_on_plate"] and mb["ball_on_plate"] and ma["hops"] == mb["hops"]
+    for da, db in zip(ma["disturbances"], mb["disturbances"], strict=True):
+        assert da["peak_deviation_mm"] == pytest.approx(db["peak_deviation_mm"], rel=0.1)
 
 
 @pytest.mark.parametrize("name", ["test1", "test4"])

@@ -149,13 +149,14 @@ def test_tests_1_to_3(name, plant):
         assert 0.8 * push_alone < d["peak_deviation_mm"] < 2.0 * push_alone
 
 
-def test_test3_the_ball_leaves_the_surface():
-    # the limiting case: a push makes the plate drop away faster than the ball falls (both plants say
-    # so at the same instant); the rolling model (nonlinear plant) ends there, MuJoCo models the bounce
+def test_test3_the_ball_hops_and_is_kept():
+    # the limiting case: a push makes the plate drop away faster than the ball falls; the ball flies
+    # and lands (models.contact) in both plants, which the paper's Simscape model keeps too (Fig. 31)
     a, b = _metrics("test3"), _metrics("test3", plant="multibody")
-    assert a["contact"]["lost_at_s"] is not None and b["contact"]["lost_at_s"] is not None
-    assert a["contact"]["lost_at_s"] == pytest.approx(b["contact"]["lost_at_s"], abs=0.02)
-    assert a["contact"]["min_normal_force_n"] < 0.0
+    assert a["ball_on_plate"] and b["ball_on_plate"]
+    assert a["hops"] >= 1 and b["hops"] >= 1
+    assert a["hop_list"][0]["t_s"] == pytest.approx(b["hop_list"][0]["t_s"], abs=0.005)
+    assert a["contact"]["min_normal_force_n"] >= 0.0          # a contact never pulls
 
 
 def test_test4_no_overshoot():
@@ -347,9 +348,18 @@ def test_lockstep_batch_equals_one_run_at_a_time():
     a = batch_simulate(sc, gains, param_sets=sets, duration=12.0, lockstep=True)
     b = batch_simulate(sc, gains, param_sets=sets, duration=12.0, lockstep=False)
     assert np.isfinite(a[4, 6]) and np.isnan(np.delete(a[:, 6], 4)).all()
-    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
-    # positions and times to rounding (the settling times are sample instants: equal)
-    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True)
+    # a ball that never leaves the surface: positions and times to rounding (the settling times are
+    # sample instants: equal). One that does (the touch noise makes the paper's motors slam, and its
+    # ball chatters on the plate: ~0.1 s of micro-flights in 12 s) is decided by the sign of a normal
+    # force near 0 at each contact, which rounding can flip: the same outcome, and positions within the
+    # friction limit cycle the paper's controller hunts in (~1 mm peak to peak: its phase is what differs)
+    rolled = (a[:, loop_col("lift_offs")] == 0) & (b[:, loop_col("lift_offs")] == 0)
+    assert rolled.sum() >= n // 2
+    np.testing.assert_array_equal(np.isnan(a[rolled]), np.isnan(b[rolled]))
+    np.testing.assert_allclose(a[rolled], b[rolled], rtol=0, atol=1e-9, equal_nan=True)
+    np.testing.assert_array_equal(np.isnan(a[:, 6]), np.isnan(b[:, 6]))
+    pos = [loop_col(c) for c in ("x_window", "y_window", "peak_x", "peak_y")]
+    np.testing.assert_allclose(a[~rolled][:, pos], b[~rolled][:, pos], rtol=0, atol=1.5e-3)
 
 
 @pytest.mark.parametrize("name", ["test1", "test3"])
@@ -377,8 +387,15 @@ def test_lockstep_trajectories_equal_the_fused_loop(name):
     for i, (c, q) in enumerate(zip(names, sets)):
         res = simulate(replace(sc, duration=20.0), plant="nonlinear", params=q, controller=c)
         m = min(len(res.t), n_steps + 1)
-        dev = np.nanmax(np.abs(traj[i, :m] - np.c_[res.col("x"), res.col("y")][:m]))
-        assert dev <= 1e-9, (c, dev)
+        err = np.max(np.abs(traj[i, :m] - np.c_[res.col("x"), res.col("y")][:m]), axis=1)
+        off = np.flatnonzero(res.col("gap")[:m] > 0.0)
+        k = off[0] if len(off) else m                  # the first sample the ball is off the surface
+        # rolling, the two kernels are one arithmetic to rounding; a lift-off and a landing are decided
+        # on the sign of a force, and from the first one on, a rounding apart grows as in any hybrid
+        # system (measured: 1.5e-6 m at most over the rest of these runs)
+        print(name, c, f"rolling {np.nanmax(err[:k]):.1e} m, whole run {np.nanmax(err):.1e} m, first off {k}")
+        assert np.nanmax(err[:k]) <= 1e-9, (c, err[:k].max())
+        assert np.nanmax(err) <= 1e-5, (c, np.nanmax(err))
         assert np.isnan(traj[i, m:]).all()             # a lane is recorded while its ball is on the plate
 
 
@@ -397,3 +414,29 @@ def test_vectorisable_sincos_is_libm_to_two_ulp():
     s, c = both(x)
     assert np.max(np.abs(s - np.sin(x)) / np.spacing(np.maximum(np.abs(np.sin(x)), 1e-300))) <= 2.0
     assert np.max(np.abs(c - np.cos(x)) / np.spacing(np.abs(np.cos(x)))) <= 2.0
+
+
+def test_lockstep_batch_flies_and_lands_as_one_run_at_a_time():
+    # pushes doubled: the balls hop (some lanes fly while the rest of their block rolls), and the
+    # summaries, hops included, are the one-run kernel's to rounding, and the single runs' counts
+    from ballplate.plants.lanes import LANES
+    from ballplate.sim.runner import batch_simulate
+    from ballplate.validate import scaled_pushes
+    sc = scaled_pushes(load_scenario("test1"), 2.0)
+    n = LANES + 3
+    sets = [q.with_overrides({"sensor": {"touch_noise": 0.0}}) for q in _mixed_sets(n)]
+    a = batch_simulate(sc, param_sets=sets, duration=20.0, lockstep=True)
+    b = batch_simulate(sc, param_sets=sets, duration=20.0, lockstep=False)
+    hops = a[:, loop_col("hops")]
+    assert (hops > 0).sum() >= n // 2
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True)   # no touch noise: no chatter
+    for i in (0, 1, 5):
+        m = simulate(sc, params=sets[i], duration=20.0).metrics()
+        assert m["hops"] == hops[i]
+        assert m["max_hop_height_mm"] == pytest.approx(a[i, loop_col("max_hop_height")] * 1e3, rel=1e-9)
+        assert m["airtime_s"] == pytest.approx(a[i, loop_col("airtime")], abs=1e-9)
+
+
+def loop_col(name):
+    from ballplate.sim import loop
+    return loop.SUMMARY.index(name)

@@ -193,8 +193,10 @@ def _simulation_options(args, sc):
 
 
 def _print_metrics(m: dict) -> None:
+    kept = "kept on the plate" if m["ball_on_plate"] else "lost"
+    hopped = f", {m['hops']} hop{'s' if m['hops'] != 1 else ''}" if m.get("hops") else ""
     print(f"{m['scenario']} on the {m['plant']} plant, {m.get('controller', 'paper')} controller: {m['stability']}; "
-          f"ball on plate: {m['ball_on_plate']}")
+          f"ball {kept}{hopped}")
     if "left_plate" in m:
         lp = m["left_plate"]
         print(f"  ball left the plate at t = {lp['t_s']:.3f} s at ({lp['x_mm']:.1f}, {lp['y_mm']:.1f}) mm")
@@ -214,8 +216,12 @@ def _print_metrics(m: dict) -> None:
            if a.get("motor_ripple_deg") is not None]
     if rip:
         print(f"  ripple before the first push (motor / ball, peak to peak): {', '.join(rip)}")
-    if m.get("contact", {}).get("lost_at_s") is not None:
-        print(f"  the ball left the plate's surface at t = {m['contact']['lost_at_s']:.3f} s (normal force below zero)")
+    for h in m.get("hop_list", []):
+        print(f"  hop at t = {h['t_s']:.3f} s: {h['height_mm']:.2f} mm high, {h['airtime_s'] * 1e3:.0f} ms in the air "
+              "(the ball left the surface and landed)")
+    if m.get("contact", {}).get("lost_at_s") is not None and not m.get("hop_list"):
+        print(f"  the plate's push on the ball fell to zero at t = {m['contact']['lost_at_s']:.3f} s "
+              "(it touched again before it rose 0.01 mm)")
     if "diverged" in m:
         print(f"  diverged at t = {m['diverged']['t_s']:.3f} s: {m['diverged']['why']}")
 

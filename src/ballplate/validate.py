@@ -112,46 +112,57 @@ def strip_series(d: dict) -> dict:
 
 
 # --- the two plants against each other ------------------------------------------------------------
-def _contact_lost_at(res) -> float | None:
-    lost = np.flatnonzero(res.col("normal_force") <= 0.0)
-    return float(res.t[lost[0]]) if len(lost) else None
+#: the harder pushes of the agreement: tests 1-3 with every push scaled (the ball hops, or is thrown)
+PUSH_SCALES = (2.0, 3.0)
 
 
-def plant_agreement(p: Params | None = None, *, tests=None, duration: float | None = None) -> dict:
+def scaled_pushes(sc, factor: float):
+    """Scenario ``sc`` with every push ``factor`` times as strong, named ``test1 x2`` and so on."""
+    from dataclasses import replace
+    return replace(sc, name=f"{sc.name} x{factor:g}",
+                   pushes=tuple(replace(q, fx=q.fx * factor, fy=q.fy * factor) for q in sc.pushes))
+
+
+def plant_agreement(p: Params | None = None, *, tests=None, duration: float | None = None,
+                    push_scales=PUSH_SCALES, pushed_tests=("test1", "test2", "test3")) -> dict:
     """The nonlinear plant (``models.derivation``) against the multibody plant (MuJoCo) on the paper's
-    tests, closed loop: without motor friction (the trajectories must coincide) and with the
-    datasheet's friction (settling times and the friction limit cycle must agree).
+    tests, closed loop, over the whole run, hops included: without motor friction (the trajectories
+    must coincide) and with the datasheet's friction (settling times and the friction limit cycle
+    must agree); and ``pushed_tests`` with their pushes scaled by ``push_scales`` (``test1 x2``...).
 
-    Per test and case: the largest |Δx|, |Δy| over the whole run and up to the moment the ball first
-    loses contact with the plate (where the rolling model, and the paper's assumption that the ball
-    always touches the platform, ends), that moment in both plants, settling times and motor ripple.
+    Per run and case: the largest |Δx|, |Δy| over the whole run (to the end of the shorter run, where
+    one plant lost the ball), whether each plant kept the ball, each plant's hops (count, highest, first
+    take-off), settling times and motor ripple.
     """
+    from .sim.metrics import hops
     from .sim.runner import simulate
     from .sim.scenario import load_scenario
     p = p or default_params()
     tests = tests or [f"test{i}" for i in range(1, 7)]
+    runs = [load_scenario(name) for name in tests]
+    runs += [scaled_pushes(load_scenario(name), k) for k in push_scales for name in pushed_tests]
     cases = {"no_friction": p.with_overrides({"motor": {"friction_torque": 0.0}}), "datasheet_friction": p}
     out = {}
     for case, q in cases.items():
         rows = {}
-        for name in tests:
-            sc = load_scenario(name)
+        for sc in runs:
             a = simulate(sc, plant="nonlinear", params=q, duration=duration)
             b = simulate(sc, plant="multibody", params=q, duration=duration)
             n = min(len(a.t), len(b.t))
             dev = np.maximum(np.abs(a.col("x")[:n] - b.col("x")[:n]), np.abs(a.col("y")[:n] - b.col("y")[:n]))
-            la, lb = _contact_lost_at(a), _contact_lost_at(b)
-            n_contact = n if la is None else int(np.searchsorted(a.t[:n], la))
             ma, mb = a.metrics(), b.metrics()
-            rows[name] = {
+            ha, hb = hops(a.t, a.col("gap")), hops(b.t, b.col("gap"))
+            rows[sc.name] = {
                 "max_deviation_mm": float(dev.max()) * 1e3,
-                "max_deviation_in_contact_mm": float(dev[:n_contact].max()) * 1e3 if n_contact else None,
-                "contact_lost_at_s": {"nonlinear": la, "multibody": lb},
+                "ball_on_plate": {"nonlinear": ma["ball_on_plate"], "multibody": mb["ball_on_plate"]},
+                "same_outcome": ma["ball_on_plate"] == mb["ball_on_plate"],
+                "hops": {"nonlinear": len(ha), "multibody": len(hb)},
+                "max_hop_height_mm": {"nonlinear": ma["max_hop_height_mm"], "multibody": mb["max_hop_height_mm"]},
+                "first_hop_s": {"nonlinear": ha[0]["t_s"] if ha else None, "multibody": hb[0]["t_s"] if hb else None},
                 "settling_time_s": {k: [m["axes"][ax]["settling_time_s"] for ax in ("x", "y")]
                                     for k, m in (("nonlinear", ma), ("multibody", mb))},
                 "motor_ripple_deg": {k: [m["axes"][ax]["motor_ripple_deg"] for ax in ("x", "y")]
                                      for k, m in (("nonlinear", ma), ("multibody", mb))},
-                "ball_on_plate": {"nonlinear": ma["ball_on_plate"], "multibody": mb["ball_on_plate"]},
                 "_series": {"t": a.t[:n], "deviation": dev},
             }
         out[case] = rows

@@ -249,17 +249,19 @@ def _flight_span(s, vx, vy, fx, fy, h, dry, p, poly):
         _put_flight(s, end)
         return
     lo, g_lo, hi, g_hi = 0.0, st[10], 1.0, end[10]
-    at = end
     for _ in range(4):
         tau = lo + (hi - lo) * g_lo / (g_lo - g_hi)
+        if tau <= 0.0:
+            break
         at = _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly)
         if at[10] >= 0.0:
             lo, g_lo = tau, at[10]
         else:
             hi, g_hi = tau, at[10]
     tau = lo + (hi - lo) * g_lo / (g_lo - g_hi)
-    at = _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly)
-    _put_flight(s, at)
+    if tau > 0.0:
+        _put_flight(s, _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly))
+    # else the gap closes at once (a lift-off whose first step of flight falls back): land where it is
     land(s, p, poly)
     rest = (1.0 - tau) * h
     if rest <= 0.0:

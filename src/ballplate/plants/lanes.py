@@ -64,10 +64,16 @@ def substep(X, E, P, h, dry):
     the motors' dry friction. ``E``: a scratch block of :data:`NROWS` rows.
 
     Every lane takes the rolling step in lockstep (:func:`_rolling`, SIMD); the lanes whose ball is in
-    flight or lifts off (negative normal force at the start) are then stepped one by one by the
-    one-run kernel's ``compiled.hybrid_substep``, from the state they started with."""
+    flight or may lift off (normal force at the start below :data:`NEAR_LIFT_OFF`) are then stepped one
+    by one by the one-run kernel's ``compiled.hybrid_substep``, from the state they started with."""
     _rolling(X, E, P, h, dry)
     _phases(X, E, P, h, dry)
+
+
+#: N: a lane whose normal force is below this is stepped by the one-run kernel's own code, libm's sines
+#: included, so that a lift-off is decided by the same arithmetic in both kernels (where the ball
+#: chatters on the plate, a sign decided on a rounding error would part the two runs)
+NEAR_LIFT_OFF = 1e-6
 
 
 @nb.njit(cache=True, fastmath=LANE_FAST, error_model="numpy")
@@ -76,7 +82,7 @@ def _phases(X, E, P, h, dry):
     L = LANES
     s = np.empty(pc.NS)
     for l in range(X.shape[0] // NROWS):
-        if X[pc.S_AIR * L + l] == 0.0 and not E[R_NORMAL * L + l] < 0.0:
+        if X[pc.S_AIR * L + l] == 0.0 and not E[R_NORMAL * L + l] < NEAR_LIFT_OFF:
             for i in range(pc.NR):
                 X[i * L + l] = E[i * L + l]
             X[R_NORMAL * L + l] = E[R_NORMAL * L + l]
@@ -85,7 +91,7 @@ def _phases(X, E, P, h, dry):
         for i in range(pc.NS):
             s[i] = X[i * L + l]
         X[R_NORMAL * L + l] = pc.hybrid_substep(s, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
-                                                X[(R_PUSH + 1) * L + l], h, dry, p, True)
+                                                X[(R_PUSH + 1) * L + l], h, dry, p, False)
         for i in range(pc.NS):
             X[i * L + l] = s[i]
 
@@ -105,15 +111,15 @@ def _rolling(X, E, P, h, dry):
                               X[(R_PUSH + 1) * L + l], h, dry, p, True, True)
         E[R_NORMAL * L + l] = fn
         E[0 * L + l] = end[0]
-        X[1 * L + l] = end[1]
-        X[2 * L + l] = end[2]
-        X[3 * L + l] = end[3]
-        X[4 * L + l] = end[4]
-        X[5 * L + l] = end[5]
-        X[6 * L + l] = end[6]
-        X[7 * L + l] = end[7]
-        X[8 * L + l] = end[8]
-        X[9 * L + l] = end[9]
+        E[1 * L + l] = end[1]
+        E[2 * L + l] = end[2]
+        E[3 * L + l] = end[3]
+        E[4 * L + l] = end[4]
+        E[5 * L + l] = end[5]
+        E[6 * L + l] = end[6]
+        E[7 * L + l] = end[7]
+        E[8 * L + l] = end[8]
+        E[9 * L + l] = end[9]
 
 
 @nb.njit(cache=True, fastmath=LANE_FAST, error_model="numpy")

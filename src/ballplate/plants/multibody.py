@@ -223,14 +223,16 @@ class MultibodyPlant:
 
     # --- plant interface ---------------------------------------------------------------------------
     def reset(self, state: dict | None = None) -> Measurement:
-        """Level platform, ball at rest on it; ``state`` may set ``x``, ``y`` (m, plate frame) and
-        ``theta_x``, ``theta_y`` (rad: the linkage is assembled at those motor angles)."""
+        """Level platform, ball at rest on it; ``state`` may set ``x``, ``y`` (m, plate frame),
+        ``theta_x``, ``theta_y`` (rad: the linkage is assembled at those motor angles) and ``gap`` (m:
+        the ball held that high above the level plate, let go at rest)."""
         mujoco.mj_resetData(self.model, self.data)
         state = state or {}
         d = self.data
         qa = self.ids.ball_q
         d.qpos[qa] += float(state.get("x", 0.0))
         d.qpos[qa + 1] += float(state.get("y", 0.0))
+        d.qpos[qa + 2] += max(0.0, float(state.get("gap", 0.0)))
         th = (float(state.get("theta_x", 0.0)), float(state.get("theta_y", 0.0)))
         if any(th):
             self._assemble(th)

@@ -229,20 +229,20 @@ def motor_figures(v: dict, out: Path) -> list[Path]:
 
 
 def agreement_figure(agreement: dict, path: Path) -> Path:
-    """|nonlinear - multibody| over time for tests 1-6, without and with motor friction (log scale),
-    each marked where the ball first loses contact with the plate."""
+    """|nonlinear - multibody| over time for tests 1-6 and the harder pushes, without and with motor
+    friction (log scale), each marked where the ball first hops (both plants model the flight)."""
     cases = [c for c in ("no_friction", "datasheet_friction") if c in agreement]
     fig, axs = plt.subplots(len(cases), 1, figsize=(8, 2.9 * len(cases)), sharex=True, squeeze=False)
     for ax, case in zip(axs[:, 0], cases):
         for i, (name, r) in enumerate(agreement[case].items()):
             s = r["_series"]
             line, = ax.semilogy(s["t"], np.maximum(s["deviation"] * 1e3, 1e-5), lw=0.8, label=name)
-            lost = r["contact_lost_at_s"]["nonlinear"]
-            if lost is not None:
-                ax.axvline(lost, color=line.get_color(), ls=":", lw=1)
+            hop = r["first_hop_s"]["nonlinear"]
+            if hop is not None:
+                ax.axvline(hop, color=line.get_color(), ls=":", lw=1)
         ax.axhline(0.5, color="k", ls="--", lw=0.8, label="0.5 mm")
         ax.set_ylabel("max(|Δx|, |Δy|) [mm]")
-        ax.set_title(f"nonlinear vs multibody, {case.replace('_', ' ')} (dotted: the ball loses contact)", fontsize=9)
+        ax.set_title(f"nonlinear vs multibody, {case.replace('_', ' ')}, whole runs (dotted: the first hop)", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=4, loc="upper left")
     axs[-1, 0].set_xlabel("time [s]")

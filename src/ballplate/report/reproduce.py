@@ -532,15 +532,15 @@ def build_rows(ctx) -> list[Row]:
                 out.append(claim_row(f"{name} ({plant}): reaches its reference (§VI)", "stationary error reached",
                                      sse, "mm", sse < 1.0))
                 peaks = [round(d["peak_deviation_mm"], 1) for d in m["disturbances"]]
-                lost = m["contact"]["lost_at_s"]
+                hl = m.get("hop_list", [])
+                hop_note = "" if not hl else (
+                    "; the plate dropped away faster than the ball falls and the ball hopped "
+                    + ", ".join(f"at {h['t_s']:.2f} s ({h['height_mm']:.1f} mm)" for h in hl)
+                    + ": the paper's assumption that the ball always touches the platform does not hold there, "
+                    "and this plant flies it and lands it (models.contact)")
                 out.append(claim_row(f"{name} ({plant}): rejects the pushes, ball stays on (§VI)",
                                      "reacts promptly to disturbances", peaks, "mm",
-                                     m["ball_on_plate"] and m["stable"],
-                                     "peak deviation per push" + ("" if lost is None else
-                                     f"; at {lost:.2f} s the plate dropped away faster than the ball falls and the "
-                                     "ball left its surface (normal force below zero): the paper's assumption that "
-                                     "the ball always touches the platform ends there" +
-                                     ("" if plant == "multibody" else ", and with it the rolling model of this plant"))))
+                                     m["ball_on_plate"] and m["stable"], "peak deviation per push" + hop_note))
             m1, m4, m5, m6 = t["test1"], t["test4"], t["test5"], t["test6"]
             st1 = max(a["settling_time_s"] or math.inf for a in m1["axes"].values())
             pi_zero = ctx["design"]["pi_zero"] if "design" in ctx else float("nan")
@@ -791,17 +791,22 @@ def agreement_section(ctx) -> str:
     def pair(d):
         return " / ".join(f(v, "{:.2f}") for v in d)
 
+    def kept(d):
+        return " / ".join("kept" if d[k] else "lost" for k in ("nonlinear", "multibody"))
+
+    def hopped(r):
+        return " / ".join(f"{r['hops'][k]} ({r['max_hop_height_mm'][k]:.1f})" for k in ("nonlinear", "multibody"))
+
     rows = []
     for case, tests in ag.items():
         for name, r in tests.items():
-            lost = r["contact_lost_at_s"]
-            rows.append(f"<tr><td>{case.replace('_', ' ')}</td><td>{name}</td><td>{f(r['max_deviation_in_contact_mm'])}</td>"
-                        f"<td>{f(r['max_deviation_mm'])}</td><td>{f(lost['nonlinear'], '{:.3f}')} / "
-                        f"{f(lost['multibody'], '{:.3f}')}</td><td>{pair(r['settling_time_s']['nonlinear'])} vs "
+            rows.append(f"<tr><td>{case.replace('_', ' ')}</td><td>{name}</td><td>{f(r['max_deviation_mm'])}</td>"
+                        f"<td>{kept(r['ball_on_plate'])}</td><td>{hopped(r)}</td>"
+                        f"<td>{pair(r['settling_time_s']['nonlinear'])} vs "
                         f"{pair(r['settling_time_s']['multibody'])}</td><td>{pair(r['motor_ripple_deg']['nonlinear'])} vs "
                         f"{pair(r['motor_ripple_deg']['multibody'])}</td></tr>")
-    table = ("<table><tr><th>motor friction</th><th>test</th><th>max |Δ| while the ball touches the plate [mm]</th>"
-             "<th>max |Δ| whole run [mm]</th><th>contact lost at [s] nonlinear / multibody</th>"
+    table = ("<table><tr><th>motor friction</th><th>run</th><th>max |Δ| whole run [mm]</th>"
+             "<th>ball nonlinear / multibody</th><th>hops (highest [mm]) nonlinear / multibody</th>"
              "<th>settling x / y [s] nonlinear vs multibody</th><th>motor ripple x / y [°] nonlinear vs multibody</th>"
              "</tr>" + "".join(rows) + "</table>")
     sens = ""
@@ -818,9 +823,12 @@ def agreement_section(ctx) -> str:
     figs = "".join(_img(p) for p in ctx["figures"].get("agreement", []))
     return ("<h2>The nonlinear plant against the multibody plant</h2><p>The nonlinear plant is the derivation of "
             "<code>models/derivation.py</code> (Kane's method); the multibody plant is MuJoCo, built from the same "
-            "parameters. The comparison is closed loop on tests 1-6. Where the ball leaves the plate's surface "
-            "(the plate drops away faster than the ball can fall: normal force below zero in the derivation, no "
-            "contact in MuJoCo, at the same instant) the rolling model ends; MuJoCo models the bounce.</p>"
+            "parameters. The comparison is closed loop on tests 1-6, and on tests 1-3 with their pushes doubled "
+            "and tripled (x2, x3), over the whole of each run. Where the plate drops away faster than the ball "
+            "can fall, the ball leaves the surface in both: the derivation's flight phase (the ball free, its spin "
+            "kept) and MuJoCo's free body; it lands by the same contact law (<code>models.contact</code>: rolling "
+            "re-established, restitution from <code>[contact]</code>, 0 by default). Where one plant keeps the "
+            "ball and the other loses it, the deviation is taken up to the loss.</p>"
             + table + figs + sens)
 
 

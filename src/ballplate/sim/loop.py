@@ -24,6 +24,7 @@ import numpy as np
 from ..control import hardware, law
 from ..plants import compiled as pc
 from ..plants import lanes
+from .metrics import HOP_GAP   # a flight counts as a hop above it (m)
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
            "force_x", "force_y", "normal_force", "gap")
@@ -32,7 +33,8 @@ FAST = pc.FAST
 # summary columns of run_batch
 CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
 SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at", "itae",
-           "push_peak", "max_voltage", "max_motor_angle", "ripple_x", "ripple_y")
+           "push_peak", "max_voltage", "max_motor_angle", "ripple_x", "ripple_y", "hops", "max_hop_height",
+           "airtime", "lift_offs")
 RIPPLE_WINDOW = 2.0  # s: the ripple columns' window, as sim.runner's ball ripple
 
 
@@ -134,7 +136,9 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, rec
 # x, y at the window's end, ITAE, push peak, max |V|, max |θ|, ripple min/max x, min/max y
 A_OUT_X, A_OUT_Y, A_PEAK_X, A_PEAK_Y, A_FELL, A_XW, A_YW, A_ITAE, A_PUSH, A_VMAX, A_THMAX = range(11)
 A_RX_LO, A_RX_HI, A_RY_LO, A_RY_HI = 11, 12, 13, 14
-NACC = 15
+A_HOPS, A_HOP_MAX, A_AIR, A_IN_AIR = 15, 16, 17, 18   # hops begun, highest gap, time in the air, airborne now
+A_LIFTS, A_OFF = 19, 20     # times the ball left the surface at all (gap > 0), off it now
+NACC = 21
 
 
 @nb.njit(cache=True, inline="always")
@@ -157,8 +161,22 @@ def _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, thx, thy, t_window, xr_f, yr_f, bx, by, w_start, w_end):
-    """Fold one sample into a run's accumulators."""
+def _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, thx, thy, gap, t_window, xr_f, yr_f, bx, by, w_start, w_end):
+    """Fold one sample into a run's accumulators (``gap``: the ball above touching, m, as ``sim.metrics.hops``)."""
+    if gap > 0.0:
+        if acc[A_OFF] == 0.0:
+            acc[A_LIFTS] += 1.0
+        acc[A_OFF] = 1.0
+    else:
+        acc[A_OFF] = 0.0
+    if gap > HOP_GAP:
+        if acc[A_IN_AIR] == 0.0:
+            acc[A_HOPS] += 1.0
+        acc[A_IN_AIR] = 1.0
+        acc[A_AIR] += ts
+        acc[A_HOP_MAX] = max(acc[A_HOP_MAX], gap)
+    else:
+        acc[A_IN_AIR] = 0.0
     if t < t_window:
         if abs(xm - xr_f) > bx:
             acc[A_OUT_X] = t
@@ -196,6 +214,10 @@ def _acc_finish(acc, out, ts, n_steps, t_window, w_start):
     whole = w_start >= -0.01 and math.isnan(fell) and acc[A_RX_HI] >= acc[A_RX_LO]
     out[11] = acc[A_RX_HI] - acc[A_RX_LO] if whole else math.nan
     out[12] = acc[A_RY_HI] - acc[A_RY_LO] if whole else math.nan
+    out[13] = acc[A_HOPS]
+    out[14] = acc[A_HOP_MAX]
+    out[15] = acc[A_AIR]
+    out[16] = acc[A_LIFTS]
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
@@ -228,7 +250,8 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         for k in range(n_steps + 1):
             xm, ym = pc.measure(kind, s, p)
             t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, pushes)
-            _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], t_window, xr_f, yr_f, bx, by, w_start, w_end)
+            _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
+                        w_start, w_end)
             if not pc.on_plate(s, p):
                 acc[A_FELL] = t
                 break
@@ -284,8 +307,8 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
                 xm, ym = X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l]
                 thx, thy = X[4 * L + l], X[7 * L + l]
                 vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr)
-                _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, t_window, xr_f, yr_f, bx, by,
-                            w_start, w_end)
+                _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, X[pc.S_GAP * L + l], t_window, xr_f,
+                            yr_f, bx, by, w_start, w_end)
                 if traj.shape[0] > 0:
                     traj[j, k, 0], traj[j, k, 1] = xm, ym
                 if not pc.on_plate_at(X[0 * L + l], X[2 * L + l], thx, thy, p_batch[j].half_side):

@@ -122,3 +122,24 @@ def oscillation_verdict(t, e, t_from: float, band: float) -> dict:
     else:
         kind = "sustained oscillation" if crossings >= 2 else "not settled"
     return {"stable": False, "kind": kind, "envelope_first_third": first, "envelope_last_third": last}
+
+
+#: m: a flight counts as a hop once the ball is this far above touching (MuJoCo's soft contact lets
+#: the ball separate by micrometres where the rigid contact of the compiled plant does not)
+HOP_GAP = 1e-5
+
+
+def hops(t, gap, threshold: float = HOP_GAP) -> list[dict]:
+    """The ball's hops: each maximal stretch of samples with ``gap`` above ``threshold`` (m), as
+    {t_s: take-off (first sample above), airtime_s: its samples times the sample period, height_mm:
+    the largest gap}. A hop is not a fall: a ball that leaves the plate's edge is reported apart."""
+    t = np.asarray(t, dtype=float)
+    air = np.asarray(gap, dtype=float) > threshold
+    if len(t) < 2 or not air.any():
+        return []
+    dt = float(t[1] - t[0])
+    edges = np.diff(np.r_[0, air.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    g = np.asarray(gap, dtype=float)
+    return [{"t_s": float(t[a]), "airtime_s": float((b - a) * dt), "height_mm": float(np.max(g[a:b])) * 1e3}
+            for a, b in zip(starts, ends)]

@@ -24,7 +24,7 @@ from ..plants import BATCH_PLANTS, check_plant_name, make_plant
 from ..plants import compiled as pc
 from . import loop
 from .controllers import ControllerDesign, design_controller
-from .metrics import oscillation_verdict, push_response, step_info
+from .metrics import hops, oscillation_verdict, push_response, step_info
 from .scenario import Scenario
 
 
@@ -267,6 +267,11 @@ def run_metrics(res: SimResult) -> dict:
     lost = np.flatnonzero(fn <= 0.0)
     out["contact"] = {"min_normal_force_n": float(np.nanmin(fn)) if len(fn) and np.isfinite(fn).any() else None,
                       "lost_at_s": float(t[lost[0]]) if len(lost) else None}
+    hop_list = hops(t, res.col("gap"))
+    out["hops"] = len(hop_list)
+    out["max_hop_height_mm"] = max((h["height_mm"] for h in hop_list), default=0.0)
+    out["airtime_s"] = sum(h["airtime_s"] for h in hop_list)
+    out["hop_list"] = hop_list
     if diverged:
         out["diverged"] = {"t_s": res.fell_at, "why": "the state is no longer a number: the linkage cannot "
                            "close (a motor angle beyond the coupler's reach) or the integration blew up"}
@@ -317,12 +322,14 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
         (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
         tested against). The two agree to rounding.
 
-    Returns the summary (N x 13, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
+    Returns the summary (N x 17, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
     settled), peak x, peak y (m, towards the reference); the time the ball left the plate (s,
     NaN if never); the step's ITAE (m·s²), the largest deviation from the first push on (m), and the
     largest |V| (V) and |θ| (rad) of the run; the ball's peak-to-peak x, y over the last 2 s
-    before the first push (m, ``_ripple``'s ball ripple).
+    before the first push (m, ``_ripple``'s ball ripple); the whole run's hops (count), the highest
+    (m) and the time in the air (s), as ``sim.metrics.hops``; how often the ball left the surface at all
+    (a sample with a gap above 0, hop or not).
     """
     p = params or default_params()
     check_plant_name(plant, "plant", BATCH_PLANTS)

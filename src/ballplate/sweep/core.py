@@ -26,7 +26,8 @@ from ..sim.runner import batch_simulate, simulate
 from ..tune import batch_quantities, run_quantities
 from .spec import SweepSpec, draw, param_sets, validate_all
 
-RESULTS = ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s")
+RESULTS = ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s", "hops",
+           "max_hop_height_mm", "airtime_s")
 EXECUTORS = ("local", "dask")
 COL = {n: i for i, n in enumerate(loop.SUMMARY)}
 
@@ -64,7 +65,8 @@ def run_chunk(spec: SweepSpec, samples: np.ndarray, lo: int) -> dict:
         q = {"settling_time_s": bq["settle"], "overshoot_pct": bq["overshoot"],
              "push_peak_mm": bq["push_peak"] * 1e3,
              "ball_ripple_mm": np.fmax(summary[:, COL["ripple_x"]], summary[:, COL["ripple_y"]]) * 1e3,
-             "fell": np.isfinite(fell_at), "fell_at_s": fell_at}
+             "fell": np.isfinite(fell_at), "fell_at_s": fell_at, "hops": summary[:, COL["hops"]],
+             "max_hop_height_mm": summary[:, COL["max_hop_height"]] * 1e3, "airtime_s": summary[:, COL["airtime"]]}
     out = {"run": np.arange(lo, hi, dtype=np.int64)}
     for j, name in enumerate(spec.names):
         out[name] = samples[:, j].astype(float)
@@ -89,6 +91,9 @@ def _multibody_quantities(spec: SweepSpec, ps: list[Params], g) -> dict:
         q["ball_ripple_mm"].append(max(rip) if all(r is not None for r in rip) and res.fell_at is None else math.nan)
         q["fell"].append(res.fell_at is not None)
         q["fell_at_s"].append(res.fell_at if res.fell_at is not None else math.nan)
+        q["hops"].append(m["hops"])
+        q["max_hop_height_mm"].append(m["max_hop_height_mm"])
+        q["airtime_s"].append(m["airtime_s"])
     return q
 
 
