@@ -263,7 +263,8 @@ class LiveSim:
                     "alpha_x": float(ax), "alpha_y": float(ay), "volt_x": float(self.u[0]), "volt_y": float(self.u[1]),
                     "kp": float(g.kp), "ki": float(g.ki), "kd": float(g.kd), "controller": self._controller_name,
                     "disturbances": self.disturbances, "plant": self._plant_name, "ball_on_plate": self.on_plate,
-                    "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes)}
+                    "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes),
+                    "gap": max(0.0, float(self.plant.gap()))}
 
     def scope(self, since: float | None = None) -> np.ndarray:
         """The history: rows (t, x, y, x_ref, y_ref, θx, θy, αx, αy, V_x, V_y), SI; with ``since``, only

@@ -117,7 +117,8 @@ class MechanismView:
         # what is drawn, rounded to what a few pixels show: an unchanged picture sends nothing
         key = (round(s["theta_x"] * gain, 4), round(s["theta_y"] * gain, 4), round(s["alpha_x"] * gain, 4),
                round(s["alpha_y"] * gain, 4), round(s["x"] * mm, 1), round(s["y"] * mm, 1),
-               round(s["x_ref"] * mm, 1), round(s["y_ref"] * mm, 1), bool(s["ball_on_plate"]))
+               round(s["x_ref"] * mm, 1), round(s["y_ref"] * mm, 1), bool(s["ball_on_plate"]),
+               round(s.get("gap", 0.0) * mm, 1))
         if key == self._last:
             return
         self._last = key
@@ -138,5 +139,6 @@ class MechanismView:
                 obj.move(*(round(v, 2) for v in mid)).rotate_R([[round(v, 5) for v in row] for row in rot])
                 obj.scale(1.0, round(length, 1), 1.0)
         top = p.platform.pivot_depth * mm
-        self.ball.move(key[4], key[5], top + p.ball.radius * mm).visible(key[8])
+        # the ball in the air is drawn above the plate along its normal (the whole group turns with it)
+        self.ball.move(key[4], key[5], top + p.ball.radius * mm + key[9]).visible(key[8])
         self.ref.move(key[6], key[7], top + 0.3)

@@ -175,7 +175,19 @@ def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, p):
             s[i] = st[i]
         return normal
     for i in range(n_sub):
-        fn = hybrid_substep(s, vx, vy, fx, fy, h, dry, p, False)
+        if s[S_AIR] == 0.0:
+            # rolling (nearly always): the substep here, the phase changes only when the force says so
+            st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+            end, fn = _substep(kind, st, vx, vy, fx, fy, h, dry, p)
+            if not fn < 0.0:
+                for j in range(NR):
+                    s[j] = end[j]
+            else:
+                lift_off(s, p, False)
+                _flight_span(s, vx, vy, fx, fy, h, dry, p, False)
+                fn = 0.0
+        else:
+            fn = hybrid_substep(s, vx, vy, fx, fy, h, dry, p, False)
         if i == 0:
             normal = fn
     return normal
@@ -186,15 +198,27 @@ def hybrid_substep(s, vx, vy, fx, fy, h, dry, p, poly):
     """One substep of the nonlinear plant, ``s`` (:data:`NS` floats) advanced in place, with its changes
     of phase (``models.contact``). Returns the normal force at the substep's start (N; 0 in flight)."""
     if s[S_AIR] == 0.0:
-        st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
-        end, normal = _substep(NONLINEAR, st, vx, vy, fx, fy, h, dry, p, poly)
+        normal = _rolling_substep(s, vx, vy, fx, fy, h, dry, p, True)
         if not normal < 0.0:          # pushing (or NaN: a diverged state, reported by the loops)
-            for i in range(NR):
-                s[i] = end[i]
             return normal
         lift_off(s, p, poly)          # the plate would have to pull: the ball flies from here
     _flight_span(s, vx, vy, fx, fy, h, dry, p, poly)
     return 0.0
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def _rolling_substep(s, vx, vy, fx, fy, h, dry, p, check):
+    """The rolling substep (``_substep``, libm's sines) on ``s`` in place, unless ``check`` and the normal
+    force at its start is negative (then ``s`` is left as it is). Returns that force (NaN without
+    ``check``). One compiled copy for the phase-change paths: ``_substep`` is inlined where it runs
+    every step, and only there."""
+    st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
+    end, normal = _substep(NONLINEAR, st, vx, vy, fx, fy, h, dry, p, False, check)
+    if check and normal < 0.0:
+        return normal
+    for i in range(NR):
+        s[i] = end[i]
+    return normal
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -267,10 +291,7 @@ def _flight_span(s, vx, vy, fx, fy, h, dry, p, poly):
     if rest <= 0.0:
         return
     if s[S_AIR] == 0.0:
-        st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
-        fin, _ = _substep(NONLINEAR, st, vx, vy, fx, fy, rest, dry, p, poly, False)
-        for i in range(NR):
-            s[i] = fin[i]
+        _rolling_substep(s, vx, vy, fx, fy, rest, dry, p, False)
     else:
         fin = _flight_substep(_flight_tuple(s), vx, vy, fx, fy, rest, dry, p, poly)
         _put_flight(s, fin)
@@ -282,7 +303,7 @@ def _put_flight(s, st):
         s[i] = st[i]
 
 
-@nb.njit(cache=True, fastmath=FAST, inline="always")
+@nb.njit(cache=True, fastmath=FAST)
 def flight_derivatives(s, vx, vy, fx, fy, dry_x, dry_y, p, poly=False):
     """ds/dt (12 rows: the rolling ten, then gap and gap rate) of the flight phase, and the mobility
     ∂u̇/∂τ (``eom.flight_accelerations_and_mobility``)."""
