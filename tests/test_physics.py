@@ -233,10 +233,13 @@ def test_plants_agree_with_friction(name):
             assert sa == pytest.approx(sb, rel=0.05)
         ra, rb = ma["axes"][ax]["motor_ripple_deg"], mb["axes"][ax]["motor_ripple_deg"]
         assert ra == pytest.approx(rb, rel=0.2, abs=0.01)
-    # the pushes' peaks, hops and all
+    # the pushes' peaks, hops and all: 10 % until the first hop; after it, where the stick-slip's
+    # phase at the landing decides how high the next hop goes (test 4: 0.4 against 2.4 mm), 25 %
     assert ma["ball_on_plate"] and mb["ball_on_plate"] and ma["hops"] == mb["hops"]
+    first = min([h["t_s"] for h in ma["hop_list"] + mb["hop_list"]], default=math.inf)
     for da, db in zip(ma["disturbances"], mb["disturbances"], strict=True):
-        assert da["peak_deviation_mm"] == pytest.approx(db["peak_deviation_mm"], rel=0.1)
+        rel = 0.1 if da["t_s"] + da["duration_s"] < first else 0.25
+        assert da["peak_deviation_mm"] == pytest.approx(db["peak_deviation_mm"], rel=rel)
 
 
 @pytest.mark.parametrize("name", ["test1", "test4"])

@@ -237,7 +237,8 @@ class BallPlateEnv(gym.Env):
         xr, yr = reference_at(t, self.cfg.ref_t, self.cfg.ref_x, self.cfg.ref_y)
         fx, fy = push_at(t, self.cfg.pushes)
         o = self._obs[0]
-        rows.append(np.array([[t, m[0], m[1], xr, yr, m[2], m[3], o[4], o[5], *self._last_volts, fx, fy, np.nan]]))
+        gap = self._plant.gap() if self._plant is not None else float(self._s[0, pc.S_GAP])
+        rows.append(np.array([[t, m[0], m[1], xr, yr, m[2], m[3], o[4], o[5], *self._last_volts, fx, fy, np.nan, gap]]))
         return np.concatenate(rows).reshape(-1, cols)
 
     # --- internals ---------------------------------------------------------------------------------
@@ -296,7 +297,7 @@ class BallPlateEnv(gym.Env):
                 al, be = plant.platform_angles()
                 xr, yr = reference_at(t, cfg.ref_t, cfg.ref_x, cfg.ref_y)
                 self._rec[0, r] = (t, meas[0], meas[1], xr, yr, meas[2], meas[3], al, be, vx, vy, fx, fy,
-                                   plant.normal_force())
+                                   plant.normal_force(), plant.gap())
             m = plant.step((vx, vy), (fx, fy), ts)
             self._k[0] = k + 1
             ran += 1
