@@ -343,7 +343,7 @@ def test_page_knob_moves_the_ball(server, browser):
     assert _wait(settled, 15)
     last = page.evaluate("""() => {
         const el = document.querySelector('[data-testid="scope"] .nicegui-echart');
-        const chart = getElement(el.id.slice(1)).chart;   // NiceGUI's handle on the ECharts instance
+        const chart = getElement(el.id.replace(/^[^0-9]+/, "")).chart;   // NiceGUI's handle on the ECharts instance
         const d = chart.getOption().series[0].data;
         return d[d.length - 1][1];
     }""")
@@ -510,7 +510,7 @@ def test_a_burst_of_keys_on_a_knob_loses_none(server, browser):
 
 SCOPE_JS = """() => {
     const el = document.querySelector('[data-testid="scope"] .nicegui-echart');
-    const o = getElement(el.id.slice(1)).chart.getOption();
+    const o = getElement(el.id.replace(/^[^0-9]+/, "")).chart.getOption();
     const d = o.series[0].data;
     return {n: d.length, first: d.length ? d[0][0] : null, last: d.length ? d[d.length - 1][0] : null,
             min: o.xAxis[0].min, max: o.xAxis[0].max};
@@ -574,7 +574,9 @@ def test_the_page_follows_the_named_controller(server, browser):
     page.goto(server + "/")
     try:
         assert httpx.post(server + "/api/control", json={"controller": "lqr"}).status_code == 200
-        assert _wait(lambda: "lqr" in page.get_by_test_id("controller").inner_text(), 10)
+        # the select's shown value, from its field (NiceGUI 4 puts the test id on the inner input)
+        shown = "e => (e.closest('.q-field') || e).innerText"
+        assert _wait(lambda: "lqr" in page.get_by_test_id("controller").evaluate(shown), 10)
         # the LQR has no PID gains: the page disables them, and the API refuses them
         assert _wait(lambda: page.get_by_test_id("kp-value").is_disabled(), 10)
         assert httpx.post(server + "/api/control", json={"kp": 20.0}).status_code == 422

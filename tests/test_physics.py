@@ -238,7 +238,7 @@ def test_plants_agree_with_friction(name):
     assert ma["ball_on_plate"] and mb["ball_on_plate"] and ma["hops"] == mb["hops"]
     first = min([h["t_s"] for h in ma["hop_list"] + mb["hop_list"]], default=math.inf)
     for da, db in zip(ma["disturbances"], mb["disturbances"], strict=True):
-        rel = 0.1 if da["t_s"] + da["duration_s"] < first else 0.25
+        rel = 0.1 if da["t_s"] + 2.0 < first else 0.25     # a push's response is over within 2 s
         assert da["peak_deviation_mm"] == pytest.approx(db["peak_deviation_mm"], rel=rel)
 
 
