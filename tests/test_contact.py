@@ -106,9 +106,9 @@ def test_landing_on_a_rolling_ball_changes_nothing(seed):
     # matrix: a ball that already rolls (no normal speed, the rolling spin) must come out as it went in
     rec = _plant(0.0).record
     s = _state(np.random.default_rng(seed), rec)
-    pc.lift_off(s, rec, False)
+    pc.lift_off(s, rec)
     before = s.copy()
-    pc.land(s, rec, False)
+    pc.land(s, rec)
     assert s[pc.S_AIR] == 0.0
     np.testing.assert_allclose(s[:10], before[:10], rtol=1e-10, atol=1e-12)
 
@@ -119,12 +119,12 @@ def test_a_landing_never_makes_energy(seed, e):
     rng = np.random.default_rng(seed)
     rec = _plant(e).record
     s = _state(rng, rec)
-    pc.lift_off(s, rec, False)
+    pc.lift_off(s, rec)
     s[pc.S_GAP_RATE] = -rng.uniform(0.01, 2.0)                     # arriving
     s[pc.S_SPIN:pc.S_SPIN + 3] += rng.uniform(-100, 100, 3)        # with a spin of its own
     e0 = pc.mechanical_energy(s, rec)
     arrive = -s[pc.S_GAP_RATE]
-    pc.land(s, rec, False)
+    pc.land(s, rec)
     assert pc.mechanical_energy(s, rec) <= e0 + 1e-12
     if e * arrive > REST_SPEED:
         assert s[pc.S_AIR] == 1.0 and s[pc.S_GAP_RATE] == pytest.approx(e * arrive, rel=1e-12)
@@ -136,7 +136,7 @@ def test_lift_off_is_continuous_and_keeps_the_rolling_spin():
     rec = _plant(0.0).record
     s = _state(np.random.default_rng(3), rec)
     e_roll = pc.mechanical_energy(s, rec)
-    pc.lift_off(s, rec, False)
+    pc.lift_off(s, rec)
     assert pc.mechanical_energy(s, rec) == pytest.approx(e_roll, rel=1e-12)   # the same motion, two models
 
 

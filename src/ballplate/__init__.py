@@ -7,29 +7,6 @@ import os as _os
 
 __version__ = "0.1.0"
 
-# MuJoCo picks its OpenGL platform when it is first imported: offscreen unless the user chose one
-_os.environ.setdefault("MUJOCO_GL", "osmesa")
-
-
-def _numba_cache_dir() -> str:
-    """A numba cache folder keyed by the hash of this package's sources.
-
-    numba invalidates a cached function only when its own file changes, not when a function it calls
-    (inlined, from another module) does: after an edit or an upgrade, a stale loop would run old
-    physics. Keyed by every source file, any change starts a fresh cache.
-    """
-    import hashlib
-    from pathlib import Path
-    h = hashlib.sha1()
-    for f in sorted(Path(__file__).parent.rglob("*.py")):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
-    return _os.path.join(base, "ballplate", "numba-" + h.hexdigest()[:16])
-
-
-_os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
-
 
 def _wide_simd() -> None:
     """Let numba's LLVM use 512-bit vectors where the processor has AVX-512.

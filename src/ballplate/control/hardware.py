@@ -30,6 +30,7 @@ import math
 import numba as nb
 import numpy as np
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from ..params import CAMERA_MAX_LATENCY
 
 #: (name, unit, meaning) of the controller record's hardware fields

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from . import hardware, lqr, pid
 
 CASCADE, LQR = 0, 1

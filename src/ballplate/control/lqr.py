@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numba as nb
 
+from ..jit import FAST
+
 NX = 5                    # the plant's states per axis
 NE = NX + 1               # the estimator's: and the shaft torque d
 EST, ZINT = 3, 3 + NE     # columns of the controller state (0-2 belong to the PID)
@@ -28,7 +30,6 @@ LQR_FIELDS = (
     ("lqr_xss", (2, NX), "1/m", "equilibrium state per metre of reference"),
     ("lqr_uss", (2,), "V/m", "equilibrium voltage per metre of reference"),
 )
-FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
 
 
 @nb.njit(cache=True)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numba as nb
 
+from ..jit import FAST
+
 CONTROLLER_FIELDS = (
     ("outer_kp", "rad/m", "outer (ball) loop K_P"),
     ("outer_ki", "rad/(m*s)", "outer K_I"),
@@ -31,7 +33,6 @@ CONTROLLER_FIELDS = (
 OUTER_X, INNER_X, OUTER_Y, INNER_Y = range(4)
 INTEGRAL, PREVIOUS, FILTERED = range(3)
 LAST_OUTPUT = 10   # column of an outer row: its last (rate-limited) output; past the LQR's columns 3-9
-FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")

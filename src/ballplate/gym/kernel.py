@@ -20,11 +20,11 @@ import math
 import numba as nb
 import numpy as np
 
+from ..jit import FAST
 from ..control import law, pid
 from ..plants import compiled as pc
 from ..sim.loop import push_at, reference_at
 
-FAST = pc.FAST
 VOLTAGE, MOTOR_ANGLE = 0, 1
 N_OBS = 12
 #: status of an environment after a step

@@ -14,6 +14,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from ..control import law
 from ..errors import InputError
 from ..models.constants import plant_records

@@ -10,7 +10,10 @@ import math
 
 import numba as nb
 
-JIT = dict(cache=True, fastmath={"contract", "afn", "reassoc", "nsz", "arcp"}, inline="always")
+from ..jit import FAST, into_lockstep
+
+# called where they are used (compiled once each), inlined into the lockstep kernels: ballplate.jit
+JIT = dict(cache=True, fastmath=FAST, inline=into_lockstep)
 
 @nb.njit(**JIT)
 def platform_trig(s_th_x, c_th_x, s_th_y, c_th_y, p):

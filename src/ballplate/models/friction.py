@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numba as nb
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
+
 GAUSS_SEIDEL_SWEEPS = 12  # W is nearly diagonal (the motors couple only through the ball): 2-3 suffice
 
 

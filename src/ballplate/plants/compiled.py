@@ -22,10 +22,11 @@ import math
 import numba as nb
 import numpy as np
 
+from ..jit import FAST, into_lockstep
 from ..models import eom
-from . import trig
 from ..models.contact import REST_SPEED
 from ..models.friction import dry_friction_torques
+from . import trig
 
 NS = 16
 NR = 10          # the rolling phase's rows (0-9): what its RK4 integrates
@@ -33,7 +34,6 @@ S_GAP, S_GAP_RATE, S_SPIN, S_AIR = 10, 11, 12, 15
 LINEAR, NONLINEAR = 0, 1
 KIND_NAMES = {"linear": LINEAR, "nonlinear": NONLINEAR}
 MAX_SUBSTEP = 1e-3  # s: the armature pole R/L_a = 1400 1/s needs h·λ below RK4's 2.8 (stability)
-FAST = {"contract", "afn", "reassoc", "nsz", "arcp"}  # fast-math, keeping NaN and Inf meaningful
 
 
 def substeps(dt: float, max_substep: float = MAX_SUBSTEP) -> int:
@@ -49,7 +49,7 @@ def _motor_torques(s, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _kinematics(s, p, poly=False):
+def _kinematics(s, p, poly):
     """Sines and cosines of θ_x, θ_y, α, β (the closed linkage) and the joint's rates (α̇, β̇).
 
     ``poly``: the motor angles' sines and cosines from ``trig.sincos`` (a polynomial the compiler can
@@ -74,23 +74,34 @@ def _rates(s, a, vx, vy, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p, poly=False):
-    """ds/dt for motor voltages (V), a push on the ball in plate axes (N) and dry-friction torques (N·m).
+def _linear_rates(s, vx, vy, fx, fy, p):
+    """ds/dt of the linear plant: eq. (21)-(22), ẍ = -(5gd/7L)·θ (plus the push on the rolling ball),
+    and eq. (24), θ̈ = -p θ̇ + K V."""
+    m_eff = p.ball_mass * (1.0 + p.ball_inertia_factor)
+    b, kp, pole = p.linear_ball_gain, p.identified_gain, p.identified_pole
+    return (s[1], -b * s[4] + fx / m_eff, s[3], -b * s[7] + fy / m_eff,
+            s[5], -pole * s[5] + kp * vx, 0.0, s[8], -pole * s[8] + kp * vy, 0.0)
 
-    The result is a 10-tuple (values in registers: the integrator makes no arrays). ``poly``: see
-    ``_kinematics``.
-    """
-    if kind == LINEAR:
-        # eq. (21)-(22): ẍ = -(5gd/7L)·θ (plus the push on the rolling ball), eq. (24): θ̈ = -p θ̇ + K V
-        m_eff = p.ball_mass * (1.0 + p.ball_inertia_factor)
-        b, kp, pole = p.linear_ball_gain, p.identified_gain, p.identified_pole
-        return (s[1], -b * s[4] + fx / m_eff, s[3], -b * s[7] + fy / m_eff,
-                s[5], -pole * s[5] + kp * vx, 0.0, s[8], -pole * s[8] + kp * vy, 0.0)
+
+@nb.njit(cache=True, fastmath=FAST, inline=into_lockstep)
+def _nonlinear_rates(s, vx, vy, fx, fy, dry_x, dry_y, p, poly):
+    """ds/dt of the mechanism (``models.eom``) and its armature circuits. Called (compiled once), except
+    in the lockstep kernels (``jit.into_lockstep``). ``poly``: see ``_kinematics``."""
     t, ua, ub = _kinematics(s, p, poly)
     tx, ty = _motor_torques(s, p)
     a = eom.accelerations(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3],
                           ua, ub, fx, fy, tx + dry_x, ty + dry_y, p)
     return _rates(s, a, vx, vy, p)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def derivatives(kind, s, vx, vy, fx, fy, dry_x, dry_y, p):
+    """ds/dt of plant ``kind`` for motor voltages (V), a push on the ball in plate axes (N) and
+    dry-friction torques (N·m): a 10-tuple (the integrators' own forms are ``_linear_rates`` and
+    ``_nonlinear_rates``; this one is for callers from Python, e.g. ``plants.linearise``)."""
+    if kind == LINEAR:
+        return _linear_rates(s, vx, vy, fx, fy, p)
+    return _nonlinear_rates(s, vx, vy, fx, fy, dry_x, dry_y, p, False)
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
@@ -101,53 +112,65 @@ def _axpy(a, c, b):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _substep(kind, st, vx, vy, fx, fy, h, dry, p, poly=False, with_normal=True):
-    """One RK4 substep (inputs held) and, with ``dry``, the dry friction's correction
-    (``models.friction``). Returns (end state, the plate's normal force on the ball at the start, N;
-    NaN without ``with_normal``, which the batch does not record).
+def _dry_correction(st, free, w, h, lim):
+    """The dry friction's correction of an RK4 substep ``st`` -> ``free`` (``models.friction``), in both
+    phases: the torques (f_x, f_y) held over the substep and the motors' end angles and speeds
+    (θ_x, ω_x, θ_y, ω_y); the mobility ``w`` times ``h`` turns the torques into the other speeds'
+    changes. A motor that sticks ends the step at rest; one that was at rest and sticks has not moved
+    at all."""
+    f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
+    dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
+    th_x, w_x = free[4] + 0.5 * h * dw_x, free[5] + dw_x
+    th_y, w_y = free[7] + 0.5 * h * dw_y, free[8] + dw_y
+    stuck = lim * (1.0 - 1e-12)
+    if abs(f1) < stuck:
+        w_x = 0.0
+        if st[5] == 0.0:
+            th_x = st[4]
+    if abs(f2) < stuck:
+        w_y = 0.0
+        if st[8] == 0.0:
+            th_y = st[7]
+    return f1, f2, th_x, w_x, th_y, w_y
+
+
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _linear_substep(st, vx, vy, fx, fy, h, p):
+    """One RK4 substep of the linear plant (inputs held)."""
+    k1 = _linear_rates(st, vx, vy, fx, fy, p)
+    k2 = _linear_rates(_axpy(st, 0.5 * h, k1), vx, vy, fx, fy, p)
+    k3 = _linear_rates(_axpy(st, 0.5 * h, k2), vx, vy, fx, fy, p)
+    k4 = _linear_rates(_axpy(st, h, k3), vx, vy, fx, fy, p)
+    return _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
+
+
+@nb.njit(cache=True, fastmath=FAST, inline=into_lockstep)
+def _substep(st, vx, vy, fx, fy, h, dry, p, poly):
+    """One RK4 substep of the rolling mechanism (inputs held) and, with ``dry``, the dry friction's
+    correction (``models.friction``). Returns (end state, the plate's normal force on the ball at the
+    start, N).
 
     The first stage also yields the mobility W = ∂u̇/∂τ that the friction needs and the full u̇ that
     the normal force needs, so neither costs an evaluation of its own. ``poly``: see ``_kinematics``.
+    Called (compiled once), except in the lockstep kernels (``jit.into_lockstep``).
     """
-    if kind == LINEAR:
-        k1 = derivatives(kind, st, vx, vy, fx, fy, 0.0, 0.0, p)
-        normal = p.ball_mass * p.gravity
-    else:
-        t, ua, ub = _kinematics(st, p, poly)
-        tx, ty = _motor_torques(st, p)
-        a, w = eom.accelerations_and_mobility(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2],
-                                              st[5], st[8], st[1], st[3], ua, ub, fx, fy, tx, ty, p)
-        k1 = _rates(st, a, vx, vy, p)
-    k2 = derivatives(kind, _axpy(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p, poly)
-    k3 = derivatives(kind, _axpy(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p, poly)
-    k4 = derivatives(kind, _axpy(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    t, ua, ub = _kinematics(st, p, poly)
+    tx, ty = _motor_torques(st, p)
+    a, w = eom.accelerations_and_mobility(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2],
+                                          st[5], st[8], st[1], st[3], ua, ub, fx, fy, tx, ty, p)
+    k1 = _rates(st, a, vx, vy, p)
+    k2 = _nonlinear_rates(_axpy(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k3 = _nonlinear_rates(_axpy(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k4 = _nonlinear_rates(_axpy(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p, poly)
     free = _axpy(_axpy(_axpy(_axpy(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
-    if kind == LINEAR:
-        return free, normal
     f1, f2 = 0.0, 0.0
     end = free
     if dry:
-        lim = p.friction_torque
-        f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
-        dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
+        f1, f2, th_x, w_x, th_y, w_y = _dry_correction(st, free, w, h, p.friction_torque)
         dv_x, dv_y = h * (w[4] * f1 + w[5] * f2), h * (w[6] * f1 + w[7] * f2)
         hh = 0.5 * h
-        th_x, w_x = free[4] + hh * dw_x, free[5] + dw_x
-        th_y, w_y = free[7] + hh * dw_y, free[8] + dw_y
-        # a motor that sticks ends the step at rest; one that was at rest and sticks has not moved at all
-        stuck = lim * (1.0 - 1e-12)
-        if abs(f1) < stuck:
-            w_x = 0.0
-            if st[5] == 0.0:
-                th_x = st[4]
-        if abs(f2) < stuck:
-            w_y = 0.0
-            if st[8] == 0.0:
-                th_y = st[7]
         end = (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y,
                th_x, w_x, free[6], th_y, w_y, free[9])
-    if not with_normal:
-        return end, math.nan
     normal = eom.normal_force(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], st[0], st[2], st[5], st[8], st[1],
                               st[3], ua, ub, a[0] + w[0] * f1 + w[1] * f2, a[1] + w[2] * f1 + w[3] * f2,
                               a[2] + w[4] * f1 + w[5] * f2, a[3] + w[6] * f1 + w[7] * f2,
@@ -168,52 +191,49 @@ def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, p):
     if kind == LINEAR:
         st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
         for i in range(n_sub):
-            st, fn = _substep(kind, st, vx, vy, fx, fy, h, dry, p)
-            if i == 0:
-                normal = fn
+            st = _linear_substep(st, vx, vy, fx, fy, h, p)
         for i in range(NR):
             s[i] = st[i]
-        return normal
+        return p.ball_mass * p.gravity
     for i in range(n_sub):
         if s[S_AIR] == 0.0:
             # rolling (nearly always): the substep here, the phase changes only when the force says so
             st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
-            end, fn = _substep(kind, st, vx, vy, fx, fy, h, dry, p)
+            end, fn = _substep(st, vx, vy, fx, fy, h, dry, p, False)
             if not fn < 0.0:
                 for j in range(NR):
                     s[j] = end[j]
             else:
-                lift_off(s, p, False)
-                _flight_span(s, vx, vy, fx, fy, h, dry, p, False)
+                lift_off(s, p)
+                _flight_span(s, vx, vy, fx, fy, h, dry, p)
                 fn = 0.0
         else:
-            fn = hybrid_substep(s, vx, vy, fx, fy, h, dry, p, False)
+            fn = hybrid_substep(s, vx, vy, fx, fy, h, dry, p)
         if i == 0:
             normal = fn
     return normal
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def hybrid_substep(s, vx, vy, fx, fy, h, dry, p, poly):
+def hybrid_substep(s, vx, vy, fx, fy, h, dry, p):
     """One substep of the nonlinear plant, ``s`` (:data:`NS` floats) advanced in place, with its changes
     of phase (``models.contact``). Returns the normal force at the substep's start (N; 0 in flight)."""
     if s[S_AIR] == 0.0:
         normal = _rolling_substep(s, vx, vy, fx, fy, h, dry, p, True)
         if not normal < 0.0:          # pushing (or NaN: a diverged state, reported by the loops)
             return normal
-        lift_off(s, p, poly)          # the plate would have to pull: the ball flies from here
-    _flight_span(s, vx, vy, fx, fy, h, dry, p, poly)
+        lift_off(s, p)                # the plate would have to pull: the ball flies from here
+    _flight_span(s, vx, vy, fx, fy, h, dry, p)
     return 0.0
 
 
 @nb.njit(cache=True, fastmath=FAST)
 def _rolling_substep(s, vx, vy, fx, fy, h, dry, p, check):
     """The rolling substep (``_substep``, libm's sines) on ``s`` in place, unless ``check`` and the normal
-    force at its start is negative (then ``s`` is left as it is). Returns that force (NaN without
-    ``check``). One compiled copy for the phase-change paths: ``_substep`` is inlined where it runs
-    every step, and only there."""
+    force at its start is negative (then ``s`` is left as it is). Returns that force. For the
+    phase-change paths."""
     st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
-    end, normal = _substep(NONLINEAR, st, vx, vy, fx, fy, h, dry, p, False, check)
+    end, normal = _substep(st, vx, vy, fx, fy, h, dry, p, False)
     if check and normal < 0.0:
         return normal
     for i in range(NR):
@@ -222,10 +242,10 @@ def _rolling_substep(s, vx, vy, fx, fy, h, dry, p, check):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def lift_off(s, p, poly):
+def lift_off(s, p):
     """Rolling -> flight, continuously: same position and speeds, gap 0 and not closing, the spin the
     rolling ball had (``eom.ball_spin``)."""
-    t, ua, ub = _kinematics(s, p, poly)
+    t, ua, ub = _kinematics(s, p, False)
     sx, sy, sz = eom.ball_spin(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[1], s[3], ua, ub, p)
     s[S_GAP], s[S_GAP_RATE] = 0.0, 0.0
     s[S_SPIN], s[S_SPIN + 1], s[S_SPIN + 2] = sx, sy, sz
@@ -233,11 +253,11 @@ def lift_off(s, p, poly):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def land(s, p, poly):
+def land(s, p):
     """The impact of a landing (``models.contact``): plastic compression to rolling
     (``eom.landing_speeds``), then Newton's restitution as a normal impulse of the flight model when
     the bounce would leave faster than ``REST_SPEED``. ``s`` at the touch (gap 0), updated in place."""
-    t, ua, ub = _kinematics(s, p, poly)
+    t, ua, ub = _kinematics(s, p, False)
     arrive = -s[S_GAP_RATE]
     wx, wy, bx, by, ua2, ub2 = eom.landing_speeds(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2],
                                                   s[5], s[8], s[1], s[3], ua, ub, s[S_GAP_RATE], s[S_SPIN],
@@ -263,12 +283,12 @@ def _flight_tuple(s):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def _flight_span(s, vx, vy, fx, fy, h, dry, p, poly):
+def _flight_span(s, vx, vy, fx, fy, h, dry, p):
     """``h`` s of flight from ``s`` (in place); a touch-down inside it is found (regula falsi on the
     gap over the fraction of the span, each trial the flight's own substep from the start), landed
     (:func:`land`), and the rest of the span run in the phase the landing leaves."""
     st = _flight_tuple(s)
-    end = _flight_substep(st, vx, vy, fx, fy, h, dry, p, poly)
+    end = _flight_substep(st, vx, vy, fx, fy, h, dry, p)
     if end[10] >= 0.0:
         _put_flight(s, end)
         return
@@ -277,23 +297,23 @@ def _flight_span(s, vx, vy, fx, fy, h, dry, p, poly):
         tau = lo + (hi - lo) * g_lo / (g_lo - g_hi)
         if tau <= 0.0:
             break
-        at = _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly)
+        at = _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p)
         if at[10] >= 0.0:
             lo, g_lo = tau, at[10]
         else:
             hi, g_hi = tau, at[10]
     tau = lo + (hi - lo) * g_lo / (g_lo - g_hi)
     if tau > 0.0:
-        _put_flight(s, _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p, poly))
+        _put_flight(s, _flight_substep(st, vx, vy, fx, fy, tau * h, dry, p))
     # else the gap closes at once (a lift-off whose first step of flight falls back): land where it is
-    land(s, p, poly)
+    land(s, p)
     rest = (1.0 - tau) * h
     if rest <= 0.0:
         return
     if s[S_AIR] == 0.0:
         _rolling_substep(s, vx, vy, fx, fy, rest, dry, p, False)
     else:
-        fin = _flight_substep(_flight_tuple(s), vx, vy, fx, fy, rest, dry, p, poly)
+        fin = _flight_substep(_flight_tuple(s), vx, vy, fx, fy, rest, dry, p)
         _put_flight(s, fin)
 
 
@@ -304,10 +324,10 @@ def _put_flight(s, st):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def flight_derivatives(s, vx, vy, fx, fy, dry_x, dry_y, p, poly=False):
+def flight_derivatives(s, vx, vy, fx, fy, dry_x, dry_y, p):
     """ds/dt (12 rows: the rolling ten, then gap and gap rate) of the flight phase, and the mobility
     ∂u̇/∂τ (``eom.flight_accelerations_and_mobility``)."""
-    t, ua, ub = _kinematics(s, p, poly)
+    t, ua, ub = _kinematics(s, p, False)
     tx, ty = _motor_torques(s, p)
     a, w = eom.flight_accelerations_and_mobility(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2],
                                                  p.ball_height + s[10], s[5], s[8], s[1], s[3], s[11], ua, ub,
@@ -326,33 +346,20 @@ def _axpy12(a, c, b):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def _flight_substep(st, vx, vy, fx, fy, h, dry, p, poly):
+def _flight_substep(st, vx, vy, fx, fy, h, dry, p):
     """One RK4 substep of the flight phase (12-tuple ``st``), then the dry friction's correction as in
     the rolling phase (``_substep``) with the flight model's mobility."""
-    k1, w = flight_derivatives(st, vx, vy, fx, fy, 0.0, 0.0, p, poly)
-    k2, _ = flight_derivatives(_axpy12(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p, poly)
-    k3, _ = flight_derivatives(_axpy12(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p, poly)
-    k4, _ = flight_derivatives(_axpy12(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p, poly)
+    k1, w = flight_derivatives(st, vx, vy, fx, fy, 0.0, 0.0, p)
+    k2, _ = flight_derivatives(_axpy12(st, 0.5 * h, k1), vx, vy, fx, fy, 0.0, 0.0, p)
+    k3, _ = flight_derivatives(_axpy12(st, 0.5 * h, k2), vx, vy, fx, fy, 0.0, 0.0, p)
+    k4, _ = flight_derivatives(_axpy12(st, h, k3), vx, vy, fx, fy, 0.0, 0.0, p)
     free = _axpy12(_axpy12(_axpy12(_axpy12(st, h / 6.0, k1), h / 3.0, k2), h / 3.0, k3), h / 6.0, k4)
     if not dry:
         return free
-    lim = p.friction_torque
-    f1, f2 = dry_friction_torques(free[5], free[8], w[0], w[1], w[2], w[3], h, lim)
-    dw_x, dw_y = h * (w[0] * f1 + w[1] * f2), h * (w[2] * f1 + w[3] * f2)
+    f1, f2, th_x, w_x, th_y, w_y = _dry_correction(st, free, w, h, p.friction_torque)
     dv_x, dv_y = h * (w[4] * f1 + w[5] * f2), h * (w[6] * f1 + w[7] * f2)
     dv_z = h * (w[8] * f1 + w[9] * f2)
     hh = 0.5 * h
-    th_x, w_x = free[4] + hh * dw_x, free[5] + dw_x
-    th_y, w_y = free[7] + hh * dw_y, free[8] + dw_y
-    stuck = lim * (1.0 - 1e-12)
-    if abs(f1) < stuck:
-        w_x = 0.0
-        if st[5] == 0.0:
-            th_x = st[4]
-    if abs(f2) < stuck:
-        w_y = 0.0
-        if st[8] == 0.0:
-            th_y = st[7]
     return (free[0] + hh * dv_x, free[1] + dv_x, free[2] + hh * dv_y, free[3] + dv_y, th_x, w_x, free[6],
             th_y, w_y, free[9], free[10] + hh * dv_z, free[11] + dv_z)
 
@@ -367,7 +374,7 @@ def platform_angles(kind, s, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def measure_state(x, y, th_x, th_y, gap, p, poly=False):
+def measure_state(x, y, th_x, th_y, gap, p, poly):
     """The nonlinear plant's sensor reading (x, y), m, for the ball at (x, y) on the plate, ``gap`` above
     touching it, and the motors at θ: plate coordinates, or (``p.sensor_world``) the joint-to-ball
     vector resolved in world axes, which is what a Simscape Transform Sensor reports by default.
@@ -391,7 +398,7 @@ def measure(kind, s, p):
     reads the plate coordinates)."""
     if kind == LINEAR:
         return s[0], s[2]
-    return measure_state(s[0], s[2], s[4], s[7], s[S_GAP], p)
+    return measure_state(s[0], s[2], s[4], s[7], s[S_GAP], p, False)
 
 
 @nb.njit(cache=True, fastmath=FAST)
@@ -419,7 +426,7 @@ def on_plate_at(x, y, th_x, th_y, half_side):
 def mechanical_energy(s, p):
     """Kinetic plus potential energy of the mechanism and the ball (``models.eom.energy``; in flight
     ``eom.flight_energy`` plus the ball's spin energy), J."""
-    t, ua, ub = _kinematics(s, p)
+    t, ua, ub = _kinematics(s, p, False)
     if s[S_AIR] == 0.0:
         return eom.energy(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], s[0], s[2], s[5], s[8], s[1], s[3],
                           ua, ub, p)

@@ -21,6 +21,7 @@ from collections import namedtuple
 import numba as nb
 import numpy as np
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from ..models.constants import PLANT_DTYPE
 from . import compiled as pc
 
@@ -91,7 +92,7 @@ def _phases(X, E, P, h, dry):
         for i in range(pc.NS):
             s[i] = X[i * L + l]
         X[R_NORMAL * L + l] = pc.hybrid_substep(s, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
-                                                X[(R_PUSH + 1) * L + l], h, dry, p, False)
+                                                X[(R_PUSH + 1) * L + l], h, dry, p)
         for i in range(pc.NS):
             X[i * L + l] = s[i]
 
@@ -107,8 +108,8 @@ def _rolling(X, E, P, h, dry):
         p = lane_params(P, l)
         st = (X[0 * L + l], X[1 * L + l], X[2 * L + l], X[3 * L + l], X[4 * L + l],
               X[5 * L + l], X[6 * L + l], X[7 * L + l], X[8 * L + l], X[9 * L + l])
-        end, fn = pc._substep(pc.NONLINEAR, st, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
-                              X[(R_PUSH + 1) * L + l], h, dry, p, True, True)
+        end, fn = pc._substep(st, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
+                              X[(R_PUSH + 1) * L + l], h, dry, p, True)
         E[R_NORMAL * L + l] = fn
         E[0 * L + l] = end[0]
         E[1 * L + l] = end[1]

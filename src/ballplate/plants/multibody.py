@@ -35,6 +35,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering on machines with no display
 import mujoco  # noqa: E402
 
+from .. import jit  # noqa: F401,E402  (the kernel cache: see ballplate.jit)
 from ..errors import InputError  # noqa: E402
 from ..models.contact import mujoco_solref  # noqa: E402
 from ..params import Params, default_params  # noqa: E402

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
+
 # π/2 = _PIO2_1 + _PIO2_2 + _PIO2_3 (+ 8.5e-32): the first two have their low bits zero, so n·_PIO2_k
 # is exact for the |n| a platform's angle gives, and x - n·π/2 loses nothing.
 _PIO2_1 = 1.57079632673412561417e+00

@@ -21,6 +21,7 @@ import math
 import numba as nb
 import numpy as np
 
+from ..jit import FAST
 from ..control import hardware, law
 from ..plants import compiled as pc
 from ..plants import lanes
@@ -29,7 +30,6 @@ from .metrics import HOP_GAP   # a flight counts as a hop above it (m)
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
            "force_x", "force_y", "normal_force", "gap")
 UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N", "N", "m")
-FAST = pc.FAST
 # summary columns of run_batch
 CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
 SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at", "itae",

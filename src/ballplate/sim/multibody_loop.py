@@ -7,6 +7,7 @@ import mujoco
 import numba as nb
 import numpy as np
 
+from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from ..control import law
 from ..plants.multibody import actuate, gap_state, measure_state, normal_force_state
 from .loop import COLUMNS, _record, sample
