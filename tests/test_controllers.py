@@ -50,8 +50,11 @@ def test_pid_meets_the_papers_spec_without_hunting(test1_runs):
 
 def test_lqr_balances_and_rejects_the_pushes(test1_runs):
     m = test1_runs["lqr"]
-    assert m["ball_on_plate"] and m["stable"]
+    assert m["ball_on_plate"]
     assert all(d["recovery_time_s"] is not None for d in m["disturbances"])
+    # as measured, and said by the verdict: the lqr has no motor-angle limit, and the first push drives
+    # the x motor to 66.1 deg, past the linkage's fold at 65.8 deg (a constrained controller: issue 25)
+    assert m["linkage_folded_at_s"] is not None and m["stability"] == "linkage folded" and not m["stable"]
     assert m["gains"] is None and m["controller"] == "lqr"
 
 

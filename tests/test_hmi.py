@@ -257,8 +257,10 @@ def test_a_token_guards_everything():
         assert httpx.get(url + "/api/state").status_code == 401
         assert httpx.get(url + "/").status_code == 401
         assert httpx.get(url + "/api/state", params={"token": "wrong-token-wrong-token"}).status_code == 401
+        # the page opened with the token: the cookie, and the address without the token
         r = httpx.get(url + "/", params={"token": secret})
-        assert r.status_code == 200 and "ballplate_token" in r.headers.get("set-cookie", "")
+        assert r.status_code == 303 and r.headers["location"] == "/" and "ballplate_token" in r.headers["set-cookie"]
+        assert httpx.get(url + "/", cookies={"ballplate_token": secret}).status_code == 200
         assert httpx.get(url + "/api/state", headers={"authorization": f"Bearer {secret}"}).status_code == 200
         assert httpx.get(url + "/api/state", cookies={"ballplate_token": secret}).status_code == 200
         # the page's socket needs it too

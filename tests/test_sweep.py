@@ -159,8 +159,14 @@ def test_sensor_and_driver_models_are_seeded_and_shared_by_every_loop():
     assert rip[1] > 1.5 * rip[0] and rip[1] != rip[2]                              # noise acts, per seed
     b = batch_simulate(sc, params=p0, param_sets=[p0, noisy], duration=10.0)
     # batch = one run; with this noise the paper's motors slam and the ball chatters in micro-flights,
-    # each lift-off decided on a force within rounding of 0 (tests/test_sim.py's lockstep test): 2 %
-    assert b[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=0.02)
+    # each lift-off decided on a force within rounding of 0 (tests/test_sim.py's lockstep test). The
+    # lockstep lanes' rolling step rounds differently from the one-run kernel's (a polynomial sine,
+    # SIMD), and the chatter amplifies it: measured 1.426 against 1.465 mm (2.7 %), the same 4 hops; the
+    # one-run batch kernel gives 1.465 exactly (below)
+    assert b[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=0.05)
+    assert b[1, loop.SUMMARY.index("hops")] == r1.metrics()["hops"]
+    one = batch_simulate(sc, params=p0, param_sets=[p0, noisy], duration=10.0, lockstep=False)
+    assert one[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=1e-9)
     assert b[0, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[0], rel=1e-9)
     pwm = simulate(sc, params=p0.with_overrides({"driver": {"pwm_bits": 8, "dead_band": 0.2},
                                                  "sensor": {"encoder_counts": 1024}}), duration=3.0)

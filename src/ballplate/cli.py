@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import signal
 import sys
 
@@ -200,6 +201,10 @@ def _print_metrics(m: dict) -> None:
     if "left_plate" in m:
         lp = m["left_plate"]
         print(f"  ball left the plate at t = {lp['t_s']:.3f} s at ({lp['x_mm']:.1f}, {lp['y_mm']:.1f}) mm")
+    if "linkage_folded" in m:
+        lf = m["linkage_folded"]
+        print(f"  the {lf['motor']} linkage folded at t = {lf['t_s']:.3f} s: motor angle {lf['angle_deg']:.1f} deg, "
+              f"past the toggle at {lf['fold_angle_deg']:.1f} deg (the motor no longer holds the plate's tilt)")
     def fmt(v, f):
         width = int(f.split(".")[0] or 0)
         return "-".rjust(width) if v is None else format(v, f)
@@ -210,8 +215,8 @@ def _print_metrics(m: dict) -> None:
     for i, d in enumerate(m["disturbances"], 1):
         print(f"  push {i} at {d['t_s']:g} s ({d['force_n'][0]:+g}, {d['force_n'][1]:+g}) N: peak deviation "
               f"{d['peak_deviation_mm']:.1f} mm, recovered in {fmt(d['recovery_time_s'], '.2f')} s")
-    print(f"  reached: tilt {m['max_tilt_deg']:.2f} deg, motor angle {m['max_motor_angle_deg']:.1f} deg, "
-          f"voltage {m['max_voltage_v']:.2f} V")
+    print(f"  reached: tilt {m['max_tilt_deg']:.2f} deg, motor angle {m['max_motor_angle_deg']:.1f} deg "
+          f"(the linkage folds at {m['fold_angle_deg']:.1f}), voltage {m['max_voltage_v']:.2f} V")
     rip = [f"{k} {a['motor_ripple_deg']:.2f} deg / {a['ball_ripple_mm']:.2f} mm" for k, a in m["axes"].items()
            if a.get("motor_ripple_deg") is not None]
     if rip:
@@ -321,16 +326,22 @@ def _register_sim(sub) -> None:
     sp.set_defaults(func=_cmd_simulate)
 
 
+def _short_int(n: int) -> str:
+    """A whole number as typed, cut short when it is long (``10**400`` is 401 digits)."""
+    s = str(n)
+    return s if len(s) <= 20 else f"{s[:8]}... ({len(s)} digits)"
+
+
 def _cmd_bench(args) -> int:
     from .bench import run_bench
     from .params import load_params
-    if args.batch_runs < 0:
-        raise InputError(f"--batch-runs: must be >= 0, got {args.batch_runs}")
-    if args.hmi_seconds < 0:
-        raise InputError(f"--hmi-seconds: must be >= 0, got {args.hmi_seconds}")
+    if not 0 <= args.batch_runs <= 10_000_000:
+        raise InputError(f"--batch-runs: must be from 0 to 10000000, got {_short_int(args.batch_runs)}")
+    if not 0 <= args.hmi_seconds <= 3600:      # NaN fails too
+        raise InputError(f"--hmi-seconds: must be from 0 to 3600, got {args.hmi_seconds:g}")
     if not 0 <= args.vector_envs <= 1_000_000:
         raise InputError(f"--vector-envs: must be 0 (skip) to 1000000, got {args.vector_envs}")
-    if args.hil_seconds < 0 or args.hil_seconds > 3600:
+    if not 0 <= args.hil_seconds <= 3600:
         raise InputError(f"--hil-seconds: must be from 0 to 3600, got {args.hil_seconds:g}")
     if args.hil_only and args.hil_seconds <= 0:
         raise InputError("--hil-only: needs --hil-seconds S (e.g. 60)")
@@ -527,8 +538,8 @@ def _cmd_hmi(args) -> int:
         kw = {"x_ref": x, "y_ref": y, "gains": sc.gains}
     _check_port_free(args.host, args.port)
     token = args.token
-    if token is not None and (len(token) < 16 or not token.isprintable() or " " in token):
-        raise InputError("--token: at least 16 printable characters, no spaces")
+    if token is not None and not re.fullmatch(r"[A-Za-z0-9._~-]{16,256}", token):
+        raise InputError("--token: 16 to 256 of the characters A-Z a-z 0-9 . _ ~ - (it travels in a URL and a cookie)")
     if token is None and not is_loopback(args.host):
         import secrets
         token = secrets.token_urlsafe(18)   # beyond loopback a token is required
@@ -539,7 +550,8 @@ def _cmd_hmi(args) -> int:
     if hasattr(signal, "SIGPIPE"):
         # a server must outlive a browser that hangs up mid-write (main() set SIGPIPE to kill, for `| head`)
         signal.signal(signal.SIGPIPE, signal.SIG_IGN)
-    name = "localhost" if args.host in ("127.0.0.1", "::1") else args.host
+    # a wildcard bind answers to loopback (and the --allow-host names), not to "0.0.0.0"
+    name = "localhost" if args.host in ("127.0.0.1", "::1", "0.0.0.0", "::", "") else args.host
     query = f"?token={token}" if token else ""
     if not is_loopback(args.host):
         print(f"note: serving on {args.host}; it answers to the names {', '.join(sorted(args.allow_host or [])) or '(none: add --allow-host NAME)'} "
@@ -663,7 +675,7 @@ def _cmd_tune(args) -> int:
         with staged(args.out, "--out") as tmp:
             (Path(tmp) / "tuned.toml").write_text(scenario_snippet(sc, args.controller, g))
     out = {"gains": dict(zip(("kp", "ki", "kd"), g)), "settling_time_s": settle, "overshoot_pct": over,
-           "cost": r.cost, "cost_name": args.cost, "command": cmd,
+           "cost": r.cost, "cost_name": args.cost, "cost_terms": r.cost_terms, "command": cmd,
            "baseline": {"gains": dict(zip(("kp", "ki", "kd"), r.baseline_gains)), "cost": r.baseline_cost},
            "batch_settling_time_s": r.batch_settling_time_s, "evaluations": r.evaluations,
            "search_plant": r.search_plant, "plant": plant, "controller": args.controller,
@@ -680,6 +692,8 @@ def _cmd_tune(args) -> int:
           f"{r.baseline_gains[1]:.4g}, {r.baseline_gains[2]:.4g})")
     print(f"  replayed on the {plant} plant: settling {fmt(settle)} s, overshoot {over:.2f} %, cost {r.cost:.4g} "
           f"(design: {r.baseline_cost:.4g})")
+    parts = [f"{k} {v:.4g}" for k, v in r.cost_terms.items() if v != 0.0 or k == args.cost]
+    print(f"  cost = {' + '.join(parts)}")
     print(f"  replay: {cmd}")
     if args.out:
         print(f"  wrote {args.out}/tuned.toml (ballplate simulate {args.out}/tuned.toml)")
@@ -877,14 +891,13 @@ def _cmd_hil(args) -> int:
     res = SimResult(replace(sc, duration=args.duration or sc.duration), args.plant, data, fell_at, fell_pos, None,
                     ControllerOptions(sample_time=args.sample_time), f"external over UDP {host}:{port}")
     m = run_metrics(res)
-    m["hil"] = stats.as_dict()
+    m["hil"] = h = stats.as_dict()
     if args.json:
         from .report.figures import json_safe
         json.dump(json_safe(m), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
     else:
         _print_metrics(m)
-        h = m["hil"]
         print(f"  HIL at {h['rate_hz']:g} Hz, {h['samples']} samples: missing {h['missing_frames']} "
               f"({h['missed_frame_rate'] * 100:.3f} %), late {h['late_frames']}, corrupt {h['corrupt_frames']}; "
               f"period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/{h['period_us']['max']:.0f} us")

@@ -23,7 +23,7 @@ from .params import Params, check_number, default_params, limits
 from .plants import BATCH_PLANTS, check_plant_name
 from .sim import loop
 from .sim.controllers import design_controller
-from .sim.runner import batch_simulate, simulate
+from .sim.runner import batch_simulate, folded_runs, settled_in_window, simulate
 from .sim.scenario import Scenario
 
 COSTS = {
@@ -46,6 +46,7 @@ class TuneResult:
     batch_settling_time_s: float
     evaluations: int
     search_plant: str
+    cost_terms: dict         # the tuned gains' cost, part by part (cost_terms): the figure, then each penalty
 
 
 def _step_reference(sc: Scenario) -> tuple[float, float]:
@@ -58,8 +59,9 @@ def _step_reference(sc: Scenario) -> tuple[float, float]:
     return xr, yr
 
 
-def batch_quantities(summary: np.ndarray, sc: Scenario) -> dict:
-    """The figures a cost needs, per batch row (SI; overshoot in %)."""
+def batch_quantities(summary: np.ndarray, sc: Scenario, params: list[Params] | None = None) -> dict:
+    """The figures a cost needs, per batch row (SI; overshoot in %). ``params``: each row's (or one for
+    all; the defaults when None), for the linkage's fold angle."""
     xr, yr = _step_reference(sc)
     settle = np.maximum(summary[:, COL["settling_x"]], summary[:, COL["settling_y"]])
     over = np.zeros(len(summary))
@@ -67,7 +69,8 @@ def batch_quantities(summary: np.ndarray, sc: Scenario) -> dict:
         if abs(ref) > 0:
             over = np.maximum(over, (summary[:, COL[col]] - abs(ref)) / abs(ref) * 100.0)
     return {"settle": settle, "overshoot": over, "itae": summary[:, COL["itae"]], "push_peak": summary[:, COL["push_peak"]],
-            "fell": np.isfinite(summary[:, COL["fell_at"]]), "max_angle": summary[:, COL["max_motor_angle"]]}
+            "fell": np.isfinite(summary[:, COL["fell_at"]]), "max_angle": summary[:, COL["max_motor_angle"]],
+            "folded": folded_runs(summary, params or [default_params()])}
 
 
 def run_quantities(res) -> dict:
@@ -86,20 +89,35 @@ def run_quantities(res) -> dict:
     dev = np.hypot(res.col("x") - res.col("x_ref"), res.col("y") - res.col("y_ref"))[~sel]
     return {"settle": np.array([settle]), "overshoot": np.array([over]), "itae": np.array([itae]),
             "push_peak": np.array([float(dev.max()) if dev.size else 0.0]), "fell": np.array([not m["ball_on_plate"]]),
-            "max_angle": np.array([np.radians(m["max_motor_angle_deg"])])}
+            "max_angle": np.array([np.radians(m["max_motor_angle_deg"])]),
+            "folded": np.array([m["linkage_folded_at_s"] is not None])}
 
 
-def costs(q: dict, sc: Scenario, cost: str, *, max_overshoot_pct: float, max_angle: float,
-          push_limit: float | None) -> np.ndarray:
-    """One cost per run (see the module docstring): the figure asked for plus penalties."""
-    unsettled = ~np.isfinite(q["settle"])
+def cost_terms(q: dict, sc: Scenario, cost: str, *, max_overshoot_pct: float, max_angle: float,
+               push_limit: float | None) -> dict[str, np.ndarray]:
+    """The parts of each run's cost, named (see the module docstring): ``cost`` (the figure asked
+    for), then one penalty per broken constraint (zero where it holds). A step that enters its band
+    within ``sim.runner.SETTLE_MARGIN`` of its window's end counts as unsettled."""
+    window = min(sc.first_event_after_start, sc.duration)
+    unsettled = ~settled_in_window(q["settle"], window)
     settle = np.where(unsettled, 2.0 * sc.duration, q["settle"])
-    base = {"settle": settle, "itae": q["itae"] * 1e3, "push": settle + q["push_peak"] * 1e3 / 10.0}[cost]
-    viol = (q["fell"] * 10.0 + unsettled + np.maximum(q["overshoot"] - max_overshoot_pct, 0.0) / max_overshoot_pct
-            + np.maximum(q["max_angle"] - max_angle, 0.0) / max_angle)
+    terms = {cost: {"settle": settle, "itae": q["itae"] * 1e3, "push": settle + q["push_peak"] * 1e3 / 10.0}[cost],
+             "ball fell": PENALTY * 10.0 * q["fell"],
+             "linkage folded": PENALTY * 10.0 * q["folded"],
+             "not settled": PENALTY * unsettled,
+             f"overshoot past {max_overshoot_pct:g} %": PENALTY * np.maximum(q["overshoot"] - max_overshoot_pct, 0.0)
+             / max_overshoot_pct,
+             f"motor angle past {np.degrees(max_angle):.1f} deg": PENALTY * np.maximum(q["max_angle"] - max_angle, 0.0)
+             / max_angle}
     if push_limit is not None:
-        viol = viol + np.maximum(q["push_peak"] - push_limit, 0.0) / push_limit
-    out = base + PENALTY * viol
+        terms[f"push peak past {push_limit * 1e3:.2f} mm"] = PENALTY * np.maximum(q["push_peak"] - push_limit, 0.0) / push_limit
+    return terms
+
+
+def costs(q: dict, sc: Scenario, cost: str, **limits_) -> np.ndarray:
+    """One cost per run: the sum of :func:`cost_terms` (a run whose figures are no number costs
+    ``PENALTY * 100``)."""
+    out = sum(cost_terms(q, sc, cost, **limits_).values())
     return np.where(np.isfinite(out), out, PENALTY * 100.0)
 
 
@@ -139,7 +157,7 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
         g = np.asarray(x, dtype=float).T
         evaluations[0] += len(g)
         s = batch_simulate(sc, g, plant=search_plant, params=p, controller=controller)
-        return costs(batch_quantities(s, sc), sc, cost, **kw)
+        return costs(batch_quantities(s, sc, [p]), sc, cost, **kw)
 
     def cb(*_args, **_kw):
         bar.update(1)
@@ -155,10 +173,12 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     run = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*best))
     run0 = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*g0))
     c_best = float(costs(run_quantities(run), sc, cost, **kw)[0])
+    terms = {k: float(v[0]) for k, v in cost_terms(run_quantities(run), sc, cost, **kw).items()}
     c_base = float(costs(run_quantities(run0), sc, cost, **kw)[0])
     m, m0 = run.metrics(), run0.metrics()
     bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
-    return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant)
+    return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant,
+                      terms)
 
 
 def scenario_snippet(sc: Scenario, controller: str, gains: tuple[float, float, float]) -> str:

@@ -59,6 +59,9 @@ def record_from_manifest(m: dict) -> np.ndarray:
             rec[0][name] = np.asarray(fields[name], dtype=float)
         except (ValueError, TypeError):
             raise InputError(f"DIR: controller.json's field {name!r} does not fit its shape") from None
+    ts = float(rec[0]["sample_time"])
+    if not 1e-4 <= ts <= 0.05:     # NaN fails too
+        raise InputError(f"DIR: controller.json's sample_time must be from 0.0001 to 0.05 s, got {ts:g}")
     return rec.view(np.recarray)
 
 
@@ -169,10 +172,11 @@ def run_sil(export_dir, scenario: Scenario, plant: str = "nonlinear", *, params:
     ts = float(rec[0]["sample_time"])
     dur = float(duration if duration is not None else scenario.duration)
     n_steps = check_budget(dur, ts)
-    lib = lib_path or build_library(export_dir)
-    cctrl = CController(lib, bool(man.get("float32")))
-    name = str(man.get("controller", "exported"))
-    data_c, fell_c, pos_c = closed_loop(scenario, make_plant(plant, p), cctrl, ts, n_steps)
+    with tempfile.TemporaryDirectory(prefix="ballplate-sil-") as build:   # the library goes with it
+        lib = lib_path or build_library(export_dir, build)
+        cctrl = CController(lib, bool(man.get("float32")))
+        name = str(man.get("controller", "exported"))
+        data_c, fell_c, pos_c = closed_loop(scenario, make_plant(plant, p), cctrl, ts, n_steps)
     data_py, _, _ = closed_loop(scenario, make_plant(plant, p), PyController(rec), ts, n_steps)
     from dataclasses import replace
     sc = replace(scenario, duration=dur)

@@ -7,7 +7,14 @@
 - ``POST /api/control`` takes ``application/json`` only (415 otherwise; forms and ``text/plain`` are
   what a cross-site page can send without asking) and at most ``MAX_BODY`` bytes (413).
 - With a token (required beyond loopback), every request, the page's websocket included, must carry
-  it: ``?token=`` once (the page then keeps it in a cookie), the cookie, or ``Authorization: Bearer``.
+  it: ``?token=`` once (the page then keeps it in a cookie, and a page opened with it is redirected to
+  its address without it, so it leaves the address bar and the history), the cookie, or
+  ``Authorization: Bearer``. The token is compared as bytes in constant time (any text is refused
+  cleanly, none raises).
+- A request that repeats a header these rules read (Host, Origin, Content-Type, Content-Length,
+  Authorization, Cookie) is refused (400): which copy counts would otherwise be the server's guess.
+- Every answer forbids framing (``X-Frame-Options: DENY``, CSP ``frame-ancestors 'none'``): another
+  page cannot show the HMI in a frame and steer a click into it.
 
 Answers never echo the request back.
 """
@@ -21,6 +28,8 @@ from urllib.parse import parse_qs, urlsplit
 
 MAX_BODY = 4096        # bytes: a control request is a few dozen
 COOKIE = "ballplate_token"
+CHECKED_HEADERS = ("host", "origin", "content-type", "content-length", "authorization", "cookie")
+NO_FRAMES = [(b"x-frame-options", b"DENY"), (b"content-security-policy", b"frame-ancestors 'none'")]
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
 
 
@@ -43,6 +52,12 @@ class Guard:
     async def __call__(self, scope, receive, send):
         if scope["type"] not in ("http", "websocket"):
             return await self.app(scope, receive, send)
+        if scope["type"] == "http":
+            send = _without_frames(send)
+        names = [k.decode("latin-1").lower() for k, _ in scope.get("headers", [])]
+        if any(names.count(h) > 1 for h in CHECKED_HEADERS):
+            return await self._refuse(scope, send, 400, "headers: a checked header (host, origin, content-type, "
+                                      "content-length, authorization, cookie) is repeated")
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
         host = headers.get("host", "")
         if _hostname(host) not in self.allowed:
@@ -55,9 +70,13 @@ class Guard:
         set_cookie = False
         if self.token is not None:
             given = self._token_of(scope, headers)
-            if given is None or not hmac.compare_digest(given, self.token):
+            if given is None or not hmac.compare_digest(given.encode("utf-8", "surrogatepass"),
+                                                        self.token.encode("utf-8")):
                 return await self._refuse(scope, send, 401, "token: missing or wrong (open the URL the server printed)")
             set_cookie = COOKIE not in self._cookies(headers)
+            if (scope["type"] == "http" and scope["method"] == "GET" and scope["path"] == "/"
+                    and "token" in parse_qs(scope.get("query_string", b"").decode("latin-1"))):
+                return await self._redirect_home(send)
         if scope["type"] == "http" and scope["method"] == "POST" and scope["path"] == "/api/control":
             ctype = headers.get("content-type", "").split(";")[0].strip().lower()
             if ctype != "application/json":
@@ -109,6 +128,14 @@ class Guard:
             await send(msg)
         return wrapped
 
+    async def _redirect_home(self, send):
+        """The page opened with ``?token=``: set the cookie and send the browser to ``/`` without it."""
+        cookie = f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode("latin-1")
+        await send({"type": "http.response.start", "status": 303,
+                    "headers": [(b"location", b"/"), (b"set-cookie", cookie), (b"cache-control", b"no-store"),
+                                (b"referrer-policy", b"no-referrer"), (b"content-length", b"0")]})
+        await send({"type": "http.response.body", "body": b""})
+
     @staticmethod
     async def _refuse(scope, send, status: int, message: str):
         if scope["type"] == "websocket":
@@ -118,3 +145,13 @@ class Guard:
         await send({"type": "http.response.start", "status": status,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
         await send({"type": "http.response.body", "body": body})
+
+
+def _without_frames(send):
+    """``send`` with the no-framing headers added to every response's start."""
+    async def wrapped(msg):
+        if msg["type"] == "http.response.start":
+            have = {k.lower() for k, _ in msg.get("headers", [])}
+            msg = dict(msg, headers=list(msg.get("headers", [])) + [h for h in NO_FRAMES if h[0] not in have])
+        await send(msg)
+    return wrapped

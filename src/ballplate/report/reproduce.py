@@ -323,6 +323,8 @@ def _step_controllers(ctx):
                       "max_voltage_v": m["max_voltage_v"], "rms_voltage_v": float(np.sqrt(np.mean(v**2))),
                       "motor_ripple_deg": ax["motor_ripple_deg"], "ball_ripple_mm": ax["ball_ripple_mm"],
                       "ball_on_plate": m["ball_on_plate"], "stability": m["stability"],
+                      "max_motor_angle_deg": m["max_motor_angle_deg"], "fold_angle_deg": m["fold_angle_deg"],
+                      "linkage_folded_at_s": m["linkage_folded_at_s"],
                       "design": design_controller(name, p).describe()}
     ctx["controllers"] = rows
     ctx["figures"]["controllers"] = [controllers_figure(runs, ctx["out"] / "controllers_test1_multibody.png")]
@@ -870,7 +872,9 @@ def controllers_section(ctx) -> str:
         f"<tr><td><b>{html.escape(n)}</b></td><td>{f(r['settling_time_s'])}</td><td>{f(r['overshoot_pct'], '{:.1f}')}</td>"
         f"<td>{', '.join(f(v, '{:.1f}') for v in r['push_peaks_mm'])}</td><td>{', '.join(f(v) for v in r['recovery_s'])}</td>"
         f"<td>{f(r['max_voltage_v'], '{:.1f}')} / {f(r['rms_voltage_v'])}</td><td>{f(r['motor_ripple_deg'])}</td>"
-        f"<td>{f(r['ball_ripple_mm'], '{:.3f}')}</td><td>{html.escape(r['stability'])}</td></tr>" for n, r in rows.items())
+        f"<td>{f(r['ball_ripple_mm'], '{:.3f}')}</td><td>{f(r['max_motor_angle_deg'], '{:.1f}')}</td>"
+        f"<td>{html.escape(r['stability'])}</td></tr>" for n, r in rows.items())
+    fold = next(iter(rows.values())).get("fold_angle_deg")
     pid = rows.get("pid", {}).get("design", {})
     return ("<h2>Controllers on the real mechanism: paper, pid, lqr</h2><p>Test 1 on the multibody plant with "
             "the datasheet's motor friction. <b>paper</b> is §IV-E exactly; <b>pid</b> is the same pole placement "
@@ -882,7 +886,8 @@ def controllers_section(ctx) -> str:
             "Kalman filter that also estimates the shaft's friction torque. Ripple: peak to peak over the 2 s "
             "before the first push.</p><table><tr><th>controller</th><th>settling x [s]</th><th>overshoot x [%]"
             "</th><th>push peaks [mm]</th><th>recovery [s]</th><th>|V| max / rms [V]</th><th>motor ripple [deg]"
-            "</th><th>ball ripple [mm]</th><th>verdict</th></tr>" + body + "</table>"
+            f"</th><th>ball ripple [mm]</th><th>max |θ| [deg] (folds at {f(fold, '{:.1f}')})</th><th>verdict</th></tr>"
+            + body + "</table>"
             + "".join(_img(p_, ctx.get("captions", {})) for p_ in ctx["figures"].get("controllers", [])))
 
 

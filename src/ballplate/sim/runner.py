@@ -8,6 +8,7 @@ other object satisfying ``plants.Plant`` is stepped from Python (the generic loo
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -19,6 +20,7 @@ from ..control import hardware, law
 from ..design import Gains
 from ..errors import InputError
 from ..models.constants import plant_records
+from ..models.linkage import LinkageGeometry
 from ..params import Params, default_params
 from ..plants import BATCH_PLANTS, check_plant_name, make_plant
 from ..plants import compiled as pc
@@ -38,6 +40,7 @@ class SimResult:
     gains: CascadeGains | None   # the cascade's gains (None for a controller without PIDs)
     options: ControllerOptions
     controller: str = "paper"
+    params: Params | None = None  # the run's parameters (None: the defaults), for its physical limits
 
     def col(self, name: str) -> np.ndarray:
         return self.data[:, loop.COLUMNS.index(name)]
@@ -127,15 +130,15 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
                                        ref_y, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
         if fell < 0:
-            return SimResult(sc, pname, data, None, None, cg, opts, ctrl.name)
-        return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts, ctrl.name)
+            return SimResult(sc, pname, data, None, None, cg, opts, ctrl.name, p)
+        return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts, ctrl.name, p)
     if compiled and kind == "multibody":
         from .multibody_loop import run_multibody
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, pushes, n_steps,
                                                 record_every)
-        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
     data, fell_at, fell_pos = closed_loop(sc, plant_obj, RecordControl(crec), m0, ts, n_steps, record_every, progress)
-    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name)
+    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
 
 
 class RecordControl:
@@ -198,6 +201,19 @@ def _controller(c, p: Params, opts: ControllerOptions, asked: Gains | None, scen
     return d.with_outer_gains(outer) if outer is not None else d
 
 
+#: s: a step counts as settled only when it entered its band at least this long before its window
+#: ended (the first push, or the run's end); one that enters later is "not settled": nothing was
+#: measured to show it stays there
+SETTLE_MARGIN = 1.0
+
+
+def settled_in_window(settling_time, window_end: float):
+    """Per run: settled (a finite settling time) with :data:`SETTLE_MARGIN` to spare before
+    ``window_end`` (s)."""
+    st = np.asarray(settling_time, dtype=float)
+    return np.isfinite(st) & (st <= window_end - SETTLE_MARGIN)
+
+
 def _band(step: float) -> float:
     """Settling band: 2 % of the step (MATLAB's default), at least 1 mm."""
     return max(0.02 * abs(step), 1e-3)
@@ -247,15 +263,23 @@ def run_metrics(res: SimResult) -> dict:
     verdicts = [oscillation_verdict(t, e, t_from, band) for e in (ex, ey)]
     on_plate = res.fell_at is None
     diverged = not on_plate and not all(map(math.isfinite, res.fell_position))
-    stable = on_plate and all(v["stable"] for v in verdicts)
+    fold = folded(res)
+    stable = on_plate and fold is None and all(v["stable"] for v in verdicts)
     kinds = [v["kind"] for v in verdicts]
+    if not on_plate:
+        stability = "diverged" if diverged else "left the plate"
+    elif fold is not None:
+        stability = "linkage folded"
+    else:
+        stability = "settled" if stable else next(k for k in kinds if k != "settled")
     out = {
         "scenario": sc.name, "plant": res.plant, "ball_on_plate": on_plate, "stable": stable,
-        "stability": ("diverged" if diverged else "left the plate") if not on_plate else ("settled" if stable else
-                                                            next(k for k in kinds if k != "settled")),
+        "stability": stability,
         "axes": axes, "disturbances": dist,
         "max_tilt_deg": math.degrees(float(np.max(np.abs(res.data[:, [7, 8]])))) if len(t) else math.nan,
         "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.data[:, [5, 6]])))),
+        "fold_angle_deg": math.degrees(fold_angle(res.params or default_params())),
+        "linkage_folded_at_s": fold["t_s"] if fold else None,
         "max_voltage_v": float(np.max(np.abs(res.data[:, [9, 10]]))),
         "controller": res.controller,
         "gains": ({"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())}
@@ -278,7 +302,42 @@ def run_metrics(res: SimResult) -> dict:
     elif not on_plate:
         out["left_plate"] = {"t_s": res.fell_at, "x_mm": res.fell_position[0] * 1e3,
                              "y_mm": res.fell_position[1] * 1e3}
+    if fold is not None:
+        out["linkage_folded"] = fold
     return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _toggle(g: LinkageGeometry) -> float:
+    return g.toggle_angle()
+
+
+def fold_angle(p: Params) -> float:
+    """The motor angle (rad) at which the linkage folds (its toggle point,
+    ``models.linkage.LinkageGeometry.toggle_angle``; 65.8° for Table I): past it the motor no longer
+    holds the plate's tilt. A physical limit, like the plate's edge: every path reports crossing it."""
+    return _toggle(LinkageGeometry.from_params(p))
+
+
+def folded(res: "SimResult") -> dict | None:
+    """The first sample at which a motor reached the fold angle (:func:`fold_angle`), or None."""
+    fa = fold_angle(res.params or default_params())
+    th = np.abs(res.data[:, [loop.COLUMNS.index("theta_x"), loop.COLUMNS.index("theta_y")]])
+    past = np.flatnonzero(np.max(th, axis=1) >= fa) if len(th) else np.zeros(0, dtype=int)
+    if not len(past):
+        return None
+    i = int(past[0])
+    axis = "x" if th[i, 0] >= th[i, 1] else "y"
+    return {"t_s": float(res.t[i]), "motor": axis, "angle_deg": math.degrees(float(th[i].max())),
+            "fold_angle_deg": math.degrees(fa)}
+
+
+def folded_runs(summary: np.ndarray, params: list[Params]) -> np.ndarray:
+    """Per batch row: did a motor reach the fold angle (the summary's largest |θ| against each run's
+    :func:`fold_angle`)? ``params``: one per row, or one for all."""
+    th = summary[:, loop.SUMMARY.index("max_motor_angle")]
+    fa = np.array([fold_angle(p) for p in params]) if len(params) > 1 else fold_angle(params[0])
+    return th >= fa
 
 
 RIPPLE_WINDOW = loop.RIPPLE_WINDOW  # s

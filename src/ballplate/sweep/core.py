@@ -22,12 +22,13 @@ from ..errors import InputError
 from ..params import Params
 from ..sim import loop
 from ..sim.controllers import design_controller
-from ..sim.runner import batch_simulate, simulate
+from ..sim.runner import batch_simulate, folded_runs, settled_in_window, simulate
 from ..tune import batch_quantities, run_quantities
 from .spec import SweepSpec, draw, param_sets, validate_all
 
-RESULTS = ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s", "hops",
-           "max_hop_height_mm", "airtime_s")
+RESULTS = ("settling_time_s", "settled", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s",
+           "linkage_folded", "max_motor_angle_deg", "hops", "max_hop_height_mm", "airtime_s")
+BOOLEAN = ("settled", "fell", "linkage_folded")
 EXECUTORS = ("local", "dask")
 COL = {n: i for i, n in enumerate(loop.SUMMARY)}
 
@@ -60,19 +61,27 @@ def run_chunk(spec: SweepSpec, samples: np.ndarray, lo: int) -> dict:
     else:
         summary = batch_simulate(sc, g, plant=spec.plant, params=spec.base, param_sets=ps,
                                  duration=spec.duration, controller=spec.controller)
-        bq = batch_quantities(summary, sc)
+        bq = batch_quantities(summary, sc, ps or [spec.base])
         fell_at = summary[:, COL["fell_at"]]
-        q = {"settling_time_s": bq["settle"], "overshoot_pct": bq["overshoot"],
-             "push_peak_mm": bq["push_peak"] * 1e3,
+        q = {"settling_time_s": bq["settle"], "settled": settled_in_window(bq["settle"], _window_end(spec)),
+             "overshoot_pct": bq["overshoot"], "push_peak_mm": bq["push_peak"] * 1e3,
              "ball_ripple_mm": np.fmax(summary[:, COL["ripple_x"]], summary[:, COL["ripple_y"]]) * 1e3,
-             "fell": np.isfinite(fell_at), "fell_at_s": fell_at, "hops": summary[:, COL["hops"]],
+             "fell": np.isfinite(fell_at), "fell_at_s": fell_at,
+             "linkage_folded": folded_runs(summary, ps or [spec.base]),
+             "max_motor_angle_deg": np.degrees(summary[:, COL["max_motor_angle"]]),
+             "hops": summary[:, COL["hops"]],
              "max_hop_height_mm": summary[:, COL["max_hop_height"]] * 1e3, "airtime_s": summary[:, COL["airtime"]]}
     out = {"run": np.arange(lo, hi, dtype=np.int64)}
     for j, name in enumerate(spec.names):
         out[name] = samples[:, j].astype(float)
     for name in RESULTS:
-        out[name] = np.asarray(q[name], dtype=bool if name == "fell" else float)
+        out[name] = np.asarray(q[name], dtype=bool if name in BOOLEAN else float)
     return out
+
+
+def _window_end(spec: SweepSpec) -> float:
+    """The end of the step's window: the first push (or reference change), or the run's end."""
+    return min(spec.scenario.first_event_after_start, spec.duration or spec.scenario.duration)
 
 
 def _multibody_quantities(spec: SweepSpec, ps: list[Params], g) -> dict:
@@ -86,6 +95,9 @@ def _multibody_quantities(spec: SweepSpec, ps: list[Params], g) -> dict:
         m = res.metrics()
         rip = [a["ball_ripple_mm"] for a in m["axes"].values()]
         q["settling_time_s"].append(rq["settle"][0])
+        q["settled"].append(bool(settled_in_window(rq["settle"], _window_end(spec))[0]))
+        q["linkage_folded"].append(m["linkage_folded_at_s"] is not None)
+        q["max_motor_angle_deg"].append(m["max_motor_angle_deg"])
         q["overshoot_pct"].append(rq["overshoot"][0])
         q["push_peak_mm"].append(rq["push_peak"][0] * 1e3)
         q["ball_ripple_mm"].append(max(rip) if all(r is not None for r in rip) and res.fell_at is None else math.nan)
@@ -233,8 +245,10 @@ def columns(table) -> dict[str, np.ndarray]:
 
 
 def success(cols: dict) -> np.ndarray:
-    """A run succeeds when the ball stays on the plate and the step settles."""
-    return ~cols["fell"] & np.isfinite(cols["settling_time_s"])
+    """A run succeeds when the ball stays on the plate, no linkage folds, and the step settles with
+    ``sim.runner.SETTLE_MARGIN`` to spare before its window ends (a step that enters its band in the
+    window's last moments is not known to have settled)."""
+    return ~cols["fell"] & ~cols["linkage_folded"] & cols["settled"]
 
 
 def worst(cols: dict, k: int = 5) -> list[int]:

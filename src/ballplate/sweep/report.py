@@ -17,8 +17,8 @@ import numpy as np  # noqa: E402
 from ..design import Gains  # noqa: E402
 from ..params import params_toml  # noqa: E402
 from ..report.figures import json_safe  # noqa: E402
-from ..sim.runner import simulate  # noqa: E402
-from .core import columns, default_gains, run_gains, success, worst  # noqa: E402
+from ..sim.runner import SETTLE_MARGIN, simulate  # noqa: E402
+from .core import BOOLEAN, columns, default_gains, run_gains, success, worst  # noqa: E402
 from .spec import SweepSpec, _param_field, draw, param_sets  # noqa: E402
 
 N_WORST = 5
@@ -50,9 +50,9 @@ def write_results(spec: SweepSpec, table, tmp: Path, out: Path, *, wall_s: float
                        gains=Gains(*gains[0]) if gains is not None else None, duration=spec.duration)
         traj.append((i, res))
         worst_rows.append({"rank": rank, "run": i, **{k: float(cols[k][i]) for k in spec.names},
-                           **{k: (bool(cols[k][i]) if k == "fell" else float(cols[k][i]))
-                              for k in ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell",
-                                        "fell_at_s")},
+                           **{k: (bool(cols[k][i]) if k in BOOLEAN else float(cols[k][i]))
+                              for k in ("settling_time_s", "settled", "overshoot_pct", "push_peak_mm", "ball_ripple_mm",
+                                        "fell", "fell_at_s", "linkage_folded", "max_motor_angle_deg")},
                            "params": f"worst_{rank}.toml", "replay": shlex.join(cmd)})
     st = cols["settling_time_s"][ok]
     summary = {
@@ -60,16 +60,32 @@ def write_results(spec: SweepSpec, table, tmp: Path, out: Path, *, wall_s: float
         "outer_gains": list(g_all) if g_all is not None else None,
         "runs": n, "seed": spec.seed, "varied": {v.name: {"dist": v.dist, "args": list(v.args)} for v in spec.vary},
         "success_rate": float(ok.mean()) if n else math.nan,
-        "fell": int(cols["fell"].sum()), "unsettled": int((~cols["fell"] & ~np.isfinite(cols["settling_time_s"])).sum()),
+        "fell": int(cols["fell"].sum()), "linkage_folded": int((~cols["fell"] & cols["linkage_folded"]).sum()),
+        "unsettled": int((~cols["fell"] & ~cols["linkage_folded"] & ~cols["settled"]).sum()),
+        "settled_late": int((~cols["fell"] & ~cols["linkage_folded"] & ~cols["settled"]
+                             & np.isfinite(cols["settling_time_s"])).sum()),
         "settling_time_s": _stats(st), "overshoot_pct": _stats(cols["overshoot_pct"][ok]),
         "push_peak_mm": _stats(cols["push_peak_mm"][ok]), "ball_ripple_mm": _stats(cols["ball_ripple_mm"][ok]),
         "worst": worst_rows, "wall_s": wall_s,
-        "success": "the ball stays on the plate and the step settles (2 % band, at least 1 mm)",
+        "success": ("the ball stays on the plate, no linkage folds (a motor past its toggle angle), and the step "
+                    f"settles (2 % band, at least 1 mm) at least {SETTLE_MARGIN:g} s before its window ends"),
     }
     (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     (tmp / "summary.txt").write_text(summary_text(summary))
     _plots(spec, cols, ok, traj, tmp)
     return summary
+
+
+def success_by_value(x: np.ndarray, ok: np.ndarray, bins: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """(where, success %) for a varied parameter: at each of its values when it takes at most ``bins``
+    (a grid: the points are runs that were made), else over equal-count bins, each drawn at the median of
+    the values its runs had (never at a midpoint no run had)."""
+    values = np.unique(x)
+    if len(values) <= bins:
+        return values, np.array([ok[x == v].mean() * 100 for v in values])
+    order = np.argsort(x, kind="stable")
+    groups = [g for g in np.array_split(order, bins) if len(g)]
+    return (np.array([np.median(x[g]) for g in groups]), np.array([ok[g].mean() * 100 for g in groups]))
 
 
 def _stats(x: np.ndarray) -> dict:
@@ -83,7 +99,11 @@ def _stats(x: np.ndarray) -> dict:
 def summary_text(s: dict) -> str:
     lines = [f"sweep: {s['runs']} runs of {s['scenario']} on the {s['plant']} plant, controller {s['controller']}, "
              f"seed {s['seed']}",
-             f"success rate {100 * s['success_rate']:.2f} % ({s['fell']} fell, {s['unsettled']} did not settle)"]
+             f"success rate {100 * s['success_rate']:.2f} % ({s['fell']} fell, {s.get('linkage_folded', 0)} folded a "
+             f"linkage, {s['unsettled']} did not settle" + (f", {s['settled_late']} of them only within the last "
+                                                            f"{SETTLE_MARGIN:g} s of the window" if s.get('settled_late')
+                                                            else "") + ")",
+             f"success: {s['success']}"]
     for k in ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm"):
         v = s[k]
         if v.get("n"):
@@ -92,7 +112,10 @@ def summary_text(s: dict) -> str:
     for w in s["worst"]:
         vals = ", ".join(f"{k} = {w[k]:.6g}" for k in s["varied"])
         what = (f"fell at {w['fell_at_s']:.3g} s" if w["fell"] else
-                "did not settle" if not math.isfinite(w["settling_time_s"]) else f"settled in {w['settling_time_s']:.3g} s")
+                f"linkage folded (motor angle {w['max_motor_angle_deg']:.1f} deg)" if w.get("linkage_folded") else
+                "did not settle" if not math.isfinite(w["settling_time_s"]) else
+                f"entered its band at {w['settling_time_s']:.3g} s, too late to count as settled"
+                if not w.get("settled", True) else f"settled in {w['settling_time_s']:.3g} s")
         lines.append(f"  {w['rank']}. run {w['run']}: {what}; {vals}")
         lines.append(f"     {w['replay']}")
     if s.get("wall_s") is not None:
@@ -115,19 +138,14 @@ def _plots(spec: SweepSpec, cols: dict, ok: np.ndarray, traj, tmp: Path) -> None
     if names:
         fig, axs = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4), squeeze=False)
         for ax, name in zip(axs[0], names):
-            x = cols[name]
-            edges = np.unique(np.quantile(x, np.linspace(0, 1, 13)))
-            if len(edges) < 2:
-                edges = np.array([x.min() - 0.5, x.max() + 0.5])
-            idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
-            mids = (edges[:-1] + edges[1:]) / 2
-            rate = [ok[idx == b].mean() * 100 if (idx == b).any() else np.nan for b in range(len(mids))]
-            ax.plot(mids, rate, "o-")
+            where, rate = success_by_value(cols[name], ok)
+            ax.plot(where, rate, "o-")
             ax.set_ylim(-3, 103)
             ax.set_xlabel(f"{name} [{_unit(name)}]")
             ax.set_ylabel("success [%]")
             ax.grid(alpha=0.3)
-        fig.suptitle("success rate against each varied parameter (equal-count bins)")
+        fig.suptitle("success rate against each varied parameter (each grid value; equal-count bins of a draw, "
+                     "drawn at their runs' median)", fontsize=9)
         fig.tight_layout()
         fig.savefig(tmp / "success_rate.png", dpi=110)
         plt.close(fig)

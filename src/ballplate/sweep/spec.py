@@ -78,7 +78,8 @@ class SweepSpec:
 
     @property
     def n_runs(self) -> int:
-        return self.runs * len(self.grid)
+        # counted, not built: a spec's grid is checked against MAX_RUNS before any of it exists
+        return self.runs * math.prod(len(v.args) for v in self.vary if v.dist == "grid")
 
     @property
     def names(self) -> list[str]:
@@ -126,6 +127,8 @@ def _parse_vary(name: str, d) -> Vary:
     a, b = (check_number(f"{where}.{k}", d[k], positive=False) for k in DISTS[dist])
     if dist == "uniform" and not b >= a:
         raise InputError(f"{where}: high must be >= low, got low = {a:g}, high = {b:g}")
+    if dist == "uniform" and not math.isfinite(b - a):
+        raise InputError(f"{where}: high - low must be a finite number, got low = {a:g}, high = {b:g}")
     if dist == "normal" and b < 0:
         raise InputError(f"{where}.std: must be >= 0, got {b:g}")
     return Vary(name, dist, (a, b))

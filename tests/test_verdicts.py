@@ -1,0 +1,227 @@
+"""Verdicts say what was measured (issue 28): the linkage's fold is an event every path reports, a sweep
+counts only steps settled with a margin, a tune names its penalties; and the holes found are closed
+(the HIL bridge with no controller, the HMI's token, framing and repeated headers, the inputs that
+raised tracebacks)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ballplate import default_params
+from ballplate.errors import InputError
+from ballplate.models.linkage import LinkageGeometry
+from ballplate.sim import loop
+from ballplate.sim.runner import SETTLE_MARGIN, SimResult, fold_angle, folded_runs, run_metrics, settled_in_window, simulate
+from ballplate.sim.scenario import load_scenario
+
+
+# --- the linkage's fold --------------------------------------------------------------------------
+def _fold_by_hand(p) -> float:
+    """Independent truth: the first motor angle where the plate's angle stops growing with it
+    (dα/dθ = 0, by central differences of the exact four-bar), found by bisection."""
+    g = LinkageGeometry.from_params(p)
+    slope = lambda th: float(g.platform_angle(th + 1e-6) - g.platform_angle(th - 1e-6))  # noqa: E731
+    lo, hi = 0.1, 1.6
+    assert slope(lo) > 0 > slope(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if slope(mid) > 0 else (lo, mid)
+    return lo
+
+
+def test_the_fold_angle_is_where_the_plate_stops_following_the_motor():
+    p = default_params()
+    assert fold_angle(p) == pytest.approx(_fold_by_hand(p), abs=1e-6)
+    assert math.degrees(fold_angle(p)) == pytest.approx(65.8, abs=0.05)      # Table I, as the README says
+    longer = p.with_overrides({"linkage": {"coupler": 0.040}})
+    assert fold_angle(longer) == pytest.approx(_fold_by_hand(longer), abs=1e-6)
+
+
+def _result_with_motor_angles(theta_x, p=None) -> SimResult:
+    sc = load_scenario("test1")
+    n = len(theta_x)
+    data = np.zeros((n, len(loop.COLUMNS)))
+    data[:, loop.COLUMNS.index("t")] = np.arange(n) * 1e-3
+    data[:, loop.COLUMNS.index("theta_x")] = theta_x
+    base = simulate(sc, duration=0.01)
+    return SimResult(sc, "nonlinear", data, None, None, base.gains, base.options, "paper", p)
+
+
+def test_a_motor_past_the_fold_is_an_event_and_the_verdict_names_it():
+    p = default_params()
+    fa = fold_angle(p)
+    th = np.linspace(0.0, fa * 1.01, 1001)      # crosses the fold at the 991st sample
+    m = run_metrics(_result_with_motor_angles(th, p))
+    first = int(np.argmax(np.abs(th) >= fa))
+    assert m["linkage_folded_at_s"] == pytest.approx(first * 1e-3)
+    assert m["linkage_folded"]["motor"] == "x" and m["stability"] == "linkage folded" and not m["stable"]
+    m = run_metrics(_result_with_motor_angles(np.linspace(0.0, fa * 0.99, 1001), p))
+    assert m["linkage_folded_at_s"] is None and "linkage_folded" not in m
+
+
+def test_lqr_on_the_mechanism_says_it_folded(run_cli):
+    """The issue's case: lqr drives a motor to 66.2 deg on test 1 (multibody), past the 65.8 deg fold."""
+    rc, out, err = run_cli("simulate", "test1", "--plant", "multibody", "--controller", "lqr", "--json", timeout=300)
+    assert rc == 0, err
+    m = json.loads(out)
+    assert (m["linkage_folded_at_s"] is not None) == (m["max_motor_angle_deg"] >= m["fold_angle_deg"])
+    if m["linkage_folded_at_s"] is not None:
+        assert m["stability"] == "linkage folded" and not m["stable"]
+
+
+def test_the_batch_counts_a_fold_from_each_runs_own_geometry():
+    p = default_params()
+    short = p.with_overrides({"linkage": {"coupler": 0.040}})
+    s = np.full((2, len(loop.SUMMARY)), np.nan)
+    th = loop.SUMMARY.index("max_motor_angle")
+    s[:, th] = 0.5 * (fold_angle(p) + fold_angle(short))      # between the two fold angles
+    got = folded_runs(s, [p, short])
+    assert list(got) == [fold_angle(p) <= s[0, th], fold_angle(short) <= s[1, th]]
+    assert got[0] != got[1]
+
+
+# --- settled, with a margin ------------------------------------------------------------------------
+def test_a_step_that_enters_its_band_at_the_windows_end_is_not_settled():
+    st = np.array([2.0, 10.0 - SETTLE_MARGIN, 10.0 - SETTLE_MARGIN + 0.01, 9.98, np.nan])
+    assert list(settled_in_window(st, 10.0)) == [True, True, False, False, False]
+
+
+def test_sweep_success_needs_the_margin_and_no_fold():
+    from ballplate.sweep.core import success
+    cols = {"fell": np.array([False, False, False, True]),
+            "linkage_folded": np.array([False, False, True, False]),
+            "settled": np.array([True, False, True, True])}
+    assert list(success(cols)) == [True, False, False, False]
+
+
+def test_a_grid_is_drawn_at_the_values_that_were_run():
+    from ballplate.sweep.report import success_by_value
+    x = np.repeat([4.0, 7.831], 50)
+    ok = np.r_[np.ones(50, bool), np.zeros(50, bool)]
+    where, rate = success_by_value(x, ok)
+    assert list(where) == [4.0, 7.831] and list(rate) == [100.0, 0.0]
+    # a draw: each bin at the median of its own runs, so every point lies among values that ran
+    x = np.random.default_rng(0).uniform(0.0, 1.0, 1000)
+    where, rate = success_by_value(x, x < 0.5)
+    assert len(where) == 12 and all(np.min(np.abs(x - w)) < 1e-2 for w in where)
+
+
+def test_tune_names_every_part_of_its_cost():
+    from ballplate.tune import PENALTY, cost_terms, costs
+    sc = load_scenario("test1")
+    q = {"settle": np.array([1.4, 1.4, 9.99]), "overshoot": np.array([0.0, 0.0, 0.0]),
+         "itae": np.zeros(3), "push_peak": np.zeros(3), "fell": np.array([False, False, False]),
+         "max_angle": np.array([0.5, 0.5, 0.5]), "folded": np.array([False, True, False])}
+    kw = dict(max_overshoot_pct=5.0, max_angle=0.45, push_limit=None)
+    terms = cost_terms(q, sc, "settle", **kw)
+    assert np.allclose(sum(terms.values()), costs(q, sc, "settle", **kw))
+    angle = next(k for k in terms if k.startswith("motor angle past"))
+    assert terms[angle][0] == pytest.approx(PENALTY * 0.05 / 0.45) and "25.8" in angle
+    assert terms["linkage folded"][1] == PENALTY * 10.0 and terms["linkage folded"][0] == 0.0
+    assert terms["not settled"][2] == PENALTY        # entered its band 10 ms before the first push
+
+
+# --- holes -----------------------------------------------------------------------------------------
+def test_hil_with_no_controller_answers_in_json_and_says_so(run_cli):
+    rc, out, err = run_cli("hil", "--udp", "127.0.0.1:9", "--duration", "0.3", "--json")
+    assert rc == 1 and "Traceback" not in err and "no controller answered" in err
+    assert json.loads(out)["hil"]["missing_frames"] == 301
+
+
+def test_sweep_specs_that_raised_are_refused_in_one_line():
+    from ballplate.sweep.spec import spec_from_dict
+    grid = {"dist": "grid", "values": [float(i) for i in range(10_000)]}
+    with pytest.raises(InputError, match="runs"):
+        spec_from_dict({"vary": {"gains.kp": grid, "gains.kd": dict(grid)}})
+    with pytest.raises(InputError, match="high - low must be a finite number"):
+        spec_from_dict({"vary": {"gains.kp": {"dist": "uniform", "low": -1e308, "high": 1e308}}})
+
+
+@pytest.mark.parametrize("args, field", [
+    (("--hil-only", "--hil-seconds", "nan"), "--hil-seconds"),
+    (("--hmi-seconds", "nan"), "--hmi-seconds"),
+    (("--batch-runs", str(10**400)), "--batch-runs"),
+])
+def test_bench_refuses_what_it_cannot_run(run_cli, args, field):
+    rc, out, err = run_cli("bench", *args)
+    assert rc == 2 and err.startswith(f"ballplate: error: {field}") and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("bad", [0.0, float("nan")])
+def test_an_export_with_no_usable_sample_time_is_refused(tmp_path, bad):
+    from ballplate.export.sil import record_from_manifest
+    from ballplate.export.ccode import EXPORTED
+    from ballplate.control import law
+    fields = {n: np.zeros(law.CONTROLLER_DTYPE[n].shape).tolist() for n in EXPORTED}
+    fields["sample_time"] = bad
+    with pytest.raises(InputError, match="sample_time must be from 0.0001 to 0.05 s"):
+        record_from_manifest({"record": fields})
+    fields["sample_time"] = 1e-3
+    assert record_from_manifest({"record": fields})[0]["sample_time"] == 1e-3
+
+
+# --- the HMI's guard, at the ASGI level -----------------------------------------------------------
+TOKEN = "s3cret-token-for-the-test"
+
+
+def _ask(path="/", *, query=b"", headers=(), token=TOKEN, method="GET"):
+    from ballplate.hmi.guard import Guard
+    seen = {}
+
+    async def app(scope, receive, send):
+        seen["app"] = True
+        await send({"type": "http.response.start", "status": 200, "headers": [(b"content-type", b"text/html")]})
+        await send({"type": "http.response.body", "body": b"page"})
+
+    sent = []
+
+    async def send(msg):
+        sent.append(msg)
+
+    async def receive():
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    scope = {"type": "http", "method": method, "path": path, "query_string": query,
+             "headers": [(b"host", b"127.0.0.1:8080"), *headers]}
+    asyncio.run(Guard(app, allowed_hosts={"127.0.0.1", "localhost"}, token=token)(scope, receive, send))
+    start = next(m for m in sent if m["type"] == "http.response.start")
+    return start["status"], {k.decode(): v.decode() for k, v in start["headers"]}, seen.get("app", False)
+
+
+def test_a_token_of_any_text_is_refused_not_a_crash():
+    for q in ("token=%C3%A9", "token=%E2%80%A6%F0%9F%98%80", "token=%FF"):
+        status, _, reached = _ask("/api/state", query=q.encode())
+        assert status == 401 and not reached
+
+
+def test_every_answer_forbids_framing():
+    for kw in ({"headers": [(b"authorization", f"Bearer {TOKEN}".encode())]}, {}):   # let in, and refused
+        _, h, _ = _ask("/api/state", **kw)
+        assert h["x-frame-options"] == "DENY" and "frame-ancestors 'none'" in h["content-security-policy"]
+
+
+def test_the_token_leaves_the_address_bar():
+    status, h, reached = _ask("/", query=f"token={TOKEN}".encode())
+    assert status == 303 and h["location"] == "/" and f"ballplate_token={TOKEN}" in h["set-cookie"] and not reached
+    status, _, reached = _ask("/", headers=[(b"cookie", f"ballplate_token={TOKEN}".encode())])
+    assert status == 200 and reached
+
+
+def test_a_repeated_checked_header_is_refused():
+    status, _, reached = _ask("/api/state", headers=[(b"host", b"attacker.example"),
+                                                     (b"authorization", f"Bearer {TOKEN}".encode())])
+    assert status == 400 and not reached
+    status, _, reached = _ask("/api/state", headers=[(b"authorization", b"Bearer wrong"),
+                                                     (b"authorization", f"Bearer {TOKEN}".encode())])
+    assert status == 400 and not reached
+
+
+@pytest.mark.parametrize("token", ["é" * 20, "…" * 20, "short", "with space inside it!!"])
+def test_the_hmi_refuses_a_token_it_could_not_carry(run_cli, token):
+    rc, out, err = run_cli("hmi", "--port", "8765", "--token", token)
+    assert rc == 2 and err.startswith("ballplate: error: --token: 16 to 256 of the characters") and len(err.splitlines()) == 1
