@@ -39,15 +39,33 @@ RENDERS = _can_render()
 def test_gymnasium_env_checker_passes(plant, action):
     env = gym.make("BallPlate-v0", plant=plant, action=action, max_episode_seconds=0.05)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")   # the checker's warnings fail the test too...
-        # ...but its advice to normalise the action Box to [-1, 1]: ours is SI (V or rad) by design
-        warnings.filterwarnings("ignore", message=".*symmetric and normalized space.*")
+        warnings.simplefilter("error")   # the checker's warnings fail the test too (the actions: [-1, 1])
         check_env(env.unwrapped, skip_render_check=not RENDERS)
     assert env.unwrapped.cfg.plant == plant and env.unwrapped.cfg.action == action
+    assert list(env.action_space.high) == [1.0, 1.0]
+
+
+@pytest.mark.parametrize("action", ["voltage", "motor_angle"])
+def test_normalised_actions_are_the_limit_times_the_unit_ones(action):
+    """An action of a in [-1, 1] is a times the limit (supply voltage, max motor angle): the same run
+    as the same action in V or rad with ``action_units=True``."""
+    lim = limits(default_params())
+    scale = lim.voltage if action == "voltage" else lim.motor_angle
+    norm = BallPlateEnv(plant="nonlinear", action=action)
+    units = BallPlateEnv(plant="nonlinear", action=action, action_units=True)
+    assert list(units.action_space.high) == [scale, scale]
+    acts = np.random.default_rng(5).uniform(-0.3, 0.3, (200, 2))
+    o1, _ = norm.reset(seed=1)
+    o2, _ = units.reset(seed=1)
+    for a in acts:
+        o1, r1, *_ = norm.step(a)
+        o2, r2, *_ = units.step(a * scale)
+    np.testing.assert_array_equal(o1, o2)
+    assert r1 == r2
 
 
 def test_seeded_resets_and_episodes_repeat():
-    env = gym.make("BallPlate-v0", plant="nonlinear", action="voltage", randomize=FRICTION)
+    env = gym.make("BallPlate-v0", plant="nonlinear", action="voltage", randomize=FRICTION, action_units=True)
     rng = np.random.default_rng(3)
     actions = rng.uniform(-2.0, 2.0, (30, 2))
 
@@ -189,11 +207,11 @@ def test_termination_when_the_ball_is_pushed_off():
     assert half < abs(env.plate_position()[0]) < half + 0.005     # ended on the sample it crossed the edge
     assert 0.5 < env.t < 1.5 and r < -9.0                       # the fall penalty (10)
     assert env.observation_space.contains(obs)
-    # a motor driven at full voltage runs past the linkage's toggle angle: diverged
+    # a motor driven at full voltage (the normalised action 1) runs past the linkage's toggle angle: diverged
     env = BallPlateEnv(plant="nonlinear", action="voltage")
     env.reset(seed=0)
     for i in range(5000):
-        obs, r, term, trunc, info = env.step(np.array([12.0, 0.0]))
+        obs, r, term, trunc, info = env.step(np.array([1.0, 0.0]))
         if term:
             break
     assert term and info["status"] == "diverged" and env.observation_space.contains(obs)
@@ -226,7 +244,7 @@ def test_truncation_at_the_time_limit():
 @pytest.mark.parametrize("plant", ["linear", "nonlinear", "multibody"])
 def test_render_gives_rgb_frames(plant):
     env = gym.make("BallPlate-v0", plant=plant, render_mode="rgb_array", width=160, height=120,
-                   action="motor_angle")
+                   action="motor_angle", action_units=True)
     env.reset(options={"x": 0.05, "y": 0.05})
     level = env.render()
     assert level.shape == (120, 160, 3) and level.dtype == np.uint8

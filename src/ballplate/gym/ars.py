@@ -38,7 +38,7 @@ def train(iterations: int, directions: int, top: int, step: float, noise: float,
           frame_skip: int, seed: int, log=print) -> tuple[LinearPolicy, dict]:
     rng = np.random.default_rng(seed)
     env = BallPlateVectorEnv(num_envs=2 * directions, plant="nonlinear", scenario="test1", action="motor_angle",
-                             frame_skip=frame_skip, max_episode_seconds=seconds)
+                             frame_skip=frame_skip, max_episode_seconds=seconds, action_units=True)
     env.reset(seed=seed)
     limit = float(env.single_action_space.high[0])
     steps = int(np.ceil(seconds / env.cfg.step_seconds))

@@ -311,6 +311,7 @@ class EnvConfig:
     ref_y: np.ndarray
     pushes: np.ndarray
     n_sub: int
+    action_units: bool = False   # actions in V or rad (True), or in [-1, 1] of the limit (False, the default)
 
     @property
     def sample_time(self) -> float:
@@ -324,6 +325,15 @@ class EnvConfig:
     def action_limit(self) -> float:
         lim = limits(self.params)
         return lim.voltage if self.mode == kn.VOLTAGE else lim.motor_angle
+
+    @property
+    def action_bound(self) -> float:
+        """The action space's bound: 1 for normalised actions, else :attr:`action_limit` (V or rad)."""
+        return self.action_limit if self.action_units else 1.0
+
+    def to_units(self, actions: np.ndarray) -> np.ndarray:
+        """The actions as the kernel takes them, V or rad: normalised ones times the limit."""
+        return actions if self.action_units else actions * self.action_limit
 
     def controller_records(self, params_list: list[Params]) -> np.ndarray:
         """One controller record per environment: the inner gains designed from the nominal parameters,
@@ -342,7 +352,7 @@ def _per_env_controller(gains, opts, params_list):
 def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "voltage", params: Any = None,
                  randomize: Any = None, frame_skip: Any = 1, max_episode_seconds: Any = None,
                  init_range: Any = 0.02, effort_weight: Any = 0.05, fall_penalty: Any = 10.0,
-                 pushes: Any = True, allowed_plants=PLANTS) -> EnvConfig:
+                 pushes: Any = True, action_units: Any = False, allowed_plants=PLANTS) -> EnvConfig:
     """Check every option (an :class:`InputError` naming the first bad one) and derive the rest."""
     mode_name = _choice("action", action, tuple(ACTIONS))
     p = params_option(params)
@@ -372,6 +382,9 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
         if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
             raise InputError(f"sample_time: the multibody plant steps {TIMESTEP:g} s at a time; the scenario's "
                              f"{opts.sample_time:g} s is no whole multiple")
+    if not isinstance(action_units, bool):
+        raise InputError(f"action_units: expected True (V or rad) or False (normalised to [-1, 1]), got {action_units!r}")
+    units = action_units
     env = envelope(rnd.corners if rnd else [p])
     mode = ACTIONS[mode_name]
     w = np.zeros(4)
@@ -383,7 +396,8 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
     return EnvConfig(plant=plant, kind=pc.KIND_NAMES.get(plant, -1), mode=mode, action=mode_name, params=p,
                      randomizer=rnd, scenario=sc, options=opts, gains=CascadeGains.designed(p), frame_skip=fs,
                      k_end=k_end, init_range=init, env=env, weights=w, ref_t=ref_t, ref_x=ref_x, ref_y=ref_y,
-                     pushes=sc.push_array() if pushes else np.zeros((0, 4)), n_sub=pc.substeps(opts.sample_time))
+                     pushes=sc.push_array() if pushes else np.zeros((0, 4)), n_sub=pc.substeps(opts.sample_time),
+                     action_units=units)
 
 
 def reset_options(options: Any, cfg: EnvConfig, n: int | None = None) -> tuple[Any, Any, float]:

@@ -106,6 +106,8 @@ class BallPlateEnv(gym.Env):
     pushes : apply the scenario's finger pushes.
     render_mode : None or "rgb_array" (``width`` x ``height``).
     record : keep every sample's row of ``sim.loop.COLUMNS`` (``history()``), for the metrics.
+    action_units : False (the default, what gymnasium recommends): actions in [-1, 1], times the limit
+        below; True: in V (``voltage``) or rad (``motor_angle``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -113,10 +115,12 @@ class BallPlateEnv(gym.Env):
     def __init__(self, plant: Any = None, scenario: Any = "test1", action: Any = "voltage", params: Any = None,
                  randomize: Any = None, frame_skip: Any = 1, max_episode_seconds: Any = None, init_range: Any = 0.02,
                  effort_weight: Any = 0.05, fall_penalty: Any = 10.0, pushes: Any = True,
-                 render_mode: Any = None, width: Any = 640, height: Any = 480, record: Any = False):
+                 render_mode: Any = None, width: Any = 640, height: Any = 480, record: Any = False,
+                 action_units: Any = False):
         cfg = build_config(plant=plant, scenario=scenario, action=action, params=params, randomize=randomize,
                            frame_skip=frame_skip, max_episode_seconds=max_episode_seconds, init_range=init_range,
-                           effort_weight=effort_weight, fall_penalty=fall_penalty, pushes=pushes)
+                           effort_weight=effort_weight, fall_penalty=fall_penalty, pushes=pushes,
+                           action_units=action_units)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise InputError(f"render_mode: must be None or rgb_array, got {render_mode!r}")
         for name, v in (("width", width), ("height", height)):
@@ -129,7 +133,7 @@ class BallPlateEnv(gym.Env):
         self.render_mode = render_mode
         self._size = (int(width), int(height))
         self.observation_space = spaces.Box(cfg.env.low, cfg.env.high, dtype=np.float64)
-        lim = cfg.action_limit
+        lim = cfg.action_bound
         self.action_space = spaces.Box(-lim, lim, shape=(2,), dtype=np.float64)
         self._params = cfg.params
         self._prec = plant_records([cfg.params])
@@ -182,7 +186,7 @@ class BallPlateEnv(gym.Env):
         return self._obs[0].copy(), self._info()
 
     def step(self, action):
-        a = check_actions(action, None).reshape(1, 2)
+        a = self.cfg.to_units(check_actions(action, None).reshape(1, 2))
         if self._plant is None:
             self._kernel(reset=False, action=a)
         else:

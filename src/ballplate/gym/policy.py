@@ -88,6 +88,7 @@ class CascadePolicy:
         self.options: ControllerOptions = cfg.options
         self._rec = controller_record(self.gains, self.options, cfg.params)
         self._voltage = cfg.action == "voltage"
+        self._per_unit = 1.0 if cfg.action_units else 1.0 / cfg.action_limit   # the env's action scale
         self.cs = law.new_state()
         self.name = "paper"     # the named controller it is (sim.controllers)
 
@@ -99,7 +100,7 @@ class CascadePolicy:
         o = np.asarray(obs, dtype=float)
         vx, vy, rx, ry = law.controller_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
                                           o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]])
-        return np.array([vx, vy] if self._voltage else [rx, ry])
+        return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
 
 
 def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = "test1",
@@ -116,6 +117,7 @@ def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = 
     """
     action = action or getattr(policy, "action", "voltage")
     frame_skip = frame_skip or getattr(policy, "frame_skip", 1)
+    env_kwargs.setdefault("action_units", True)     # the policies here act in V or rad
     env = BallPlateEnv(plant=plant, scenario=scenario, action=action, params=params, frame_skip=frame_skip,
                        record=True, init_range=0.0, **env_kwargs)
     if isinstance(policy, type):

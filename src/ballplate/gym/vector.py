@@ -77,7 +77,7 @@ class BallPlateVectorEnv(VectorEnv):
         self.num_envs = n
         self.render_mode = None
         self.single_observation_space = spaces.Box(cfg.env.low, cfg.env.high, dtype=np.float64)
-        lim = cfg.action_limit
+        lim = cfg.action_bound
         self.single_action_space = spaces.Box(-lim, lim, shape=(2,), dtype=np.float64)
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
@@ -121,7 +121,7 @@ class BallPlateVectorEnv(VectorEnv):
         return obs, self._infos()
 
     def step(self, actions):
-        a = check_actions(actions, self.num_envs)
+        a = self.cfg.to_units(check_actions(actions, self.num_envs))
         mask = self._pending
         if mask.any():
             self._draw(mask, self.cfg.init_range)
