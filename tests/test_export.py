@@ -146,11 +146,16 @@ def test_sil_reference_loop_is_the_runners_generic_loop(exports):
     assert np.max(np.abs(mine[:, :13] - ref[:, :13])) < 1e-12
 
 
-def test_sil_cli_json_and_bad_input(exports, capsys, tmp_path):
+def test_sil_cli_json_and_bad_input(exports, capsys, tmp_path, monkeypatch):
     d, _ = exports["lqr", False]
     import json
+    import tempfile
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))     # where the build goes
     rc, out, err = _cli(capsys, "sil", str(d), "test2", "--plant", "nonlinear", "--duration", "1", "--json")
     assert rc == 0, err
+    assert not list(scratch.iterdir())                         # the compiled library went with its folder
     m = json.loads(out)
     assert m["max_deviation_vs_python_mm"] < 1e-6 and m["samples_compared"] == 1001
     assert m["plant"] == "nonlinear" and m["axes"]["x"]["reference_mm"] == pytest.approx(-60.0)

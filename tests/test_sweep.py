@@ -157,17 +157,20 @@ def test_sensor_and_driver_models_are_seeded_and_shared_by_every_loop():
     r0 = simulate(sc, params=p0, duration=10.0)
     rip = [r.metrics()["axes"]["x"]["ball_ripple_mm"] for r in (r0, r1, r3)]
     assert rip[1] > 1.5 * rip[0] and rip[1] != rip[2]                              # noise acts, per seed
-    b = batch_simulate(sc, params=p0, param_sets=[p0, noisy], duration=10.0)
-    # batch = one run; with this noise the paper's motors slam and the ball chatters in micro-flights,
-    # each lift-off decided on a force within rounding of 0 (tests/test_sim.py's lockstep test). The
-    # lockstep lanes' rolling step rounds differently from the one-run kernel's (a polynomial sine,
-    # SIMD), and the chatter amplifies it: measured 1.426 against 1.465 mm (2.7 %), the same 4 hops; the
-    # one-run batch kernel gives 1.465 exactly (below)
-    assert b[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=0.05)
-    assert b[1, loop.SUMMARY.index("hops")] == r1.metrics()["hops"]
+    # batch = one run, the sensor model included. At 50 µm of noise the paper's motors slam and the ball
+    # chatters in micro-flights (76 lift-offs), each decided on a force within rounding of 0: there the
+    # lockstep lanes (a polynomial sine, SIMD) and the one-run kernel part by rounding, and the chatter
+    # amplifies it (measured 1.426 against 1.465 mm; in another process whose kernels compiled in
+    # another order, 2.05 against 1.46). So the comparison is made where the ball keeps touching: 10 µm
+    # (no lift-off; measured equal to 1e-13 relative), and the one-run batch kernel at 50 µm.
+    quiet = p0.with_overrides({"sensor": {"touch_noise": 1e-5, "seed": 3}})
+    rq = simulate(sc, params=quiet, duration=10.0).metrics()["axes"]["x"]["ball_ripple_mm"]
+    b = batch_simulate(sc, params=p0, param_sets=[p0, quiet], duration=10.0)
+    assert b[1, loop.SUMMARY.index("lift_offs")] == 0 and rq != rip[0]
+    assert b[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rq, rel=1e-9)
+    assert b[0, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[0], rel=1e-9)
     one = batch_simulate(sc, params=p0, param_sets=[p0, noisy], duration=10.0, lockstep=False)
     assert one[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=1e-9)
-    assert b[0, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[0], rel=1e-9)
     pwm = simulate(sc, params=p0.with_overrides({"driver": {"pwm_bits": 8, "dead_band": 0.2},
                                                  "sensor": {"encoder_counts": 1024}}), duration=3.0)
     v = pwm.col("volt_x")

@@ -225,3 +225,106 @@ def test_a_repeated_checked_header_is_refused():
 def test_the_hmi_refuses_a_token_it_could_not_carry(run_cli, token):
     rc, out, err = run_cli("hmi", "--port", "8765", "--token", token)
     assert rc == 2 and err.startswith("ballplate: error: --token: 16 to 256 of the characters") and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", ["\x1b[2Jcleared", "nul\x00byte", ""])
+def test_a_scenario_name_with_control_characters_is_refused(tmp_path, run_cli, name):
+    f = tmp_path / "s.toml"
+    f.write_text(f"name = {json.dumps(name)}\nduration = 1.0\n")
+    rc, out, err = run_cli("simulate", str(f))
+    assert rc == 2 and "name: expected 1 to 200 printable characters" in err and "\x1b" not in out + err
+
+
+def test_a_fifo_as_params_is_refused_not_waited_on(tmp_path, run_cli):
+    import os
+    fifo = tmp_path / "params.toml"
+    os.mkfifo(fifo)
+    rc, out, err = run_cli("simulate", "test1", "--params", str(fifo), timeout=60)
+    assert rc == 2 and "is not a regular file" in err and len(err.splitlines()) == 1
+
+
+def test_a_byte_order_mark_is_not_content(tmp_path):
+    from ballplate.params import load_params
+    f = tmp_path / "p.toml"
+    f.write_bytes(b"\xef\xbb\xbf[ball]\nmass = 0.05\n")
+    assert load_params(f).ball.mass == 0.05
+
+
+def test_ctrl_c_while_the_cli_starts_ends_quietly():
+    """SIGINT once the CLI is inside its parser (which imports the plants: numba's library is mapped),
+    and 1.5 s later (the run's kernels load): exit 130, one line, no traceback."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+    interrupted = 0
+    for extra in (0.0, 1.5):
+        proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "simulate", "test1", "--duration", "1"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        maps = Path(f"/proc/{proc.pid}/maps")
+        deadline = time.time() + 60
+        while time.time() < deadline and proc.poll() is None and "numba" not in maps.read_text():
+            time.sleep(0.01)
+        time.sleep(extra)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        if proc.returncode == 0:        # it finished first: nothing to interrupt
+            continue
+        interrupted += 1
+        assert proc.returncode == 130 and "Traceback" not in err and err.strip() == "ballplate: interrupted", err
+    assert interrupted
+
+
+def _small_spec():
+    from ballplate.sweep.spec import spec_from_dict
+    return spec_from_dict({"runs": 4, "chunk": 2, "duration": 0.3,
+                           "vary": {"gains.kd": {"dist": "uniform", "low": 8.0, "high": 12.0}}})
+
+
+def test_a_sweep_that_failed_before_its_first_part_starts_over(tmp_path):
+    from ballplate.sweep.core import _prepare_parts
+    spec = _small_spec()
+    parts = tmp_path / "out" / "parts"
+    parts.mkdir(parents=True)
+    (parts / "sweep.json").write_text("{}")          # what a sweep left whose scheduler was out of reach
+    assert _prepare_parts(spec, parts, resume=False) == set()
+    assert json.loads((parts / "sweep.json").read_text())["n_runs"] == 4
+
+
+def test_resume_reruns_a_damaged_part_instead_of_failing(tmp_path):
+    from ballplate.sweep.core import run_sweep
+    spec = _small_spec()
+    whole = run_sweep(spec, tmp_path / "a", progress=False)
+    parts = tmp_path / "a" / "parts"
+    (parts / "part-00001.parquet").write_bytes(b"PAR1 cut short")
+    again = run_sweep(spec, tmp_path / "a", resume=True, progress=False)
+    assert again.column_names == whole.column_names and again.num_rows == whole.num_rows == 4
+    for name in whole.column_names:
+        np.testing.assert_array_equal(again.column(name).to_numpy(), whole.column(name).to_numpy())
+
+
+def test_an_inner_plant_file_without_the_identified_motor_is_refused(tmp_path, run_cli):
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    rc, out, err = run_cli("design", "--inner-plant", str(empty))
+    assert rc == 2 and "has no [identified_motor] section" in err and len(err.splitlines()) == 1
+    good = tmp_path / "motor.toml"
+    good.write_text("[identified_motor]\ngain = 300.0\npole = 40.0\n")
+    rc, out, err = run_cli("design", "--inner-plant", str(good))
+    assert rc == 0 and "300/(s^2+40s)" in out, err
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    import errno
+    from ballplate import cli
+    from ballplate.report import figures
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "out" / "timeseries.csv"))
+    monkeypatch.setattr(figures, "write_outputs", full)
+    rc = cli.main(["simulate", "test1", "--duration", "0.2", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.startswith("ballplate: error: cannot write") and "No space left" in err
+    assert len(err.splitlines()) == 1 and not (tmp_path / "out").exists()
+    assert not list(tmp_path.glob(".ballplate-*"))        # the staged folder went too

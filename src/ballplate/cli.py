@@ -6,6 +6,7 @@ Bad input anywhere ends in one line ``ballplate: error: <field>: <what is allowe
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import re
 import signal
@@ -112,8 +113,16 @@ def _inner_plant(choice: str, p):
         return ct.tf([k], [1.0, pole, 0.0]), f"{k:.4g}/(s (s + {pole:.4g})): the motor loaded by the platform (fit {fit:.1f} %)"
     if not choice.strip():
         raise InputError("--inner-plant: expected paper, loaded or a params file, got nothing")
+    import tomllib
+    from .params import read_text_file
     try:
+        text = read_text_file(choice, "--inner-plant")
+        if "identified_motor" not in tomllib.loads(text):
+            # a file without the section would silently be the defaults, labelled as if identified
+            raise InputError(f"--inner-plant: {choice} has no [identified_motor] section (gain, pole)")
         im = load_params(choice).identified_motor
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"--inner-plant: {choice} is not valid TOML: {exc}") from None
     except InputError as exc:
         raise InputError("--inner-plant: " + str(exc).split(": ", 1)[-1]) from None
     return ct.tf([im.gain], [1.0, im.pole, 0.0]), f"{im.gain:.4g}/(s (s + {im.pole:.4g})): [identified_motor] of {choice}"
@@ -1013,9 +1022,10 @@ _EXTRA: list = [_register_sim, _register_sweep, _register_control, _register_tun
 def main(argv: list[str] | None = None) -> int:
     if hasattr(signal, "SIGPIPE"):  # `ballplate ... | head` ends quietly, like any other command line tool
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
-    ap = build_parser()
-    args = ap.parse_args(argv)
     try:
+        # inside the try: building the parser imports the plants' registry (numba, MuJoCo), seconds in
+        # which a Ctrl-C must end as quietly as later
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except InputError as exc:
         # one line, whatever a value inside the message held
@@ -1025,6 +1035,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("ballplate: interrupted\n")
         return 130
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRORS:
+            raise
+        # the machine's fault, not the input's: one line, and the staged output was removed whole
+        where = f" ({_short_path(exc.filename)})" if exc.filename else ""
+        sys.stderr.write(f"ballplate: error: cannot write{where}: {exc.strerror}\n")
+        return 1
+
+
+#: what writing output can meet on a healthy machine: a full disk or quota, a read-only file system
+_WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG}
+
+
+def _short_path(name) -> str:
+    s = str(name)
+    return s if len(s) <= 80 else "..." + s[-77:]
 
 
 if __name__ == "__main__":

@@ -166,7 +166,8 @@ class SourceTreeLocator(caching._CacheLocator):
 
 
 def _install() -> None:
-    classes = caching.CacheImpl._locator_classes
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")   # named _CacheImpl before numba 0.61
+    classes = impl._locator_classes
     if SourceTreeLocator not in classes:
         classes.insert(0, SourceTreeLocator)
 

@@ -408,6 +408,9 @@ def read_text_file(path: Path, flag: str, *, max_bytes: int = MAX_INPUT_BYTES, k
     """The UTF-8 text of a small input file, or an InputError (missing, unreadable, binary, huge)."""
     path = Path(path)
     try:
+        # a FIFO, a device or a folder is refused before it is opened (reading a FIFO would wait forever)
+        if path.exists() and not path.is_file():
+            raise InputError(f"{flag}: {_short(str(path))} is not a regular file")
         with open(path, "rb") as f:
             raw = f.read(max_bytes + 1)
     except OSError as exc:
@@ -416,7 +419,7 @@ def read_text_file(path: Path, flag: str, *, max_bytes: int = MAX_INPUT_BYTES, k
         raise InputError(f"{flag}: {_short(path.name)} is larger than {max_bytes // 1000:,} kB; not a {kind} file "
                          "this command reads")
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")      # a byte-order mark (spreadsheets write one) is not content
     except UnicodeDecodeError:
         raise InputError(f"{flag}: {_short(path.name)} is not a UTF-8 text ({kind}) file") from None
 

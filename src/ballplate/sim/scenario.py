@@ -99,11 +99,16 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
     lim = limits(params)
     _table_keys(source, d, _TOP)
     name = d.get("name", source)
+    # printed on terminals and in reports: no control characters (ESC, NUL) reach them
     if not isinstance(name, str):
         raise InputError(f"{source}.name: expected a string")
+    if not name.isprintable() or not 0 < len(name) <= 200:
+        raise InputError(f"{source}.name: expected 1 to 200 printable characters")
     desc = d.get("description", "")
     if not isinstance(desc, str):
         raise InputError(f"{source}.description: expected a string")
+    if not all(c.isprintable() or c in "\n\t" for c in desc) or len(desc) > 2000:
+        raise InputError(f"{source}.description: expected at most 2000 printable characters")
     duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=lim.duration)
     plant = check_plant_name(d.get("plant", "nonlinear"), f"{source}.plant")
     refs = d.get("reference", [])

@@ -126,18 +126,39 @@ def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool) -> set[int]:
     """The chunks already done (``--resume``), after checking the parts belong to this spec."""
     meta = {"spec": spec.digest(), "n_runs": spec.n_runs, "chunk": spec.chunk}
     mfile = parts / "sweep.json"
+    if parts.exists() and not any(parts.glob("part-*.parquet")):
+        shutil.rmtree(parts)      # a sweep that failed before its first part (a scheduler out of reach): start over
     if parts.exists():
-        old = json.loads(mfile.read_text()) if mfile.exists() else None
+        try:
+            old = json.loads(mfile.read_text()) if mfile.exists() else None
+        except (OSError, ValueError):
+            old = None
         if not resume:
             raise InputError(f"--out: {str(parts)!r} holds an unfinished sweep; pass --resume to continue it, "
                              "or choose another --out")
         if old != meta:
             raise InputError(f"--resume: the parts in {str(parts)!r} belong to another spec (or chunk size); "
                              "choose another --out")
-        return {int(p.stem.split("-")[1]) for p in parts.glob("part-*.parquet")}
+        return {i for i in map(lambda p: _intact_part(p, spec), parts.glob("part-*.parquet")) if i is not None}
     parts.mkdir(parents=True)
     mfile.write_text(json.dumps(meta))
     return set()
+
+
+def _intact_part(path: Path, spec: SweepSpec) -> int | None:
+    """The chunk index of a part that reads back whole (its rows, its columns), else None: a damaged
+    part (a disk that filled, a copy cut short) is deleted and its runs are run again."""
+    import pyarrow.parquet as pq
+    try:
+        i = int(path.stem.split("-")[1])
+        lo, hi = i * spec.chunk, min(spec.n_runs, (i + 1) * spec.chunk)
+        t = pq.read_table(path)
+        if t.num_rows == hi - lo and set(RESULTS) <= set(t.column_names):
+            return i
+    except Exception:  # noqa: BLE001 - whatever pyarrow raises on a damaged file, the part is not usable
+        pass
+    path.unlink(missing_ok=True)
+    return None
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, executor: str = "local", workers: int = 2,
