@@ -120,7 +120,8 @@ def test_a_failing_step_is_reported_and_the_rest_runs(tmp_path):
 
 def test_input_rows_are_not_counted_as_matches(run):
     _, _, rows = run
-    for q in ("back-EMF constant (Table II)", "rotor inertia (Table II)", "armature resistance (Table II)"):
+    for q in ("back-EMF constant (Table II)", "rotor inertia (Table II)", "armature resistance (Table II)",
+              "ball mass (Table I)", "coupler l (Table I)", "plate 200 x 200 mm (§IV-A)"):
         assert rows[q]["status"] == "input"
 
 

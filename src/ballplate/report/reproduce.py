@@ -605,10 +605,12 @@ def build_rows(ctx) -> list[Row]:
                  "platform_mass": ("platform mass (Table I)", "kg"),
                  "driving_link_mass": ("driving link mass (Table I)", "kg"),
                  "ball_mass": ("ball mass (Table I)", "kg"), "coupler_mass": ("coupler mass (Table I)", "kg")}
-        out = [num_row(label, paper.TABLE_I[k], t1[k], unit, 1e-6, "read back from the compiled MuJoCo model")
+        # inputs, as Table II's rows are: read back from the compiled MuJoCo model to show the model holds
+        # the printed values (a result of ours they are not, so they are never counted as matches)
+        out = [input_row(label, paper.TABLE_I[k], t1[k], unit, "an input, read back from the compiled MuJoCo model")
                for k, (label, unit) in names.items()]
-        out.append(num_row("plate 200 x 200 mm (§IV-A)", paper.PLATE_SIDE, t1["plate_side"], "m", 1e-6,
-                           "read back from the compiled MuJoCo model"))
+        out.append(input_row("plate 200 x 200 mm (§IV-A)", paper.PLATE_SIDE, t1["plate_side"], "m",
+                             "an input, read back from the compiled MuJoCo model"))
         r = lm["test3_largest_reference_m"]
         out.append(claim_row("test3: 75 mm is the limiting reference for the design gains (§V)",
                              paper.REFERENCE_LIMIT_TEST3 * 1e3, r * 1e3, "mm",
