@@ -126,3 +126,23 @@ def test_the_big_physics_is_called_outside_the_lockstep_kernels(module):
     mod = importlib.import_module("ballplate." + module[:-3].replace("/", "."))
     name = "accelerations" if module.endswith("eom.py") else "_substep"
     assert getattr(mod, name).targetoptions["inline"] is jit.into_lockstep
+
+
+def test_a_cold_first_run_says_it_compiles_and_a_warm_one_does_not(tmp_path):
+    """With an empty cache folder the first ``simulate`` names the compile on stderr (once); the second
+    run, on the cache the first wrote, says nothing and gives the same numbers."""
+    import json
+    import os
+    import subprocess
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    cmd = [sys.executable, "-m", "ballplate.cli", "simulate", "test1", "--duration", "0.5", "--json"]
+    first = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    second = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+    assert first.stderr.count("ballplate: compiling the simulation kernels, once") == 1
+    assert str(tmp_path / "numba") in first.stderr and "compiling" not in second.stderr
+    # the same numbers to rounding: a kernel compiled in this process and one loaded from the cache are
+    # linked differently (measured: final x 37.48979266031849 against ...850 mm, 3e-16 relative)
+    a, b = json.loads(first.stdout)["axes"]["x"], json.loads(second.stdout)["axes"]["x"]
+    assert a["final_mm"] == pytest.approx(b["final_mm"], rel=1e-12)
+    assert any((tmp_path / "numba").rglob("*.nbi"))            # the index files numba wrote there

@@ -1019,7 +1019,21 @@ _EXTRA: list = [_register_sim, _register_sweep, _register_control, _register_tun
                 _register_validate_reproduce_bench, _register_hmi, _register_export]
 
 
+def _log_to_stderr() -> None:
+    """The library's notes (``logging.getLogger("ballplate")``, e.g. a first compile) as one stderr
+    line each, the CLI's way; a library user sees them only with logging configured."""
+    import logging
+    log = logging.getLogger("ballplate")
+    if not log.handlers:
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("ballplate: %(message)s"))
+        log.addHandler(h)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
+    _log_to_stderr()
     if hasattr(signal, "SIGPIPE"):  # `ballplate ... | head` ends quietly, like any other command line tool
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     try:

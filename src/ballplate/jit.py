@@ -165,6 +165,30 @@ class SourceTreeLocator(caching._CacheLocator):
         return self
 
 
+def cached(kernel) -> bool:
+    """Whether ``kernel`` (a ``cache=True`` dispatcher) has a fresh entry in the cache: its index is
+    there and stamped with today's sources. True when that cannot be told (nothing is announced)."""
+    index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    if index is None:
+        return True
+    try:
+        return bool(index._load_index())
+    except Exception:  # noqa: BLE001 - an unreadable index: numba recompiles, we just say nothing
+        return True
+
+
+def announce_compile(kernels, what: str, about: str) -> bool:
+    """Note, before a long first compile, what is compiling and roughly for how long, when any of
+    ``kernels`` is not cached (after an install, an upgrade or an edit of what they use): one INFO
+    record of the ``ballplate`` logger (the CLI prints it on stderr). Returns whether it did."""
+    if all(cached(k) for k in kernels):
+        return False
+    import logging
+    logging.getLogger("ballplate").info(f"compiling {what}, once (about {about} on 2 cores; cached in "
+                                        f"{cache_root()} for the next runs)")
+    return True
+
+
 def _install() -> None:
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")   # named _CacheImpl before numba 0.61
     classes = impl._locator_classes

@@ -19,6 +19,7 @@ from ..control import CascadeGains, ControllerOptions
 from ..control import hardware, law
 from ..design import Gains
 from ..errors import InputError
+from ..jit import announce_compile
 from ..models.constants import plant_records
 from ..models.linkage import LinkageGeometry
 from ..params import Params, default_params
@@ -126,6 +127,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, pc.CompiledPlant):
         rec = np.zeros((n_steps // record_every + 1, len(loop.COLUMNS)))
         state = plant_obj.state.copy()
+        announce_compile([loop.run_compiled], "the simulation kernels", "20 s")
         rows, fell = loop.run_compiled(plant_obj.kind_code, state, plant_obj.record, crec[0], ref_t, ref_x,
                                        ref_y, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
@@ -133,7 +135,9 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
             return SimResult(sc, pname, data, None, None, cg, opts, ctrl.name, p)
         return SimResult(sc, pname, data, fell * ts, (float(state[0]), float(state[2])), cg, opts, ctrl.name, p)
     if compiled and kind == "multibody":
+        from . import multibody_loop
         from .multibody_loop import run_multibody
+        announce_compile([multibody_loop._multibody_sample], "the multibody loop's kernels", "20 s")
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, pushes, n_steps,
                                                 record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
@@ -421,6 +425,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     sc = replace(scenario, duration=dur)
     t_window = min(sc.first_event_after_start, dur + opts.sample_time)
     chunk = max(64, n // 40) if progress else n
+    announce_compile([loop.run_batch_lanes if kind == pc.NONLINEAR and lockstep else loop.run_batch],
+                     "the batch kernels", "2 min")
     from tqdm import tqdm
     with tqdm(total=n, desc="batch", unit="run", disable=not progress) as bar:
         for i in range(0, n, chunk):
