@@ -11,6 +11,9 @@
 - The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``.
 - The Gymnasium vector env (``ballplate.gym``): environment steps per second, N platforms at once,
   random motor-angle actions, the autoresets included.
+- The cold start: the first ``ballplate simulate test1 --json`` in a fresh process with an empty
+  kernel cache (what a user waits for after an install), and the same command again on the cache it
+  wrote; with the processor's SIMD vector width.
 - HIL (``--hil-seconds``): the exported C controller over loopback UDP against the nonlinear plant in
   real time at 1 kHz: missed, late and corrupt frames, the sample period's p50/p99/max.
 """
@@ -248,9 +251,38 @@ def bench_hil(p: Params | None = None, seconds: float = 60.0, controller: str = 
             "hil": stats.as_dict(), "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0]}
 
 
+def vector_width() -> int:
+    """The processor's widest SIMD vectors, bits, as LLVM sees them (512: AVX-512, 256: AVX/AVX2)."""
+    try:
+        import llvmlite.binding as ll
+        f = ll.get_host_cpu_features()
+    except Exception:  # noqa: BLE001 - no feature list: say the baseline of x86-64
+        return 128
+    return 512 if f.get("avx512f") else 256 if f.get("avx2") or f.get("avx") else 128
+
+
+def cold_start(scenario: str = "test1") -> dict:
+    """Wall time of ``ballplate simulate SCENARIO --json`` as a new process, with an empty kernel cache
+    (a fresh ``NUMBA_CACHE_DIR``: everything it runs compiles), then again on the cache it wrote."""
+    import subprocess
+    import sys
+    import tempfile
+    cmd = [sys.executable, "-m", "ballplate.cli", "simulate", scenario, "--json"]
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="ballplate-cold-") as d:
+        env = {**os.environ, "NUMBA_CACHE_DIR": d}
+        for key in ("cold_start_s", "warm_start_s"):
+            t0 = time.perf_counter()
+            r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+            out[key] = time.perf_counter() - t0
+            if r.returncode != 0:
+                raise RuntimeError(f"bench: `ballplate simulate {scenario}` failed: {r.stderr.strip()[-300:]}")
+    return out
+
+
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
               hmi_seconds: float = 0.0, hmi_browsers: bool = False, vector_envs: int = 4096, progress=None,
-              hil_seconds: float = 0.0, hil_only: bool = False) -> dict:
+              hil_seconds: float = 0.0, hil_only: bool = False, cold: bool = True) -> dict:
     p = params or default_params()
     say = progress or (lambda msg: None)
     if hil_only:
@@ -325,6 +357,11 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
                     "batch_512_bit_simd": "-prefer-256-bit" in features,   # see ballplate._wide_simd
                     "batch_settled_fraction": float(np.mean(np.isfinite(summary[:, 2]))),
                     "cores": os.cpu_count()})
+    res["vector_width_bits"] = vector_width()
+    res.setdefault("cores", os.cpu_count())
+    if cold:
+        say("cold start: the first `simulate test1` with an empty kernel cache, then again")
+        res.update(cold_start())
     if hmi_seconds > 0:
         say(f"HMI simulation thread for {hmi_seconds:g} s of wall time")
         res.update(hmi_realtime(p, hmi_seconds))

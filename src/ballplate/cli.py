@@ -357,7 +357,7 @@ def _cmd_bench(args) -> int:
     res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
                     hmi_seconds=args.hmi_seconds, hmi_browsers=args.hmi_browsers, vector_envs=args.vector_envs,
                     progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True),
-                    hil_seconds=args.hil_seconds, hil_only=args.hil_only)
+                    hil_seconds=args.hil_seconds, hil_only=args.hil_only, cold=not args.no_cold_start)
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -372,6 +372,10 @@ def _cmd_bench(args) -> int:
               f"{res['hil_final_error_mm']:.2f} mm from the reference at the end")
         if args.hil_only:
             return 0
+    if "cold_start_s" in res:
+        print(f"cold start: the first `simulate test1` with an empty kernel cache {res['cold_start_s']:.1f} s, "
+              f"again on its cache {res['warm_start_s']:.1f} s ({res['vector_width_bits']}-bit SIMD processor, "
+              f"{res['cores']} cores)")
     print(f"nonlinear closed loop, test 1, {res['simulated_s']:g} s at {res['step_s'] * 1e3:g} ms steps:")
     print(f"  ballplate (compiled)                {res['nonlinear_run_ms']:9.2f} ms   "
           f"({res['nonlinear_realtime_factor']:.0f}x real time)")
@@ -513,6 +517,8 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--hil-seconds", type=_float("--hil-seconds"), default=0.0, metavar="S",
                     help="also run the exported controller over loopback UDP in real time for S s (e.g. 60)")
     sp.add_argument("--hil-only", action="store_true", help="only the HIL measurement")
+    sp.add_argument("--no-cold-start", action="store_true",
+                    help="skip the cold start (the first simulate with an empty kernel cache, ~30 s)")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_bench)
 
