@@ -252,7 +252,7 @@ def test_a_byte_order_mark_is_not_content(tmp_path):
 
 def test_ctrl_c_while_the_cli_starts_ends_quietly():
     """SIGINT once the CLI is inside its parser (which imports the plants: numba's library is mapped),
-    and 1.5 s later (the run's kernels load): exit 130, one line, no traceback."""
+    and 1.5 s later (the run's kernels load or compile): exit 130, one line, no traceback."""
     import signal
     import subprocess
     import sys
@@ -262,9 +262,13 @@ def test_ctrl_c_while_the_cli_starts_ends_quietly():
     for extra in (0.0, 1.5):
         proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "simulate", "test1", "--duration", "1"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        maps = Path(f"/proc/{proc.pid}/maps")
+        proc_dir = Path(f"/proc/{proc.pid}")
         deadline = time.time() + 60
-        while time.time() < deadline and proc.poll() is None and "numba" not in maps.read_text():
+        # until the child has exec'd (before that it is a fork of this process, numba mapped and all),
+        # then until it has mapped numba itself
+        while time.time() < deadline and proc.poll() is None and b"ballplate.cli" not in (proc_dir / "cmdline").read_bytes():
+            time.sleep(0.005)
+        while time.time() < deadline and proc.poll() is None and "numba" not in (proc_dir / "maps").read_text():
             time.sleep(0.01)
         time.sleep(extra)
         proc.send_signal(signal.SIGINT)
