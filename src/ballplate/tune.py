@@ -172,8 +172,9 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     from .design import Gains
     run = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*best))
     run0 = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*g0))
-    c_best = float(costs(run_quantities(run), sc, cost, **kw)[0])
-    terms = {k: float(v[0]) for k, v in cost_terms(run_quantities(run), sc, cost, **kw).items()}
+    q_best = run_quantities(run)
+    c_best = float(costs(q_best, sc, cost, **kw)[0])
+    terms = {k: float(v[0]) for k, v in cost_terms(q_best, sc, cost, **kw).items()}
     c_base = float(costs(run_quantities(run0), sc, cost, **kw)[0])
     m, m0 = run.metrics(), run0.metrics()
     bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))

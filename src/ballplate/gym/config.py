@@ -384,7 +384,6 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
                              f"{opts.sample_time:g} s is no whole multiple")
     if not isinstance(action_units, bool):
         raise InputError(f"action_units: expected True (V or rad) or False (normalised to [-1, 1]), got {action_units!r}")
-    units = action_units
     env = envelope(rnd.corners if rnd else [p])
     mode = ACTIONS[mode_name]
     w = np.zeros(4)
@@ -397,7 +396,7 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
                      randomizer=rnd, scenario=sc, options=opts, gains=CascadeGains.designed(p), frame_skip=fs,
                      k_end=k_end, init_range=init, env=env, weights=w, ref_t=ref_t, ref_x=ref_x, ref_y=ref_y,
                      pushes=sc.push_array() if pushes else np.zeros((0, 4)), n_sub=pc.substeps(opts.sample_time),
-                     action_units=units)
+                     action_units=action_units)
 
 
 def reset_options(options: Any, cfg: EnvConfig, n: int | None = None) -> tuple[Any, Any, float]:

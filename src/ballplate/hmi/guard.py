@@ -53,7 +53,7 @@ class Guard:
         if scope["type"] not in ("http", "websocket"):
             return await self.app(scope, receive, send)
         if scope["type"] == "http":
-            send = _without_frames(send)
+            send = _adding_headers(send, NO_FRAMES)
         names = [k.decode("latin-1").lower() for k, _ in scope.get("headers", [])]
         if any(names.count(h) > 1 for h in CHECKED_HEADERS):
             return await self._refuse(scope, send, 400, "headers: a checked header (host, origin, content-type, "
@@ -98,7 +98,7 @@ class Guard:
                 return {"type": "http.request", "body": body, "more_body": False}
             receive = replay
         if set_cookie and scope["type"] == "http":
-            send = self._with_cookie(send)
+            send = _adding_headers(send, [self._cookie()])
         return await self.app(scope, receive, send)
 
     # --- helpers ------------------------------------------------------------------------------------
@@ -120,19 +120,14 @@ class Guard:
             return auth[7:].strip()
         return self._cookies(headers).get(COOKIE)
 
-    def _with_cookie(self, send):
-        async def wrapped(msg):
-            if msg["type"] == "http.response.start":
-                cookie = f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode("latin-1")
-                msg = dict(msg, headers=list(msg.get("headers", [])) + [(b"set-cookie", cookie)])
-            await send(msg)
-        return wrapped
+    def _cookie(self) -> tuple[bytes, bytes]:
+        """The Set-Cookie header that keeps the token for the page's later requests and its socket."""
+        return b"set-cookie", f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode("latin-1")
 
     async def _redirect_home(self, send):
         """The page opened with ``?token=``: set the cookie and send the browser to ``/`` without it."""
-        cookie = f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode("latin-1")
         await send({"type": "http.response.start", "status": 303,
-                    "headers": [(b"location", b"/"), (b"set-cookie", cookie), (b"cache-control", b"no-store"),
+                    "headers": [(b"location", b"/"), self._cookie(), (b"cache-control", b"no-store"),
                                 (b"referrer-policy", b"no-referrer"), (b"content-length", b"0")]})
         await send({"type": "http.response.body", "body": b""})
 
@@ -147,11 +142,11 @@ class Guard:
         await send({"type": "http.response.body", "body": body})
 
 
-def _without_frames(send):
-    """``send`` with the no-framing headers added to every response's start."""
+def _adding_headers(send, headers):
+    """``send`` with ``headers`` added to every response's start (those the response does not set)."""
     async def wrapped(msg):
         if msg["type"] == "http.response.start":
             have = {k.lower() for k, _ in msg.get("headers", [])}
-            msg = dict(msg, headers=list(msg.get("headers", [])) + [h for h in NO_FRAMES if h[0] not in have])
+            msg = dict(msg, headers=list(msg.get("headers", [])) + [h for h in headers if h[0] not in have])
         await send(msg)
     return wrapped

@@ -267,7 +267,8 @@ def run_metrics(res: SimResult) -> dict:
     verdicts = [oscillation_verdict(t, e, t_from, band) for e in (ex, ey)]
     on_plate = res.fell_at is None
     diverged = not on_plate and not all(map(math.isfinite, res.fell_position))
-    fold = folded(res)
+    fa = fold_angle(res.params or default_params())
+    fold = folded(res, fa)
     stable = on_plate and fold is None and all(v["stable"] for v in verdicts)
     kinds = [v["kind"] for v in verdicts]
     if not on_plate:
@@ -282,7 +283,7 @@ def run_metrics(res: SimResult) -> dict:
         "axes": axes, "disturbances": dist,
         "max_tilt_deg": math.degrees(float(np.max(np.abs(res.data[:, [7, 8]])))) if len(t) else math.nan,
         "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.data[:, [5, 6]])))),
-        "fold_angle_deg": math.degrees(fold_angle(res.params or default_params())),
+        "fold_angle_deg": math.degrees(fa),
         "linkage_folded_at_s": fold["t_s"] if fold else None,
         "max_voltage_v": float(np.max(np.abs(res.data[:, [9, 10]]))),
         "controller": res.controller,
@@ -323,9 +324,9 @@ def fold_angle(p: Params) -> float:
     return _toggle(LinkageGeometry.from_params(p))
 
 
-def folded(res: "SimResult") -> dict | None:
-    """The first sample at which a motor reached the fold angle (:func:`fold_angle`), or None."""
-    fa = fold_angle(res.params or default_params())
+def folded(res: "SimResult", fa: float) -> dict | None:
+    """The first sample at which a motor reached the fold angle ``fa`` (rad, :func:`fold_angle`), or
+    None."""
     th = np.abs(res.data[:, [loop.COLUMNS.index("theta_x"), loop.COLUMNS.index("theta_y")]])
     past = np.flatnonzero(np.max(th, axis=1) >= fa) if len(th) else np.zeros(0, dtype=int)
     if not len(past):

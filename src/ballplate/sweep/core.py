@@ -139,7 +139,8 @@ def _prepare_parts(spec: SweepSpec, parts: Path, resume: bool) -> set[int]:
         if old != meta:
             raise InputError(f"--resume: the parts in {str(parts)!r} belong to another spec (or chunk size); "
                              "choose another --out")
-        return {i for i in map(lambda p: _intact_part(p, spec), parts.glob("part-*.parquet")) if i is not None}
+        intact = (_intact_part(f, spec) for f in parts.glob("part-*.parquet"))
+        return {i for i in intact if i is not None}
     parts.mkdir(parents=True)
     mfile.write_text(json.dumps(meta))
     return set()
