@@ -289,7 +289,7 @@ def test_batch_matches_single_runs():
         m = res.metrics()
         i_end = np.searchsorted(res.t, sc.first_event_after_start) - 1
         assert row[0] == pytest.approx(res.col("x")[i_end], abs=1e-12)
-        st = m["axes"]["x"]["settling_time_s"]
+        st = m["axes"]["x"]["last_entered_band_s"]   # the batch's settle is the same: it judges the margin later
         if st is None:
             assert np.isnan(row[2])      # both say: never settled
         else:

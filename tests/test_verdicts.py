@@ -91,6 +91,32 @@ def test_a_step_that_enters_its_band_at_the_windows_end_is_not_settled():
     assert list(settled_in_window(st, 10.0)) == [True, True, False, False, False]
 
 
+def _step_entering_its_band_at(t_in: float) -> SimResult:
+    """test 1's window (its first push at 10 s) with x ramping to its reference, reaching it at ``t_in``."""
+    sc = load_scenario("test1")
+    t = np.arange(0.0, 12.0, 1e-3)
+    ref = 0.05
+    data = np.zeros((len(t), len(loop.COLUMNS)))
+    data[:, loop.COLUMNS.index("t")] = t
+    for c in ("x", "y"):
+        data[:, loop.COLUMNS.index(f"{c}_ref")] = ref
+        data[:, loop.COLUMNS.index(c)] = ref * np.minimum(t / t_in, 1.0)
+    data[:, loop.COLUMNS.index("normal_force")] = 0.5
+    base = simulate(sc, duration=0.01)
+    return SimResult(sc, "nonlinear", data, None, None, base.gains, base.options, "paper", None)
+
+
+def test_a_run_whose_step_enters_its_band_near_the_push_has_no_settling_time():
+    # the report's friction table showed "10.00 / 10.00": a settling time taken at the window's end
+    assert load_scenario("test1").first_event_after_start == pytest.approx(10.0)
+    early = run_metrics(_step_entering_its_band_at(3.0))["axes"]["x"]
+    late = run_metrics(_step_entering_its_band_at(9.5))["axes"]["x"]
+    band_in = lambda t_in: t_in * (1 - 0.02)   # noqa: E731  (2 % of 50 mm is 1 mm: the band's floor)
+    assert early["settled"] and early["settling_time_s"] == pytest.approx(band_in(3.0), abs=2e-3)
+    assert not late["settled"] and late["settling_time_s"] is None
+    assert late["last_entered_band_s"] == pytest.approx(band_in(9.5), abs=2e-3)
+
+
 def test_sweep_success_needs_the_margin_and_no_fold():
     from ballplate.sweep.core import success
     cols = {"fell": np.array([False, False, False, True]),

@@ -78,7 +78,7 @@ def run_quantities(res) -> dict:
     m = res.metrics()
     sc = res.scenario
     stepped = [a for a in m["axes"].values() if a["reference_mm"] != 0.0]
-    st = [a["settling_time_s"] for a in stepped]
+    st = [a["last_entered_band_s"] for a in stepped]   # as the batch's summary: cost_terms judges the margin
     settle = max(st) if st and all(v is not None for v in st) else math.nan
     over = max(((a["overshoot_pct"] or 0.0) for a in stepped), default=0.0)
     t = res.t

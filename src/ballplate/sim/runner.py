@@ -238,10 +238,15 @@ def run_metrics(res: SimResult) -> dict:
         else:   # a push (or a new reference) at the very start leaves no step to measure
             info = {k: None for k in ("rise_time", "settling_time", "overshoot", "undershoot", "peak_time")}
         final = float(pos[sel][-1]) if sel.any() else math.nan
+        entered = _nan_none(info["settling_time"])
+        # a step that entered its band too close to the window's end was not seen to stay there
+        settled = entered is not None and bool(settled_in_window(entered, win_end))
         axes[axis] = {
             "reference_mm": r * 1e3, "final_mm": final * 1e3,
             "rise_time_s": _nan_none(info["rise_time"]),
-            "settling_time_s": info["settling_time"],
+            "settling_time_s": entered if settled else None,
+            "settled": settled,
+            "last_entered_band_s": entered,
             "overshoot_pct": _nan_none(info["overshoot"]),
             "undershoot_pct": _nan_none(info["undershoot"]),
             "peak_time_s": _nan_none(info["peak_time"]),
