@@ -27,8 +27,9 @@ def test_every_row_has_paper_measured_status(run):
     _, res, rows = run
     assert len(res["comparisons"]) >= 25
     for r in res["comparisons"]:
-        assert set(r) == {"quantity", "paper", "measured", "unit", "status", "note"}
+        assert set(r) == {"quantity", "paper", "measured", "unit", "status", "note", "criterion"}
         assert r["status"] in STATUSES and r["status"] != "error", r
+        assert r["criterion"], f"every verdict states what decided it: {r['quantity']}"
         assert r["paper"] is not None and r["measured"] is not None, r
         if r["status"] in ("differs", "fails"):
             assert r["note"], f"a mismatch needs its explanation: {r['quantity']}"
@@ -116,6 +117,18 @@ def test_a_failing_step_is_reported_and_the_rest_runs(tmp_path):
     assert rows["plant validation"]["status"] == "error"               # its rows say why they are missing
     html = (tmp_path / "report.html").read_text()
     assert "Steps that failed" in html and "simulated failure" in html
+
+
+def test_a_claim_states_its_threshold_in_numbers(run):
+    _, _, rows = run
+    fig27 = rows["the motor tf reproduces the motor's speed and angle (Fig. 27)"]
+    assert fig27["status"] == "holds"
+    # 5 % of the final speed (about 350 rad/s) and 1 % of the final angle, as numbers in the criterion
+    assert re.search(r"< 5 % of the final speed \(17\.\d rad/s\)", fig27["criterion"]), fig27["criterion"]
+    assert fig27["measured"]["max_speed_error_rad_s"] < 17.5
+    r = rows["test1 (multibody): settles in less than 5 s (§VI)"]
+    assert "< 5 s" in r["criterion"] and "1 s before the first push" in r["criterion"]
+    assert "within 0.2 % of the paper's" == rows["outer loop KP (eq. 35)"]["criterion"]
 
 
 def test_input_rows_are_not_counted_as_matches(run):

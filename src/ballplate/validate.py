@@ -66,6 +66,7 @@ def validate_motor(p: Params | None = None) -> dict:
         "max_speed_error_rad_s": float(np.max(np.abs(tf_speed - data["speed"]))),
         "max_angle_error_rad": float(np.max(np.abs(tf_angle - data["angle"]))),
         "final_speed_rad_s": float(data["speed"][-1]),
+        "final_angle_rad": float(data["angle"][-1]),
         "with_coulomb_friction": {k: ident_f[k] for k in ("gain", "pole", "fit_percent")},
         "loaded": {"gain": ident_l["gain"], "pole": ident_l["pole"], "fit_percent": ident_l["fit_percent"],
                    "input": "±1 V square wave, 10 Hz, 0.4 s, ball at the centre (nonlinear plant)"},

@@ -192,7 +192,7 @@ def motor_figures(v: dict, out: Path) -> list[Path]:
                          f"identified {v['gain']:.0f}/(s + {v['pole']:.2f}), fit {v['fit_percent']:.2f} %",
                          "12 V step: system identification (paper: 1796/(s + 61.41), fit 99.13 %)",
                          out / "motor_identification.png")]
-    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig, axs = plt.subplots(4, 1, figsize=(7, 8.4), sharex=True)
     axs[0].plot(s["t"], s["speed"], lw=2, label="model")
     axs[0].plot(s["t"], s["tf_speed"], "--", label="identified tf")
     axs[0].set_ylabel("speed [rad/s]")
@@ -200,11 +200,27 @@ def motor_figures(v: dict, out: Path) -> list[Path]:
     axs[1].plot(s["t"], np.degrees(s["angle"]), lw=2, label="model")
     axs[1].plot(s["t"], np.degrees(s["tf_angle"]), "--", label="identified tf")
     axs[1].set_ylabel("angle [deg]")
-    axs[1].set_xlabel("time [s]")
     axs[1].set_title("b) angular position", fontsize=9)
+    # c, d) what "almost non-existent difference" amounts to: both errors over the whole run
+    e_speed = s["tf_speed"] - s["speed"]
+    e_angle = np.degrees(s["tf_angle"] - s["angle"])
+    axs[2].plot(s["t"], e_speed, color="C3")
+    axs[2].set_ylabel("speed error [rad/s]")
+    axs[2].set_title(f"c) tf - model, speed: largest {np.max(np.abs(e_speed)):.1f} rad/s "
+                     f"({100 * np.max(np.abs(e_speed)) / abs(s['speed'][-1]):.1f} % of the final "
+                     f"{s['speed'][-1]:.0f} rad/s)", fontsize=9)
+    axs[3].plot(s["t"], e_angle, color="C3")
+    axs[3].set_ylabel("angle error [deg]")
+    axs[3].set_xlabel("time [s]")
+    axs[3].set_title(f"d) tf - model, angle: largest {np.max(np.abs(e_angle)):.1f}° "
+                     f"({100 * np.max(np.abs(e_angle)) / abs(np.degrees(s['angle'][-1])):.2f} % of the final "
+                     f"{np.degrees(s['angle'][-1]):.0f}°)", fontsize=9)
+    for ax in axs[:2]:
+        ax.legend(fontsize=8)
+    for ax in axs[2:]:
+        ax.axhline(0.0, color="k", lw=0.6)
     for ax in axs:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
     paths.append(_save(fig, out / "motor_validation.png"))
     ld = s["loaded"]
     paths.append(_fit_figure(ld["t"], ld["speed"], s["loaded_hat"], "motor driving the platform (nonlinear plant)",

@@ -26,6 +26,11 @@ from ..params import Params, default_params
 
 TESTS = tuple(f"test{i}" for i in range(1, 7))
 
+#: Fig. 27's "almost non-existent difference", in numbers: the identified tf's largest errors over the
+#: 12 V step as a share of the final speed and of the final angle
+SPEED_ERROR_SHARE = 0.05
+ANGLE_ERROR_SHARE = 0.01
+
 
 @dataclass
 class Row:
@@ -35,6 +40,7 @@ class Row:
     unit: str
     status: str
     note: str = ""
+    criterion: str = ""   # a claim's test in numbers: what "holds" was decided by
 
 
 def _rel(a, b) -> float:
@@ -47,17 +53,24 @@ def num_row(quantity, paper_value, measured, unit, tol, note="", *, abs_tol: boo
         err = max((abs(m - q) if abs_tol else _rel(m, q)) for m, q in zip(measured, paper_value))
     else:
         err = abs(measured - paper_value) if abs_tol else _rel(measured, paper_value)
-    return Row(quantity, paper_value, measured, unit, "match" if err <= tol else "differs", note)
+    crit = (f"within {100 * tol:g} % of the paper's" if not abs_tol else
+            f"within {tol:g} percentage points of the paper's" if unit == "%" else f"within {tol:g} {unit} of the paper's")
+    return Row(quantity, paper_value, measured, unit, "match" if err <= tol else "differs", note, crit)
 
 
-def claim_row(quantity, paper_text, measured, unit, holds: bool, note="") -> Row:
-    return Row(quantity, paper_text, measured, unit, "holds" if holds else "fails", note)
+def claim_row(quantity, paper_text, measured, unit, holds: bool, note="", *, criterion: str) -> Row:
+    """A claim the paper makes in words, checked by ``criterion`` (the threshold applied, stated in the
+    report and in results.json beside the verdict)."""
+    if not criterion:
+        raise ValueError(f"{quantity}: a claim needs its criterion")
+    return Row(quantity, paper_text, measured, unit, "holds" if holds else "fails", note, criterion)
 
 
 def input_row(quantity, paper_value, used, unit, note="") -> Row:
     """A number we take as given (from the datasheet or the paper's table): shown, never counted as a
     match, flagged ``differs`` only if the value the models use is not the one printed."""
-    return Row(quantity, paper_value, used, unit, "input" if _rel(used, paper_value) <= 2e-3 else "differs", note)
+    return Row(quantity, paper_value, used, unit, "input" if _rel(used, paper_value) <= 2e-3 else "differs", note,
+               "an input: the value used is the printed one (within 0.2 %)")
 
 
 # --- the steps ------------------------------------------------------------------------------------
@@ -335,7 +348,7 @@ def _step_analysis(ctx):
     by nonlinear runs, the friction limit cycle predicted and simulated."""
     import control as ct
     from ..analysis import cascade_max_real_part
-    from ..analyze import analyze, loop_spec, public, summary_text
+    from ..analyze import TEST5_SLICES, analyze, loop_spec, public, summary_text
     from ..analyze.figures import write_figures
     from ..sim.identify import loaded_motor_tf
     p = ctx["params"]
@@ -344,7 +357,9 @@ def _step_analysis(ctx):
     texts, docs, figs = {}, {}, []
     for name in ("paper",) if ctx["quick"] else ("paper", "pid"):   # quick: no pid, no batch runs
         spec = loop_spec(p, name, loaded_motor=loaded)
+        # the paper's maps pass through test 5 (the verge §V discusses), pid's through its own gains
         res = analyze(p, spec, loaded_motor=loaded, batch=(name == "paper" and not ctx["quick"]),
+                      **(TEST5_SLICES if name == "paper" else {"label": name}),
                       coupled_max_real_part=lambda o, i: cascade_max_real_part(o, i, p))
         res["controller"], res["inner_plant_name"] = name, "paper" if name == "paper" else "loaded"
         texts[name], docs[name] = summary_text(res), public(res)
@@ -352,7 +367,7 @@ def _step_analysis(ctx):
         folder.mkdir(exist_ok=True)
         out = [f.rename(f.with_name(f"{name}_{f.name}")) or f.with_name(f"{name}_{f.name}")
                for f in write_figures(spec, res, folder, limit_cycle_spec=replace(spec, inner_plant=loaded))]
-        figs += [f for f in out if name == "paper" or f.name.endswith(("bode.png", "limit_cycle.png"))]
+        figs += out
         for f in out:
             ctx.setdefault("captions", {})[f.name] = f"{name} controller: " + f.stem.split("_", 1)[1].replace("_", " ")
     ctx["analysis"] = {"text": texts, "json": docs}
@@ -472,7 +487,8 @@ def build_rows(ctx) -> list[Row]:
                               "critical_ki": t5["critical_ki_ideal_inner"]}, "1/s",
                              0 < t5["ideal_inner"]["max_real_part"] < 0.05,
                              f"Routh: K_I beyond {t5['critical_ki_ideal_inner']:.2f} is unstable with the ideal "
-                             f"inner loop; 17.6 is {100 * (17.6 / t5['critical_ki_ideal_inner'] - 1):.1f} % past it"))
+                             f"inner loop; 17.6 is {100 * (17.6 / t5['critical_ki_ideal_inner'] - 1):.1f} % past it",
+                             criterion="the loop's rightmost pole (ideal inner loop) has 0 < Re < 0.05 1/s"))
         return out
 
     def motor_rows():
@@ -496,8 +512,15 @@ def build_rows(ctx) -> list[Row]:
                     "the unmodelled armature lag costs the few percent", abs_tol=True),
             claim_row("the motor tf reproduces the motor's speed and angle (Fig. 27)", "almost non-existent difference",
                       {"max_speed_error_rad_s": v["max_speed_error_rad_s"], "max_angle_error_deg":
-                       math.degrees(v["max_angle_error_rad"])}, "", v["max_speed_error_rad_s"] < 0.05 * v["final_speed_rad_s"],
-                      "largest in the first milliseconds (the armature lag)"),
+                       math.degrees(v["max_angle_error_rad"])}, "",
+                      v["max_speed_error_rad_s"] < SPEED_ERROR_SHARE * v["final_speed_rad_s"]
+                      and v["max_angle_error_rad"] < ANGLE_ERROR_SHARE * v["final_angle_rad"],
+                      "largest in the first milliseconds (the armature lag); the errors over time are panel c "
+                      "of Fig. 27",
+                      criterion=f"speed error < {100 * SPEED_ERROR_SHARE:g} % of the final speed "
+                                f"({SPEED_ERROR_SHARE * v['final_speed_rad_s']:.1f} rad/s) and angle error < "
+                                f"{100 * ANGLE_ERROR_SHARE:g} % of the final angle "
+                                f"({math.degrees(ANGLE_ERROR_SHARE * v['final_angle_rad']):.1f}°), over the whole 0.4 s"),
             claim_row("inner loop meets its spec Mp 5 %, ts 0.2 s (Fig. 28)", "performs according to what was planned",
                       {"overshoot_pct": v["inner_loop_on_identified_motor"]["overshoot_pct"],
                        "settling_time_s": v["inner_loop_on_identified_motor"]["settling_time_s"],
@@ -506,7 +529,9 @@ def build_rows(ctx) -> list[Row]:
                       and (v["inner_loop_on_identified_motor"]["settling_time_s"] or 9) <= 0.2,
                       "the poles are where eq. (28) puts them, but the PID's zeros are not in the "
                       "spec's second-order model: the step overshoots; on the motor loaded by the "
-                      "platform the overshoot grows further"),
+                      "platform the overshoot grows further",
+                      criterion="on the identified motor: overshoot <= 5.5 % (the spec's 5 % and a tenth) and "
+                                "settling (2 % band) <= 0.2 s"),
         ]
 
     def plant_rows():
@@ -520,6 +545,8 @@ def build_rows(ctx) -> list[Row]:
                         abs_tol=True)]
 
     def test_rows(plant):
+        from ..sim.runner import SETTLE_MARGIN
+
         def rows_():
             t = ctx["tests"][plant]
             out = []
@@ -529,10 +556,13 @@ def build_rows(ctx) -> list[Row]:
                 worst = None if None in ts_ else max(ts_)
                 out.append(claim_row(f"{name} ({plant}): settles in less than 5 s (§VI)", "< 5 s", worst, "s",
                                      worst is not None and worst < paper.SETTLING_CLAIM_S,
-                                     "2 % band (at least 1 mm) around the reference, before the first push"))
+                                     "2 % band (at least 1 mm) around the reference, before the first push",
+                                     criterion=f"both axes settled (in the band {SETTLE_MARGIN:g} s before the "
+                                               f"first push at the latest) in < {paper.SETTLING_CLAIM_S:g} s"))
                 sse = max(abs(a["steady_state_error_mm"]) for a in m["axes"].values())
                 out.append(claim_row(f"{name} ({plant}): reaches its reference (§VI)", "stationary error reached",
-                                     sse, "mm", sse < 1.0))
+                                     sse, "mm", sse < 1.0,
+                                     criterion="|ball - reference| < 1 mm on both axes just before the first push"))
                 peaks = [round(d["peak_deviation_mm"], 1) for d in m["disturbances"]]
                 hl = m.get("hop_list", [])
                 hop_note = "" if not hl else (
@@ -542,14 +572,18 @@ def build_rows(ctx) -> list[Row]:
                     "and this plant flies it and lands it (models.contact)")
                 out.append(claim_row(f"{name} ({plant}): rejects the pushes, ball stays on (§VI)",
                                      "reacts promptly to disturbances", peaks, "mm",
-                                     m["ball_on_plate"] and m["stable"], "peak deviation per push" + hop_note))
+                                     m["ball_on_plate"] and m["stable"], "peak deviation per push" + hop_note,
+                                     criterion="the ball stays on the plate, the linkage never folds and the run's "
+                                               "verdict after the last push is settled"))
             m1, m4, m5, m6 = t["test1"], t["test4"], t["test5"], t["test6"]
             st1 = max(a["settling_time_s"] or math.inf for a in m1["axes"].values())
             pi_zero = ctx["design"]["pi_zero"] if "design" in ctx else float("nan")
             out.append(claim_row(f"test1 ({plant}): settling near the designed 3.5 s (§VI-VII)", "3.5 s achieved",
-                                 st1, "s", st1 <= paper.DESIGN_SETTLING_OUTER_S * 1.1,
+                                 st1 if math.isfinite(st1) else "not settled", "s", st1 <= paper.DESIGN_SETTLING_OUTER_S * 1.1,
                                  f"the design's poles assume no zeros; the PI zero at -K_I/K_P = {pi_zero:.2f} 1/s "
-                                 "sits by the dominant poles and slows the tail"))
+                                 "sits by the dominant poles and slows the tail",
+                                 criterion=f"settling time <= {paper.DESIGN_SETTLING_OUTER_S * 1.1:.2f} s "
+                                           f"(the designed {paper.DESIGN_SETTLING_OUTER_S:g} s and a tenth)"))
             os1 = m1["axes"]["x"]["overshoot_pct"]
             out.append(num_row(f"test1 ({plant}): overshoot against the 5 % spec", 5.0, os1, "%", 1.0,
                                "same reason: the PID's zeros (derivative on the measurement leaves K_P s + K_I)",
@@ -560,22 +594,27 @@ def build_rows(ctx) -> list[Row]:
                                  f"{os4 * abs(m4['axes']['x']['reference_mm']) / 100:.2f} mm, "
                                  f"{'inside' if os4 * abs(m4['axes']['x']['reference_mm']) / 100 <= 1.0 else 'outside'} "
                                  "the 1 mm band: the motors' dry friction (datasheet) makes the loop hunt (stick-slip); "
-                                 f"{nofric:.2f} % on the nonlinear plant without friction"))
+                                 f"{nofric:.2f} % on the nonlinear plant without friction",
+                                 criterion="overshoot < 0.1 % on both axes"))
             st4 = max(a["settling_time_s"] or math.inf for a in m4["axes"].values())
             rip4 = max(a["ball_ripple_mm"] or 0.0 for a in m4["axes"].values())
             mrip4 = max(a["motor_ripple_deg"] or 0.0 for a in m4["axes"].values())
-            out.append(claim_row(f"test4 ({plant}): much faster than the design gains", "faster", st4, "s", st4 < st1,
+            out.append(claim_row(f"test4 ({plant}): much faster than the design gains", "faster",
+                                 st4 if math.isfinite(st4) else "not settled", "s", st4 < st1,
                                  "" if st4 < st1 else
                                  f"the motors' dry friction (datasheet) makes this loop hunt: {rip4:.2f} mm of ball "
                                  f"and {mrip4:.1f}° of motor ripple (peak to peak) before the first push, so the ball "
-                                 "leaves the 1 mm band again and again"))
+                                 "leaves the 1 mm band again and again",
+                                 criterion="test 4 settles sooner than test 1 (settling time, worse axis)"))
             out.append(claim_row(f"test5 ({plant}): at the verge of destabilising (Fig. 33)", "verge", m5["stability"], "",
-                                 not m5["stable"], "reference 20 mm: a 50 mm step throws the ball off"))
+                                 not m5["stable"], "reference 20 mm: a 50 mm step throws the ball off",
+                                 criterion="the run's verdict is anything but settled (oscillating, diverging, lost)"))
             r6, r4 = m6["axes"]["x"]["rise_time_s"], m4["axes"]["x"]["rise_time_s"]
             out.append(claim_row(f"test6 ({plant}): fast underdamped, overshoots (Fig. 34)", "fast, with overshoot",
                                  {"rise_time_s": r6, "overshoot_pct": m6["axes"]["x"]["overshoot_pct"]}, "",
                                  r6 is not None and r4 is not None and r6 < r4
-                                 and (m6["axes"]["x"]["overshoot_pct"] or 0.0) > 5))
+                                 and (m6["axes"]["x"]["overshoot_pct"] or 0.0) > 5,
+                                 criterion="rise time shorter than test 4's and overshoot > 5 %"))
             st6 = max(a["settling_time_s"] or math.inf for a in m6["axes"].values())
             re6, im6 = max(ctx["design"]["tuned"]["test6"]["ideal_inner"]["poles"]) if "design" in ctx else (math.nan, 0)
             zeta6 = -re6 / math.hypot(re6, im6)
@@ -587,13 +626,15 @@ def build_rows(ctx) -> list[Row]:
                        f"{mrip6:.1f}° of motor ripple, peak to peak, before the first push) and the ball never "
                        "stays inside the 1 mm band"))
             out.append(claim_row(f"test6 ({plant}): settling time of around 3 s (§VI)", "about 3 s",
-                                 st6 if math.isfinite(st6) else "never settles", "s", 2.0 <= st6 <= 4.0, why6))
+                                 st6 if math.isfinite(st6) else "never settles", "s", 2.0 <= st6 <= 4.0, why6,
+                                 criterion="settling time between 2 and 4 s"))
             os6 = m6["axes"]["x"]["overshoot_pct"]
             out.append(claim_row(f"test6 ({plant}): overshoot slightly smaller than the original (§VI)",
                                  "smaller than test 1", {"test6_pct": os6, "test1_pct": os1}, "%", os6 < os1,
                                  f"K_D = 2.4 leaves the loop with ζ = {zeta6:.2f} "
                                  f"({100 * math.exp(-zeta6 * math.pi / math.sqrt(1 - zeta6**2)):.0f} % for a pure "
-                                 "second-order loop); the design gains overshoot through their PI zero instead"))
+                                 "second-order loop); the design gains overshoot through their PI zero instead",
+                                 criterion="test 6's overshoot < test 1's"))
             return out
         return rows_
 
@@ -617,12 +658,14 @@ def build_rows(ctx) -> list[Row]:
                              abs(r - paper.REFERENCE_LIMIT_TEST3) <= 0.1 * paper.REFERENCE_LIMIT_TEST3,
                              f"the largest diagonal reference (x = -y) whose ball survives test 3's pushes and "
                              f"settles, by bisection on the multibody plant: between {lm['test3_bracket_m'][0] * 1e3:.1f} "
-                             f"and {lm['test3_bracket_m'][1] * 1e3:.1f} mm (the usable edge is {lm['edge_m'] * 1e3:.0f} mm)"))
+                             f"and {lm['test3_bracket_m'][1] * 1e3:.1f} mm (the usable edge is {lm['edge_m'] * 1e3:.0f} mm)",
+                             criterion=f"the largest reference within 10 % of {paper.REFERENCE_LIMIT_TEST3 * 1e3:g} mm"))
         out.append(claim_row("test4 gains: the ball can sit at the very edge of the platform (§VI)", "at the edge",
                              {"test4_gains_on_plate": lm["test4_gains_at_edge_on_plate"],
                               "design_gains_on_plate": lm["design_gains_at_edge_on_plate"]}, "",
                              lm["test4_gains_at_edge_on_plate"],
-                             f"reference at the usable edge ({lm['edge_m'] * 1e3:.0f} mm, both axes), multibody plant"))
+                             f"reference at the usable edge ({lm['edge_m'] * 1e3:.0f} mm, both axes), multibody plant",
+                             criterion="with test 4's gains the ball stays on the plate for the whole run"))
         return out
 
     _guard(rows, "control design", design_rows)
@@ -637,7 +680,7 @@ def build_rows(ctx) -> list[Row]:
 # --- the report -----------------------------------------------------------------------------------
 CAPTIONS = {"fig24_plant_validation.png": "Fig. 24 - the x motor held at 1°: the multibody ball against eq. (21)",
             "fig25_motor_identification.png": "Fig. 25 - 12 V step of the full motor model and the identified first-order fit",
-            "fig27_motor_validation.png": "Fig. 27 - the identified motor tf against the full motor model (speed, angle)",
+            "fig27_motor_validation.png": "Fig. 27 - the identified motor tf against the full motor model (speed, angle, and both errors over the run)",
             "fig28_inner_loop_step.png": "Fig. 28 - the inner loop's step response, design motor and loaded motor",
             "motor_loaded.png": "the motor driving the platform: identification of the loaded motor",
             "plants_agreement.png": "the nonlinear plant against the multibody plant, tests 1-6"}
@@ -795,6 +838,9 @@ def agreement_section(ctx) -> str:
     def pair(d):
         return " / ".join(f(v, "{:.2f}") for v in d)
 
+    def settles(d):   # run_metrics gives no settling time to a step not seen to stay in its band
+        return " / ".join("not settled" if v is None else f"{v:.2f}" for v in d)
+
     def kept(d):
         return " / ".join("kept" if d[k] else "lost" for k in ("nonlinear", "multibody"))
 
@@ -806,8 +852,8 @@ def agreement_section(ctx) -> str:
         for name, r in tests.items():
             rows.append(f"<tr><td>{case.replace('_', ' ')}</td><td>{name}</td><td>{f(r['max_deviation_mm'])}</td>"
                         f"<td>{kept(r['ball_on_plate'])}</td><td>{hopped(r)}</td>"
-                        f"<td>{pair(r['settling_time_s']['nonlinear'])} vs "
-                        f"{pair(r['settling_time_s']['multibody'])}</td><td>{pair(r['motor_ripple_deg']['nonlinear'])} vs "
+                        f"<td>{settles(r['settling_time_s']['nonlinear'])} vs "
+                        f"{settles(r['settling_time_s']['multibody'])}</td><td>{pair(r['motor_ripple_deg']['nonlinear'])} vs "
                         f"{pair(r['motor_ripple_deg']['multibody'])}</td></tr>")
     table = ("<table><tr><th>motor friction</th><th>run</th><th>max |Δ| whole run [mm]</th>"
              "<th>ball nonlinear / multibody</th><th>hops (highest [mm]) nonlinear / multibody</th>"
@@ -815,8 +861,8 @@ def agreement_section(ctx) -> str:
              "</tr>" + "".join(rows) + "</table>")
     sens = ""
     if fs:
-        srows = "".join(f"<tr><td>{n}</td><td>{pair(a for a, _ in r['settling_time_s'])}</td>"
-                        f"<td>{pair(b for _, b in r['settling_time_s'])}</td><td>{f(r['max_relative_change'] and 100 * r['max_relative_change'], '{:.2f}')}</td>"
+        srows = "".join(f"<tr><td>{n}</td><td>{settles(a for a, _ in r['settling_time_s'])}</td>"
+                        f"<td>{settles(b for _, b in r['settling_time_s'])}</td><td>{f(r['max_relative_change'] and 100 * r['max_relative_change'], '{:.2f}')}</td>"
                         f"<td>{pair(a for a, _ in r['motor_ripple_deg'])}</td><td>{pair(b for _, b in r['motor_ripple_deg'])}</td></tr>"
                         for n, r in fs.items())
         finer = next(iter(fs.values()))["finer"]
@@ -925,7 +971,8 @@ def write_report(ctx, rows: list[Row]) -> Path:
     colour = {"match": "#d8f5d8", "holds": "#d8f5d8", "differs": "#fde9c8", "fails": "#f9d0d0", "error": "#e0e0e0"}
     table = "".join(
         f'<tr style="background:{colour.get(r.status, "#fff")}"><td>{html.escape(r.quantity)}</td><td>{_fmt(r.paper)}</td>'
-        f"<td>{_fmt(r.measured)}</td><td>{html.escape(r.unit)}</td><td><b>{r.status}</b></td><td>{html.escape(r.note)}</td></tr>"
+        f"<td>{_fmt(r.measured)}</td><td>{html.escape(r.unit)}</td><td><b>{r.status}</b></td><td>{html.escape(r.criterion)}</td>"
+        f"<td>{html.escape(r.note)}</td></tr>"
         for r in rows)
     figs = ctx["figures"]
     sections = [("Plant validation (Fig. 24)", figs.get("plant", [])),
@@ -966,7 +1013,7 @@ figcaption{{font-size:13px;color:#444}}</style></head><body>
 Rows: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}. {ran_with}</p>
 {'<h2>Steps that failed</h2><ul>' + fails + '</ul>' if fails else ''}
 <h2>Every printed number beside ours</h2>
-<table><tr><th>quantity</th><th>paper</th><th>ballplate</th><th>unit</th><th>status</th><th>note</th></tr>{table}</table>
+<table><tr><th>quantity</th><th>paper</th><th>ballplate</th><th>unit</th><th>status</th><th>decided by</th><th>note</th></tr>{table}</table>
 <h2>Discussion</h2>{disc}
 {body}
 <h2>Videos</h2>{videos or '<p>none</p>'}
