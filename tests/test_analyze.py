@@ -229,6 +229,27 @@ def test_cli_json_and_out(tmp_path, capsys):
     assert json.loads((out / "analysis.json").read_text()) == d
 
 
+def test_pid_is_analysed_on_maps_through_its_own_gains(capsys):
+    rc = main(["analyze", "--controller", "pid", "--json", "--no-batch"])
+    text, err = capsys.readouterr()
+    assert rc == 0, err
+    d = json.loads(text)
+    own = d["gains"]["outer"]
+    kpkd, kikd = d["stability_map"]["maps"]
+    assert kpkd["held_value"] == pytest.approx(own[1]) and kikd["held_value"] == pytest.approx(own[0])
+    for m in (kpkd, kikd):
+        pt = m["points"]["pid"]
+        assert pt["on_slice"] and pt["gains"] == pytest.approx(own)
+        for k, rng in (("x", m["x_range"]), ("y", m["y_range"])):   # drawn inside the map, not off its edge
+            assert rng[0] <= own["kp ki kd".split().index(m[k])] <= rng[1]
+        # the §IV-E point is the paper's design, not pid's
+        assert "design" not in m["points"] and "paper design" in m["points"]
+    # the paper's own analysis keeps the slices through test 5 (the verge of §V)
+    main(["analyze", "--json", "--no-batch"])
+    paper_maps = json.loads(capsys.readouterr()[0])["stability_map"]["maps"]
+    assert [m["held_value"] for m in paper_maps] == [TEST5.ki, TEST5.kp]
+
+
 @pytest.mark.parametrize("argv, flag", [
     (["--gains", "1,2"], "--gains"),
     (["--gains", "1,x,3"], "--gains"),

@@ -16,6 +16,8 @@ from .loops import LoopSpec, analyse_loops, tf_text
 from .maps import boundary_crossing, confirm_map, labelled_points, stability_map
 
 TEST5 = paper.TUNED_GAINS["test5"]
+#: the maps the paper's controller is drawn on: through test 5's gains, where §V puts the verge
+TEST5_SLICES = {"map_ki": TEST5[1], "map_kp": TEST5[0]}
 
 
 def public(d):
@@ -28,21 +30,25 @@ def public(d):
 
 
 def analyze(p: Params, spec: LoopSpec, *, loaded_motor: ct.TransferFunction | None = None,
-            map_ki: float = TEST5[1], map_kp: float = TEST5[0], n: int = 121, batch: bool = True,
+            map_ki: float | None = None, map_kp: float | None = None, label: str | None = None,
+            n: int = 121, batch: bool = True,
             batch_n: int = 12, batch_friction: bool = False, batch_scenario: str = "test1",
             batch_duration: float = 10.0, limit_cycle: bool = True,
             progress: bool = False, coupled_max_real_part=None) -> dict:
     """Everything ``ballplate analyze`` reports (see ``loops``, ``maps``, ``limit_cycle``).
 
-    Maps: (K_P, K_D) at K_I = ``map_ki`` and (K_I, K_D) at K_P = ``map_kp``; the labelled points
-    are the §IV-E design, tests 4-6 and the analysed gains. ``loaded_motor``: θ/V of the motor
+    Maps: (K_P, K_D) at K_I = ``map_ki`` and (K_I, K_D) at K_P = ``map_kp``, by default the analysed
+    gains' own (so their point is on both maps); the labelled points are the §IV-E design, tests 4-6
+    and the analysed gains, named ``label`` (see ``maps.labelled_points``). ``loaded_motor``: θ/V of the motor
     driving the platform, for the limit-cycle prediction the nonlinear plant is compared with.
     ``coupled_max_real_part(outer, inner)``: optional, the max real part of the cascade on the derived
     mechanism linearised (``analysis.cascade_max_real_part``, a sibling layer this one cannot import),
     added to each labelled point.
     """
     res = analyse_loops(spec)
-    pts = labelled_points(p, spec)
+    map_ki = spec.outer.ki if map_ki is None else map_ki
+    map_kp = spec.outer.kp if map_kp is None else map_kp
+    pts = labelled_points(p, spec, label)
     maps = [stability_map(spec, "kp", "kd", fixed=map_ki, n=n, points=pts),
             stability_map(spec, "ki", "kd", fixed=map_kp, n=n, points=pts)]
     if batch:
@@ -117,7 +123,8 @@ def summary_text(r: dict) -> str:
     crit = ", ".join(f"{k.split('_')[2]} {', '.join(f'{v:.3f}' for v in t5[k])}" for k in t5
                      if k.startswith("critical_ki_") and k.endswith("_map"))
     print(f"  test 5 (K_I {t5['gains'][1]:g}): critical K_I at K_P {t5['gains'][0]:g}, K_D {t5['gains'][2]:g}: "
-          f"b·K_P·K_D = {t5['critical_ki_ideal_formula']:.3f}; on the map: {crit}")
+          f"b·K_P·K_D = {t5['critical_ki_ideal_formula']:.3f}; "
+          + (f"on the map: {crit}" if crit else "the maps pass through the analysed gains, not test 5's K_P"))
     for name, pt in sm["points"].items():
         nl = f", nonlinear: {pt['nonlinear']}" if "nonlinear" in pt else ""
         cp = (f", coupled plant {pt['max_real_part_coupled_plant']:+.3f}" if "max_real_part_coupled_plant" in pt else "")

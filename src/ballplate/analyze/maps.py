@@ -74,13 +74,16 @@ def max_real_part(spec: LoopSpec, kp, ki, kd, inner: str = "actual") -> np.ndarr
     return out.reshape(shape)
 
 
-def labelled_points(p: Params, spec: LoopSpec | None = None) -> dict:
-    """The §IV-E design, tests 4-6 (§V) and, when it differs, the gains under analysis."""
+def labelled_points(p: Params, spec: LoopSpec | None = None, name: str | None = None) -> dict:
+    """The §IV-E design, tests 4-6 (§V) and, when it differs, the gains under analysis, labelled
+    ``name`` (a controller's name; default "analysed"). When another controller is analysed, the
+    §IV-E point is "paper design": "design" alone would claim it as that controller's."""
     d = design_cascade(p)["outer"]
-    pts = {"design": Gains(d["kp"], d["ki"], d["kd"])}
+    own = name in (None, "paper")
+    pts = {"design" if own else "paper design": Gains(d["kp"], d["ki"], d["kd"])}
     pts.update({k: Gains(*v) for k, v in paper.TUNED_GAINS.items()})
     if spec is not None and all(not np.allclose(spec.outer.as_tuple(), g.as_tuple()) for g in pts.values()):
-        pts["analysed"] = spec.outer
+        pts[name or "analysed"] = spec.outer
     return pts
 
 
@@ -97,7 +100,7 @@ def _segment_distance(pt, poly) -> float:
 def stability_map(spec: LoopSpec, x: str = "kp", y: str = "kd", *, fixed: float | None = None,
                   ranges: dict | None = None, n: int = 121, points: dict | None = None) -> dict:
     """The linear stability map over gains ``x`` and ``y`` (the third held at ``fixed``, default
-    the analysed gains'): per inner model (ideal, actual), the max real part on an n x n grid and
+    the analysed gains'; over ``RANGES``, grown to hold the labelled points): per inner model (ideal, actual), the max real part on an n x n grid and
     the boundary as polylines (``contourpy``'s zero contour); per labelled point, its linear verdict
     with its own gains and its distance to each boundary in grid cells (points on this slice only).
     """
@@ -108,6 +111,10 @@ def stability_map(spec: LoopSpec, x: str = "kp", y: str = "kd", *, fixed: float 
     z = next(k for k in GAIN_NAMES if k not in (x, y))
     fixed = float(getattr(spec.outer, z) if fixed is None else fixed)
     rng = {**RANGES, **(ranges or {})}
+    if ranges is None:   # the default ranges grow to hold every labelled point, with a fifth to spare
+        for k in (x, y):
+            top = max((getattr(g, k) for g in (points or {}).values()), default=0.0)
+            rng[k] = (rng[k][0], max(rng[k][1], 1.2 * top))
     xs, ys = np.linspace(*rng[x], n), np.linspace(*rng[y], n)
     gx, gy = np.meshgrid(xs, ys)   # rows: y, columns: x
     cell = np.array([xs[1] - xs[0], ys[1] - ys[0]])
