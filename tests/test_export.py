@@ -3,6 +3,7 @@ controller sample by sample and in closed loop (software in the loop), and drive
 over UDP (the HIL bridge)."""
 
 import ctypes
+import json
 import re
 import subprocess
 from dataclasses import replace
@@ -17,24 +18,25 @@ from ballplate.sim.scenario import Push, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 CC = toolchain.find_compiler()
+PRECISIONS = toolchain.PRECISIONS
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on this machine")
 TESTS = [f"test{i}" for i in range(1, 7)]
 SIL_S = 3.0
 
 
-def _export(tmp_path_factory, controller, *, float32=False, gains=None):
-    d = tmp_path_factory.mktemp(f"{controller}{'32' if float32 else '64'}")
-    ccode.export_c(d, controller, gains=gains, float32=float32)
+def _export(tmp_path_factory, controller, *, precision="double", gains=None):
+    d = tmp_path_factory.mktemp(f"{controller}-{precision}")
+    ccode.export_c(d, controller, gains=gains, precision=precision)
     return d, sil.build_library(d, d)
 
 
 @pytest.fixture(scope="module")
 def exports(tmp_path_factory):
-    """(dir, library) per (controller, float32); the paper cascade also with each scenario's gains."""
+    """(dir, library) per (controller, precision); the paper cascade also with each scenario's gains."""
     out = {}
     for name in ("paper", "pid", "lqr"):
-        for f32 in (False, True):
-            out[name, f32] = _export(tmp_path_factory, name, float32=f32)
+        for prec in PRECISIONS:
+            out[name, prec] = _export(tmp_path_factory, name, precision=prec)
     for t in TESTS:
         g = load_scenario(t).gains
         if g is not None:
@@ -54,7 +56,7 @@ def _cli(capsys, *args):
 
 
 def _paper_for(exports, test):
-    return exports.get(("paper", test), exports["paper", False])
+    return exports.get(("paper", test), exports["paper", "double"])
 
 
 def _with_push(sc):
@@ -63,9 +65,10 @@ def _with_push(sc):
 
 
 # --- the generated code -------------------------------------------------------------------------
-@pytest.mark.parametrize("float32", [False, True])
-def test_export_compiles_warning_free_and_its_host_test_passes(tmp_path, float32):
-    ccode.export_c(tmp_path, "pid", float32=float32)
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_export_compiles_warning_free_and_its_host_test_passes(tmp_path, precision):
+    float32 = precision != "double"
+    ccode.export_c(tmp_path, "pid", precision=precision)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(ccode.FILES)
     flags = [*toolchain.CFLAGS]
     for target, srcs, extra in (("lib.so", ["ballplate_ctrl.c", "ballplate_hil.c"], ["-shared", "-fPIC"]),
@@ -92,8 +95,28 @@ def test_export_compiles_warning_free_and_its_host_test_passes(tmp_path, float32
     consts = re.findall(r"\*/ (-?[0-9][^,\n}]*)", c.split("BP_CONFIG = {", 1)[1])
     assert consts and all(v.endswith("f") for v in consts) == float32
     assert ("typedef float ballplate_real;" in h) == float32
+    assert f'#define BALLPLATE_CTRL_PRECISION "{precision}"' in h
+    assert ("typedef float ballplate_est;" in h) == (precision == "float")
+    assert json.loads((tmp_path / "controller.json").read_text())["precision"] == precision
     # which design made it, in the comment
     assert "'pid' design" in c and "ballplate 0.1.0" in c and "params: defaults" in c
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_a_float_build_computes_in_float_and_a_mixed_one_says_it_is_not(tmp_path, name):
+    # -Wdouble-promotion: any float silently widened to double (software double on a single-precision FPU)
+    flags = [*toolchain.CFLAGS, "-Wdouble-promotion", "-Wfloat-conversion", "-c", "-o", "x.o"]
+    for prec, clean in (("float", True), ("mixed", False)):
+        d = tmp_path / prec
+        d.mkdir()
+        ccode.export_c(d, name, precision=prec)
+        for src in ("ballplate_ctrl.c", "ballplate_hil.c"):
+            r = subprocess.run([CC, *flags, src], cwd=d, capture_output=True, text=True)
+            if src == "ballplate_hil.c" or clean:
+                assert r.returncode == 0 and r.stderr == "", (prec, src, r.stderr)
+            else:   # the mixed build widens on purpose, and its source says so
+                assert r.returncode != 0 and "double-promotion" in r.stderr
+                assert "A mixed build" in (d / "ballplate_ctrl.c").read_text()
 
 
 def test_generator_refuses_a_record_field_the_c_does_not_read():
@@ -105,7 +128,7 @@ def test_generator_refuses_a_record_field_the_c_does_not_read():
 def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
     # the tightest check: the same measurement sequence into both, output by output
     for name in ("paper", "pid", "lqr"):
-        d, lib = exports[name, False]
+        d, lib = exports[name, "double"]
         man = sil.read_manifest(d)
         rec = sil.record_from_manifest(man)
         res = simulate(_with_push(load_scenario("test1")), plant="nonlinear", controller=name)
@@ -119,24 +142,35 @@ def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
 @pytest.mark.parametrize("name", ["paper", "pid", "lqr"])
 def test_sil_double_reproduces_python_on_tests_1_to_6(exports, name):
     for t in TESTS:
-        d, lib = _paper_for(exports, t) if name == "paper" else exports[name, False]
+        d, lib = _paper_for(exports, t) if name == "paper" else exports[name, "double"]
         m = sil.run_sil(d, load_scenario(t), "nonlinear", duration=SIL_S, lib_path=lib)
         assert m["samples_compared"] == int(SIL_S / 1e-3) + 1, (t, m["samples_compared"])
         assert m["max_deviation_vs_python_mm"] < 1e-6, (t, m["max_deviation_vs_python_mm"])
         assert m["ball_on_plate"], t
 
 
+@pytest.mark.parametrize("precision", ["float", "mixed"])
 @pytest.mark.parametrize("name", ["paper", "pid", "lqr"])
-def test_sil_float32_stays_within_005_mm(exports, name):
-    d, lib = exports[name, True]
+def test_sil_float_builds_stay_within_005_mm(exports, name, precision):
+    d, lib = exports[name, precision]
     m = sil.run_sil(d, _with_push(load_scenario("test1")), "nonlinear", lib_path=lib)
     # above double's rounding (so float arithmetic really ran), below the bound
     assert 1e-9 < m["max_deviation_vs_python_mm"] < 0.05, m["max_deviation_vs_python_mm"]
+    assert m["precision"] == precision
+
+
+def test_the_float_lqr_needs_its_compensated_sums(exports):
+    # test 1 without pushes, 6 s: the estimate at rest in the motors' stick-slip, where a plain float
+    # filter drifts (0.096 mm over 12 s measured); the compensated one stays near the mixed build
+    sc = replace(load_scenario("test1"), duration=6.0)
+    dev = {prec: sil.run_sil(exports["lqr", prec][0], sc, "nonlinear", lib_path=exports["lqr", prec][1])
+           ["max_deviation_vs_python_mm"] for prec in ("float", "mixed")}
+    assert dev["float"] < 5e-4 and dev["float"] < 10 * max(dev["mixed"], 5e-5), dev
 
 
 def test_sil_reference_loop_is_the_runners_generic_loop(exports):
     # the Python side of the SIL comparison is simulate()'s own loop, not a look-alike
-    d, _ = exports["pid", False]
+    d, _ = exports["pid", "double"]
     rec = sil.record_from_manifest(sil.read_manifest(d))
     sc = _with_push(load_scenario("test1"))
     from ballplate.plants import make_plant
@@ -147,7 +181,7 @@ def test_sil_reference_loop_is_the_runners_generic_loop(exports):
 
 
 def test_sil_cli_json_and_bad_input(exports, capsys, tmp_path, monkeypatch):
-    d, _ = exports["lqr", False]
+    d, _ = exports["lqr", "double"]
     import json
     import tempfile
     scratch = tmp_path / "scratch"
@@ -175,7 +209,7 @@ def test_export_cli_writes_whole_or_nothing(capsys, tmp_path):
     rc, out, err = _cli(capsys, "export", "c", "--sample-time", "-1", "--out", str(tmp_path / "x"))
     assert rc == 2 and "--sample-time" in err and not (tmp_path / "x").exists()
     rc, out, err = _cli(capsys, "export", "c", "--controller", "pid", "--float32", "--out", str(tmp_path / "x"))
-    assert rc == 0, err
+    assert rc == 0 and "pid, float," in out, err
     assert sorted(p.name for p in (tmp_path / "x").iterdir()) == sorted(ccode.FILES)
     # a second export into it would overwrite the user's hooks: refused, unless --force
     ino = tmp_path / "x" / "example_arduino.ino"
@@ -189,7 +223,7 @@ def test_export_cli_writes_whole_or_nothing(capsys, tmp_path):
 
 # --- hardware in the loop -----------------------------------------------------------------------
 def test_hil_frames_agree_between_python_and_c(exports):
-    _, lib_path = exports["paper", False]
+    _, lib_path = exports["paper", "double"]
     lib = ctypes.CDLL(str(lib_path))
     lib.ballplate_hil_crc32.restype = ctypes.c_uint32
     lib.ballplate_hil_crc32.argtypes = [ctypes.c_char_p, ctypes.c_uint32]
@@ -236,7 +270,7 @@ def _hil(export_dir, *args, duration, on_silence="hold"):
 
 
 def test_hil_over_loopback_udp_balances_the_ball(exports):
-    d, _ = exports["lqr", False]
+    d, _ = exports["lqr", "double"]
     data, fell_at, _, stats = _hil(d, duration=3.0)
     assert fell_at is None and stats.samples == 3001
     # a loaded machine loses some frames; most must arrive, and the ball must reach its reference
@@ -246,7 +280,7 @@ def test_hil_over_loopback_udp_balances_the_ball(exports):
 
 
 def test_hil_dropped_frames_are_counted_and_held_or_zeroed(exports):
-    d, _ = exports["pid", False]
+    d, _ = exports["pid", "double"]
     data, _, _, stats = _hil(d, "--drop-every", "4", "--silent-after", "400", duration=0.6)
     # every 4th answer dropped before sample 400, none after: at least 100 + 201 missing
     assert stats.missing >= 100 + 201, stats.as_dict()

@@ -758,7 +758,7 @@ def _cmd_analyze(args) -> int:
     from dataclasses import replace
     import control as ct
     from .analysis import cascade_max_real_part
-    from .analyze import analyze, loop_spec, public, summary_text
+    from .analyze import TEST5_SLICES, analyze, loop_spec, public, summary_text
     from .models.motor import identified_motor_tf
     from .params import check_number, limits, load_params
     from .report.figures import json_safe
@@ -768,7 +768,8 @@ def _cmd_analyze(args) -> int:
     if args.out is not None and not args.out.strip():
         raise InputError("--out: expected a folder name, got nothing")
     gains = _gains(args.gains) if args.gains else None
-    check_number("--ki", args.ki, positive=False, minimum=0.0, maximum=limits().max_gain)
+    if args.ki is not None:
+        check_number("--ki", args.ki, positive=False, minimum=0.0, maximum=limits().max_gain)
     if args.out:
         check_out_dir(args.out, "--out")
     p = load_params(args.params)
@@ -786,7 +787,11 @@ def _cmd_analyze(args) -> int:
     loaded = ct.tf([k_l], [1.0, pole_l, 0.0])
     spec = loop_spec(p, controller, gains, loaded if inner_plant == "loaded" else identified_motor_tf(p),
                      loaded_motor=loaded)
-    res = analyze(p, spec, loaded_motor=loaded, map_ki=args.ki, batch=not args.no_batch,
+    # the paper's maps pass through test 5 (the verge §V discusses); any other gains' through their own
+    slices = dict(TEST5_SLICES) if controller == "paper" and gains is None else {"label": controller if gains is None else None}
+    if args.ki is not None:
+        slices["map_ki"] = args.ki
+    res = analyze(p, spec, loaded_motor=loaded, **slices, batch=not args.no_batch,
                   batch_friction=args.batch_friction, batch_scenario=args.batch_scenario, progress=not args.no_batch,
                   coupled_max_real_part=lambda o, i: cascade_max_real_part(o, i, p))
     res["controller"], res["inner_plant_name"] = controller, inner_plant
@@ -819,8 +824,9 @@ def _register_analyze(sub) -> None:
     sp.add_argument("--inner-plant", choices=("paper", "loaded"),
                     help="motor the actual inner loop is analysed on: the paper's 1796/(s(s+61.41)) or the one "
                          "identified driving the platform (default: paper for --controller paper, loaded for pid)")
-    sp.add_argument("--ki", type=_float("--ki"), default=17.6, metavar="KI",
-                    help="K_I held on the (K_P, K_D) stability map, rad/(m*s) (default: test 5's 17.6)")
+    sp.add_argument("--ki", type=_float("--ki"), default=None, metavar="KI",
+                    help="K_I held on the (K_P, K_D) stability map, rad/(m*s) (default: test 5's 17.6 for the "
+                         "paper's controller, the analysed gains' own for --controller pid or --gains)")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--out", metavar="DIR", help="write analysis.json and the figures (PNG)")
     sp.add_argument("--json", action="store_true", help="print the analysis as JSON")
@@ -853,8 +859,8 @@ def _cmd_export(args) -> int:
     source = str(Path(args.params).resolve()) if args.params else "ballplate's defaults"
     with staged(args.out, "--out") as tmp:
         export_c(tmp, controller, p, params_source=source, gains=gains, sample_time=args.sample_time,
-                 float32=args.float32)
-    print(f"wrote {args.out}/: {', '.join(FILES)} ({controller}, {'float' if args.float32 else 'double'}, "
+                 precision=args.precision)
+    print(f"wrote {args.out}/: {', '.join(FILES)} ({controller}, {args.precision}, "
           f"T_s = {args.sample_time:g} s); build the host test with `make -C {args.out} test`")
     return 0
 
@@ -875,7 +881,7 @@ def _cmd_sil(args) -> int:
     else:
         _print_metrics(m)
         print(f"  exported C against the Python controller: max deviation {m['max_deviation_vs_python_mm']:.3e} mm "
-              f"over {m['samples_compared']} samples ({'float' if m['float32'] else 'double'})")
+              f"over {m['samples_compared']} samples ({m['precision']} build)")
     return 0
 
 
@@ -935,7 +941,14 @@ def _register_export(sub) -> None:
     sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains of a cascade (default: the design's)")
     sp.add_argument("--sample-time", type=_float("--sample-time"), default=1e-3, metavar="S",
                     help="controller period in s (default 0.001)")
-    sp.add_argument("--float32", action="store_true", help="float arithmetic and constants (default: double)")
+    from .export.toolchain import PRECISIONS
+    prec = sp.add_mutually_exclusive_group()
+    prec.add_argument("--precision", choices=PRECISIONS, default="double",
+                      help="double: double throughout (default); float: float throughout, compensated sums "
+                           "where increments pile up (a single-precision FPU); mixed: float interface and "
+                           "gains, the integrals and the LQR's filter in double")
+    prec.add_argument("--float32", dest="precision", action="store_const", const="float",
+                      help="the same as --precision float")
     sp.add_argument("--force", action="store_true",
                     help="overwrite an export already in --out (its hooks and edits are lost)")
     sp.add_argument("--params", metavar="FILE")

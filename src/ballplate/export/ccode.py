@@ -29,7 +29,7 @@ from ..errors import InputError
 from ..params import Params, default_params
 from ..sim.controllers import check_controller_name, design_controller
 from . import hil
-from .toolchain import CFLAGS
+from .toolchain import CFLAGS, PRECISIONS
 
 FORMAT = "ballplate-export"
 FORMAT_VERSION = 1
@@ -66,9 +66,18 @@ def _init(a, float32: bool, indent: str) -> str:
     return "{\n" + ",\n".join(indent + "  " + s for s in inner) + "\n" + indent + "}"
 
 
-def _config_struct(rec) -> tuple[str, str]:
-    """The typedef of the config struct (one member per record field, with its unit) and its
-    member list, both from ``law.CONTROLLER_DTYPE``."""
+def _derived(rec, precision: str) -> dict:
+    """Fields the C reads beyond the record: a float build's A_d - I, formed in double before it is
+    rounded (float(A_d) - 1 would keep only the float's last bits of the O(ts) part)."""
+    if precision != "float":
+        return {}
+    ad = np.asarray(rec["lqr_ad"], dtype=float)
+    return {"lqr_adi": ad - np.eye(ad.shape[-1])}
+
+
+def _config_struct(rec, precision: str = "double") -> str:
+    """The typedef of the config struct: one member per record field (from ``law.CONTROLLER_DTYPE``),
+    with its unit, and the derived ones (:func:`_derived`)."""
     lines = []
     for name in EXPORTED:
         shape = law.CONTROLLER_DTYPE[name].shape
@@ -76,25 +85,44 @@ def _config_struct(rec) -> tuple[str, str]:
         unit, desc = _UNITS[name]
         ctype = "est_t" if name.startswith("lqr_") else "real_t"
         lines.append(f"    {ctype} {name}{dims};  /* {unit}: {desc} */")
-    return "typedef struct {\n" + "\n".join(lines) + "\n} bp_config;", ""
+    for name, v in _derived(rec, precision).items():
+        dims = "".join(f"[{n}]" for n in np.shape(v))
+        lines.append(f"    est_t {name}{dims};  /* -: lqr_ad minus the identity, formed in double */")
+    return "typedef struct {\n" + "\n".join(lines) + "\n} bp_config;"
 
 
 _STEP = r"""
 /* --- the cascade PID: control.pid, line by line -------------------------------------------------- */
 enum { BP_OUTER_X = 0, BP_INNER_X = 1, BP_OUTER_Y = 2, BP_INNER_Y = 3 };
-enum { BP_PREVIOUS = 0, BP_FILTERED = 1 };   /* the integral is kept apart, in double */
+enum { BP_PREVIOUS = 0, BP_FILTERED = 1 };   /* the integral is kept apart, in est_t */
+
+/* sum + add. In a float build (BP_COMPENSATED), Kahan's compensated sum: *carry keeps the low-order
+   part the float sum drops, so that a long run of small increments (an integral over minutes at 1 ms,
+   an estimate moving by ts * velocity) is not rounded away. Elsewhere a plain sum, as the Python law. */
+static est_t bp_add(est_t sum, est_t *carry, est_t add)
+{
+#if BP_COMPENSATED
+    const est_t y = add - *carry;
+    const est_t t = sum + y;
+    *carry = (t - sum) - y;
+    return t;
+#else
+    (void)carry;
+    return sum + add;
+#endif
+}
 
 /* One sample of one PID (control.pid.pid_update): e the error, ep the error the P term sees, meas the
    measurement (for the derivative on the measurement). Returns the output, limited to [lo, hi] when
    saturate is set, with clamping anti-windup (the integral update is undone when the output is limited
    and the error would drive it further into the limit). */
-static real_t bp_pid(real_t s[2], est_t *integral, real_t kp, real_t ki, real_t kd, real_t e, real_t ep,
-                     real_t meas, int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
+static real_t bp_pid(real_t s[2], est_t *integral, est_t *carry, real_t kp, real_t ki, real_t kd, real_t e,
+                     real_t ep, real_t meas, int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
 {
     const real_t dsig = dmeas ? -meas : e;
     const real_t raw = (dsig - s[BP_PREVIOUS]) / ts;
     real_t dterm, u;
-    est_t integ;
+    est_t integ, carried = *carry;
     s[BP_PREVIOUS] = dsig;
     if (n_filt > ZERO) {
         /* K_D N s / (s + N), backward Euler */
@@ -103,18 +131,19 @@ static real_t bp_pid(real_t s[2], est_t *integral, real_t kp, real_t ki, real_t 
     } else {
         dterm = kd * raw;
     }
-    integ = *integral + (est_t)(ki * e * ts);
+    integ = bp_add(*integral, &carried, (est_t)(ki * e * ts));
     u = kp * ep + (real_t)integ + dterm;
     if (saturate) {
         if (u > hi) {
-            if (e > ZERO) integ = *integral;
+            if (e > ZERO) { integ = *integral; carried = *carry; }
             u = hi;
         } else if (u < lo) {
-            if (e < ZERO) integ = *integral;
+            if (e < ZERO) { integ = *integral; carried = *carry; }
             u = lo;
         }
     }
     *integral = integ;
+    *carry = carried;
     return u;
 }
 
@@ -137,19 +166,19 @@ static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballp
     const real_t ts = P->sample_time, thmax = P->max_motor_angle, vmax = P->max_voltage;
     const real_t w = P->outer_setpoint_weight;
     real_t ux, uy, ex, ey;
-    ux = bp_pid(st->pid[BP_OUTER_X], &st->pid_integral[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
+    ux = bp_pid(st->pid[BP_OUTER_X], &st->pid_integral[BP_OUTER_X], &st->carry[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
                 w * r->x_ref - m->x, m->x, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
     if (P->outer_rate_limit > ZERO)
         ux = bp_slew(&st->last_out[0], ux, P->outer_rate_limit * ts);
     ex = -ux - m->theta_x;
-    o->volt_x = bp_pid(st->pid[BP_INNER_X], &st->pid_integral[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
+    o->volt_x = bp_pid(st->pid[BP_INNER_X], &st->pid_integral[BP_INNER_X], &st->carry[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
                        dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
-    uy = bp_pid(st->pid[BP_OUTER_Y], &st->pid_integral[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
+    uy = bp_pid(st->pid[BP_OUTER_Y], &st->pid_integral[BP_OUTER_Y], &st->carry[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
                 w * r->y_ref - m->y, m->y, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
     if (P->outer_rate_limit > ZERO)
         uy = bp_slew(&st->last_out[1], uy, P->outer_rate_limit * ts);
     ey = -uy - m->theta_y;
-    o->volt_y = bp_pid(st->pid[BP_INNER_Y], &st->pid_integral[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
+    o->volt_y = bp_pid(st->pid[BP_INNER_Y], &st->pid_integral[BP_INNER_Y], &st->carry[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
                        dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
     o->theta_ref_x = -ux;
     o->theta_ref_y = -uy;
@@ -157,11 +186,11 @@ static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballp
 
 /* --- the LQR with its Kalman filter: control.lqr, line by line ----------------------------------- */
 /* One axis: correct the prediction with (pos, theta), the voltage from the estimate, then predict. */
-static real_t bp_lqr_axis(est_t est[BP_NE], est_t *zint, const bp_config *P, int a, real_t pos_in,
-                          real_t th_in, real_t r_in)
+static real_t bp_lqr_axis(est_t est[BP_NE], est_t carry[BP_NE + 1], est_t *zint, const bp_config *P, int a,
+                          real_t pos_in, real_t th_in, real_t r_in)
 {
     const est_t pos = (est_t)pos_in, th = (est_t)th_in, r = (est_t)r_in;
-    est_t e0 = pos, e1 = th, xh[BP_NE], u, err, z_next, acc;
+    est_t e0 = pos, e1 = th, xh[BP_NE], u, err, z_next, acc, zc = carry[BP_NE];
     const est_t z = *zint, vmax = (est_t)P->max_voltage;
     int i, j;
     for (i = 0; i < BP_NE; i++) {
@@ -169,28 +198,42 @@ static real_t bp_lqr_axis(est_t est[BP_NE], est_t *zint, const bp_config *P, int
         e1 -= P->lqr_cm[a][1][i] * est[i];
     }
     for (i = 0; i < BP_NE; i++)
+#if BP_COMPENSATED   /* the correction, summed on with the prediction's carry */
+        xh[i] = bp_add(est[i], &carry[i], P->lqr_m[a][i][0] * e0 + P->lqr_m[a][i][1] * e1);
+#else                /* as control.lqr, term by term */
         xh[i] = est[i] + P->lqr_m[a][i][0] * e0 + P->lqr_m[a][i][1] * e1;
+#endif
     u = P->lqr_uss[a] * r - P->lqr_k[a][BP_NX] * z - P->lqr_kd[a] * xh[BP_NX];
     for (i = 0; i < BP_NX; i++)
         u -= P->lqr_k[a][i] * (xh[i] - P->outer_setpoint_weight * P->lqr_xss[a][i] * r);
     err = pos - r;
-    z_next = z + BP_TS_EST * err;   /* not the float field: 1e-3 s is 4.7e-8 off in float */
+    z_next = bp_add(z, &zc, BP_TS_EST * err);
     if (P->saturate > HALF) {
         /* clamping anti-windup: hold the integral while V is limited and it would push further */
         if (u > vmax) {
             u = vmax;
-            if (-P->lqr_k[a][BP_NX] * err > 0.0) z_next = z;
+            if (-P->lqr_k[a][BP_NX] * err > EZERO) { z_next = z; zc = carry[BP_NE]; }
         } else if (u < -vmax) {
             u = -vmax;
-            if (-P->lqr_k[a][BP_NX] * err < 0.0) z_next = z;
+            if (-P->lqr_k[a][BP_NX] * err < EZERO) { z_next = z; zc = carry[BP_NE]; }
         }
     }
     *zint = z_next;
+    carry[BP_NE] = zc;
+    /* predict: x_{k+1} = A_d x + B_d u. A float build takes it as xh + ((A_d - I) xh + B_d u) and adds the
+       small step to the state by the compensated sum (A_d is the identity plus O(ts)): the estimate
+       moves by ts * velocity per sample, which float's 24 bits would round away at rest */
     for (i = 0; i < BP_NE; i++) {
         acc = P->lqr_bd[a][i] * u;
+#if BP_COMPENSATED
+        for (j = 0; j < BP_NE; j++)
+            acc += P->lqr_adi[a][i][j] * xh[j];
+        est[i] = bp_add(xh[i], &carry[i], acc);
+#else
         for (j = 0; j < BP_NE; j++)
             acc += P->lqr_ad[a][i][j] * xh[j];
         est[i] = acc;
+#endif
     }
     return (real_t)u;
 }
@@ -198,8 +241,8 @@ static real_t bp_lqr_axis(est_t est[BP_NE], est_t *zint, const bp_config *P, int
 static void bp_lqr(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
                    const ballplate_refs *r, ballplate_out *o)
 {
-    o->volt_x = bp_lqr_axis(st->est[0], &st->integ[0], P, 0, m->x, m->theta_x, r->x_ref);
-    o->volt_y = bp_lqr_axis(st->est[1], &st->integ[1], P, 1, m->y, m->theta_y, r->y_ref);
+    o->volt_x = bp_lqr_axis(st->est[0], st->est_carry[0], &st->integ[0], P, 0, m->x, m->theta_x, r->x_ref);
+    o->volt_y = bp_lqr_axis(st->est[1], st->est_carry[1], &st->integ[1], P, 1, m->y, m->theta_y, r->y_ref);
     o->theta_ref_x = ZERO;   /* an LQR has no motor-angle reference */
     o->theta_ref_y = ZERO;
 }
@@ -212,7 +255,8 @@ void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_r
     for (i = 0; i < 4; i++) {
         for (j = 0; j < 2; j++)
             st->pid[i][j] = ZERO;
-        st->pid_integral[i] = 0.0;
+        st->pid_integral[i] = EZERO;
+        st->carry[i] = EZERO;
     }
     /* as if the references had been at the start position before t = 0 (control.pid.pid_reset) */
     st->pid[BP_OUTER_X][BP_PREVIOUS] = -x;
@@ -224,8 +268,10 @@ void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_r
     /* the estimate starts at the measured ball and motor angle, at rest (control.lqr.lqr_reset) */
     for (i = 0; i < 2; i++) {
         for (j = 0; j < BP_NE; j++)
-            st->est[i][j] = ZERO;
-        st->integ[i] = ZERO;
+            st->est[i][j] = EZERO;
+        for (j = 0; j <= BP_NE; j++)
+            st->est_carry[i][j] = EZERO;
+        st->integ[i] = EZERO;
     }
     st->est[0][0] = x;
     st->est[0][2] = theta_x;
@@ -262,8 +308,10 @@ def _check_every_field_used(code: str) -> None:
         raise RuntimeError(f"export: the C step does not read the record's field(s) {', '.join(missing)}")
 
 
-def _header(meta: dict, float32: bool, rec) -> str:
+def _header(meta: dict, precision: str, rec) -> str:
+    float32 = precision != "double"
     real = "float" if float32 else "double"
+    est = "float" if precision == "float" else "double"
     ts = float(rec["sample_time"])
     return f"""/* ballplate_ctrl.h: the {meta['controller']} controller of ballplate, both axes, as C99.
  *
@@ -281,11 +329,14 @@ extern "C" {{
 #endif
 
 typedef {real} ballplate_real;
+/* the integrals' and the LQR estimate's type: {est} ({precision} build; see ballplate_ctrl.c) */
+typedef {est} ballplate_est;
 
 #define BALLPLATE_CTRL_SAMPLE_TIME_S {_lit(ts, float32)}       /* s: the period the gains were made for */
 #define BALLPLATE_CTRL_SAMPLE_TIME_US {int(round(ts * 1e6))}UL  /* us: the same, for micros() loops */
 #define BALLPLATE_CTRL_MAX_VOLTAGE_V {_lit(rec['max_voltage'], float32)}     /* V: the supply (the output's limit) */
 #define BALLPLATE_CTRL_FLOAT32 {1 if float32 else 0}
+#define BALLPLATE_CTRL_PRECISION "{precision}"
 
 /* What the controller measures (the ball as the sensor reports it, plate axes). */
 typedef struct {{
@@ -314,14 +365,17 @@ typedef struct {{
     /* per PID (outer x, inner x, outer y, inner y): the derivative's last input (m or rad), the
        filtered derivative term (rad or V) */
     ballplate_real pid[4][2];
-    /* per PID: its integral (rad or V), double in a float build too (see ballplate_ctrl.c) */
-    double pid_integral[4];
+    /* per PID: its integral (rad or V), and what a compensated sum carries (float build only) */
+    ballplate_est pid_integral[4];
+    ballplate_est carry[4];
     /* per axis: the outer loop's last output (rad), for theta_ref's rate limit */
     ballplate_real last_out[2];
     /* per axis: the Kalman prediction of (x m, x' m/s, theta rad, theta' rad/s, i A, d N*m) */
-    double est[2][{lqr.NE}];   /* double in a float build too (see ballplate_ctrl.c) */
+    ballplate_est est[2][{lqr.NE}];
+    /* per axis: what the compensated sums of the estimate and of the integral carry (float build only) */
+    ballplate_est est_carry[2][{lqr.NE + 1}];
     /* per axis: the integral of the ball error, m*s */
-    double integ[2];
+    ballplate_est integ[2];
 }} ballplate_ctrl_state;
 
 /* Start at this measurement (m, m, rad, rad): as if the references had been here before t = 0. */
@@ -347,12 +401,25 @@ def _provenance(meta: dict) -> str:
             f"`ballplate export c --controller {meta['controller']}` rather than editing.")
 
 
-def _source(rec, meta: dict, float32: bool) -> str:
-    typedef, _ = _config_struct(rec)
+def _source(rec, meta: dict, precision: str) -> str:
+    float32 = precision != "double"
+    est32 = precision == "float"
+    typedef = _config_struct(rec, precision)
     values = []
     for name in EXPORTED:
-        values.append(f"    /* .{name} */ " + _init(rec[name], float32 and not name.startswith("lqr_"), "    "))
+        values.append(f"    /* .{name} */ " + _init(rec[name], est32 if name.startswith("lqr_") else float32, "    "))
+    for name, v in _derived(rec, precision).items():
+        values.append(f"    /* .{name} */ " + _init(v, est32, "    "))
     lit = lambda v: _lit(v, float32)   # noqa: E731
+    why = {"double": "Everything in double.",
+           "float": ("Everything in float. Where small increments pile up - the PIDs' and the LQR's "
+                     "integrals, the Kalman estimate's correction and prediction - the sums are compensated "
+                     "(Kahan, bp_add). Measured against the double controller, test 1, 12 s, nonlinear "
+                     "plant (the motors' stick-slip feeds rounding back): the LQR 0.096 mm off with plain "
+                     "float sums, 0.00014 mm with these; `ballplate sil` reports this build's deviation."),
+           "mixed": ("A mixed build: float interface, gains and PIDs; the LQR's Kalman filter and "
+                     "integral and the PIDs' integrals in double (software double on a board with a "
+                     "single-precision FPU).")}[precision]
     body = f"""/* ballplate_ctrl.c: the {meta['controller']} controller, both axes.
  *
  * {_provenance(meta)}
@@ -360,15 +427,14 @@ def _source(rec, meta: dict, float32: bool) -> str:
 #include "ballplate_ctrl.h"
 
 typedef ballplate_real real_t;
-/* The LQR's Kalman filter and integral, and the PIDs' integrals, run in double even in a float
-   build: at rest the motors' stick-slip feeds float's rounding back through the estimate (measured on
-   tests 1, 4 and 6, 12 s: 0.18 mm off the double controller with a float filter, 3e-5 mm with this
-   one), and a float integral drifts under test 5's sustained oscillation. */
-typedef double est_t;
+/* {why} */
+typedef ballplate_est est_t;
+#define BP_COMPENSATED {1 if est32 else 0}
 #define ZERO {lit(0.0)}
 #define ONE {lit(1.0)}
 #define HALF {lit(0.5)}
-#define BP_TS_EST {_lit(float(rec['sample_time']), False)}   /* s: the sample time in double, for the LQR's integral */
+#define EZERO ((est_t)0)
+#define BP_TS_EST {_lit(float(rec['sample_time']), est32)}   /* s: the sample time as est_t, for the LQR's integral */
 #define BP_NX {lqr.NX}   /* the plant's states per axis: x, x', theta, theta', i */
 #define BP_NE {lqr.NE}   /* the estimator's: and the shaft torque d */
 
@@ -545,14 +611,17 @@ def make_record(controller: str = "paper", params: Params | None = None, *, gain
     return d.records(opts, p), d.describe()
 
 
-def render(rec, meta: dict, *, float32: bool = False) -> dict[str, str]:
-    """Every exported file's text, from one record (a row of ``law.CONTROLLER_DTYPE``)."""
+def render(rec, meta: dict, *, precision: str = "double") -> dict[str, str]:
+    """Every exported file's text, from one record (a row of ``law.CONTROLLER_DTYPE``), in
+    ``precision`` (:data:`PRECISIONS`)."""
+    if precision not in PRECISIONS:
+        raise InputError(f"--precision: one of {', '.join(PRECISIONS)}, got {precision!r}")
     fields = {n: np.asarray(rec[n], dtype=float).tolist() for n in EXPORTED}
-    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta, "float32": bool(float32),
-                "cflags": list(CFLAGS), "record": fields}
+    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta, "precision": precision,
+                "float32": precision != "double", "cflags": list(CFLAGS), "record": fields}
     return {
-        "ballplate_ctrl.h": _header(meta, float32, rec),
-        "ballplate_ctrl.c": _source(rec, meta, float32),
+        "ballplate_ctrl.h": _header(meta, precision, rec),
+        "ballplate_ctrl.c": _source(rec, meta, precision),
         "ballplate_hil.h": hil.C_HEADER,
         "ballplate_hil.c": hil.C_SOURCE,
         "PROTOCOL.md": hil.protocol_markdown(),
@@ -575,7 +644,7 @@ def _jsonable(o):
 
 
 def export_c(out: Path, controller: str = "paper", params: Params | None = None, *, params_source: str = "defaults",
-             gains: Gains | None = None, sample_time: float = 1e-3, float32: bool = False,
+             gains: Gains | None = None, sample_time: float = 1e-3, precision: str = "double",
              date: str | None = None) -> list[Path]:
     """Write the C module and its companions (:data:`FILES`) into the folder ``out`` (which must
     exist; the CLI stages it so that it is written whole or not at all). Returns the paths."""
@@ -584,7 +653,7 @@ def export_c(out: Path, controller: str = "paper", params: Params | None = None,
             "date": date or _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "design": design}
     out = Path(out)
     written = []
-    for name, text in render(rec[0], meta, float32=float32).items():
+    for name, text in render(rec[0], meta, precision=precision).items():
         (out / name).write_text(text)
         written.append(out / name)
     return written

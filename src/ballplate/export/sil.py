@@ -185,6 +185,7 @@ def run_sil(export_dir, scenario: Scenario, plant: str = "nonlinear", *, params:
     out["max_deviation_vs_python_mm"] = max_deviation_mm(data_c, data_py)
     out["samples_compared"] = int(min(len(data_c), len(data_py)))
     out["float32"] = bool(man.get("float32"))
+    out["precision"] = str(man.get("precision", "float" if man.get("float32") else "double"))
     out["export"] = {k: man.get(k) for k in ("controller", "params_source", "ballplate_version", "date")}
     return out
 
