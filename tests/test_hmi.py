@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from ballplate.errors import InputError
+from ballplate.params import limits
 from ballplate.hmi.app import SCOPE_PIXELS, _scope_payload, is_loopback, scope_stride
 from ballplate.hmi.live import HISTORY_DT, HISTORY_S, LiveSim
 from ballplate.hmi.mechanism import mechanism_points, plate_rotation
@@ -587,3 +588,55 @@ def test_the_page_follows_the_named_controller(server, browser):
     finally:
         httpx.post(server + "/api/control", json={"controller": "paper"})
         page.close()
+
+
+def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
+    # what a page's socket can carry that no control of ours sends: a string for a knob, a list for a
+    # field, an index past a toggle's options. Emitted through the controls' own Vue components.
+    proc, url = _start_server()
+    try:
+        page = browser.new_page()
+        page.goto(url + "/")
+        page.wait_for_selector('[data-testid="kp"]')
+        before = httpx.get(url + "/api/state").json()
+        emit = """([tid, v]) => {
+            const el = document.querySelector(`[data-testid="${tid}"]`);
+            getElement(el.id.replace(/^[^0-9]+/, "")).$emit("update:modelValue", v); }"""
+        for tid in ("kp", "x-ref", "kp-value", "plant", "controller", "disturbances", "scope-span", "scope-freeze"):
+            for bad in ("abc", [1, 2], {"a": 1}, None, "NaN"):
+                page.evaluate(emit, [tid, bad])
+        time.sleep(1.5)
+        after = httpx.get(url + "/api/state").json()
+        for k in ("kp", "ki", "kd", "x_ref", "y_ref", "disturbances", "plant", "controller"):
+            assert after[k] == before[k], k
+        # values a browser's component turns into legal ones itself (a knob clamps 1e300 to its end):
+        # whatever arrives is inside the limits
+        for tid in ("kp", "x-ref", "kp-value"):
+            for odd in (1e300, -1e300, "1e999", True, -5):
+                page.evaluate(emit, [tid, odd])
+        time.sleep(1.5)
+        s = httpx.get(url + "/api/state").json()
+        assert 0.0 <= s["kp"] <= limits().max_gain and abs(s["x_ref"]) <= limits().reference
+        page.evaluate(emit, ["kp", 20])            # the same path with a value a knob can take
+        assert _wait(lambda: httpx.get(url + "/api/state").json()["kp"] == 20.0, 5)
+        page.close()
+        log = Path(proc.log_path).read_text()
+        assert "Traceback" not in log and "Error" not in log, log[-2000:]
+    finally:
+        _stop_server(proc)
+
+
+def test_page_loads_in_a_loop_are_capped_and_let_go():
+    from ballplate.hmi.app import PAGE_CONNECT_S, PRUNE_EVERY_S
+    from ballplate.hmi.guard import MAX_PAGES
+    proc, url = _start_server()
+    try:
+        with httpx.Client() as c:
+            codes = [c.get(url + "/").status_code for _ in range(MAX_PAGES + 8)]
+            assert codes.count(200) == MAX_PAGES and codes[MAX_PAGES:] == [503] * 8
+            assert "pages: at most" in c.get(url + "/").json()["error"]
+            assert c.get(url + "/api/state").status_code == 200
+            # none of them opened its socket: let go after PAGE_CONNECT_S, and pages are served again
+            assert _wait(lambda: c.get(url + "/").status_code == 200, PAGE_CONNECT_S + 3 * PRUNE_EVERY_S + 5, 1.0)
+    finally:
+        _stop_server(proc)

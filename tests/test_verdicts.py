@@ -195,12 +195,13 @@ def test_an_export_with_no_usable_sample_time_is_refused(tmp_path, bad):
 TOKEN = "s3cret-token-for-the-test"
 
 
-def _ask(path="/", *, query=b"", headers=(), token=TOKEN, method="GET"):
+def _ask(path="/", *, query=b"", headers=(), token=TOKEN, method="GET", pages_open=None):
     from ballplate.hmi.guard import Guard
     seen = {}
 
     async def app(scope, receive, send):
         seen["app"] = True
+        seen["query"] = scope["query_string"]
         await send({"type": "http.response.start", "status": 200, "headers": [(b"content-type", b"text/html")]})
         await send({"type": "http.response.body", "body": b"page"})
 
@@ -214,8 +215,10 @@ def _ask(path="/", *, query=b"", headers=(), token=TOKEN, method="GET"):
 
     scope = {"type": "http", "method": method, "path": path, "query_string": query,
              "headers": [(b"host", b"127.0.0.1:8080"), *headers]}
-    asyncio.run(Guard(app, allowed_hosts={"127.0.0.1", "localhost"}, token=token)(scope, receive, send))
+    asyncio.run(Guard(app, allowed_hosts={"127.0.0.1", "localhost"}, token=token,
+                      pages_open=pages_open)(scope, receive, send))
     start = next(m for m in sent if m["type"] == "http.response.start")
+    _ask.seen = seen
     return start["status"], {k.decode(): v.decode() for k, v in start["headers"]}, seen.get("app", False)
 
 
@@ -229,6 +232,21 @@ def test_every_answer_forbids_framing():
     for kw in ({"headers": [(b"authorization", f"Bearer {TOKEN}".encode())]}, {}):   # let in, and refused
         _, h, _ = _ask("/api/state", **kw)
         assert h["x-frame-options"] == "DENY" and "frame-ancestors 'none'" in h["content-security-policy"]
+
+
+def test_what_is_behind_the_guard_never_sees_the_token():
+    # NiceGUI logged a 404 with its whole URL, the token in it
+    status, _, reached = _ask("/nope", query=f"a=1&token={TOKEN}&b=token".encode())
+    assert status == 200 and reached and _ask.seen["query"] == b"a=1&b=token"
+
+
+def test_no_more_pages_than_the_limit_are_held():
+    from ballplate.hmi.guard import MAX_PAGES
+    assert _ask("/", token=None, pages_open=lambda: MAX_PAGES - 1)[0] == 200
+    status, _, reached = _ask("/", token=None, pages_open=lambda: MAX_PAGES)
+    assert status == 503 and not reached
+    # the API is not a page: it is answered whatever the pages
+    assert _ask("/api/state", token=None, pages_open=lambda: MAX_PAGES)[0] == 200
 
 
 def test_the_token_leaves_the_address_bar():

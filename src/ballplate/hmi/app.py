@@ -75,13 +75,42 @@ def _label(el, text: str):
     return el.props(f'aria-label="{text}"')
 
 
-def _knob_class(ui):
-    class Knob(ui.knob):
+def _real(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _guarded(cls, accepts):
+    """``cls`` whose value from a browser event is kept only if ``accepts(element, value)``: a value no
+    page of ours sends (a crafted socket message: a string for a knob, an index past a toggle's
+    options) leaves the control as it is, instead of raising in NiceGUI or in our handlers."""
+    class Guarded(cls):
+        def _event_args_to_value(self, e):
+            try:
+                v = super()._event_args_to_value(e)
+            except Exception:   # NiceGUI's own conversion failed on it (float("x"), a bad index)
+                return self.value
+            return v if accepts(self, v) else self.value
+    Guarded.__name__ = f"Guarded{cls.__name__}"
+    return Guarded
+
+
+def _controls(ui):
+    """The page's control classes, each guarded (:func:`_guarded`)."""
+    def in_range(el, v):
+        return _real(v) and el.props["min"] <= v <= el.props["max"]
+
+    class Knob(_guarded(ui.knob, in_range)):
         # the browser's knob keeps the value it was turned to: NiceGUI's default echoes every
         # change back from the server, and an echo that arrives while keys are still being pressed
         # resets the knob to an older value (40 quick ArrowUps gave 5-34 steps)
         LOOPBACK = False
-    return Knob
+
+    one_of = lambda el, v: v in el._values   # noqa: E731  (the options' values, as NiceGUI keeps them)
+    return {"knob": Knob,
+            "number": _guarded(ui.number, lambda el, v: v is None or in_range(el, v)),
+            "switch": _guarded(ui.switch, lambda el, v: isinstance(v, bool)),
+            "select": _guarded(ui.select, one_of),
+            "toggle": _guarded(ui.toggle, one_of)}
 
 
 def _page(sim: LiveSim, ui) -> None:
@@ -91,7 +120,8 @@ def _page(sim: LiveSim, ui) -> None:
     lim = limits(p)                       # the same ranges as the API, the scenarios and the CLI
     half_mm = lim.reference * 1e3
     st = sim.state()
-    Knob = _knob_class(ui)
+    c = _controls(ui)
+    Knob = c["knob"]
     # set while update() writes the simulation's state into this page's controls: a change that
     # comes from the server is shown, never sent back (it would round the gains to the knobs' step)
     from_server = [False]
@@ -113,10 +143,10 @@ def _page(sim: LiveSim, ui) -> None:
     ui.page_title("ballplate HMI")
     with ui.header().classes("items-center gap-x-4 gap-y-1 bg-slate-800 flex-wrap px-3 py-2"):
         ui.label("ballplate - ball-balancing platform").classes("text-lg font-bold")
-        plant = _testid(ui.select(list(LIVE_PLANTS), value=st["plant"], label="plant"), "plant")
+        plant = _testid(c["select"](list(LIVE_PLANTS), value=st["plant"], label="plant"), "plant")
         _label(plant.classes("w-36").props("dark dense options-dense"), "plant model")
         from ..sim.controllers import CONTROLLER_NAMES
-        ctl = _testid(ui.select(list(CONTROLLER_NAMES), value=st["controller"], label="controller"), "controller")
+        ctl = _testid(c["select"](list(CONTROLLER_NAMES), value=st["controller"], label="controller"), "controller")
         _label(ctl.classes("w-28").props("dark dense options-dense"), "named controller: paper, pid or lqr")
         pause = _label(_testid(ui.button("pause"), "pause"), "pause or resume the simulation")
         _label(_testid(ui.button("reset", on_click=lambda: control(reset=True)), "reset"), "reset the simulation")
@@ -138,7 +168,7 @@ def _page(sim: LiveSim, ui) -> None:
                      track_color="grey-3", **style)
             _label(_testid(k, key.replace("_", "-")), label)
             k.on_value_change(lambda e: user_value(key, e.value / scale))
-            n = ui.number(label=short, value=round(st[key] * scale, 3), min=lo,
+            n = c["number"](label=short, value=round(st[key] * scale, 3), min=lo,
                           max=hi, step=step, format=fmt).classes("w-20").props("dense")
             _label(_testid(n, key.replace("_", "-") + "-value"), label + ", typed")
             n.on("focus", lambda e: editing.add(key))
@@ -166,11 +196,11 @@ def _page(sim: LiveSim, ui) -> None:
                     _label(_testid(b.props("dense flat no-caps size=sm"), "preset-" + label.replace(" ", "-")),
                            f"gains of {label}")
             ui.separator()
-            dist = _testid(ui.switch("periodic disturbances", value=st["disturbances"]), "disturbances")
+            dist = _testid(c["switch"]("periodic disturbances", value=st["disturbances"]), "disturbances")
             _label(dist, "periodic disturbances")
             dist.on_value_change(lambda e: from_server[0] or control(disturbances=bool(e.value)))
             with ui.row().classes("items-center"):
-                direction = ui.select({0: "+x", 90: "+y", 180: "-x", 270: "-y", 45: "+x +y"}, value=180,
+                direction = c["select"]({0: "+x", 90: "+y", 180: "-x", 270: "-y", 45: "+x +y"}, value=180,
                                       label="push towards").classes("w-32")
                 _label(direction, "push direction")
                 push = _label(_testid(ui.button("push"), "push"), "push the ball")
@@ -187,7 +217,7 @@ def _page(sim: LiveSim, ui) -> None:
             view = MechanismView(scene, p)
             # from the +x, -y side and above, like the multibody videos: both links and couplers show
             scene.move_camera(x=150, y=-165, z=125, look_at_x=15, look_at_y=10, look_at_z=58)
-            x5 = _testid(ui.switch(f"tilt x{EXAGGERATION:g}", value=False), "tilt-x5")
+            x5 = _testid(c["switch"](f"tilt x{EXAGGERATION:g}", value=False), "tilt-x5")
             _label(x5, f"exaggerate the tilt {EXAGGERATION:g} times")
             with x5:
                 ui.tooltip(f"plate, ball, reference and motor angles drawn {EXAGGERATION:g} times larger; the "
@@ -197,8 +227,8 @@ def _page(sim: LiveSim, ui) -> None:
                                          if on else "the mechanism as the multibody model builds it"))
         with _testid(ui.column().classes("grow basis-[320px] min-w-0 max-w-[600px] gap-1"), "scope"):
             with ui.row().classes("items-center gap-3"):
-                freeze = _label(_testid(ui.switch("freeze", value=False), "scope-freeze"), "freeze the scopes")
-                span = ui.toggle({s_: f"{s_:g} s" for s_ in SPANS}, value=DEFAULT_SPAN).props("dense no-caps")
+                freeze = _label(_testid(c["switch"]("freeze", value=False), "scope-freeze"), "freeze the scopes")
+                span = c["toggle"]({s_: f"{s_:g} s" for s_ in SPANS}, value=DEFAULT_SPAN).props("dense no-caps")
                 _label(_testid(span, "scope-span"), "time span of the scopes").props('role="group"')
             charts = [_chart(ui, "ball position [mm]", ["x", "x ref", "y", "y ref"]),
                       _chart(ui, "motor angle [deg]", ["θx", "θy"]),
@@ -277,6 +307,8 @@ SCENE_S = 0.1        # s between frames of the 3-D view (without a GPU a WebGL f
 SCOPE_ACK_S = 5.0    # s to wait for a browser to draw a scope update before sending the next
 TOUCH_HOLD_S = 0.5   # s after a user's change during which the page does not overwrite that knob
 RECONNECT_S = 10.0   # s NiceGUI keeps a disconnected page's state (its default: 3 s)
+PAGE_CONNECT_S = 15.0   # s a served page has to open its socket before it is let go
+PRUNE_EVERY_S = 2.0     # s between looks for such pages
 SPANS = (5.0, 10.0, 30.0)   # s the scopes can show (LiveSim keeps the longest)
 DEFAULT_SPAN = 10.0
 SCOPE_PIXELS = 600   # the widest the scope column gets (max-w-[600px]): no more samples than that per span
@@ -401,10 +433,14 @@ def allowed_hosts(host: str, extra=()) -> set[str]:
 
 def serve(sim: LiveSim, host: str = "127.0.0.1", port: int = 8080, *, allow_hosts=(), token: str | None = None) -> None:
     """Run the HMI until interrupted, behind ``hmi.guard.Guard``."""
-    from nicegui import app, ui
+    from nicegui import Client, app, ui
     from .guard import Guard
-    app.add_middleware(Guard, allowed_hosts=allowed_hosts(host, allow_hosts), token=token)
+    app.add_middleware(Guard, allowed_hosts=allowed_hosts(host, allow_hosts), token=token,
+                       pages_open=lambda: len(Client.instances))
     register(sim)
+    # a page that never opened its socket (a script fetching "/") is let go after PAGE_CONNECT_S,
+    # not NiceGUI's 60 s: with the guard's page limit, page loads in a loop cannot hold the server's memory
+    app.timer(PRUNE_EVERY_S, lambda: Client.prune_instances(client_age_threshold=PAGE_CONNECT_S))
     # a tab whose browser is starved of CPU for a few seconds misses the socket's pings; within
     # RECONNECT_S it gets its page back as it was, later the page reloads (and loses what was typed)
     ui.run(host=host, port=port, reload=False, show=False, title="ballplate HMI", show_welcome_message=False,

@@ -9,12 +9,16 @@
 - With a token (required beyond loopback), every request, the page's websocket included, must carry
   it: ``?token=`` once (the page then keeps it in a cookie, and a page opened with it is redirected to
   its address without it, so it leaves the address bar and the history), the cookie, or
-  ``Authorization: Bearer``. The token is compared as bytes in constant time (any text is refused
+  ``Authorization: Bearer``. The request passed on has the token taken out of its query string (so no
+  log behind the guard can write it). The token is compared as bytes in constant time (any text is refused
   cleanly, none raises).
 - A request that repeats a header these rules read (Host, Origin, Content-Type, Content-Length,
   Authorization, Cookie) is refused (400): which copy counts would otherwise be the server's guess.
 - Every answer forbids framing (``X-Frame-Options: DENY``, CSP ``frame-ancestors 'none'``): another
   page cannot show the HMI in a frame and steer a click into it.
+- At most ``max_pages`` pages live at once (each holds its controls on the server until its tab
+  closes, or until it is pruned for never connecting): one more ``GET /`` is answered 503, so page
+  loads in a loop cannot grow the server's memory without bound.
 
 Answers never echo the request back.
 """
@@ -27,6 +31,7 @@ from http.cookies import SimpleCookie
 from urllib.parse import parse_qs, urlsplit
 
 MAX_BODY = 4096        # bytes: a control request is a few dozen
+MAX_PAGES = 32         # pages held at once (a page costs the server about 0.3 MB until it is let go)
 COOKIE = "ballplate_token"
 CHECKED_HEADERS = ("host", "origin", "content-type", "content-length", "authorization", "cookie")
 NO_FRAMES = [(b"x-frame-options", b"DENY"), (b"content-security-policy", b"frame-ancestors 'none'")]
@@ -43,11 +48,14 @@ def _hostname(host_header: str) -> str:
 class Guard:
     """ASGI middleware enforcing the rules of the module docstring."""
 
-    def __init__(self, app, *, allowed_hosts, token: str | None = None, max_body: int = MAX_BODY):
+    def __init__(self, app, *, allowed_hosts, token: str | None = None, max_body: int = MAX_BODY,
+                 pages_open=None, max_pages: int = MAX_PAGES):
         self.app = app
         self.allowed = {h.lower().strip("[]") for h in allowed_hosts}
         self.token = token
         self.max_body = max_body
+        self.pages_open = pages_open     # () -> how many pages the server holds now
+        self.max_pages = max_pages
 
     async def __call__(self, scope, receive, send):
         if scope["type"] not in ("http", "websocket"):
@@ -77,6 +85,12 @@ class Guard:
             if (scope["type"] == "http" and scope["method"] == "GET" and scope["path"] == "/"
                     and "token" in parse_qs(scope.get("query_string", b"").decode("latin-1"))):
                 return await self._redirect_home(send)
+            # what is behind never sees the token: NiceGUI writes a 404's whole URL to its log
+            scope = dict(scope, query_string=_without_token(scope.get("query_string", b"")))
+        if (self.pages_open is not None and scope["type"] == "http" and scope["method"] == "GET"
+                and scope["path"] == "/" and self.pages_open() >= self.max_pages):
+            return await self._refuse(scope, send, 503, f"pages: at most {self.max_pages} open at once; close a "
+                                      "tab (a closed one is let go after a few seconds)")
         if scope["type"] == "http" and scope["method"] == "POST" and scope["path"] == "/api/control":
             ctype = headers.get("content-type", "").split(";")[0].strip().lower()
             if ctype != "application/json":
@@ -140,6 +154,12 @@ class Guard:
         await send({"type": "http.response.start", "status": status,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
         await send({"type": "http.response.body", "body": body})
+
+
+def _without_token(query: bytes) -> bytes:
+    """The query string with its ``token`` parameters taken out (the rest as it was)."""
+    parts = [p for p in query.split(b"&") if p and p.split(b"=", 1)[0] != b"token"]
+    return b"&".join(parts)
 
 
 def _adding_headers(send, headers):
