@@ -303,3 +303,69 @@ def test_hil_cli_refuses_bad_addresses(capsys):
 def test_ci_installs_the_c_compiler():
     apt = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if "apt-get install" in ln]
     assert apt and "gcc" in apt[0].split() and "libc6-dev" in apt[0].split()
+
+
+# --- hardware in the loop over a serial line ------------------------------------------------------
+def test_a_byte_stream_gives_back_its_frames_and_counts_the_noise():
+    from ballplate.export.hil_serial import FrameReader
+    a, b, c = hil.pack_volt(1, 1.5, -2.0), hil.pack_volt(2, 0.25, 3.0), hil.pack_volt(3, -1.0, 0.0)
+    hit = bytearray(b)
+    hit[9] ^= 0x04                                  # a bit flipped on the line: its CRC fails
+    stream = b"\x00\xffBPx" + a + bytes(hit) + b"noise" + c[:7]
+    r = FrameReader()
+    got = []
+    for i in range(0, len(stream), 3):              # as a UART hands it over: a few bytes at a time
+        got += r.feed(stream[i:i + 3])
+    assert got == [a]                               # c is not whole yet
+    assert r.feed(c[7:]) == [c]
+    assert [hil.unpack_volt(f)[1] for f in got + [c]] == [1, 3]
+    # two stretches of bytes belonged to no frame: the junk before a; the damaged b with the noise after it
+    assert r.garbage == 2
+    # a frame's header inside the noise, or a lone trailing 'B', is not lost
+    r2 = FrameReader()
+    assert r2.feed(b"zzB") == [] and r2.feed(a[1:]) == [a] and r2.garbage == 1
+
+
+def test_the_wire_time_of_a_sample_decides_what_a_baud_rate_carries():
+    from ballplate.export.hil_serial import timing_line, wire_timing
+    slow, fast = wire_timing(115200, 1e-3), wire_timing(1_000_000, 1e-3)
+    # 60 bytes of 10 bits each way round: 600 bits
+    assert slow["wire_ms_per_sample"] == pytest.approx(600 / 115200 * 1e3) and not slow["fits"]
+    assert fast["wire_ms_per_sample"] == pytest.approx(0.6) and fast["fits"]
+    assert int(slow["max_rate_hz"]) == 153             # 0.8 / 5.208 ms
+    assert "cannot carry it (at most 153 Hz" in timing_line(slow, 1e-3)
+    assert wire_timing(115200, 10e-3)["fits"]          # a 100 Hz loop fits at 115,200
+
+
+def _serial_controller(export_dir, baud="115200"):
+    exe = hil.build_host_controller(export_dir, export_dir, "hil_serial_controller")
+    return hil.start_host_controller(exe, baud, "--idle-exit", "1", first="pty", announces="device")
+
+
+def test_hil_over_a_serial_pty_balances_the_ball(exports, capsys):
+    # the exported C controller on the far end of a pseudo-terminal pair, the bridge at 115,200 baud:
+    # a pty carries the bytes at once, so the loop runs; on a real line this rate could not (said first)
+    d, _ = exports["pid", "double"]
+    proc, device = _serial_controller(d)
+    try:
+        rc, out, err = _cli(capsys, "hil", "--serial", device, "--baud", "115200", "--duration", "2", "--json")
+    finally:
+        proc.wait(timeout=10)
+    assert rc == 0, err
+    assert "115,200 baud" in err and "cannot carry it" in err and err.count("\n") == 1
+    m = json.loads(out)
+    h = m["hil"]
+    assert h["link"] == f"serial {device} at 115200 baud" and h["serial"]["fits"] is False
+    assert h["samples"] == 2001 and h["corrupt_frames"] == 0 and h["missing_frames"] < 0.25 * h["samples"], h
+    assert m["ball_on_plate"]
+    assert "frames 2001 garbage 0" in proc.stderr.read()
+
+
+def test_hil_serial_refuses_what_it_cannot_open(capsys, tmp_path):
+    for args, flag in ((["--serial", str(tmp_path / "no-such-tty")], "--serial"),
+                       (["--serial", "/dev/null", "--baud", "5"], "--baud"),
+                       (["--serial", " "], "--serial")):
+        rc, out, err = _cli(capsys, "hil", *args, "--duration", "0.1")
+        assert rc == 2 and err.startswith(f"ballplate: error: {flag}") and err.count("\n") == 1, (args, err)
+    rc, out, err = _cli(capsys, "hil", "--serial", "/dev/null", "--udp", "127.0.0.1:9")
+    assert rc == 2 and "not allowed with" in err

@@ -887,18 +887,21 @@ def _cmd_sil(args) -> int:
 
 def _cmd_hil(args) -> int:
     from .control import ControllerOptions
-    from .export.hil import is_loopback, parse_hostport, run_hil
+    from .export.hil import UdpLink, is_loopback, parse_hostport, run_hil
     from .params import check_number, load_params
     from .plants import make_plant
     from .sim.runner import SimResult, check_budget, run_metrics
     from .sim.scenario import load_scenario
-    host, port = parse_hostport(args.udp, "--udp")
-    if port == 0:
-        raise InputError("--udp: the controller's port cannot be 0")
-    bind = parse_hostport(args.bind, "--bind")
-    if not is_loopback(host) and is_loopback(bind[0]):
-        raise InputError(f"--udp: {host} is not loopback; the bridge binds 127.0.0.1 unless --bind names "
-                         "an address of this machine")
+    if args.udp is not None:
+        host, port = parse_hostport(args.udp, "--udp")
+        if port == 0:
+            raise InputError("--udp: the controller's port cannot be 0")
+        bind = parse_hostport(args.bind, "--bind")
+        if not is_loopback(host) and is_loopback(bind[0]):
+            raise InputError(f"--udp: {host} is not loopback; the bridge binds 127.0.0.1 unless --bind names "
+                             "an address of this machine")
+    elif not args.serial.strip():
+        raise InputError("--serial: expected a device such as /dev/ttyUSB0, got nothing")
     check_number("--sample-time", args.sample_time, unit="s", minimum=1e-4, maximum=0.05)
     p = load_params(args.params)
     sc = load_scenario(args.scenario, p)
@@ -906,13 +909,25 @@ def _cmd_hil(args) -> int:
         check_number("--duration", args.duration, unit="s", minimum=0.01, maximum=3600.0)
     check_budget(args.duration or sc.duration, args.sample_time)
     plant = make_plant(args.plant, p)
-    data, fell_at, fell_pos, stats = run_hil((host, port), sc, plant, sample_time=args.sample_time,
-                                             duration=args.duration, on_silence=args.on_silence, bind=bind)
+    timing = None
+    if args.serial is not None:
+        from .export.hil_serial import SerialLink, timing_line, wire_timing
+        link = SerialLink(args.serial, args.baud)
+        timing = wire_timing(args.baud, args.sample_time)
+        # before the run: whether this baud rate can carry this loop at all
+        print(timing_line(timing, args.sample_time), file=sys.stderr if args.json else sys.stdout, flush=True)
+    else:
+        link = UdpLink((host, port), bind)
+    data, fell_at, fell_pos, stats = run_hil(link, sc, plant, sample_time=args.sample_time,
+                                             duration=args.duration, on_silence=args.on_silence)
     from dataclasses import replace
     res = SimResult(replace(sc, duration=args.duration or sc.duration), args.plant, data, fell_at, fell_pos, None,
-                    ControllerOptions(sample_time=args.sample_time), f"external over UDP {host}:{port}")
+                    ControllerOptions(sample_time=args.sample_time), f"external over {link}")
     m = run_metrics(res)
     m["hil"] = h = stats.as_dict()
+    h["link"] = str(link)
+    if timing is not None:
+        h["serial"] = timing
     if args.json:
         from .report.figures import json_safe
         json.dump(json_safe(m), sys.stdout, indent=2, allow_nan=False)
@@ -924,7 +939,7 @@ def _cmd_hil(args) -> int:
               f"period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/{h['period_us']['max']:.0f} us")
     if h["samples"] and h["missing_frames"] + h["late_frames"] >= h["samples"]:
         # no voltage frame ever arrived in time: the run says nothing about a controller
-        sys.stderr.write(f"ballplate: no controller answered at {host}:{port} in time ({h['samples']} samples); "
+        sys.stderr.write(f"ballplate: no controller answered over {link} in time ({h['samples']} samples); "
                          "is it running and sending to this bridge?\n")
         return 1
     return 0
@@ -966,10 +981,14 @@ def _register_export(sub) -> None:
     sp.add_argument("--json", action="store_true", help="simulate's metrics plus max_deviation_vs_python_mm")
     sp.set_defaults(func=_cmd_sil)
 
-    sp = sub.add_parser("hil", help="hardware in the loop: a plant in real time, the controller over UDP",
+    sp = sub.add_parser("hil", help="hardware in the loop: a plant in real time, the controller over UDP or serial",
                         description="Run a plant in real time, sending measurement frames to an external "
                                     "controller and applying the voltages it answers (PROTOCOL.md of an export).")
-    sp.add_argument("--udp", metavar="HOST:PORT", required=True, help="the controller's address")
+    to = sp.add_mutually_exclusive_group(required=True)
+    to.add_argument("--udp", metavar="HOST:PORT", help="the controller's address")
+    to.add_argument("--serial", metavar="DEVICE", help="the controller's serial port (e.g. /dev/ttyUSB0, /dev/ttyACM0)")
+    sp.add_argument("--baud", type=int, default=115200, metavar="N",
+                    help="the serial line's rate, bit/s, 8N1 (default 115200; a 1 kHz loop needs about 1,000,000)")
     sp.add_argument("--bind", metavar="HOST:PORT", default="127.0.0.1:0",
                     help="the bridge's own address (default 127.0.0.1:0: loopback, any port)")
     sp.add_argument("--plant", choices=tuple(PLANTS), default="nonlinear")

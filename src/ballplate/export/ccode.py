@@ -9,7 +9,8 @@ field name against the step code), so the export cannot silently drop part of a 
 
 Files written: ``ballplate_ctrl.h/.c`` (the controller), ``ballplate_hil.h/.c`` (the HIL frames,
 ``export.hil``), ``PROTOCOL.md``, ``example_arduino.ino``, ``host_test.c``,
-``hil_host_controller.c`` (a POSIX UDP controller for the HIL bridge), ``Makefile`` and
+``hil_host_controller.c`` (a POSIX UDP controller for the HIL bridge), ``hil_serial_controller.c``
+(the same over a serial line or a pseudo-terminal), ``Makefile`` and
 ``controller.json`` (the record, exactly, for ``ballplate sil``).
 """
 
@@ -28,13 +29,14 @@ from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
 from ..sim.controllers import check_controller_name, design_controller
-from . import hil
+from . import hil, hil_serial
 from .toolchain import CFLAGS, PRECISIONS
 
 FORMAT = "ballplate-export"
 FORMAT_VERSION = 1
 FILES = ("ballplate_ctrl.h", "ballplate_ctrl.c", "ballplate_hil.h", "ballplate_hil.c", "PROTOCOL.md",
-         "example_arduino.ino", "host_test.c", "hil_host_controller.c", "Makefile", "controller.json")
+         "example_arduino.ino", "host_test.c", "hil_host_controller.c", "hil_serial_controller.c", "Makefile",
+         "controller.json")
 
 # the controller record less the simulated sensors and driver (``control.hardware``): on a board
 # those are the real ones, so they are the plant's side of the loop, not the controller's
@@ -459,7 +461,7 @@ def _makefile() -> str:
 CC ?= cc
 CFLAGS ?= {flags}
 
-all: libballplate_ctrl.so host_test hil_host_controller
+all: libballplate_ctrl.so host_test hil_host_controller hil_serial_controller
 
 libballplate_ctrl.so: ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballplate_hil.h
 \t$(CC) $(CFLAGS) -shared -fPIC -o $@ ballplate_ctrl.c ballplate_hil.c
@@ -471,11 +473,15 @@ host_test: host_test.c ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballpla
 hil_host_controller: hil_host_controller.c ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballplate_hil.h
 \t$(CC) $(CFLAGS) -D_POSIX_C_SOURCE=200809L -o $@ hil_host_controller.c ballplate_ctrl.c ballplate_hil.c
 
+# termios and pseudo-terminals: the serial one (`ballplate hil --serial`)
+hil_serial_controller: hil_serial_controller.c ballplate_ctrl.c ballplate_ctrl.h ballplate_hil.c ballplate_hil.h
+\t$(CC) $(CFLAGS) -D_DEFAULT_SOURCE -D_XOPEN_SOURCE=600 -o $@ hil_serial_controller.c ballplate_ctrl.c ballplate_hil.c
+
 test: host_test
 \t./host_test
 
 clean:
-\trm -f libballplate_ctrl.so host_test hil_host_controller
+\trm -f libballplate_ctrl.so host_test hil_host_controller hil_serial_controller
 
 .PHONY: all test clean
 """
@@ -628,6 +634,7 @@ def render(rec, meta: dict, *, precision: str = "double") -> dict[str, str]:
         "example_arduino.ino": _arduino(meta),
         "host_test.c": _host_test(rec),
         "hil_host_controller.c": hil.C_HOST_CONTROLLER,
+        "hil_serial_controller.c": hil_serial.C_SERIAL_CONTROLLER,
         "Makefile": _makefile(),
         "controller.json": json.dumps(manifest, indent=2, default=_jsonable) + "\n",
     }

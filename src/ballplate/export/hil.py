@@ -1,4 +1,5 @@
-"""Hardware in the loop: a plant in real time, an external controller over UDP (``ballplate hil``).
+"""Hardware in the loop: a plant in real time, an external controller over UDP or a serial line
+(``ballplate hil``; the serial side is ``export.hil_serial``).
 
 Frame layout, version 1 (every field little-endian; floats IEEE-754 binary32):
 
@@ -38,6 +39,7 @@ import struct
 import time
 import zlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -396,6 +398,16 @@ Sample k is sent at wall time t0 + k·T_s. The bridge waits for voltage frame k 
 
 The controller re-initialises (`ballplate_ctrl_init` with the measurement) on sequence number 0.
 The bridge binds 127.0.0.1 (loopback only) unless `--bind` names another address.
+
+## Over a serial line
+
+`ballplate hil --serial DEVICE --baud N` sends the same frames, back to back, on a raw 8N1 line.
+A stream has no datagram boundaries: each side finds a frame by its header (magic, version, a type
+that fixes the size) and keeps it only if its CRC holds; otherwise it drops one byte and looks
+again. Bytes that belonged to no frame count as corrupt. At 10 bits a byte a sample's
+{MEAS_SIZE} + {VOLT_SIZE} bytes take 600 bits on the wire: 5.21 ms at 115,200 baud (at most 153 Hz with
+the 0.8 deadline), 0.60 ms at 1,000,000 (1 kHz fits). `hil_serial_controller.c` is the host side
+(a device, or `pty` for a pseudo-terminal pair).
 """
 
 
@@ -464,10 +476,50 @@ def _wait_until(target: float) -> None:
             time.sleep(left - SPIN_S)
 
 
-def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: float = 1e-3,
+class UdpLink:
+    """The bridge's side of UDP: one datagram per frame, to the controller at ``addr``, from ``bind``."""
+
+    name = "UDP"
+
+    def __init__(self, addr: tuple[str, int], bind: tuple[str, int] = ("127.0.0.1", 0)):
+        self.addr = addr
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise InputError(f"--bind: cannot bind {bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
+        self.sock.setblocking(False)
+        self.garbage = 0   # a datagram is a frame or nothing: no stream to resynchronise
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, frame: bytes) -> None:
+        self.sock.sendto(frame, self.addr)
+
+    def frames(self) -> list[bytes]:
+        """Every datagram waiting, oldest first (without blocking)."""
+        out = []
+        while True:
+            try:
+                out.append(self.sock.recv(256))
+            except BlockingIOError:
+                return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def __str__(self) -> str:
+        return f"UDP {self.addr[0]}:{self.addr[1]}"
+
+
+def run_hil(link, scenario, plant, *, sample_time: float = 1e-3,
             duration: float | None = None, on_silence: str = "hold", deadline: float = 0.8,
             bind: tuple[str, int] = ("127.0.0.1", 0)):
-    """Run ``plant`` (a ``plants.Plant``) in real time against the controller at ``controller_addr``.
+    """Run ``plant`` (a ``plants.Plant``) in real time against the controller behind ``link``: a
+    :class:`UdpLink`, a ``hil_serial.SerialLink``, or a (host, port) tuple for UDP from ``bind``.
+    The bridge closes the link when it is done.
 
     References and pushes from ``scenario`` at t = k·T_s, as ``sim.loop.sample``. Returns
     (rows of ``sim.loop.COLUMNS``, fell_at, fell_position, :class:`HilStats`).
@@ -482,13 +534,8 @@ def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: f
     n = int(round(dur / ts))
     ref_t, ref_x, ref_y = scenario.ref_arrays()
     pushes = scenario.push_array()
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        sock.bind(bind)
-    except OSError as exc:
-        sock.close()
-        raise InputError(f"--bind: cannot bind {bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
-    sock.setblocking(False)
+    if isinstance(link, tuple):
+        link = UdpLink(link, bind)
     # the plant's first step compiles (numba): take it before the clock starts, then start afresh
     plant.reset(None)
     plant.step((0.0, 0.0), (0.0, 0.0), ts)
@@ -516,7 +563,7 @@ def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: f
             xr, yr = loop.reference_at(t, ref_t, ref_x, ref_y)
             fx, fy = loop.push_at(t, pushes)
             sent = time.perf_counter()
-            sock.sendto(pack_meas(k, t, m.x, m.y, m.theta_x, m.theta_y, xr, yr), controller_addr)
+            link.send(pack_meas(k, t, m.x, m.y, m.theta_x, m.theta_y, xr, yr))
             lags[k] = sent - target
             periods[k] = sent - last_send if last_send is not None else math.nan
             last_send = sent
@@ -524,13 +571,9 @@ def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: f
             end = sent + deadline * ts
             while got is None:
                 left = end - time.perf_counter()
-                if left <= 0 or not select.select([sock], [], [], left)[0]:
+                if left <= 0 or not select.select([link], [], [], left)[0]:
                     break
-                while True:   # everything that is there: stale frames first
-                    try:
-                        buf = sock.recv(256)
-                    except BlockingIOError:
-                        break
+                for buf in link.frames():   # everything that is there: stale frames first
                     st, seq, volts = unpack_volt(buf)
                     if st != OK or seq > k:
                         corrupt += 1
@@ -551,35 +594,43 @@ def run_hil(controller_addr: tuple[str, int], scenario, plant, *, sample_time: f
             if k < n:
                 m = plant.step(v, (fx, fy), ts)
     finally:
-        sock.close()
+        link.close()
     k_done = len(rows)
-    stats = HilStats(k_done, ts, missing, late, corrupt, overruns, periods[1:k_done], lags[:k_done])
+    # a serial stream's bytes that belonged to no frame (noise, a frame cut short): one corrupt frame each run
+    stats = HilStats(k_done, ts, missing, late, corrupt + link.garbage, overruns, periods[1:k_done], lags[:k_done])
     data = np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS))
     return data, fell_at, fell_pos, stats
 
 
-def build_host_controller(export_dir, build_dir) -> "Path":
-    """Compile ``hil_host_controller.c`` of an export (warnings are errors) into ``build_dir``."""
+#: the host controllers of an export and the feature macros each needs beyond C99
+HOST_CONTROLLERS = {"hil_host_controller": ("-D_POSIX_C_SOURCE=200809L",),
+                    "hil_serial_controller": ("-D_DEFAULT_SOURCE", "-D_XOPEN_SOURCE=600")}
+
+
+def build_host_controller(export_dir, build_dir, name: str = "hil_host_controller") -> Path:
+    """Compile ``NAME.c`` of an export (a host controller: UDP or serial; warnings are errors) into
+    ``build_dir``."""
     import subprocess
-    from pathlib import Path
     from .toolchain import CFLAGS, find_compiler
     cc = find_compiler()
     if cc is None:
         raise InputError("hil: no C compiler (cc or gcc) on this machine; install gcc (Debian: apt-get install gcc libc6-dev)")
-    src, exe = Path(export_dir), Path(build_dir) / "hil_host_controller"
-    r = subprocess.run([cc, *CFLAGS, "-D_POSIX_C_SOURCE=200809L", "-o", str(exe), str(src / "hil_host_controller.c"),
+    src, exe = Path(export_dir), Path(build_dir) / name
+    r = subprocess.run([cc, *CFLAGS, *HOST_CONTROLLERS[name], "-o", str(exe), str(src / f"{name}.c"),
                         str(src / "ballplate_ctrl.c"), str(src / "ballplate_hil.c")], capture_output=True, text=True)
     if r.returncode != 0:
-        raise InputError(f"hil: hil_host_controller.c does not compile: {r.stderr.strip().splitlines()[0] if r.stderr else r.returncode}")
+        raise InputError(f"hil: {name}.c does not compile: {r.stderr.strip().splitlines()[0] if r.stderr else r.returncode}")
     return exe
 
 
-def start_host_controller(exe, *args: str):
-    """Start the host controller on a free loopback port: (process, port). The caller stops it."""
+def start_host_controller(exe, *args: str, first: str = "0", announces: str = "port"):
+    """Start a host controller (``exe first *args``) and read what it announces on its first line of
+    stdout: the UDP one its port (``port N``), the serial one its device (``device PATH``). Returns
+    (process, the announced value: an int port or a path). The caller stops it."""
     import subprocess
-    proc = subprocess.Popen([str(exe), "0", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([str(exe), first, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline().split()
-    if len(line) != 2 or line[0] != "port":
+    if len(line) != 2 or line[0] != announces:
         proc.kill()
-        raise RuntimeError(f"hil_host_controller did not report its port: {line!r}")
-    return proc, int(line[1])
+        raise RuntimeError(f"{Path(str(exe)).name} did not report its {announces}: {line!r}")
+    return proc, int(line[1]) if announces == "port" else line[1]
