@@ -532,7 +532,7 @@ def run_hil(link, scenario, plant, *, sample_time: float = 1e-3,
     ts = float(sample_time)
     dur = float(duration if duration is not None else scenario.duration)
     n = int(round(dur / ts))
-    ref_t, ref_x, ref_y = scenario.ref_arrays()
+    ref_t, ref_x, ref_y = scenario.ref_arrays(ts)
     pushes = scenario.push_array()
     if isinstance(link, tuple):
         link = UdpLink(link, bind)

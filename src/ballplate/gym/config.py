@@ -390,7 +390,7 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
     w[kn.W_EFFORT], w[kn.W_FALL] = wu, fall
     w[kn.W_ERROR_SCALE] = p.platform.side * math.sqrt(2.0)
     w[kn.W_ACTION_SCALE] = lim.voltage if mode == kn.VOLTAGE else lim.motor_angle
-    ref_t, ref_x, ref_y = sc.ref_arrays()
+    ref_t, ref_x, ref_y = sc.ref_arrays(opts.sample_time)
     from ..plants import compiled as pc
     return EnvConfig(plant=plant, kind=pc.KIND_NAMES.get(plant, -1), mode=mode, action=mode_name, params=p,
                      randomizer=rnd, scenario=sc, options=opts, gains=CascadeGains.designed(p), frame_skip=fs,

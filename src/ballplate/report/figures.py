@@ -84,15 +84,31 @@ def voltage_figure(res, path: Path) -> Path:
 
 
 def path_figure(res, path: Path, side: float = 0.2) -> Path:
-    """The ball's path on the plate seen from above."""
-    fig, ax = plt.subplots(figsize=(4.6, 4.6))
+    """The ball's path on the plate seen from above; on a moving reference (a scenario's path) also
+    the reference's curve, the tracking window in bold, and the error over time."""
+    track = res.scenario.path is not None
+    if track:
+        fig, (ax, ae) = plt.subplots(1, 2, figsize=(10.5, 4.6), gridspec_kw={"width_ratios": [1, 1.25]})
+    else:
+        fig, ax = plt.subplots(figsize=(4.6, 4.6))
     h = side / 2 * 1e3
     ax.add_patch(plt.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=1.5))
+    t = res.t
     x, y = res.col("x") * 1e3, res.col("y") * 1e3
-    ax.plot(x, y, lw=1, color="tab:blue")
+    xr, yr = res.col("x_ref") * 1e3, res.col("y_ref") * 1e3
+    if track:
+        from ..sim.tracking import tracking
+        tr = tracking(t, res.col("x"), res.col("y"), res.scenario.path)
+        lo, hi = tr["window_s"]
+        win = (t >= lo) & (t <= hi)
+        ax.plot(xr, yr, "--", color="tab:red", lw=1.2, label="reference")
+        ax.plot(x, y, lw=0.7, color="tab:blue", alpha=0.45, label="ball")
+        ax.plot(x[win], y[win], lw=1.4, color="tab:blue", label=f"ball, {lo:.1f}-{hi:.1f} s")
+    else:
+        ax.plot(x, y, lw=1, color="tab:blue")
+        refs = np.unique(np.c_[xr, yr], axis=0)
+        ax.plot(refs[:, 0], refs[:, 1], "x", color="tab:red", ms=10, mew=2, label="reference")
     ax.plot(x[0], y[0], "o", color="k", label="start")
-    refs = np.unique(np.c_[res.col("x_ref"), res.col("y_ref")], axis=0) * 1e3
-    ax.plot(refs[:, 0], refs[:, 1], "x", color="tab:red", ms=10, mew=2, label="reference")
     ax.set_xlim(-h * 1.05, h * 1.05)
     ax.set_ylim(-h * 1.05, h * 1.05)
     ax.set_aspect("equal")
@@ -101,13 +117,27 @@ def path_figure(res, path: Path, side: float = 0.2) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(f"{res.scenario.name}: path on the plate (top view)", fontsize=10)
+    if track:
+        err = np.hypot(x - xr, y - yr)
+        ae.plot(t, err, lw=1, color="tab:blue")
+        ae.axvspan(lo, hi, color="tab:blue", alpha=0.08, lw=0)
+        rms = "-" if tr["rms_mm"] is None else f"{tr['rms_mm']:.2f}"
+        lag = "-" if tr["lag_s"] is None else f"{tr['lag_s'] * 1e3:.0f}"
+        ae.set_title(f"distance from the reference\nRMS {rms} mm over the shaded window, lag {lag} ms", fontsize=9)
+        ae.set_xlabel("time [s]")
+        ae.set_ylabel("|ball - reference| [mm]")
+        ae.grid(alpha=0.3)
+        _mark_pushes(ae, res)
     return _save(fig, path)
 
 
 def describe_run(res) -> str:
     """What a run is, in one line: scenario, plant, reference, gains, derivative, pushes."""
     sc = res.scenario
-    refs = "; ".join(f"({x * 1e3:.0f}, {y * 1e3:.0f}) mm from {t:g} s" for t, x, y in sc.references)
+    refs = sc.path.describe() if sc.path is not None else "; ".join(
+        f"({x * 1e3:.0f}, {y * 1e3:.0f}) mm from {t:g} s" for t, x, y in sc.references)
+    if res.gains is None:
+        return f"{sc.name} on the {res.plant} plant: reference {refs}; controller {res.controller}"
     g = res.gains.outer
     pushes = (f"{len(sc.pushes)} push{'es' if len(sc.pushes) != 1 else ''} of "
               f"{max(np.hypot(p.fx, p.fy) for p in sc.pushes):.2g} N" if sc.pushes else "no pushes")

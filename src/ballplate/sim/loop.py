@@ -40,12 +40,12 @@ RIPPLE_WINDOW = 2.0  # s: the ripple columns' window, as sim.runner's ball rippl
 
 @nb.njit(cache=True, fastmath=FAST)
 def reference_at(t, ref_t, ref_x, ref_y):
-    """Piecewise-constant reference: the last entry with ref_t <= t (0 before the first)."""
-    xr, yr = 0.0, 0.0
-    for i in range(ref_t.shape[0]):
-        if ref_t[i] <= t + 1e-12:
-            xr, yr = ref_x[i], ref_y[i]
-    return xr, yr
+    """Piecewise-constant reference: the last entry with ref_t <= t (0 before the first), by
+    bisection (``ref_t`` increasing): a path's table has a row per controller sample."""
+    i = np.searchsorted(ref_t, t + 1e-12, side="right") - 1
+    if i < 0:
+        return 0.0, 0.0
+    return ref_x[i], ref_y[i]
 
 
 @nb.njit(cache=True, fastmath=FAST)

@@ -97,8 +97,9 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     plant : a registered name (``plants.PLANTS``) or any object satisfying ``plants.Plant``;
         default the scenario's.
     gains : outer PID gains; default the scenario's, else the controller's design.
-    controller : a name of ``sim.controllers.CONTROLLERS`` ('paper', 'pid', 'lqr') or a
-        :class:`ControllerDesign`; default the scenario's (``paper`` for tests 1-6).
+    controller : a name of ``sim.controllers.CONTROLLERS`` ('paper', 'pid', 'lqr'), a
+        :class:`ControllerDesign`, or your own object with ``reset(m)`` and ``step(k, m, ref)``
+        (``sim.user``); default the scenario's (``paper`` for tests 1-6).
     options : controller options; default the scenario's.
     compiled : use the fused compiled loop where the plant allows it (same result, faster).
     progress : optional callable(fraction) for long runs on the Python path.
@@ -111,6 +112,16 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     plant_obj = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
     opts = _options_for(pname, options or sc.controller)
+    from .user import UserControl, check_user_controller, is_user_controller
+    if is_user_controller(controller):   # a user's own object: the generic loop, sensors and driver around it
+        check_user_controller(controller)
+        if gains is not None:
+            raise InputError("gains: a controller of your own takes no PID gains from the run")
+        n_steps = check_budget(sc.duration, opts.sample_time, record_every)
+        uc = UserControl(controller, sc, p, opts, n_steps)
+        data, fell_at, fell_pos = closed_loop(sc, plant_obj, uc, plant_obj.reset(initial_state), opts.sample_time,
+                                              n_steps, record_every, progress)
+        return SimResult(sc, pname, data, fell_at, fell_pos, None, opts, uc.name, p)
     ctrl = _controller(controller or sc.controller_name, p, opts, gains, sc.gains)
     opts = ctrl.options_for(opts)     # what the run uses, as the result reports it
     cg = ctrl.gains
@@ -119,7 +130,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     if step is not None and hasattr(plant_obj, "steps_per_sample"):
         plant_obj.steps_per_sample(ts)  # refuses a sample time the plant cannot keep
     n_steps = check_budget(sc.duration, ts, record_every)
-    ref_t, ref_x, ref_y = sc.ref_arrays()
+    ref_t, ref_x, ref_y = sc.ref_arrays(ts)
     pushes = sc.push_array()
     crec = ctrl.records(opts, p)
     m0 = plant_obj.reset(initial_state)
@@ -168,7 +179,7 @@ def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, reco
     law here; the exported C code in ``export.sil``). References and pushes at t = k·T_s, the
     controller on the measurement, then the plant's step. Returns (rows of ``loop.COLUMNS``, the time
     the ball left the plate or None, where it left)."""
-    ref_t, ref_x, ref_y = sc.ref_arrays()
+    ref_t, ref_x, ref_y = sc.ref_arrays(ts)
     pushes = sc.push_array()
     ctrl.reset(m0.x, m0.y, m0.theta_x, m0.theta_y)
     m = m0
@@ -276,10 +287,17 @@ def run_metrics(res: SimResult) -> dict:
     fold = folded(res, fa)
     stable = on_plate and fold is None and all(v["stable"] for v in verdicts)
     kinds = [v["kind"] for v in verdicts]
+    track = None
+    if sc.path is not None:   # a moving reference: judged by how it is followed, not as a step
+        from .tracking import tracking
+        track = tracking(t, res.col("x"), res.col("y"), sc.path)
+        stable = on_plate and fold is None and track["verdict"] == "tracking"
     if not on_plate:
         stability = "diverged" if diverged else "left the plate"
     elif fold is not None:
         stability = "linkage folded"
+    elif track is not None:
+        stability = track["verdict"]
     else:
         stability = "settled" if stable else next(k for k in kinds if k != "settled")
     out = {
@@ -296,6 +314,8 @@ def run_metrics(res: SimResult) -> dict:
                   if res.gains is not None else None),
         "derivative": res.options.derivative,
         "duration_s": float(t[-1]) if len(t) else 0.0,
+        "tracking": track,
+        "path": sc.path.describe() if sc.path is not None else None,
     }
     fn = res.col("normal_force")
     lost = np.flatnonzero(fn <= 0.0)
@@ -425,7 +445,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     kind = pc.KIND_NAMES[plant]
     dur = duration or scenario.duration
     n_steps = check_budget(dur, opts.sample_time, keep_record=False)
-    ref_t, ref_x, ref_y = scenario.ref_arrays()
+    ref_t, ref_x, ref_y = replace(scenario, duration=dur).ref_arrays(opts.sample_time)
     summary = np.zeros((n, len(loop.SUMMARY)))
     n_sub = pc.substeps(opts.sample_time)
     sc = replace(scenario, duration=dur)

@@ -10,6 +10,7 @@ A scenario file is TOML, SI units::
     t = 0.0                    # s
     x = 0.050                  # m
     y = 0.050                  # m
+    # ... or one [reference] table naming a path (circle, figure8, square, waypoints, csv: sim.paths)
     [[push]]                   # a finger push: a force on the ball for a while
     t = 10.0                   # s (start)
     duration = 0.1             # s
@@ -23,7 +24,8 @@ A scenario file is TOML, SI units::
                                # sample_time, saturate
     derivative = "measurement"
 
-Built in: ``test1`` ... ``test6`` of §V (``ballplate scenarios`` lists them).
+Built in: ``test1`` ... ``test6`` of §V, and the paths ``circle``, ``figure8``, ``square``
+(``ballplate scenarios`` lists them).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
-from pathlib import Path
+from pathlib import Path as FilePath
 
 import numpy as np
 
@@ -41,8 +43,10 @@ from ..errors import InputError
 from ..params import _short, check_number, limits, read_text_file
 from ..plants import check_plant_name
 from .controllers import check_controller_name
+from .paths import Path, path_from_dict
 
-BUILTIN = tuple(f"test{i}" for i in range(1, 7))
+BUILTIN = tuple(f"test{i}" for i in range(1, 7))   # the paper's tests (§V)
+PATHS = ("circle", "figure8", "square")              # built-in paths to follow (sim.paths)
 
 
 @dataclass(frozen=True)
@@ -64,8 +68,13 @@ class Scenario:
     plant: str = "nonlinear"
     controller: ControllerOptions = field(default_factory=ControllerOptions)
     controller_name: str = "paper"   # sim.controllers.CONTROLLERS
+    path: Path | None = None          # a moving reference (then ``references`` holds its start only)
 
-    def ref_arrays(self):
+    def ref_arrays(self, sample_time: float | None = None):
+        """(ref_t, ref_x, ref_y): the steps, or a path sampled once per controller sample
+        (``sample_time``, default the scenario's)."""
+        if self.path is not None:
+            return self.path.table(self.duration, sample_time or self.controller.sample_time)
         r = np.array(self.references, dtype=float).reshape(-1, 3)
         return r[:, 0].copy(), r[:, 1].copy(), r[:, 2].copy()
 
@@ -80,6 +89,8 @@ class Scenario:
     def first_event_after_start(self) -> float:
         """End of the reference-step window: the first push or the next reference change."""
         times = [p.t for p in self.pushes] + [r[0] for r in self.references if r[0] > 0]
+        if self.path is not None:
+            times.append(self.path.start)   # a path is no step: no step window after it starts
         return min(times) if times else self.duration
 
 
@@ -94,8 +105,9 @@ def _table_keys(where: str, d: dict, allowed: set[str]) -> None:
             raise InputError(f"{where}.{_short(k)}: unknown key; allowed: {', '.join(sorted(allowed))}")
 
 
-def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenario:
-    """Build and validate a :class:`Scenario` from parsed TOML, within ``params.limits(params)``."""
+def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir: FilePath | None = None) -> Scenario:
+    """Build and validate a :class:`Scenario` from parsed TOML, within ``params.limits(params)``;
+    a path's CSV file is found relative to ``base_dir`` (the scenario file's folder)."""
     lim = limits(params)
     _table_keys(source, d, _TOP)
     name = d.get("name", source)
@@ -112,8 +124,14 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
     duration = check_number(f"{source}.duration", d.get("duration", 25.0), unit="s", maximum=lim.duration)
     plant = check_plant_name(d.get("plant", "nonlinear"), f"{source}.plant")
     refs = d.get("reference", [])
+    path = None
+    if isinstance(refs, dict) and "path" in refs:
+        path = path_from_dict(refs, f"{source}.reference", lim.reference, base_dir)
+        x0, y0, *_ = path.sample(np.array([0.0]))
+        refs = [{"t": 0.0, "x": float(x0[0]), "y": float(y0[0])}]
     if not isinstance(refs, list) or not refs:
-        raise InputError(f"{source}.reference: give at least one [[reference]] with t, x, y (s, m)")
+        raise InputError(f"{source}.reference: give at least one [[reference]] with t, x, y (s, m), or one "
+                         "[reference] table with a path")
     references = []
     for i, r in enumerate(refs):
         w = f"{source}.reference[{i}]"
@@ -157,30 +175,33 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None) -> Scenar
         opts = ControllerOptions(**copts)
     except InputError as exc:
         raise InputError(f"{source}.controller.{exc}") from None
-    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts, cname)
+    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts, cname, path)
 
 
 def load_scenario(name_or_path: str, params=None) -> Scenario:
     """A built-in scenario by name (``test1``...``test6``) or a TOML file by path."""
-    if name_or_path in BUILTIN:
+    if name_or_path in BUILTIN + PATHS:
         text = resources.files("ballplate.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")
         source = name_or_path
+        base = None
     else:
-        path = Path(name_or_path)
+        path = FilePath(name_or_path)
         if not path.suffix == ".toml" and not path.exists():
-            raise InputError(f"scenario: unknown scenario {name_or_path!r}; built in: {', '.join(BUILTIN)}, "
+            raise InputError(f"scenario: unknown scenario {name_or_path!r}; built in: {', '.join(BUILTIN + PATHS)}, "
                              "or give a .toml file")
         text = read_text_file(path, "scenario")
         source = path.stem
+        base = path.parent
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"scenario: {source} is not valid TOML: {exc}") from None
     except ValueError:   # e.g. an integer of more digits than Python converts
         raise InputError(f"scenario: {source} holds a number too long to read") from None
-    return scenario_from_dict(data, source, params)
+    return scenario_from_dict(data, source, params, base)
 
 
 def list_scenarios() -> list[Scenario]:
-    return [load_scenario(n) for n in BUILTIN]
+    """The paper's tests, then the built-in paths."""
+    return [load_scenario(n) for n in BUILTIN + PATHS]
 

@@ -1,0 +1,179 @@
+"""Moving references (issue 21): paths with their velocity and acceleration, sampled into the table the
+compiled loops read, and the tracking figures that judge a run on them."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ballplate.errors import InputError
+from ballplate.params import limits
+from ballplate.sim import loop
+from ballplate.sim.paths import Path, path_from_dict
+from ballplate.sim.runner import SimResult, run_metrics, simulate
+from ballplate.sim.scenario import load_scenario, scenario_from_dict
+from ballplate.sim.tracking import tracking
+
+REACH = limits().reference
+
+
+def _derivatives_agree(path: Path, t0=0.3, t1=7.7, n=2001, h=1e-5, tol=1e-6):
+    """velocity and acceleration against central differences of the position (and of the velocity)"""
+    t = np.linspace(t0, t1, n)
+    x, y, vx, vy, ax, ay = path.sample(t)
+    xp, yp, vxp, vyp, *_ = path.sample(t + h)
+    xm, ym, vxm, vym, *_ = path.sample(t - h)
+    assert np.allclose(vx, (xp - xm) / (2 * h), atol=tol) and np.allclose(vy, (yp - ym) / (2 * h), atol=tol)
+    # at a corner's ends the curvature jumps (a square): only where both sides are on one piece
+    ok = np.abs((vxp - vxm) / (2 * h) - ax) < 1e-3
+    assert ok.mean() > 0.99
+
+
+def test_a_circle_goes_round_at_its_speed_and_its_acceleration_points_inwards():
+    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "centre": [0.01, -0.02]}, "r", REACH)
+    _derivatives_agree(c)
+    t = np.linspace(0, 8, 801)
+    x, y, vx, vy, ax, ay = c.sample(t)
+    assert np.allclose(np.hypot(x - 0.01, y + 0.02), 0.05)
+    v = 2 * math.pi * 0.05 / 4.0
+    assert np.allclose(np.hypot(vx, vy), v) and np.allclose(np.hypot(ax, ay), v**2 / 0.05)
+    assert np.allclose(ax * (x - 0.01) + ay * (y + 0.02), -v**2)           # towards the centre
+    assert (x[0], y[0]) == pytest.approx((0.06, -0.02))
+    cw = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "direction": "cw"}, "r", REACH)
+    assert cw.sample(np.array([1.0]))[1][0] == pytest.approx(-0.05)       # a quarter lap: down, not up
+
+
+def test_figure8_and_square_are_what_they_say():
+    f = path_from_dict({"path": "figure8", "size": [0.06, 0.03], "period": 6.0}, "r", REACH)
+    _derivatives_agree(f)
+    x, y, *_ = f.sample(np.linspace(0, 6, 6001))
+    assert x.max() == pytest.approx(0.06, abs=1e-6) and y.min() == pytest.approx(-0.03, abs=1e-6)
+    assert (x[0], y[0]) == (0.0, 0.0)
+    s = path_from_dict({"path": "square", "side": 0.1, "corner": 0.01, "period": 8.0}, "r", REACH)
+    _derivatives_agree(s, tol=1e-5)
+    t = np.linspace(0, 8, 8001)
+    x, y, vx, vy, ax, ay = s.sample(t)
+    lap = 4 * (0.1 - 0.02) + 2 * math.pi * 0.01
+    assert np.allclose(np.hypot(vx, vy), lap / 8.0)                          # constant speed
+    assert np.abs(x).max() == pytest.approx(0.05, abs=1e-6) and np.abs(y).max() == pytest.approx(0.05, abs=1e-6)
+    # on the sides the path is straight; in the corners the acceleration is v²/r_c
+    a = np.hypot(ax, ay)
+    assert set(np.round(a[a > 0] / ((lap / 8) ** 2 / 0.01), 9)) == {1.0}
+    assert np.hypot(x[-1] - x[0], y[-1] - y[0]) < 1e-4                       # a lap closes
+
+
+def test_waypoints_are_a_c2_spline_through_the_points_at_the_speed():
+    pts = [[0.0, 0.0], [0.04, 0.0], [0.04, 0.04], [0.0, 0.04], [0.0, 0.0]]
+    w = path_from_dict({"path": "waypoints", "points": pts, "speed": 0.02}, "r", REACH)
+    assert w.closed and w.period == pytest.approx(0.16 / 0.02)
+    knots = np.array(w.knots)
+    x, y, *_ = w.sample(knots[:, 0])
+    assert np.allclose(np.column_stack([x, y]), np.array(pts), atol=1e-12)     # through every point
+    # C²: the acceleration has no jump at a knot; and it repeats
+    eps = 1e-7
+    for tk in knots[1:-1, 0]:
+        a_lo, a_hi = (np.array(w.sample(np.array([tk + d]))[4:]) for d in (-eps, eps))
+        assert np.allclose(a_lo, a_hi, atol=1e-5)
+    assert np.allclose(w.sample(np.array([1.0]))[:2], w.sample(np.array([1.0 + w.period]))[:2])
+    opened = path_from_dict({"path": "waypoints", "points": pts[:4], "speed": 0.02}, "r", REACH)
+    assert not opened.closed and opened.end() == pytest.approx(0.12 / 0.02)
+    x, y, vx, vy, *_ = opened.sample(np.array([100.0]))
+    assert (x[0], y[0], vx[0], vy[0]) == pytest.approx((0.0, 0.04, 0.0, 0.0))   # held at its end, at rest
+
+
+def test_a_csv_path_and_its_refusals(tmp_path):
+    f = tmp_path / "p.csv"
+    f.write_text("t,x,y\n0,0,0\n1,0.02,0.01\n2,0.03,-0.01\n4,0,0\n")
+    sc_text = ('name = "mine"\nduration = 5.0\n[reference]\npath = "csv"\nfile = "p.csv"\n')
+    (tmp_path / "s.toml").write_text(sc_text)
+    sc = load_scenario(str(tmp_path / "s.toml"))            # the file is found beside the scenario
+    x, y, *_ = sc.path.sample(np.array([0.0, 1.0, 2.0, 4.0, 10.0]))
+    assert np.allclose(x, [0, 0.02, 0.03, 0, 0]) and np.allclose(y, [0, 0.01, -0.01, 0, 0])
+    for body, where in (("0,0,0\n1,x,0\n", "line 2"), ("0,0,0\n0,0.01,0\n", "row 2"), ("0,0,0\n", "2 to"),
+                        ("0,0,0\n1,0.5,0\n", "at most")):
+        f.write_text(body)
+        with pytest.raises(InputError, match=where) as e:
+            load_scenario(str(tmp_path / "s.toml"))
+        assert str(e.value).startswith("s.reference")
+
+
+@pytest.mark.parametrize("table, field", [
+    ({"path": "circle", "radius": 0.1, "period": 4.0}, "s.reference: the circle reaches"),
+    ({"path": "circle", "radius": 0.05}, "s.reference.period"),
+    ({"path": "spiral"}, "s.reference.path"),
+    ({"path": "circle", "radius": 0.05, "period": 4.0, "speed": 1}, "s.reference.speed"),
+    ({"path": "figure8", "size": [0.06], "period": 6.0}, "s.reference.size"),
+    ({"path": "square", "side": 0.1, "corner": 0.08, "period": 8.0}, "s.reference.corner"),
+    ({"path": "waypoints", "points": [[0, 0], [0, 0]], "speed": 0.1}, "s.reference.points[1]"),
+    ({"path": "circle", "radius": 0.05, "period": 4.0, "direction": "up"}, "s.reference.direction"),
+])
+def test_a_bad_path_is_refused_naming_its_field(table, field):
+    with pytest.raises(InputError) as e:
+        scenario_from_dict({"duration": 5.0, "reference": table}, "s")
+    assert str(e.value).startswith(field) and "\n" not in str(e.value)
+
+
+def test_the_lookup_finds_the_last_row_at_or_before_the_time():
+    rng = np.random.default_rng(3)
+    ref_t = np.sort(rng.uniform(0, 10, 200))
+    ref_x, ref_y = rng.normal(size=200), rng.normal(size=200)
+    for t in np.concatenate([rng.uniform(-1, 11, 300), ref_t]):
+        before = np.flatnonzero(ref_t <= t + 1e-12)       # the definition, by a scan
+        want = (ref_x[before[-1]], ref_y[before[-1]]) if len(before) else (0.0, 0.0)
+        assert loop.reference_at(t, ref_t, ref_x, ref_y) == want
+
+
+def _result_following(path, lag, scale=1.0, t_end=12.0):
+    """A run whose ball follows ``path`` ``lag`` s late, ``scale`` times as far from the centre."""
+    sc = replace(load_scenario("circle"), path=path, duration=t_end)
+    t = np.arange(0.0, t_end + 1e-9, 1e-3)
+    x, y, *_ = path.sample(t - lag)
+    xr, yr, *_ = path.sample(t)
+    data = np.zeros((len(t), len(loop.COLUMNS)))
+    for name, col in (("t", t), ("x", scale * x), ("y", scale * y), ("x_ref", xr), ("y_ref", yr),
+                      ("normal_force", np.full_like(t, 0.5))):
+        data[:, loop.COLUMNS.index(name)] = col
+    base = simulate(load_scenario("test1"), duration=0.01)
+    return SimResult(sc, "nonlinear", data, None, None, base.gains, base.options, "paper", None)
+
+
+def test_tracking_figures_against_a_run_whose_error_is_known():
+    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0}, "r", REACH)
+    lag = 0.12
+    m = run_metrics(_result_following(c, lag))
+    tr = m["tracking"]
+    # a ball 0.12 s behind on the circle is 2 r sin(ωτ/2) away, all the time
+    chord = 2 * 0.05 * math.sin(2 * math.pi / 4.0 * lag / 2) * 1e3
+    assert tr["rms_mm"] == pytest.approx(chord, rel=1e-6) and tr["max_mm"] == pytest.approx(chord, rel=1e-4)
+    assert tr["lag_s"] == pytest.approx(lag, abs=2e-3) and tr["rms_after_lag_mm"] < 0.05
+    assert tr["window_s"] == pytest.approx([4.0, 12.0]) and tr["laps"] == pytest.approx(2.0)
+    assert m["stability"] == "tracking" and m["stable"]
+    # a ball spiralling outwards is not tracking
+    t = np.arange(0.0, 12.0 + 1e-9, 1e-3)
+    grow = _result_following(c, 0.0)
+    for ax in ("x", "y"):
+        i = loop.COLUMNS.index(ax)
+        grow.data[:, i] *= 1 + (t / 4.0) ** 4
+    assert run_metrics(grow)["stability"] == "diverging"
+
+
+def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
+    sc = load_scenario("circle")
+    res = simulate(replace(sc, duration=12.0), controller="pid")
+    x_ref = res.col("x_ref")
+    want, *_ = sc.path.sample(res.t)
+    assert np.array_equal(x_ref, want)                  # the table holds the path at every sample
+    m = res.metrics()
+    assert m["stability"] == "tracking" and m["ball_on_plate"]
+    # without feedforward the loop lags the circle by most of a second: the error is a chord of it
+    tr = m["tracking"]
+    chord = 2 * 50.0 * math.sin(math.pi / 4.0 * tr["lag_s"])
+    assert 0.3 < tr["lag_s"] < 1.5 and tr["rms_mm"] == pytest.approx(chord, rel=0.15)
+    rc, out, err = run_cli("simulate", "circle", "--duration", "8", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert set(d["tracking"]) >= {"rms_mm", "max_mm", "lag_s", "window_s"} and d["path"].startswith("circle of radius 50")
