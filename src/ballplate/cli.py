@@ -31,6 +31,17 @@ def _float(name):
     return conv
 
 
+def _law(flag):
+    """argparse type: a compiled law's name (a Python class is refused, saying why)."""
+    def conv(text):
+        from .sim.controllers import check_controller_name
+        try:
+            return check_controller_name(text, flag)
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return conv
+
+
 def _cmd_params(args) -> int:
     from .params import load_params, params_toml
     sys.stdout.write(params_toml(load_params(args.params)))
@@ -177,7 +188,8 @@ def _gains(text: str):
 def _cmd_scenarios(args) -> int:
     from .sim.scenario import list_scenarios
     for sc in list_scenarios():
-        refs = ", ".join(f"({x * 1e3:g}, {y * 1e3:g}) mm from {t:g} s" for t, x, y in sc.references)
+        refs = sc.path.describe() if sc.path is not None else ", ".join(
+            f"({x * 1e3:g}, {y * 1e3:g}) mm from {t:g} s" for t, x, y in sc.references)
         g = "design gains" if sc.gains is None else f"outer gains {sc.gains.kp:g}, {sc.gains.ki:g}, {sc.gains.kd:g}"
         print(f"{sc.name:7s} {refs}; {len(sc.pushes)} pushes; {g}; {sc.duration:g} s")
         import textwrap
@@ -217,8 +229,21 @@ def _print_metrics(m: dict) -> None:
     def fmt(v, f):
         width = int(f.split(".")[0] or 0)
         return "-".rjust(width) if v is None else format(v, f)
-    print("  axis  reference [mm]  final [mm]  rise [s]  settling [s]  overshoot [%]  ss error [mm]")
-    for k, a in m["axes"].items():
+    tr = m.get("tracking")
+    if tr is not None:
+        w = tr["window_s"]
+        print(f"  path: {m['path']}")
+        if tr["rms_mm"] is None:
+            print(f"  tracking: {tr['verdict']} ({w[1] - w[0]:.2f} s of path)")
+        else:
+            print(f"  tracking from {w[0]:.2f} to {w[1]:.2f} s: error RMS {tr['rms_mm']:.2f} mm, max {tr['max_mm']:.2f} mm; "
+                  f"lag {tr['lag_s'] * 1e3:.0f} ms (RMS {tr['rms_after_lag_mm']:.2f} mm once the lag is taken out)")
+    # no step before a path starts: nothing to show for it
+    axes = {k: a for k, a in m["axes"].items()
+            if tr is None or a["rise_time_s"] is not None or a["settling_time_s"] is not None}
+    if axes:
+        print("  axis  reference [mm]  final [mm]  rise [s]  settling [s]  overshoot [%]  ss error [mm]")
+    for k, a in axes.items():
         print(f"  {k:4s}  {a['reference_mm']:14.2f}  {a['final_mm']:10.2f}  {fmt(a['rise_time_s'], '8.3f')}  "
               f"{fmt(a['settling_time_s'], '12.3f')}  {fmt(a['overshoot_pct'], '13.1f')}  {a['steady_state_error_mm']:13.3f}")
     for i, d in enumerate(m["disturbances"], 1):
@@ -276,7 +301,15 @@ def _cmd_simulate(args) -> int:
         from .plants.multibody import MultibodyPlant
         plant = MultibodyPlant(p, capture_fps=30.0)
     from .sim.controllers import check_controller_name
-    controller = check_controller_name(args.controller, "--controller") if args.controller else None
+    from .sim.user import is_python_spec, load_user_controller
+    if args.controller_params is not None and not is_python_spec(args.controller):
+        raise InputError("--controller-params: only for --controller package.module:ClassName (your own class)")
+    if is_python_spec(args.controller):
+        if gains is not None:
+            raise InputError("--gains: a controller of your own takes no PID gains (give them in --controller-params)")
+        controller = load_user_controller(args.controller, args.controller_params)
+    else:
+        controller = check_controller_name(args.controller, "--controller") if args.controller else None
     if gains is not None and (controller or sc.controller_name) == "lqr":
         raise InputError("--gains: the lqr controller has no PID gains (choose --controller paper or pid)")
     res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
@@ -322,8 +355,12 @@ def _register_sim(sub) -> None:
     sp.add_argument("--outer-filter-n", type=_float("--outer-filter-n"), metavar="N",
                     help="outer loops' derivative filter, rad/s (default: none)")
     from .sim.controllers import CONTROLLER_NAMES
-    sp.add_argument("--controller", choices=CONTROLLER_NAMES,
-                    help="a named controller (`ballplate controllers`; default: the scenario's, paper for test1-6)")
+    sp.add_argument("--controller", metavar="NAME|MODULE:CLASS",
+                    help=f"a named controller ({', '.join(CONTROLLER_NAMES)}: `ballplate controllers`; default: the "
+                         "scenario's, paper for test1-6), or your own class as package.module:ClassName, with "
+                         "reset(m) and step(k, m, ref) -> (V_x, V_y) (see ballplate.sim.user)")
+    sp.add_argument("--controller-params", metavar="FILE",
+                    help="a TOML table of keyword arguments for your own class (--controller MODULE:CLASS)")
     sp.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains (default: the scenario's, else the controller's)")
     sp.add_argument("--duration", type=_float("--duration"), metavar="S", help="run length in s (default: the scenario's)")
     sp.add_argument("--no-disturbances", action="store_true", help="leave the scenario's pushes out")
@@ -486,7 +523,7 @@ def _register_validate_reproduce_bench(sub) -> None:
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--quick", action="store_true", help="shortened runs and small videos (what CI checks)")
     from .sim.controllers import CONTROLLER_NAMES
-    sp.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
+    sp.add_argument("--controller", type=_law("--controller"), default="paper", metavar="|".join(CONTROLLER_NAMES),
                     help="the controller tests 1-6 and the videos run with (default: paper, whose numbers the rows "
                          "compare with)")
     sp.add_argument("--no-progress", action="store_true")
@@ -588,7 +625,7 @@ def _register_hmi(sub) -> None:
     sp.add_argument("--plant", choices=LIVE_PLANTS, default="nonlinear")
     sp.add_argument("--scenario", metavar="NAME", help="start from a scenario's reference and gains")
     from .sim.controllers import CONTROLLER_NAMES
-    sp.add_argument("--controller", choices=CONTROLLER_NAMES, default=None,
+    sp.add_argument("--controller", type=_law("--controller"), default=None, metavar="|".join(CONTROLLER_NAMES),
                     help="the named controller it starts with (default: the scenario's, else paper)")
     sp.add_argument("--params", metavar="FILE")
     sp.set_defaults(func=_cmd_hmi)
@@ -1063,7 +1100,10 @@ def _log_to_stderr() -> None:
     import logging
     log = logging.getLogger("ballplate")
     if not log.handlers:
-        h = logging.StreamHandler(sys.stderr)
+        class _Stderr(logging.StreamHandler):
+            # whatever sys.stderr is when a note is written (a caller may have swapped it since)
+            stream = property(lambda self: sys.stderr, lambda self, value: None)
+        h = _Stderr()
         h.setFormatter(logging.Formatter("ballplate: %(message)s"))
         log.addHandler(h)
         log.setLevel(logging.INFO)

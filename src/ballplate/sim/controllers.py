@@ -151,6 +151,12 @@ CONTROLLER_NAMES = tuple(CONTROLLERS)
 
 
 def check_controller_name(name, where: str = "controller") -> str:
+    """A compiled law's name, or an InputError (one that says why for a Python class, ``module:Class``:
+    the batch, tune, sweep, the HMI and ``export c`` run compiled laws only)."""
+    if isinstance(name, str) and ":" in name:
+        raise InputError(f"{where}: {_short(name)} is a Python controller; this runs compiled laws only "
+                         f"({', '.join(CONTROLLERS)}): use `ballplate simulate --controller MODULE:CLASS` or the "
+                         "API's simulate() for your own class")
     if not isinstance(name, str) or name not in CONTROLLERS:
         raise InputError(f"{where}: must be one of {', '.join(CONTROLLERS)}, got {_short(name)}")
     return name
