@@ -109,6 +109,29 @@ def test_batch_runs_every_controller_as_simulate_does():
         batch_simulate(sc, [1.0, 0.0, 1.0], plant="nonlinear", controller="lqr")
 
 
+@pytest.mark.parametrize("controller", [None, "paper", "pid", "lqr"])
+def test_a_scenario_means_the_same_to_the_batch_and_to_simulate(controller):
+    # its gains (test 4-6's tuned ones belong to the cascade), its controller and its plant, unless told;
+    # the step's settling and overshoot and whether the ball fell, on every test of §V
+    for name in ("test1", "test2", "test3", "test4", "test5", "test6"):
+        sc = load_scenario(name)
+        row = batch_simulate(sc, controller=controller)[0]
+        m = simulate(sc, controller=controller).metrics()
+        assert math.isnan(row[6]) == m["ball_on_plate"], name
+        if not m["ball_on_plate"]:
+            continue
+        for i, ax in enumerate("xy"):
+            a = m["axes"][ax]
+            st = a["last_entered_band_s"]
+            assert (st is None) == math.isnan(row[2 + i]), (name, ax)
+            if st is not None:
+                assert row[2 + i] == pytest.approx(st, abs=2e-3), (name, ax)
+            ref = a["reference_mm"] / 1e3
+            if ref:
+                over = max(0.0, (row[4 + i] - abs(ref)) / abs(ref) * 100.0)
+                assert over == pytest.approx(a["overshoot_pct"] or 0.0, abs=0.05), (name, ax)
+
+
 def test_second_order_fit_finds_the_motors_two_poles():
     # eq. (16): theta_dot/V = K_t / ((J s + b)(L s + R) + K_t K_b): both poles, analytically
     m = P.motor

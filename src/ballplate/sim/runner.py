@@ -391,19 +391,22 @@ def _nan_none(v):
 _NO_TRAJ = np.zeros((0, 0, 2))
 
 
-def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlinear",
+def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = None,
                    params: Params | None = None, param_sets: list[Params] | None = None,
                    options: ControllerOptions | None = None, duration: float | None = None,
-                   progress: bool = False, controller: "str | ControllerDesign" = "paper",
+                   progress: bool = False, controller: "str | ControllerDesign | None" = None,
                    lockstep: bool = True) -> np.ndarray:
-    """Run the scenario once per gain set and/or parameter set, in parallel, compiled.
+    """Run the scenario once per gain set and/or parameter set, in parallel, compiled. A scenario
+    means here what it means to :func:`simulate`: its plant, its controller and its gains unless
+    others are given.
 
     Parameters
     ----------
-    outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the controller's design (a
-        cascade's only: an LQR takes none).
+    outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the scenario's gains, else the
+        controller's design (a cascade's only: an LQR takes none).
+    plant : ``linear`` or ``nonlinear``; None: the scenario's.
     controller : a name of ``sim.controllers.CONTROLLERS`` (every run gets it designed from ``params``)
-        or a :class:`ControllerDesign`.
+        or a :class:`ControllerDesign`; None: the scenario's.
     param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
         The inner loop keeps the design computed from ``params`` (the controller a user would build).
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
@@ -421,11 +424,16 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str = "nonlin
     (a sample with a gap above 0, hop or not).
     """
     p = params or default_params()
+    plant = plant or scenario.plant
     check_plant_name(plant, "plant", BATCH_PLANTS)
     opts = _options_for(plant, options or scenario.controller)
-    ctrl = controller if isinstance(controller, ControllerDesign) else design_controller(controller, p, opts)
+    controller = controller or scenario.controller_name
+    if outer_gains is not None and not isinstance(controller, ControllerDesign):
+        ctrl = design_controller(controller, p, opts)
+    else:   # the scenario's gains belong to its cascade, as in simulate()
+        ctrl = _controller(controller, p, opts, None, scenario.gains)
     if outer_gains is not None and ctrl.law != "cascade":
-        raise InputError(f"outer_gains: the {controller} controller has no PID gains (choose paper or pid)")
+        raise InputError(f"outer_gains: the {ctrl.name} controller has no PID gains (choose paper or pid)")
     default = ctrl.gains.outer.as_tuple() if ctrl.gains is not None else (0.0, 0.0, 0.0)
     g = np.atleast_2d(np.asarray(default if outer_gains is None else outer_gains, dtype=float))
     if g.ndim != 2 or g.shape[1] != 3 or not np.all(np.isfinite(g)):
