@@ -48,6 +48,35 @@ def test_control_is_all_or_nothing():
     assert sim.state() == before
 
 
+def test_the_live_reference_follows_a_path_until_a_reference_is_set():
+    from ballplate.sim.paths import path_from_dict
+    sim = LiveSim(controller="pid")
+    sim.step(500)
+    st = sim.control({"path": {"kind": "circle", "size": 0.04, "period": 4.0}})
+    assert st["path"] == {"kind": "circle", "size": 0.04, "period": 4.0}
+    t0 = sim.t
+    circle = path_from_dict({"path": "circle", "radius": 0.04, "period": 4.0}, "p", 0.09)
+    sim.step(9000)                                   # two laps and a quarter
+    h = sim.scope()
+    lap = h[h[:, 0] > t0 + 0.1]
+    want = np.column_stack(circle.sample(lap[:, 0] - t0 - 1e-3)[:2])   # the reference of the step before
+    assert np.allclose(lap[:, 3:5], want, atol=1e-9)  # the scope's reference columns are the circle's
+    m = sim.step_metrics()["path"]
+    assert m["rms_mm"] > 0 and 0 < m["lag_s"] < 1.5 and sim.state()["ball_on_plate"]
+    # the figure-8's size is its half width (its half height half that); a bad path changes nothing
+    before = sim.state()
+    for bad in ({"kind": "spiral"}, {"kind": "circle", "size": 0.5}, {"kind": "square", "period": 0.1},
+                {"kind": "circle", "colour": 1}, "circle"):
+        with pytest.raises(InputError, match="^path"):
+            sim.control({"path": bad})
+    with pytest.raises(InputError, match="not both"):
+        sim.control({"path": {"kind": "circle"}, "x_ref": 0.01})
+    assert sim.state()["path"] == before["path"]
+    sim.control({"x_ref": 0.02, "y_ref": 0.0})        # a reference set by hand ends it
+    sim.step(10)
+    assert sim.state()["path"] is None and sim.state()["x_ref"] == 0.02
+
+
 def test_push_and_disturbances_perturb_the_ball():
     sim = LiveSim()
     sim.step(500)
@@ -587,6 +616,31 @@ def test_the_page_follows_the_named_controller(server, browser):
         assert _wait(lambda: not page.get_by_test_id("kp-value").is_disabled(), 10)
     finally:
         httpx.post(server + "/api/control", json={"controller": "paper"})
+        page.close()
+
+
+def test_a_path_chosen_on_the_page_is_followed(server, browser):
+    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    try:
+        page.get_by_test_id("path-size").fill("30")
+        page.get_by_test_id("path-size").press("Tab")
+        page.get_by_test_id("path-period").fill("5")
+        page.get_by_test_id("path-period").press("Tab")
+        page.get_by_test_id("path").click()
+        page.get_by_role("option", name="figure-8").click()
+        st = _wait(lambda: (lambda s: s if s["path"] else None)(httpx.get(server + "/api/state").json()), 10)
+        assert st["path"] == {"kind": "figure8", "size": 0.03, "period": 5.0}
+        # the reference moves, and the page says it follows a path
+        assert _wait(lambda: abs(httpx.get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
+        assert _wait(lambda: "following the path" in page.locator("body").inner_text(), 10)
+        # a path set through the API shows on the page's select
+        httpx.post(server + "/api/control", json={"path": {"kind": "circle", "size": 0.03, "period": 5.0}})
+        shown = "e => (e.closest('.q-field') || e).innerText"
+        assert _wait(lambda: "circle" in page.get_by_test_id("path").evaluate(shown), 10)
+    finally:
+        httpx.post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
         page.close()
 
 

@@ -2,7 +2,8 @@
 
 - ``GET /api/state``: the live state (SI units).
 - ``POST /api/control``: any of ``x_ref, y_ref, kp, ki, kd, disturbances, push: {fx, fy}, pause,
-  reset, plant``, as ``application/json``. A bad body is answered 422 with ``{"error": ...}`` (which
+  reset, plant, controller, path: {kind: none|circle|figure8|square, size (m), period (s)}``, as
+  ``application/json``. A bad body is answered 422 with ``{"error": ...}`` (which
   never repeats the body) and changes nothing.
 
 Every request passes ``hmi.guard.Guard`` first: Host, Origin, content type, size, and a token
@@ -10,7 +11,8 @@ beyond loopback.
 
 No endpoint evaluates or opens anything the request names. Every control of the page has a
 ``data-testid`` (x-ref, y-ref, kp, ki, kd and their fields x-ref-value ... kd-value, disturbances,
-push, plant, pause, reset, preset-*, scope, scope-freeze, scope-span, scene, tilt-x5) and an
+push, plant, pause, reset, preset-*, path, path-size, path-period, scope, scope-freeze, scope-span, scene,
+tilt-x5) and an
 accessible name.
 """
 
@@ -195,6 +197,26 @@ def _page(sim: LiveSim, ui) -> None:
                     b = ui.button(label, on_click=lambda g=g: control(kp=g[0], ki=g[1], kd=g[2]))
                     _label(_testid(b.props("dense flat no-caps size=sm"), "preset-" + label.replace(" ", "-")),
                            f"gains of {label}")
+            ui.label("path to follow").classes("font-bold mt-2")
+            with ui.row().classes("items-center gap-2"):
+                pkind = c["select"]({"none": "none", "circle": "circle", "figure8": "figure-8", "square": "square"},
+                                    value="none", label="path")
+                _label(_testid(pkind.classes("w-28"), "path"), "path for the ball to follow")
+                psize = c["number"](label="size [mm]", value=50.0, min=5.0, max=2 * half_mm, step=1.0,
+                                    format="%.0f").classes("w-20").props("dense")
+                _label(_testid(psize, "path-size"),
+                       "path size in mm: a circle's radius, a figure-8's half width, a square's side")
+                pperiod = c["number"](label="lap [s]", value=6.0, min=1.0, max=60.0, step=0.5,
+                                      format="%.1f").classes("w-20").props("dense")
+                _label(_testid(pperiod, "path-period"), "time of one lap in s")
+
+            def on_path(_=None):
+                if from_server[0] or psize.value is None or pperiod.value is None:
+                    return
+                control(path={"kind": pkind.value, "size": float(psize.value) / 1e3, "period": float(pperiod.value)})
+            pkind.on_value_change(on_path)
+            psize.on("change", on_path)
+            pperiod.on("change", on_path)
             ui.separator()
             dist = _testid(c["switch"]("periodic disturbances", value=st["disturbances"]), "disturbances")
             _label(dist, "periodic disturbances")
@@ -267,6 +289,9 @@ def _page(sim: LiveSim, ui) -> None:
                 show(n, round(s[key] * scale, 3))
         if dist.value != s["disturbances"]:
             show(dist, s["disturbances"])
+        want = s["path"]["kind"] if s["path"] else "none"   # another tab, the API or a typed reference
+        if pkind.value != want:
+            show(pkind, want)
         if plant.value != s["plant"]:
             show(plant, s["plant"])
         if ctl.value != s["controller"]:
@@ -335,6 +360,12 @@ def _metrics_text(m: dict) -> str:
             ts_ = "-" if a["settling_time_s"] is None else f"{a['settling_time_s']:.2f} s"
             lines.append(f"   rise {a['rise_time_s']:.2f} s, settling {ts_}")
             lines.append(f"   overshoot {a['overshoot_pct']:.1f} %")
+    if "path" in m:
+        pm = m["path"]
+        head = (f"following the path: lap {pm['laps']:.1f}" if "rms_mm" not in pm else
+                f"following the path\n  RMS {pm['rms_mm']:.1f} mm, max {pm['max_mm']:.1f} mm\n"
+                f"  lag {pm['lag_s'] * 1e3:.0f} ms")
+        return head + "\n" + "\n".join(lines)
     return "step since the last reference change\n" + "\n".join(lines)
 
 

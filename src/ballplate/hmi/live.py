@@ -35,7 +35,11 @@ STEP_MIN = 1e-3          # m: a reference change smaller than the 1 mm settling 
 PUSH_DURATION = 0.1      # s
 DISTURBANCE_PERIOD = 5.0  # s between periodic pushes
 
-CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant", "controller")
+CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant", "controller",
+                  "path")
+#: the paths the HMI offers: kind -> what its size means (m): a circle's radius, a figure-8's half
+#: width (its half height is half that), a square's side
+PATH_KINDS = {"circle": "radius", "figure8": "size", "square": "side"}
 
 
 @dataclass
@@ -63,6 +67,9 @@ class LiveSim:
         self._designed = self._design.gains            # the cascade's design (None for the LQR)
         self._gains = gains or (self._designed.outer if self._designed else Gains(0.0, 0.0, 0.0))
         self._x_ref, self._y_ref = x_ref, y_ref
+        self._path = None            # a sim.paths.Path the reference follows, from self._path_t0
+        self._path_t0 = 0.0
+        self._path_spec: dict | None = None
         self.disturbances = disturbances
         self.paused = False
         self._plant_name = plant
@@ -124,6 +131,9 @@ class LiveSim:
                     self._disturbance_count += 1
                     self._next_disturbance = self.t + DISTURBANCE_PERIOD
                 fx, fy = self._force()
+                if self._path is not None:
+                    xr, yr, *_ = self._path.sample(np.array([self.t - self._path_t0]))
+                    self._x_ref, self._y_ref = float(xr[0]), float(yr[0])
                 self.u = self.ctrl.step(self.m, self._x_ref, self._y_ref)
                 self.m = self.plant.step(self.u[:2], (fx, fy), STEP)
                 self.t += STEP
@@ -178,10 +188,17 @@ class LiveSim:
         with self._lock:
             if changes.get("reset"):
                 self._build()
+                self._path_t0 = 0.0
+            if "path" in changes:
+                self._path, self._path_spec = changes["path"]
+                self._path_t0 = self.t
+                self._ref_changed_at = self.t
+                self._stepped = (False, False)
             if "plant" in changes and changes["plant"] != self._plant_name:
                 self._plant_name = changes["plant"]
                 self._build()
             if "x_ref" in changes or "y_ref" in changes:
+                self._path = self._path_spec = None   # a reference set by hand ends the path
                 nx, ny = changes.get("x_ref", self._x_ref), changes.get("y_ref", self._y_ref)
                 moved = (abs(nx - self._x_ref) >= STEP_MIN, abs(ny - self._y_ref) >= STEP_MIN)
                 self._x_ref, self._y_ref = nx, ny
@@ -251,7 +268,30 @@ class LiveSim:
             if body["plant"] not in LIVE_PLANTS:
                 raise InputError(f"plant: must be one of {', '.join(LIVE_PLANTS)}")
             out["plant"] = body["plant"]
+        if "path" in body:
+            out["path"] = self._validate_path(body["path"], half)
+            if "x_ref" in out or "y_ref" in out:
+                raise InputError("path: give a path or x_ref/y_ref, not both")
         return out
+
+    @staticmethod
+    def _validate_path(spec, half: float):
+        """(Path or None, the spec as the state shows it) from {kind, size, period} (m, s); kind
+        "none" stops following."""
+        from ..sim.paths import path_from_dict
+        if not isinstance(spec, dict) or not set(spec) <= {"kind", "size", "period"} or "kind" not in spec:
+            raise InputError(f"path: expected {{kind, size, period}} with kind one of none, {', '.join(PATH_KINDS)}")
+        kind = spec["kind"]
+        if kind == "none":
+            return None, None
+        if kind not in PATH_KINDS:
+            raise InputError(f"path.kind: must be one of none, {', '.join(PATH_KINDS)}")
+        size = _number("path.size", spec.get("size", 0.05), 0.005, 2 * half, "m")
+        period = _number("path.period", spec.get("period", 6.0), 1.0, 60.0, "s")
+        table = {"path": kind, "period": period}
+        table[PATH_KINDS[kind]] = [size, size / 2] if kind == "figure8" else size
+        path = path_from_dict(table, "path", half)
+        return path, {"kind": kind, "size": size, "period": period}
 
     # --- reading ----------------------------------------------------------------------------------
     def state(self) -> dict:
@@ -264,6 +304,7 @@ class LiveSim:
                     "kp": float(g.kp), "ki": float(g.ki), "kd": float(g.kd), "controller": self._controller_name,
                     "disturbances": self.disturbances, "plant": self._plant_name, "ball_on_plate": self.on_plate,
                     "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes),
+                    "path": dict(self._path_spec) if self._path_spec else None,
                     "gap": max(0.0, float(self.plant.gap()))}
 
     def scope(self, since: float | None = None) -> np.ndarray:
@@ -284,8 +325,18 @@ class LiveSim:
         with self._lock:
             h = np.array(self.history, dtype=float).reshape(-1, 11)
             t0, start, stepped = self._ref_changed_at, self._ref_start, self._stepped
+            path, p0 = self._path, self._path_t0
         sel = h[:, 0] >= t0
         out = {}
+        if path is not None:   # following a path: how well, over the last lap of the history
+            from ..sim.tracking import tracking
+            tt = h[sel, 0] - p0
+            laps = (tt[-1] - tt[0]) / path.period if len(tt) else 0.0
+            if laps >= 1.0:
+                tr = tracking(tt, h[sel, 1], h[sel, 2], path)
+                out["path"] = {"rms_mm": tr["rms_mm"], "max_mm": tr["max_mm"], "lag_s": tr["lag_s"]}
+            else:
+                out["path"] = {"laps": laps}
         for i, axis in ((1, "x"), (2, "y")):
             ref = h[-1, i + 2] if len(h) else 0.0
             s0 = start[i - 1]
