@@ -656,7 +656,10 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
         emit = """([tid, v]) => {
             const el = document.querySelector(`[data-testid="${tid}"]`);
             getElement(el.id.replace(/^[^0-9]+/, "")).$emit("update:modelValue", v); }"""
-        for tid in ("kp", "x-ref", "kp-value", "plant", "controller", "disturbances", "scope-span", "scope-freeze"):
+        # (not the knobs here: the browser's q-knob turns junk into a legal value of its own, 0 or its
+        # end, before it is sent; they are below, with the values that must stay within the limits)
+        for tid in ("kp-value", "x-ref-value", "plant", "controller", "disturbances", "scope-span", "scope-freeze",
+                    "path"):
             for bad in ("abc", [1, 2], {"a": 1}, None, "NaN"):
                 page.evaluate(emit, [tid, bad])
         time.sleep(1.5)
@@ -666,7 +669,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
         # values a browser's component turns into legal ones itself (a knob clamps 1e300 to its end):
         # whatever arrives is inside the limits
         for tid in ("kp", "x-ref", "kp-value"):
-            for odd in (1e300, -1e300, "1e999", True, -5):
+            for odd in ("abc", [1, 2], {"a": 1}, None, "NaN", 1e300, -1e300, "1e999", True, -5):
                 page.evaluate(emit, [tid, odd])
         time.sleep(1.5)
         s = httpx.get(url + "/api/state").json()
