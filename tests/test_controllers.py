@@ -84,7 +84,7 @@ def test_compiled_lqr_step_matches_its_equations():
     refs = np.where(np.arange(200) < 50, 0.0, 0.02)
     cs = law.new_state()
     law.controller_reset(cs, meas[0, 0], 0.0, meas[0, 1], 0.0)
-    got = [law.controller_step(cs, rec, pos, 0.0, th, 0.0, r, 0.0)[0] for (pos, th), r in zip(meas, refs)]
+    got = [law.controller_step(cs, rec, pos, 0.0, th, 0.0, r, 0.0, law.NO_FEEDFORWARD)[0] for (pos, th), r in zip(meas, refs)]
     want = _lqr_reference(rec, 0, meas, refs)
     assert np.max(np.abs(np.array(got) - want)) < 1e-9 * max(1.0, np.max(np.abs(want)))
 
@@ -186,7 +186,7 @@ def test_identify_writes_a_snippet_design_uses(tmp_path, capsys):
     (["tune", "--seed", "-1"], "--seed"),
 ])
 def test_bad_controller_inputs_are_one_line(argv, words, capsys):
-    with pytest.raises(SystemExit) if "fuzzy" in argv or argv[-1] == "lqr" else _nothing():
+    with pytest.raises(SystemExit) if argv[-1] == "lqr" else _nothing():
         assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert words in err and len(err.splitlines()) == 1 and "Traceback" not in err
@@ -244,7 +244,7 @@ def test_pid_limits_the_rate_of_its_motor_angle_reference():
     cs = law.new_state()
     law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
     ts = rec["sample_time"]
-    refs = [law.controller_step(cs, rec, x, 0.0, 0.0, 0.0, 0.05, 0.0)[2] for x in [0.0] * 5 + [-0.04] * 50]
+    refs = [law.controller_step(cs, rec, x, 0.0, 0.0, 0.0, 0.05, 0.0, law.NO_FEEDFORWARD)[2] for x in [0.0] * 5 + [-0.04] * 50]
     steps = np.abs(np.diff([0.0] + refs))
     assert steps.max() <= PID_OUTER_RATE_LIMIT * ts * (1 + 1e-12)
     assert steps.max() >= 0.99 * PID_OUTER_RATE_LIMIT * ts     # the kick hits the limit
@@ -252,7 +252,7 @@ def test_pid_limits_the_rate_of_its_motor_angle_reference():
     prec = design_controller("paper", P).records(load_scenario("test1").controller, P)[0]
     cs = law.new_state()
     law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
-    prefs = [law.controller_step(cs, prec, x, 0.0, 0.0, 0.0, 0.05, 0.0)[2] for x in [0.0] * 5 + [-0.04] * 50]
+    prefs = [law.controller_step(cs, prec, x, 0.0, 0.0, 0.0, 0.05, 0.0, law.NO_FEEDFORWARD)[2] for x in [0.0] * 5 + [-0.04] * 50]
     assert np.abs(np.diff([0.0] + prefs)).max() > 10 * PID_OUTER_RATE_LIMIT * ts
 
 

@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ballplate import default_params
 from ballplate.errors import InputError
 from ballplate.params import limits
 from ballplate.sim import loop
@@ -34,7 +35,8 @@ def _derivatives_agree(path: Path, t0=0.3, t1=7.7, n=2001, h=1e-5, tol=1e-6):
 
 
 def test_a_circle_goes_round_at_its_speed_and_its_acceleration_points_inwards():
-    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "centre": [0.01, -0.02]}, "r", REACH)
+    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "centre": [0.01, -0.02], "ramp": 0.0},
+                       "r", REACH)
     _derivatives_agree(c)
     t = np.linspace(0, 8, 801)
     x, y, vx, vy, ax, ay = c.sample(t)
@@ -43,17 +45,17 @@ def test_a_circle_goes_round_at_its_speed_and_its_acceleration_points_inwards():
     assert np.allclose(np.hypot(vx, vy), v) and np.allclose(np.hypot(ax, ay), v**2 / 0.05)
     assert np.allclose(ax * (x - 0.01) + ay * (y + 0.02), -v**2)           # towards the centre
     assert (x[0], y[0]) == pytest.approx((0.06, -0.02))
-    cw = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "direction": "cw"}, "r", REACH)
+    cw = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "direction": "cw", "ramp": 0}, "r", REACH)
     assert cw.sample(np.array([1.0]))[1][0] == pytest.approx(-0.05)       # a quarter lap: down, not up
 
 
 def test_figure8_and_square_are_what_they_say():
-    f = path_from_dict({"path": "figure8", "size": [0.06, 0.03], "period": 6.0}, "r", REACH)
+    f = path_from_dict({"path": "figure8", "size": [0.06, 0.03], "period": 6.0, "ramp": 0}, "r", REACH)
     _derivatives_agree(f)
     x, y, *_ = f.sample(np.linspace(0, 6, 6001))
     assert x.max() == pytest.approx(0.06, abs=1e-6) and y.min() == pytest.approx(-0.03, abs=1e-6)
     assert (x[0], y[0]) == (0.0, 0.0)
-    s = path_from_dict({"path": "square", "side": 0.1, "corner": 0.01, "period": 8.0}, "r", REACH)
+    s = path_from_dict({"path": "square", "side": 0.1, "corner": 0.01, "period": 8.0, "ramp": 0}, "r", REACH)
     _derivatives_agree(s, tol=1e-5)
     t = np.linspace(0, 8, 8001)
     x, y, vx, vy, ax, ay = s.sample(t)
@@ -64,6 +66,22 @@ def test_figure8_and_square_are_what_they_say():
     a = np.hypot(ax, ay)
     assert set(np.round(a[a > 0] / ((lap / 8) ** 2 / 0.01), 9)) == {1.0}
     assert np.hypot(x[-1] - x[0], y[-1] - y[0]) < 1e-4                       # a lap closes
+
+
+def test_a_path_grows_from_its_centre_without_a_jump():
+    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "centre": [0.01, 0.0]}, "r", REACH)
+    assert c.ramp == 4.0                                   # one lap by default
+    _derivatives_agree(c, t0=0.0 + 1e-4, t1=6.0)           # its derivatives are its own, ramp and all
+    x, y, vx, vy, ax, ay = c.sample(np.array([0.0, 4.0, 5.0]))
+    assert (x[0], y[0], vx[0], vy[0], ax[0], ay[0]) == pytest.approx((0.01, 0.0, 0.0, 0.0, 0.0, 0.0))   # at rest, centre
+    full = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "centre": [0.01, 0.0], "ramp": 0},
+                          "r", REACH)
+    assert np.allclose(np.array(c.sample(np.array([4.0, 5.0, 7.3]))), np.array(full.sample(np.array([4.0, 5.0, 7.3]))))
+    # no jump in velocity or acceleration anywhere on the way out (a C² start)
+    t = np.arange(0, 5, 1e-4)
+    _, _, vx, vy, ax, ay = c.sample(t)
+    for v in (vx, vy, ax, ay):
+        assert np.max(np.abs(np.diff(v))) < 2e-3
 
 
 def test_waypoints_are_a_c2_spline_through_the_points_at_the_speed():
@@ -142,7 +160,7 @@ def _result_following(path, lag, scale=1.0, t_end=12.0):
 
 
 def test_tracking_figures_against_a_run_whose_error_is_known():
-    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0}, "r", REACH)
+    c = path_from_dict({"path": "circle", "radius": 0.05, "period": 4.0, "ramp": 0}, "r", REACH)
     lag = 0.12
     m = run_metrics(_result_following(c, lag))
     tr = m["tracking"]
@@ -163,6 +181,7 @@ def test_tracking_figures_against_a_run_whose_error_is_known():
 
 def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
     sc = load_scenario("circle")
+    sc = replace(sc, controller=replace(sc.controller, feedforward=False))
     res = simulate(replace(sc, duration=12.0), controller="pid")
     x_ref = res.col("x_ref")
     want, *_ = sc.path.sample(res.t)
@@ -177,3 +196,46 @@ def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
     assert rc == 0, err
     d = json.loads(out)
     assert set(d["tracking"]) >= {"rms_mm", "max_mm", "lag_s", "window_s"} and d["path"].startswith("circle of radius 50")
+
+
+@pytest.mark.parametrize("name", ["circle", "figure8"])
+def test_feedforward_from_the_plants_inverse_tracks_on_the_mechanism(name):
+    # the issue's mark: on the multibody plant (MuJoCo, not the model the feedforward inverts), with
+    # the datasheet's motor friction, error RMS over the last two laps at most 1 mm, and at least 3
+    # times less than without the feedforward
+    sc = load_scenario(name)
+    assert sc.controller.feedforward and default_params().motor.friction_torque > 0
+    off = replace(sc, controller=replace(sc.controller, feedforward=False))
+    for c in ("pid", "lqr"):
+        on_ = simulate(sc, plant="multibody", controller=c).metrics()
+        off_ = simulate(off, plant="multibody", controller=c).metrics()
+        assert on_["stability"] == "tracking" and on_["tracking"]["laps"] == pytest.approx(2.0)
+        assert on_["tracking"]["rms_mm"] <= 1.0, (c, on_["tracking"])
+        assert 3 * on_["tracking"]["rms_mm"] <= off_["tracking"]["rms_mm"], (c, on_["tracking"], off_["tracking"])
+
+
+def test_the_feedforward_is_the_models_own_motion():
+    # along a circle the state and voltage the feedforward takes satisfy the linear model's equations
+    # (ż = A z + B V, row by row, derivatives by central differences): the θ̈ and i̇ rows exactly, the
+    # ball's row to within the quasi-static θ's neglect of the zero dynamics (a pair at ±24 rad/s, far
+    # above the path's 1.3 rad/s)
+    from ballplate.plants.linearise import axis_model
+    from ballplate.sim.feedforward import motion
+    c = path_from_dict({"path": "circle", "radius": 0.04, "period": 5.0}, "r", REACH)
+    ts = 1e-3
+    t = np.arange(0, 10, ts)
+    x, _, vx, _, ax, _ = c.sample(t)
+    mod = axis_model(default_params(), axis="x")
+    A, B = np.asarray(mod.A), np.asarray(mod.B)[:, 0]
+    z = motion(A, B, x, vx, ax, ts)
+    Z = np.column_stack([z["x"], z["v"], z["theta"], z["omega"], z["current"]])
+    dZ = np.gradient(Z, ts, axis=0)
+    res = dZ - Z @ A.T - np.outer(z["volt"], B)
+    inner = slice(10, -10)    # central differences: not at the table's ends
+    # (the 99th percentile: where the ramp ends the path's jerk steps, and θ̈ spikes for a sample)
+    assert np.percentile(np.abs(res[inner, 1]), 99) < 0.01 * np.max(np.abs(ax))
+    for row in (3, 4):
+        assert np.max(np.abs(res[inner, row])) < 1e-6 * np.max(np.abs(dZ[inner, row])), row
+    # the motor angle is the tilt the ball needs: ẍ = -b θ with b = 5 g d / (7 L) (eq. 21)
+    from ballplate.models.ball import ball_plant_gain
+    assert np.allclose(z["theta"][inner], -ax[inner] / ball_plant_gain(default_params()), rtol=0.01, atol=1e-5)

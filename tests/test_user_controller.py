@@ -40,7 +40,8 @@ MODULE = textwrap.dedent('''
 
         def step(self, k, m, ref):
             self.refs.append((ref.x, ref.vx, ref.ax))
-            vx, vy, _, _ = law.controller_step(self.cs, self.c, m.x, m.y, m.theta_x, m.theta_y, ref.x, ref.y)
+            vx, vy, _, _ = law.controller_step(self.cs, self.c, m.x, m.y, m.theta_x, m.theta_y, ref.x, ref.y,
+                                                law.NO_FEEDFORWARD)
             return self.scale * vx, self.scale * vy
 
     class NoStep:
@@ -94,7 +95,7 @@ def test_the_sensors_and_the_driver_stand_between_the_plant_and_a_users_class(us
 
 def test_a_path_reaches_a_users_step_with_its_velocity_and_acceleration(user_module):
     _, mine = user_module
-    sc = replace(load_scenario("circle"), duration=1.0)
+    sc = replace(load_scenario("circle"), duration=5.0)
     ctrl = mine.Wrapped("pid")
     simulate(sc, controller=ctrl)
     x, vx, ax = np.array(ctrl.refs).T

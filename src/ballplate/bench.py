@@ -57,7 +57,7 @@ def python_control_run(sc, p: Params, duration: float):
     def update(t, x, u, params):
         s, cs = x[:pc.NS].copy(), x[pc.NS:].reshape(law.STATE_SHAPE).copy()
         xm, ym = pc.measure(pc.NONLINEAR, s, rec)
-        vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[4], s[7], u[0], u[1])
+        vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[4], s[7], u[0], u[1], law.NO_FEEDFORWARD)
         pc.plant_step(pc.NONLINEAR, s, vx, vy, u[2], u[3], ts, n_sub, rec)
         return np.concatenate([s, cs.ravel()])
 
@@ -302,7 +302,8 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     rec = np.zeros((n + 1, len(loop.COLUMNS)))
 
     def fused():
-        loop.run_compiled(pc.NONLINEAR, np.zeros(pc.NS), prec, c, ref_t, ref_x, ref_y, pushes, n, n_sub, 1, rec)
+        loop.run_compiled(pc.NONLINEAR, np.zeros(pc.NS), prec, c, ref_t, ref_x, ref_y, np.zeros((len(ref_t), 7)),
+                          pushes, n, n_sub, 1, rec)
 
     fused()
     t_fused = _best(fused, 7)

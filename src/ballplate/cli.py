@@ -208,6 +208,8 @@ def _simulation_options(args, sc):
         kw["filter_n"] = args.filter_n
     if getattr(args, "outer_filter_n", None) is not None:
         kw["outer_filter_n"] = args.outer_filter_n
+    if getattr(args, "no_feedforward", False):
+        kw["feedforward"] = False
     try:
         return replace(sc.controller, **kw) if kw else sc.controller
     except InputError as exc:
@@ -354,6 +356,8 @@ def _register_sim(sub) -> None:
                     help="inner loops' derivative filter, rad/s (default: none, the ideal derivative)")
     sp.add_argument("--outer-filter-n", type=_float("--outer-filter-n"), metavar="N",
                     help="outer loops' derivative filter, rad/s (default: none)")
+    sp.add_argument("--no-feedforward", action="store_true",
+                    help="on a path, leave out the feedforward from the plant's inverse (default: on)")
     from .sim.controllers import CONTROLLER_NAMES
     sp.add_argument("--controller", metavar="NAME|MODULE:CLASS",
                     help=f"a named controller ({', '.join(CONTROLLER_NAMES)}: `ballplate controllers`; default: the "

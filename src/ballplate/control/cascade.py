@@ -37,12 +37,15 @@ class ControllerOptions:
     outer_filter_n : derivative filter N of the outer (ball) loops, rad/s (None: ideal).
     sample_time : controller period, s (the plant is integrated between samples, inputs held).
     saturate : clip the voltage to ±supply and θ_ref to ±max motor angle, with anti-windup.
+    feedforward : on a path, add what the plant's inverse says the path needs (``sim.feedforward``);
+        a step reference has none.
     """
     derivative: str = "measurement"
     filter_n: float | None = None
     outer_filter_n: float | None = None
     sample_time: float = 1e-3
     saturate: bool = True
+    feedforward: bool = True
 
     def __post_init__(self):
         if self.derivative not in DERIVATIVES:
@@ -51,8 +54,9 @@ class ControllerOptions:
             if getattr(self, name) is not None:
                 check_number(name, getattr(self, name), unit="rad/s")
         check_number("sample_time", self.sample_time, unit="s", minimum=MIN_SAMPLE_TIME, maximum=0.05)
-        if not isinstance(self.saturate, bool):
-            raise InputError(f"saturate: expected true or false, got {self.saturate!r}")
+        for name in ("saturate", "feedforward"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name}: expected true or false, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -119,9 +123,11 @@ class RecordController:
     def reset(self, m) -> None:
         law.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
 
-    def step(self, m, x_ref: float, y_ref: float) -> np.ndarray:
-        """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m)."""
-        return np.array(law.controller_step(self.cs, self.rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref))
+    def step(self, m, x_ref: float, y_ref: float, ff: np.ndarray | None = None) -> np.ndarray:
+        """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m); ``ff`` a feedforward
+        row (``sim.feedforward``; None: none)."""
+        return np.array(law.controller_step(self.cs, self.rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref,
+                                            law.NO_FEEDFORWARD if ff is None else ff))
 
 
 class CascadeController(RecordController):

@@ -24,6 +24,10 @@ assert lqr.ZINT < pid.LAST_OUTPUT   # the two laws' memories do not overlap
 assert hardware.META == 4 and hardware.MAX_LATENCY + 1 <= STATE_SHAPE[1]   # the sensor's rows follow
 
 
+#: a feedforward row that adds nothing (a reference without a path, or feedforward off)
+NO_FEEDFORWARD = np.zeros(pid.FF_WIDTH)
+
+
 def new_state() -> np.ndarray:
     """The controller's memory (see the module docstring)."""
     return np.zeros(STATE_SHAPE)
@@ -38,8 +42,9 @@ def controller_reset(cs, x, y, thx, thy):
 
 
 @nb.njit(cache=True, inline="always")
-def controller_step(cs, c, x, y, thx, thy, xr, yr):
-    """One sample: (V_x, V_y, θref_x, θref_y) from the measurement and the references (SI)."""
+def controller_step(cs, c, x, y, thx, thy, xr, yr, ff):
+    """One sample: (V_x, V_y, θref_x, θref_y) from the measurement and the references (SI); ``ff`` a
+    feedforward row (``control.pid.FF_WIDTH``; :data:`NO_FEEDFORWARD`: none)."""
     if c.law == LQR:
-        return lqr.lqr_step(cs, c, x, y, thx, thy, xr, yr)
-    return pid.cascade_step(cs, c, x, y, thx, thy, xr, yr)
+        return lqr.lqr_step(cs, c, x, y, thx, thy, xr, yr, ff)
+    return pid.cascade_step(cs, c, x, y, thx, thy, xr, yr, ff)

@@ -43,8 +43,9 @@ def lqr_reset(cs, x, y, thx, thy):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _axis(cs, c, a, pos, th, r):
-    """One axis: correct the estimate with (pos, θ), the voltage from it, then predict. Returns V."""
+def _axis(cs, c, a, pos, th, r, fv):
+    """One axis: correct the estimate with (pos, θ), the voltage from it (plus the feedforward ``fv``,
+    V: ``sim.feedforward``), then predict. Returns V."""
     e0 = pos
     e1 = th
     for i in range(NE):
@@ -57,6 +58,7 @@ def _axis(cs, c, a, pos, th, r):
     u = c.lqr_uss[a] * r - c.lqr_k[a, NX] * z - c.lqr_kd[a] * xh[NX]
     for i in range(NX):
         u -= c.lqr_k[a, i] * (xh[i] - c.outer_setpoint_weight * c.lqr_xss[a, i] * r)
+    u += fv
     err = pos - r
     z_next = z + c.sample_time * err
     vmax = c.max_voltage
@@ -80,8 +82,9 @@ def _axis(cs, c, a, pos, th, r):
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def lqr_step(cs, c, x, y, thx, thy, xr, yr):
-    """One sample of both axes: returns (V_x, V_y, 0, 0) (an LQR has no motor-angle reference)."""
-    vx = _axis(cs, c, 0, x, thx, xr)
-    vy = _axis(cs, c, 1, y, thy, yr)
+def lqr_step(cs, c, x, y, thx, thy, xr, yr, ff):
+    """One sample of both axes: returns (V_x, V_y, 0, 0) (an LQR has no motor-angle reference); ``ff``
+    a feedforward row (``control.pid.FF_WIDTH``: the LQR reads its voltages)."""
+    vx = _axis(cs, c, 0, x, thx, xr, ff[5])
+    vy = _axis(cs, c, 1, y, thy, yr, ff[6])
     return vx, vy, 0.0, 0.0

@@ -31,14 +31,19 @@ CONTROLLER_FIELDS = (
     ("outer_rate_limit", "rad/s", "limit of θ_ref's rate of change (0: none)"),
 )
 OUTER_X, INNER_X, OUTER_Y, INNER_Y = range(4)
+#: a feedforward row (``sim.feedforward``): on (1 or 0), the reference's velocity x, y (m/s), the motor
+#: angle the path needs x, y (rad), and the voltage that drives the motor along it x, y (V)
+FF_ON, FF_VX, FF_VY, FF_THX, FF_THY, FF_VOLTX, FF_VOLTY = range(7)
+FF_WIDTH = 7
 INTEGRAL, PREVIOUS, FILTERED = range(3)
 LAST_OUTPUT = 10   # column of an outer row: its last (rate-limited) output; past the LQR's columns 3-9
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def pid_update(cs, k, kp, ki, kd, e, ep, meas, dmeas, n_filt, ts, lo, hi, saturate):
+def pid_update(cs, k, kp, ki, kd, e, ep, meas, dmeas, n_filt, ts, lo, hi, saturate, extra=0.0):
     """One sample of PID ``k`` on error ``e`` (``ep``: the error the P term sees, e unless a set-point
-    weight applies); returns the (limited) output.
+    weight applies; ``extra``: a term added to the output before it is limited, a feedforward);
+    returns the (limited) output.
 
     Derivative (ideal unless ``n_filt`` > 0): on the error, or on the measurement (``dmeas``), by a
     backward difference over the sample time; with a filter it is K_D·N·s/(s + N), backward Euler.
@@ -54,7 +59,7 @@ def pid_update(cs, k, kp, ki, kd, e, ep, meas, dmeas, n_filt, ts, lo, hi, satura
     else:
         dterm = kd * raw
     integ = cs[k, INTEGRAL] + ki * e * ts
-    u = kp * ep + integ + dterm
+    u = kp * ep + integ + dterm + extra
     if saturate:
         if u > hi:
             if e > 0.0:
@@ -91,7 +96,7 @@ def _slew(cs, k, u, du):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def cascade_step(cs, c, x, y, thx, thy, xr, yr):
+def cascade_step(cs, c, x, y, thx, thy, xr, yr, ff):
     """One sample of both axes' cascade (Fig. 19): returns (V_x, V_y, θref_x, θref_y).
 
     Outer: θ_ref = -PID(x_ref - x) (the minus because X/θ = -b/s², eq. 6); inner: V = PID(θ_ref - θ).
@@ -101,22 +106,42 @@ def cascade_step(cs, c, x, y, thx, thy, xr, yr):
     designed poles alone (the disturbance response is the same for every w). With
     ``outer_rate_limit`` > 0 the outer output moves at most that fast (rad/s): a push's velocity kick
     then cannot turn into a θ_ref step that whips the plate off the ball.
+
+    Feedforward (a row ``ff``, :data:`FF_WIDTH`; zeros: none): the outer PID's output gains what its P
+    and D would see of a moving reference, K_P (1 - w) x_ref + K_D v_ref (D on the measurement), so
+    that the error's dynamics no longer depend on the reference; θ_ref gains the motor angle the path
+    needs and V the voltage that drives the motor along it (``sim.feedforward``).
     """
     dmeas = c.derivative_on_measurement > 0.5
     sat = c.saturate > 0.5
     ts, thmax, vmax, w = c.sample_time, c.max_motor_angle, c.max_voltage, c.outer_setpoint_weight
-    ux = pid_update(cs, OUTER_X, c.outer_kp, c.outer_ki, c.outer_kd, xr - x, w * xr - x, x, dmeas,
-                    c.outer_filter_n, ts, -thmax, thmax, sat)
+    on = ff[FF_ON]
+    kdff = c.outer_kd if dmeas else 0.0   # D on the error sees the reference's velocity already
+    # the reference's share is in the PID before its limit and its rate limit: they must see the P and
+    # D terms whole (with w = 0 the feedback part alone is large and cancelled by it: limited alone, it
+    # winds the loop up and throws the ball off)
+    wx = w + on * (1.0 - w)
+    ux = pid_update(cs, OUTER_X, c.outer_kp, c.outer_ki, c.outer_kd, xr - x, wx * xr - x, x, dmeas,
+                    c.outer_filter_n, ts, -thmax, thmax, sat, on * kdff * ff[FF_VX])
     if c.outer_rate_limit > 0.0:
         ux = _slew(cs, OUTER_X, ux, c.outer_rate_limit * ts)
-    ex = -ux - thx
+    rx = -ux + ff[FF_THX]
+    if sat:
+        rx = min(max(rx, -thmax), thmax)
+    ex = rx - thx
     vx = pid_update(cs, INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, ex, ex, thx, dmeas, c.inner_filter_n,
-                    ts, -vmax, vmax, sat)
-    uy = pid_update(cs, OUTER_Y, c.outer_kp, c.outer_ki, c.outer_kd, yr - y, w * yr - y, y, dmeas,
-                    c.outer_filter_n, ts, -thmax, thmax, sat)
+                    ts, -vmax, vmax, sat) + ff[FF_VOLTX]
+    uy = pid_update(cs, OUTER_Y, c.outer_kp, c.outer_ki, c.outer_kd, yr - y, wx * yr - y, y, dmeas,
+                    c.outer_filter_n, ts, -thmax, thmax, sat, on * kdff * ff[FF_VY])
     if c.outer_rate_limit > 0.0:
         uy = _slew(cs, OUTER_Y, uy, c.outer_rate_limit * ts)
-    ey = -uy - thy
+    ry = -uy + ff[FF_THY]
+    if sat:
+        ry = min(max(ry, -thmax), thmax)
+    ey = ry - thy
     vy = pid_update(cs, INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, ey, ey, thy, dmeas, c.inner_filter_n,
-                    ts, -vmax, vmax, sat)
-    return vx, vy, -ux, -uy
+                    ts, -vmax, vmax, sat) + ff[FF_VOLTY]
+    if sat:
+        vx = min(max(vx, -vmax), vmax)
+        vy = min(max(vy, -vmax), vmax)
+    return vx, vy, rx, ry

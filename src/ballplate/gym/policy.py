@@ -99,7 +99,7 @@ class CascadePolicy:
     def __call__(self, obs) -> np.ndarray:
         o = np.asarray(obs, dtype=float)
         vx, vy, rx, ry = law.controller_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
-                                          o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]])
+                                          o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]], law.NO_FEEDFORWARD)
         return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
 
 

@@ -39,10 +39,16 @@ RIPPLE_WINDOW = 2.0  # s: the ripple columns' window, as sim.runner's ball rippl
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def reference_at(t, ref_t, ref_x, ref_y):
-    """Piecewise-constant reference: the last entry with ref_t <= t (0 before the first), by
+def ref_index(t, ref_t):
+    """The reference table's row at time t: the last with ref_t <= t (-1 before the first), by
     bisection (``ref_t`` increasing): a path's table has a row per controller sample."""
-    i = np.searchsorted(ref_t, t + 1e-12, side="right") - 1
+    return np.searchsorted(ref_t, t + 1e-12, side="right") - 1
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def reference_at(t, ref_t, ref_x, ref_y):
+    """Piecewise-constant reference: the last entry with ref_t <= t (0 before the first)."""
+    i = ref_index(t, ref_t)
     if i < 0:
         return 0.0, 0.0
     return ref_x[i], ref_y[i]
@@ -60,25 +66,28 @@ def push_at(t, pushes):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes):
-    """Sample ``k``: the references and the push at t = k·T_s, then the controller on what the sensors
+def sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, ref_ff, pushes):
+    """Sample ``k``: the references (with their feedforward row of ``ref_ff``, one per row of
+    ``ref_t``: ``sim.feedforward``) and the push at t = k·T_s, then the controller on what the sensors
     report of the measurement (``control.hardware.sense``), through the driver (``hardware.drive``).
 
     Returns (t, x_ref, y_ref, f_x, f_y, V_x, V_y): the voltages the driver applies.
     """
     t = k * c.sample_time
-    xr, yr = reference_at(t, ref_t, ref_x, ref_y)
+    i = ref_index(t, ref_t)
+    xr, yr = (ref_x[i], ref_y[i]) if i >= 0 else (0.0, 0.0)
     fx, fy = push_at(t, pushes)
-    vx, vy = control(k, cs, c, xm, ym, thx, thy, xr, yr)
+    vx, vy = control(k, cs, c, xm, ym, thx, thy, xr, yr, ref_ff[max(i, 0)])
     return t, xr, yr, fx, fy, vx, vy
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def control(k, cs, c, xm, ym, thx, thy, xr, yr):
+def control(k, cs, c, xm, ym, thx, thy, xr, yr, ff):
     """``sample``'s controller part, for callers that know the references already (the lockstep
-    batch, whose runs share them): sensors, law, driver. Returns the voltages (V)."""
+    batch, whose runs share them): sensors, law (``ff``: its feedforward row), driver. Returns the
+    voltages (V)."""
     xs, ys, ths_x, ths_y = hardware.sense(k, c, cs, xm, ym, thx, thy)
-    vx, vy, _, _ = law.controller_step(cs, c, xs, ys, ths_x, ths_y, xr, yr)
+    vx, vy, _, _ = law.controller_step(cs, c, xs, ys, ths_x, ths_y, xr, yr, ff)
     return hardware.drive(c, vx, vy)
 
 
@@ -102,7 +111,7 @@ def _record(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn, g
 
 
 @nb.njit(cache=True, fastmath=FAST)
-def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, record_every, rec):
+def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, record_every, rec):
     """The cascade against a compiled plant for ``n_steps`` samples, filling ``rec`` (see COLUMNS).
 
     ``s`` is overwritten with the final state. Returns (rows written, index of the sample where the
@@ -114,7 +123,7 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, rec
     row = 0
     for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
-        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, pushes)
+        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
         recording = k % record_every == 0 and row < rec.shape[0]
         if recording:
             al, be = pc.platform_angles(kind, s, p)
@@ -221,7 +230,7 @@ def _acc_finish(acc, out, ts, n_steps, t_window, w_start):
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
-def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, t_window,
+def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window,
               summary):
     """Many closed loops in parallel (one per row of ``p_batch``/``c_batch``), keeping a summary; one
     run at a time (any plant; the nonlinear batch goes through :func:`run_batch_lanes`).
@@ -249,7 +258,7 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
         for k in range(n_steps + 1):
             xm, ym = pc.measure(kind, s, p)
-            t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, pushes)
+            t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
             _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
                         w_start, w_end)
             if not pc.on_plate(s, p):
@@ -261,7 +270,7 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
-def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, n_sub, band, t_window,
+def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window,
                     summary, traj):
     """:func:`run_batch` for the nonlinear plant, ``plants.lanes.LANES`` runs in lockstep per block (the
     plant as SIMD code; the controllers, sensors and summaries per run as before). Same summary.
@@ -298,7 +307,9 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
         for k in range(n_steps + 1):
             running = False
             t = k * ts
-            xr, yr = reference_at(t, ref_t, ref_x, ref_y)   # shared by the block's runs
+            i = ref_index(t, ref_t)   # the reference, shared by the block's runs
+            xr, yr = (ref_x[i], ref_y[i]) if i >= 0 else (0.0, 0.0)
+            ff = ref_ff[max(i, 0)]
             fx, fy = push_at(t, pushes)
             for l in range(L):
                 if not alive[l]:
@@ -306,7 +317,7 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, pushes, n_steps, 
                 j = b * L + l
                 xm, ym = X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l]
                 thx, thy = X[4 * L + l], X[7 * L + l]
-                vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr)
+                vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr, ff)
                 _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, X[pc.S_GAP * L + l], t_window, xr_f,
                             yr_f, bx, by, w_start, w_end)
                 if traj.shape[0] > 0:

@@ -15,13 +15,13 @@ from .loop import COLUMNS, _record, sample
 
 @nb.njit(cache=True)
 def _multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos, xmat, ctrl, xfrc,
-                      ref_t, ref_x, ref_y, pushes, rec, io):
+                      ref_t, ref_x, ref_y, ref_ff, pushes, rec, io):
     """Sample k on the MuJoCo plant: measure, ``sample``, record, plate check, then (if ``act``) the
     motor torques and the push for the coming MuJoCo steps. Returns True when the ball has left the
     plate or the state diverged; ``io`` gets the reference and the plate position."""
     xm, ym, px, py = measure_state(mb, idx, xpos, xmat)
     thx, thy = qpos[idx[2]], qpos[idx[3]]
-    t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, pushes)
+    t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, ref_ff, pushes)
     if k % record_every == 0:
         _record(rec, k // record_every, t, xm, ym, xr, yr, thx, thy, qpos[idx[4]], qpos[idx[5]], vx, vy, fx, fy,
                 normal_force_state(mb, idx, qacc, xmat), gap_state(mb, idx, xpos, xmat))
@@ -34,7 +34,7 @@ def _multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qac
     return False
 
 
-def run_multibody(plant, c, ref_t, ref_x, ref_y, pushes, n_steps: int, record_every: int = 1):
+def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, record_every: int = 1):
     """The cascade on ``plants.multibody.MultibodyPlant``; the controller samples every
     ``c.sample_time`` (a whole number of MuJoCo steps), the motors' armature current is integrated at
     every MuJoCo step with the voltage held.
@@ -54,7 +54,7 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, pushes, n_steps: int, record_ev
     capture = plant.capture_fps > 0
     for k in range(n_steps + 1):
         fell = _multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
-                                 xmat, ctrl, xfrc, ref_t, ref_x, ref_y, pushes, rec, io)
+                                 xmat, ctrl, xfrc, ref_t, ref_x, ref_y, ref_ff, pushes, rec, io)
         if capture:
             plant.reference = (io[0], io[1])
             plant._capture()

@@ -8,7 +8,8 @@ A scenario's ``[reference]`` table names one (SI units)::
     radius = 0.05          # m
     period = 4.0           # s, one lap
     direction = "ccw"      # ccw | cw
-    start = 0.0            # s: the reference waits at the path's first point until then
+    start = 0.0            # s: the reference waits at the centre until then
+    ramp = 4.0             # s: the path grows from its centre to its full size over this time
 
 - ``circle``: ``radius``; starts at (centre x + radius, centre y).
 - ``figure8``: ``size = [a, b]``: x = a·sin(ωt), y = b·sin(2ωt) about the centre (it spans ±a, ±b),
@@ -20,6 +21,12 @@ A scenario's ``[reference]`` table names one (SI units)::
   last points are the same) makes it periodic and repeats it.
 - ``csv``: ``file`` with columns t, x, y (s, m; a header line is allowed), a C² cubic spline through
   them; the reference holds the last point after the file's end.
+
+A path starts from its centre, at rest, where a ball at rest waits for it: over ``ramp`` seconds
+(default one lap for circle, figure8 and square, none for waypoints and csv) it grows from the centre to
+its full size, the growth a quintic smooth step (its first two derivatives 0 at both ends), so that
+the reference's velocity and acceleration never jump. Without it a circle would start with a 50 mm
+step and a figure-8 at full speed from rest.
 
 A path is sampled once per run into the reference table the compiled loops read (one row per
 controller sample): :meth:`Path.sample`.
@@ -37,7 +44,7 @@ from ..errors import InputError
 from ..params import _short, check_number, read_text_file
 
 KINDS = ("circle", "figure8", "square", "waypoints", "csv")
-_COMMON = {"path", "centre", "start"}
+_COMMON = {"path", "centre", "start", "ramp"}
 _KEYS = {"circle": {"radius", "period", "direction"}, "figure8": {"size", "period", "direction"},
          "square": {"side", "corner", "period", "direction"}, "waypoints": {"points", "speed", "closed"},
          "csv": {"file"}}
@@ -59,6 +66,7 @@ class Path:
     knots: tuple = ()                    # waypoints / csv: ((t, x, y), ...) the spline passes through
     closed: bool = False
     source: str = ""                     # csv: the file
+    ramp: float = 0.0                    # s: the growth from the centre to the full path (see above)
 
     # --- sampling ----------------------------------------------------------------------------------
     def sample(self, t) -> tuple[np.ndarray, ...]:
@@ -67,7 +75,20 @@ class Path:
         tau = np.maximum(t - self.start, 0.0)
         moving = (t >= self.start).astype(float)    # before the start: the first point, at rest
         x, y, vx, vy, ax, ay = getattr(self, f"_{self.kind}")(tau)
-        return x, y, vx * moving, vy * moving, ax * moving, ay * moving
+        vx, vy, ax, ay = vx * moving, vy * moving, ax * moving, ay * moving
+        if self.ramp <= 0.0:
+            return x, y, vx, vy, ax, ay
+        # grown from the centre: c + f (p - c), f the quintic smooth step over the ramp
+        u = np.clip(tau / self.ramp, 0.0, 1.0)
+        f = u**3 * (10 - 15 * u + 6 * u * u)
+        df = np.where(u < 1.0, 30 * u * u * (1 - u) ** 2 / self.ramp, 0.0) * moving
+        ddf = np.where(u < 1.0, 60 * u * (1 - u) * (1 - 2 * u) / self.ramp**2, 0.0) * moving
+        out = []
+        for p, v, a, c in ((x, vx, ax, self.centre[0]), (y, vy, ay, self.centre[1])):
+            d = p - c
+            out.append((c + f * d, df * d + f * v, ddf * d + 2 * df * v + f * a))
+        (x, vx, ax), (y, vy, ay) = out
+        return x, y, vx, vy, ax, ay
 
     def _circle(self, tau):
         w = 2 * math.pi / self.period
@@ -196,7 +217,11 @@ def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None 
             raise InputError(f"{where}.{_short(k)}: unknown key for a {kind} path; allowed: {', '.join(sorted(allowed))}")
     centre = _vec2(f"{where}.centre", d.get("centre", [0.0, 0.0]), minimum=-reach, maximum=reach)
     start = check_number(f"{where}.start", d.get("start", 0.0), positive=False, minimum=0.0, maximum=3600.0, unit="s")
+    periodic = kind in ("circle", "figure8", "square")
     kw: dict = {"kind": kind, "centre": centre, "start": start}
+    if "ramp" in d or not periodic:
+        kw["ramp"] = check_number(f"{where}.ramp", d.get("ramp", 0.0), positive=False, minimum=0.0, maximum=3600.0,
+                                  unit="s")
     if "direction" in _KEYS[kind]:
         direction = d.get("direction", "ccw")
         if direction not in ("ccw", "cw"):
@@ -263,6 +288,8 @@ def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None 
             i = int(np.argmax(np.diff(k[:, 0]) <= 0)) + 2
             raise InputError(f"{where}.file: the times must increase; row {i} does not")
         kw.update(knots=tuple(map(tuple, k)), source=fp.name)
+    if periodic and "ramp" not in d:
+        kw["ramp"] = kw["period"]     # one lap from the centre out
     path = Path(**kw)
     _check_reach(path, where, reach)
     return path

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import CascadeGains, ControllerOptions
-from ..control import hardware, law
+from ..control import hardware, law, pid
 from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
@@ -131,6 +131,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         plant_obj.steps_per_sample(ts)  # refuses a sample time the plant cannot keep
     n_steps = check_budget(sc.duration, ts, record_every)
     ref_t, ref_x, ref_y = sc.ref_arrays(ts)
+    ref_ff = _feedforward(sc, ref_t, ctrl, opts, p)
     pushes = sc.push_array()
     crec = ctrl.records(opts, p)
     m0 = plant_obj.reset(initial_state)
@@ -140,7 +141,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         state = plant_obj.state.copy()
         announce_compile([loop.run_compiled], "the simulation kernels", "20 s")
         rows, fell = loop.run_compiled(plant_obj.kind_code, state, plant_obj.record, crec[0], ref_t, ref_x,
-                                       ref_y, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
+                                       ref_y, ref_ff, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
         if fell < 0:
             return SimResult(sc, pname, data, None, None, cg, opts, ctrl.name, p)
@@ -149,27 +150,35 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         from . import multibody_loop
         from .multibody_loop import run_multibody
         announce_compile([multibody_loop._multibody_sample], "the multibody loop's kernels", "20 s")
-        data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, pushes, n_steps,
+        data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
                                                 record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
-    data, fell_at, fell_pos = closed_loop(sc, plant_obj, RecordControl(crec), m0, ts, n_steps, record_every, progress)
+    data, fell_at, fell_pos = closed_loop(sc, plant_obj, RecordControl(crec, ref_t, ref_ff), m0, ts, n_steps,
+                                          record_every, progress)
     return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
 
 
 class RecordControl:
     """The compiled law on a controller record, through the simulated sensors and driver
-    (``loop.control``): the controller of :func:`closed_loop` in ``simulate``."""
+    (``loop.control``): the controller of :func:`closed_loop` in ``simulate``; with the reference
+    table's feedforward rows (``ref_t``, ``ref_ff``: :func:`_feedforward`) when given."""
 
-    def __init__(self, rec):
+    def __init__(self, rec, ref_t=None, ref_ff=None):
         self.rec = rec
         self.cs = law.new_state()
+        self.ts = float(rec[0]["sample_time"])
+        self.ref_t = ref_t
+        self.ref_ff = ref_ff
 
     def reset(self, x, y, thx, thy) -> None:
         law.controller_reset(self.cs, x, y, thx, thy)
 
     def control(self, k, x, y, thx, thy, xr, yr):
         """(V_x, V_y) at sample k for this measurement and these references."""
-        return loop.control(k, self.cs, self.rec[0], x, y, thx, thy, xr, yr)
+        ff = law.NO_FEEDFORWARD
+        if self.ref_ff is not None:
+            ff = self.ref_ff[max(int(loop.ref_index(k * self.ts, self.ref_t)), 0)]
+        return loop.control(k, self.cs, self.rec[0], x, y, thx, thy, xr, yr, ff)
 
 
 def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, record_every: int = 1,
@@ -206,6 +215,16 @@ def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, reco
         if progress is not None and k % 500 == 0:
             progress(k / n_steps)
     return np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS)), fell_at, fell_pos
+
+
+def _feedforward(sc: Scenario, ref_t: np.ndarray, ctrl: ControllerDesign, opts: ControllerOptions,
+                 p: Params) -> np.ndarray:
+    """The reference table's feedforward rows (``control.pid.FF_WIDTH`` per row of ``ref_t``): a path's
+    (``sim.feedforward``) when ``opts.feedforward``, else none."""
+    if sc.path is None or not opts.feedforward:
+        return np.zeros((len(ref_t), pid.FF_WIDTH))
+    from .feedforward import feedforward_table
+    return feedforward_table(sc.path, ref_t, ctrl, opts, p)
 
 
 def _controller(c, p: Params, opts: ControllerOptions, asked: Gains | None, scenario: Gains | None) -> ControllerDesign:
@@ -454,6 +473,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     dur = duration or scenario.duration
     n_steps = check_budget(dur, opts.sample_time, keep_record=False)
     ref_t, ref_x, ref_y = replace(scenario, duration=dur).ref_arrays(opts.sample_time)
+    ref_ff = _feedforward(scenario, ref_t, ctrl, opts, p)
     summary = np.zeros((n, len(loop.SUMMARY)))
     n_sub = pc.substeps(opts.sample_time)
     sc = replace(scenario, duration=dur)
@@ -466,10 +486,10 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
         for i in range(0, n, chunk):
             j = min(n, i + chunk)
             if kind == pc.NONLINEAR and lockstep:
-                loop.run_batch_lanes(np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, sc.push_array(),
+                loop.run_batch_lanes(np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, ref_ff, sc.push_array(),
                                      n_steps, n_sub, 0.02, t_window, summary[i:j], _NO_TRAJ)
             else:
-                loop.run_batch(kind, np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, sc.push_array(),
+                loop.run_batch(kind, np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, ref_ff, sc.push_array(),
                                n_steps, n_sub, 0.02, t_window, summary[i:j])
             bar.update(j - i)
     return summary

@@ -21,7 +21,7 @@ A scenario file is TOML, SI units::
     ki = 0.0
     kd = 6.5
     [controller]               # any of: name (paper | pid | lqr), derivative, filter_n, outer_filter_n,
-                               # sample_time, saturate
+                               # sample_time, saturate, feedforward (on a path; default true)
     derivative = "measurement"
 
 Built in: ``test1`` ... ``test6`` of §V, and the paths ``circle``, ``figure8``, ``square``
@@ -168,7 +168,7 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
                                      maximum=lim.max_gain) for k in ("kp", "ki", "kd")))
     copts = d.get("controller", {})
     _table_keys(f"{source}.controller", copts, {"name", "derivative", "filter_n", "outer_filter_n", "sample_time",
-                                                "saturate"})
+                                                "saturate", "feedforward"})
     copts = dict(copts)
     cname = check_controller_name(copts.pop("name", "paper"), f"{source}.controller.name")
     try:
