@@ -62,7 +62,8 @@ def test_the_live_reference_follows_a_path_until_a_reference_is_set():
     want = np.column_stack(circle.sample(lap[:, 0] - t0 - 1e-3)[:2])   # the reference of the step before
     assert np.allclose(lap[:, 3:5], want, atol=1e-9)  # the scope's reference columns are the circle's
     m = sim.step_metrics()["path"]
-    assert m["rms_mm"] > 0 and 0 < m["lag_s"] < 1.5 and sim.state()["ball_on_plate"]
+    # with the path's feedforward (as simulate's): the ball stays on it, no lag to speak of
+    assert 0 < m["rms_mm"] < 1.0 and m["lag_s"] < 0.02 and sim.state()["ball_on_plate"], m
     # the figure-8's size is its half width (its half height half that); a bad path changes nothing
     before = sim.state()
     for bad in ({"kind": "spiral"}, {"kind": "circle", "size": 0.5}, {"kind": "square", "period": 0.1},

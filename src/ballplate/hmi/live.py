@@ -70,6 +70,7 @@ class LiveSim:
         self._path = None            # a sim.paths.Path the reference follows, from self._path_t0
         self._path_t0 = 0.0
         self._path_spec: dict | None = None
+        self._ff: np.ndarray | None = None   # the path's feedforward rows (sim.feedforward), a row per step
         self.disturbances = disturbances
         self.paused = False
         self._plant_name = plant
@@ -101,6 +102,22 @@ class LiveSim:
         self._stepped = (abs(self._x_ref) >= STEP_MIN, abs(self._y_ref) >= STEP_MIN)
         self._record()
 
+    def _make_feedforward(self) -> None:
+        """The path's feedforward rows over its ramp and two laps (the ramp, then one lap, is what is
+        read: a lap repeats; the second keeps the differences of the first clear of the table's end)."""
+        self._ff = None
+        if self._path is None:
+            return
+        from ..sim.feedforward import feedforward_table
+        t = np.arange(0.0, self._path.ramp + 2 * self._path.period, STEP)
+        self._ff = feedforward_table(self._path, t, self._design, self._options, self.params)
+
+    def _ff_row(self, tp: float) -> int:
+        p = self._path
+        if tp >= p.ramp + p.period:
+            tp = p.ramp + (tp - p.ramp) % p.period
+        return min(int(round(tp / STEP)), len(self._ff) - 1)
+
     def _make_controller(self) -> None:
         d = self._design.with_outer_gains(self._gains) if self._design.law == "cascade" else self._design
         self.ctrl = RecordController(d.records(self._options, self.params))
@@ -131,10 +148,13 @@ class LiveSim:
                     self._disturbance_count += 1
                     self._next_disturbance = self.t + DISTURBANCE_PERIOD
                 fx, fy = self._force()
+                ff = None
                 if self._path is not None:
-                    xr, yr, *_ = self._path.sample(np.array([self.t - self._path_t0]))
+                    tp = self.t - self._path_t0
+                    xr, yr, *_ = self._path.sample(np.array([tp]))
                     self._x_ref, self._y_ref = float(xr[0]), float(yr[0])
-                self.u = self.ctrl.step(self.m, self._x_ref, self._y_ref)
+                    ff = self._ff[self._ff_row(tp)]
+                self.u = self.ctrl.step(self.m, self._x_ref, self._y_ref, ff)
                 self.m = self.plant.step(self.u[:2], (fx, fy), STEP)
                 self.t += STEP
                 self._k += 1
@@ -192,6 +212,7 @@ class LiveSim:
             if "path" in changes:
                 self._path, self._path_spec = changes["path"]
                 self._path_t0 = self.t
+                self._make_feedforward()
                 self._ref_changed_at = self.t
                 self._stepped = (False, False)
             if "plant" in changes and changes["plant"] != self._plant_name:
@@ -215,6 +236,7 @@ class LiveSim:
                     self._gains = self._designed.outer
                 self._make_controller()
                 self.ctrl.reset(self.m)
+                self._make_feedforward()   # the laws' feedforward differs (the LQR's is its own gains')
             if any(k in changes for k in ("kp", "ki", "kd")):
                 g = self._gains
                 self._gains = Gains(changes.get("kp", g.kp), changes.get("ki", g.ki), changes.get("kd", g.kd))
