@@ -239,3 +239,39 @@ def test_the_feedforward_is_the_models_own_motion():
     # the motor angle is the tilt the ball needs: ẍ = -b θ with b = 5 g d / (7 L) (eq. 21)
     from ballplate.models.ball import ball_plant_gain
     assert np.allclose(z["theta"][inner], -ax[inner] / ball_plant_gain(default_params()), rtol=0.01, atol=1e-5)
+
+
+def test_the_batch_measures_a_path_as_simulate_does():
+    from ballplate.sim.runner import batch_simulate
+    from ballplate.sim.loop import SUMMARY
+    sc = replace(load_scenario("circle"), duration=14.0)
+    for c in ("pid", "lqr"):
+        for ff in (True, False):
+            s = replace(sc, controller=replace(sc.controller, feedforward=ff))
+            row = batch_simulate(s, controller=c)[0]
+            tr = simulate(s, controller=c).metrics()["tracking"]
+            assert row[SUMMARY.index("track_rms")] * 1e3 == pytest.approx(tr["rms_mm"], rel=1e-3, abs=1e-4), (c, ff)
+            assert row[SUMMARY.index("track_max")] * 1e3 == pytest.approx(tr["max_mm"], rel=1e-3, abs=1e-4), (c, ff)
+    step = batch_simulate(load_scenario("test1"), duration=2.0)[0]
+    assert math.isnan(step[SUMMARY.index("track_rms")])      # a step has no tracking
+
+
+def test_tune_by_tracking_on_a_path_and_only_there():
+    from ballplate.tune import tune
+    sc = replace(load_scenario("circle"), duration=12.0,
+                 controller=replace(load_scenario("circle").controller, feedforward=False))
+    r = tune(sc, controller="pid", cost="tracking", popsize=3, generations=2, seed=3)
+    assert set(r.cost_terms) >= {"tracking", "ball fell"} and "not settled" not in r.cost_terms
+    assert r.cost <= r.baseline_cost
+    with pytest.raises(InputError, match="tracking is for a scenario with a path"):
+        tune(load_scenario("test1"), cost="tracking")
+    with pytest.raises(InputError, match="tracking is for a scenario with a path"):
+        tune(sc, cost="settle")
+
+
+def test_a_sweep_over_a_path_succeeds_by_being_tracked():
+    from ballplate.sweep.core import success
+    cols = {"fell": np.array([False, False, True, False]), "linkage_folded": np.array([False, True, False, False]),
+            "settled": np.array([False, False, False, True]),
+            "tracking_rms_mm": np.array([0.2, 0.3, np.nan, np.nan])}
+    assert list(success(cols)) == [True, False, False, True]

@@ -385,7 +385,8 @@ def test_lockstep_trajectories_equal_the_fused_loop(name):
     summary = np.zeros((len(names), len(loop.SUMMARY)))
     ref_t, ref_x, ref_y = sc.ref_arrays()
     loop.run_batch_lanes(np.zeros(pc.NS), prec, crec, ref_t, ref_x, ref_y, np.zeros((len(ref_t), 7)), sc.push_array(), n_steps,
-                         pc.substeps(sc.controller.sample_time), 0.02, sc.first_event_after_start, summary, traj)
+                         pc.substeps(sc.controller.sample_time), 0.02, sc.first_event_after_start, math.inf, summary,
+                         traj)
     for i, (c, q) in enumerate(zip(names, sets)):
         res = simulate(replace(sc, duration=20.0), plant="nonlinear", params=q, controller=c)
         m = min(len(res.t), n_steps + 1)

@@ -736,6 +736,7 @@ def _cmd_tune(args) -> int:
            "batch_settling_time_s": r.batch_settling_time_s, "evaluations": r.evaluations,
            "search_plant": r.search_plant, "plant": plant, "controller": args.controller,
            "push_peaks_mm": [d["peak_deviation_mm"] for d in r.metrics["disturbances"]],
+           "tracking": r.metrics.get("tracking"),
            "ball_on_plate": r.metrics["ball_on_plate"]}
     if args.json:
         from .report.figures import json_safe
@@ -746,8 +747,13 @@ def _cmd_tune(args) -> int:
     print(f"tuned {args.controller} on {sc.name} ({r.evaluations} runs on the {r.search_plant} plant, cost {args.cost})")
     print(f"  gains  KP {g[0]:.4g}  KI {g[1]:.4g}  KD {g[2]:.4g}   (design: {r.baseline_gains[0]:.4g}, "
           f"{r.baseline_gains[1]:.4g}, {r.baseline_gains[2]:.4g})")
-    print(f"  replayed on the {plant} plant: settling {fmt(settle)} s, overshoot {over:.2f} %, cost {r.cost:.4g} "
-          f"(design: {r.baseline_cost:.4g})")
+    if sc.path is not None:   # a path has no step: how it is followed
+        tr = r.metrics["tracking"] or {}
+        print(f"  replayed on the {plant} plant: tracking RMS {fmt(tr.get('rms_mm'))} mm, max {fmt(tr.get('max_mm'))} mm, "
+              f"cost {r.cost:.4g} (design: {r.baseline_cost:.4g})")
+    else:
+        print(f"  replayed on the {plant} plant: settling {fmt(settle)} s, overshoot {over:.2f} %, cost {r.cost:.4g} "
+              f"(design: {r.baseline_cost:.4g})")
     parts = [f"{k} {v:.4g}" for k, v in r.cost_terms.items() if v != 0.0 or k == args.cost]
     print(f"  cost = {' + '.join(parts)}")
     print(f"  replay: {cmd}")

@@ -30,6 +30,7 @@ COSTS = {
     "settle": "the slower axis' 2 % settling time (s)",
     "itae": "ITAE of the step, ∫ t (|e_x| + |e_y|) dt (mm·s²)",
     "push": "the settling time plus the push peak in mm / 10 (both matter)",
+    "tracking": "a path's RMS distance from the ball over its last two laps (mm; sim.tracking)",
 }
 PENALTY = 1e3
 COL = {n: i for i, n in enumerate(loop.SUMMARY)}
@@ -70,6 +71,7 @@ def batch_quantities(summary: np.ndarray, sc: Scenario, params: list[Params] | N
             over = np.maximum(over, (summary[:, COL[col]] - abs(ref)) / abs(ref) * 100.0)
     return {"settle": settle, "overshoot": over, "itae": summary[:, COL["itae"]], "push_peak": summary[:, COL["push_peak"]],
             "fell": np.isfinite(summary[:, COL["fell_at"]]), "max_angle": summary[:, COL["max_motor_angle"]],
+            "tracking": summary[:, COL["track_rms"]],
             "folded": folded_runs(summary, params or [default_params()])}
 
 
@@ -90,6 +92,8 @@ def run_quantities(res) -> dict:
     return {"settle": np.array([settle]), "overshoot": np.array([over]), "itae": np.array([itae]),
             "push_peak": np.array([float(dev.max()) if dev.size else 0.0]), "fell": np.array([not m["ball_on_plate"]]),
             "max_angle": np.array([np.radians(m["max_motor_angle_deg"])]),
+            "tracking": np.array([(m["tracking"] or {}).get("rms_mm") or math.nan]) / 1e3
+            if m["ball_on_plate"] else np.array([math.nan]),
             "folded": np.array([m["linkage_folded_at_s"] is not None])}
 
 
@@ -97,7 +101,14 @@ def cost_terms(q: dict, sc: Scenario, cost: str, *, max_overshoot_pct: float, ma
                push_limit: float | None) -> dict[str, np.ndarray]:
     """The parts of each run's cost, named (see the module docstring): ``cost`` (the figure asked
     for), then one penalty per broken constraint (zero where it holds). A step that enters its band
-    within ``sim.runner.SETTLE_MARGIN`` of its window's end counts as unsettled."""
+    within ``sim.runner.SETTLE_MARGIN`` of its window's end counts as unsettled. On a path (cost
+    ``tracking``) there is no step: the tracking error, with the plate, the fold and the motor angle
+    as constraints."""
+    if cost == "tracking":
+        return {"tracking": q["tracking"] * 1e3, "ball fell": PENALTY * 10.0 * q["fell"],
+                "linkage folded": PENALTY * 10.0 * q["folded"],
+                f"motor angle past {np.degrees(max_angle):.1f} deg": PENALTY * np.maximum(q["max_angle"] - max_angle, 0.0)
+                / max_angle}
     window = min(sc.first_event_after_start, sc.duration)
     unsettled = ~settled_in_window(q["settle"], window)
     settle = np.where(unsettled, 2.0 * sc.duration, q["settle"])
@@ -134,6 +145,9 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     p = params or default_params()
     if cost not in COSTS:
         raise InputError(f"cost: must be one of {', '.join(COSTS)}, got {cost!r}")
+    if (cost == "tracking") != (sc.path is not None):
+        raise InputError("cost: tracking is for a scenario with a path, and a path is tuned by tracking "
+                         f"({sc.name} {'has' if sc.path is not None else 'has no'} path)")
     check_number("max_overshoot", max_overshoot_pct, unit="%", minimum=0.1, maximum=99.0)
     for name, v, hi in (("popsize", popsize, 200), ("generations", generations, 1000)):
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:

@@ -34,7 +34,7 @@ UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N"
 CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
 SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at", "itae",
            "push_peak", "max_voltage", "max_motor_angle", "ripple_x", "ripple_y", "hops", "max_hop_height",
-           "airtime", "lift_offs")
+           "airtime", "lift_offs", "track_rms", "track_max")
 RIPPLE_WINDOW = 2.0  # s: the ripple columns' window, as sim.runner's ball ripple
 
 
@@ -147,7 +147,8 @@ A_OUT_X, A_OUT_Y, A_PEAK_X, A_PEAK_Y, A_FELL, A_XW, A_YW, A_ITAE, A_PUSH, A_VMAX
 A_RX_LO, A_RX_HI, A_RY_LO, A_RY_HI = 11, 12, 13, 14
 A_HOPS, A_HOP_MAX, A_AIR, A_IN_AIR = 15, 16, 17, 18   # hops begun, highest gap, time in the air, airborne now
 A_LIFTS, A_OFF = 19, 20     # times the ball left the surface at all (gap > 0), off it now
-NACC = 21
+A_TSQ, A_TN, A_TMAX = 21, 22, 23   # a path's tracking window: the sum of squared distances, samples, largest
+NACC = 24
 
 
 @nb.njit(cache=True, inline="always")
@@ -170,8 +171,15 @@ def _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, thx, thy, gap, t_window, xr_f, yr_f, bx, by, w_start, w_end):
-    """Fold one sample into a run's accumulators (``gap``: the ball above touching, m, as ``sim.metrics.hops``)."""
+def _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, thx, thy, gap, t_window, xr_f, yr_f, bx, by, w_start, w_end,
+                t_track):
+    """Fold one sample into a run's accumulators (``gap``: the ball above touching, m, as
+    ``sim.metrics.hops``; from ``t_track`` on, the distance from a path, as ``sim.tracking``)."""
+    if t >= t_track - 1e-12:
+        d = math.hypot(xm - xr, ym - yr)
+        acc[A_TSQ] += d * d
+        acc[A_TN] += 1.0
+        acc[A_TMAX] = max(acc[A_TMAX], d)
     if gap > 0.0:
         if acc[A_OFF] == 0.0:
             acc[A_LIFTS] += 1.0
@@ -227,11 +235,14 @@ def _acc_finish(acc, out, ts, n_steps, t_window, w_start):
     out[14] = acc[A_HOP_MAX]
     out[15] = acc[A_AIR]
     out[16] = acc[A_LIFTS]
+    tracked = acc[A_TN] > 0.0 and math.isnan(fell)
+    out[17] = math.sqrt(acc[A_TSQ] / acc[A_TN]) if tracked else math.nan
+    out[18] = acc[A_TMAX] if tracked else math.nan
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
 def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window,
-              summary):
+              t_track, summary):
     """Many closed loops in parallel (one per row of ``p_batch``/``c_batch``), keeping a summary; one
     run at a time (any plant; the nonlinear batch goes through :func:`run_batch_lanes`).
 
@@ -260,7 +271,7 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
             xm, ym = pc.measure(kind, s, p)
             t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
             _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
-                        w_start, w_end)
+                        w_start, w_end, t_track)
             if not pc.on_plate(s, p):
                 acc[A_FELL] = t
                 break
@@ -271,7 +282,7 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
 def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window,
-                    summary, traj):
+                    t_track, summary, traj):
     """:func:`run_batch` for the nonlinear plant, ``plants.lanes.LANES`` runs in lockstep per block (the
     plant as SIMD code; the controllers, sensors and summaries per run as before). Same summary.
 
@@ -319,7 +330,7 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
                 thx, thy = X[4 * L + l], X[7 * L + l]
                 vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr, ff)
                 _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, X[pc.S_GAP * L + l], t_window, xr_f,
-                            yr_f, bx, by, w_start, w_end)
+                            yr_f, bx, by, w_start, w_end, t_track)
                 if traj.shape[0] > 0:
                     traj[j, k, 0], traj[j, k, 1] = xm, ym
                 if not pc.on_plate_at(X[0 * L + l], X[2 * L + l], thx, thy, p_batch[j].half_side):

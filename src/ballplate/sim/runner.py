@@ -433,14 +433,15 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
         (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
         tested against). The two agree to rounding.
 
-    Returns the summary (N x 17, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
+    Returns the summary (N x 19, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
     at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
     settled), peak x, peak y (m, towards the reference); the time the ball left the plate (s,
     NaN if never); the step's ITAE (m·s²), the largest deviation from the first push on (m), and the
     largest |V| (V) and |θ| (rad) of the run; the ball's peak-to-peak x, y over the last 2 s
     before the first push (m, ``_ripple``'s ball ripple); the whole run's hops (count), the highest
     (m) and the time in the air (s), as ``sim.metrics.hops``; how often the ball left the surface at all
-    (a sample with a gap above 0, hop or not).
+    (a sample with a gap above 0, hop or not); on a path, the distance from it over the tracking window
+    (``sim.tracking``): RMS and largest (m; NaN on a step or when the ball fell).
     """
     p = params or default_params()
     plant = plant or scenario.plant
@@ -478,6 +479,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     n_sub = pc.substeps(opts.sample_time)
     sc = replace(scenario, duration=dur)
     t_window = min(sc.first_event_after_start, dur + opts.sample_time)
+    from .tracking import window_start   # a path's tracking window, as run_metrics' (none for steps)
+    t_track = window_start(sc.path, n_steps * opts.sample_time) if sc.path is not None else math.inf
     chunk = max(64, n // 40) if progress else n
     announce_compile([loop.run_batch_lanes if kind == pc.NONLINEAR and lockstep else loop.run_batch],
                      "the batch kernels", "2 min")
@@ -487,9 +490,9 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
             j = min(n, i + chunk)
             if kind == pc.NONLINEAR and lockstep:
                 loop.run_batch_lanes(np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, ref_ff, sc.push_array(),
-                                     n_steps, n_sub, 0.02, t_window, summary[i:j], _NO_TRAJ)
+                                     n_steps, n_sub, 0.02, t_window, t_track, summary[i:j], _NO_TRAJ)
             else:
                 loop.run_batch(kind, np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, ref_ff, sc.push_array(),
-                               n_steps, n_sub, 0.02, t_window, summary[i:j])
+                               n_steps, n_sub, 0.02, t_window, t_track, summary[i:j])
             bar.update(j - i)
     return summary

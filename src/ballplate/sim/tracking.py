@@ -18,14 +18,19 @@ GROWTH = 2.0
 GROWTH_FLOOR = 5e-3   # m
 
 
+def window_start(path, end: float) -> float:
+    """Where the tracking window of a run ending at ``end`` (s) starts: two laps before it, or the
+    path's start (see the module docstring). The batch (``loop.run_batch``) uses the same."""
+    laps = 2
+    if path.period is not None and end - laps * path.period >= path.start:
+        return end - laps * path.period
+    return path.start
+
+
 def tracking(t: np.ndarray, x: np.ndarray, y: np.ndarray, path, t_end: float | None = None) -> dict:
     """Tracking figures of a run (times ``t``, ball positions ``x``, ``y``, SI) against ``path``."""
     end = float(t[-1]) if t_end is None else min(float(t[-1]), t_end)
-    laps = 2
-    if path.period is not None and end - laps * path.period >= path.start:
-        lo = end - laps * path.period
-    else:
-        lo = path.start
+    lo = window_start(path, end)
     sel = (t >= lo - 1e-12) & (t <= end + 1e-12)
     tw, xw, yw = t[sel], x[sel], y[sel]
     if len(tw) < 3:

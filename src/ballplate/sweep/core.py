@@ -27,7 +27,8 @@ from ..tune import batch_quantities, run_quantities
 from .spec import SweepSpec, draw, param_sets, validate_all
 
 RESULTS = ("settling_time_s", "settled", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s",
-           "linkage_folded", "max_motor_angle_deg", "hops", "max_hop_height_mm", "airtime_s")
+           "linkage_folded", "max_motor_angle_deg", "hops", "max_hop_height_mm", "airtime_s", "tracking_rms_mm",
+           "tracking_max_mm")
 BOOLEAN = ("settled", "fell", "linkage_folded")
 EXECUTORS = ("local", "dask")
 COL = {n: i for i, n in enumerate(loop.SUMMARY)}
@@ -70,7 +71,8 @@ def run_chunk(spec: SweepSpec, samples: np.ndarray, lo: int) -> dict:
              "linkage_folded": folded_runs(summary, ps or [spec.base]),
              "max_motor_angle_deg": np.degrees(summary[:, COL["max_motor_angle"]]),
              "hops": summary[:, COL["hops"]],
-             "max_hop_height_mm": summary[:, COL["max_hop_height"]] * 1e3, "airtime_s": summary[:, COL["airtime"]]}
+             "max_hop_height_mm": summary[:, COL["max_hop_height"]] * 1e3, "airtime_s": summary[:, COL["airtime"]],
+             "tracking_rms_mm": summary[:, COL["track_rms"]] * 1e3, "tracking_max_mm": summary[:, COL["track_max"]] * 1e3}
     out = {"run": np.arange(lo, hi, dtype=np.int64)}
     for j, name in enumerate(spec.names):
         out[name] = samples[:, j].astype(float)
@@ -106,6 +108,9 @@ def _multibody_quantities(spec: SweepSpec, ps: list[Params], g) -> dict:
         q["hops"].append(m["hops"])
         q["max_hop_height_mm"].append(m["max_hop_height_mm"])
         q["airtime_s"].append(m["airtime_s"])
+        tr = m["tracking"] if res.fell_at is None else None
+        q["tracking_rms_mm"].append(tr["rms_mm"] if tr and tr["rms_mm"] is not None else math.nan)
+        q["tracking_max_mm"].append(tr["max_mm"] if tr and tr["max_mm"] is not None else math.nan)
     return q
 
 
@@ -269,8 +274,10 @@ def columns(table) -> dict[str, np.ndarray]:
 def success(cols: dict) -> np.ndarray:
     """A run succeeds when the ball stays on the plate, no linkage folds, and the step settles with
     ``sim.runner.SETTLE_MARGIN`` to spare before its window ends (a step that enters its band in the
-    window's last moments is not known to have settled)."""
-    return ~cols["fell"] & ~cols["linkage_folded"] & cols["settled"]
+    window's last moments is not known to have settled); on a path, which has no step, when its
+    tracking was measured (the ball on the plate over the whole window)."""
+    tracked = np.isfinite(cols["tracking_rms_mm"]) if "tracking_rms_mm" in cols else False
+    return ~cols["fell"] & ~cols["linkage_folded"] & (cols["settled"] | tracked)
 
 
 def worst(cols: dict, k: int = 5) -> list[int]:
