@@ -174,3 +174,16 @@ def test_cli_exit_codes(tmp_path, monkeypatch):
         return {"comparisons": [], "failed_steps": [{"step": "s", "error": "e"}], "elapsed_s": 0.0}
     monkeypatch.setattr(R, "reproduce", failing)
     assert cli.main(["reproduce", "--out", str(tmp_path / "c")]) == 1
+
+
+def test_the_report_follows_a_path_with_and_without_feedforward(run):
+    out, res, _ = run
+    rows = res["paths"]
+    assert {(r["controller"], r["feedforward"]) for r in rows} == {("pid", True), ("pid", False), ("lqr", True),
+                                                                   ("lqr", False)}
+    for c in ("pid", "lqr"):
+        on = next(r for r in rows if r["controller"] == c and r["feedforward"])
+        off = next(r for r in rows if r["controller"] == c and not r["feedforward"])
+        assert on["stability"] == "tracking" and 3 * on["rms_mm"] <= off["rms_mm"]
+    html = (out / "report.html").read_text()
+    assert "Paths: following a circle" in html and "the error falls by" in html

@@ -360,3 +360,47 @@ def controllers_figure(runs: dict, path: Path) -> Path:
         _mark_pushes(a, first)
     axs[0].legend(fontsize=8, ncol=4)
     return _save(fig, path)
+
+
+def paths_figure(runs: dict, path: Path, order=()) -> Path:
+    """Paths on the plate (top view, the last two laps) and the distance from them over time; ``runs``
+    keyed (path, controller, feedforward on)."""
+    from ..sim.tracking import window_start
+    names = sorted({k[0] for k in runs}, key=lambda n: list(order).index(n) if n in order else 99)
+    fig, axs = plt.subplots(len(names), 2, figsize=(11, 4.6 * len(names)), squeeze=False,
+                            gridspec_kw={"width_ratios": [1, 1.4]})
+    style = {("pid", True): ("tab:blue", "-", 1.3), ("lqr", True): ("tab:green", "-", 1.3),
+             ("pid", False): ("tab:blue", ":", 1.0), ("lqr", False): ("tab:green", ":", 1.0)}
+    for row, name in zip(axs, names):
+        top, err = row
+        first = runs[next(k for k in runs if k[0] == name)]
+        w0 = first.t >= window_start(first.scenario.path, float(first.t[-1]))
+        top.plot(first.col("x_ref")[w0] * 1e3, first.col("y_ref")[w0] * 1e3, "--", color="tab:red", lw=1.6,
+                 label="reference")
+        for (n, c, ff), r in runs.items():
+            if n != name:
+                continue
+            col, ls, lw = style[c, ff]
+            lab = f"{c}, {'feedforward' if ff else 'no feedforward'}"
+            t = r.t
+            lo = window_start(r.scenario.path, float(t[-1]))
+            w = t >= lo
+            top.plot(r.col("x")[w] * 1e3, r.col("y")[w] * 1e3, ls=ls, color=col, lw=lw, label=lab)
+            e = np.hypot(r.col("x") - r.col("x_ref"), r.col("y") - r.col("y_ref")) * 1e3
+            err.semilogy(t, np.maximum(e, 1e-3), ls=ls, color=col, lw=lw, label=lab)
+            err.axvspan(lo, t[-1], color="0.9", lw=0, zorder=0)
+        h = 100.0
+        top.add_patch(plt.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=1.2))
+        top.set_xlim(-h * 1.05, h * 1.05)
+        top.set_ylim(-h * 1.05, h * 1.05)
+        top.set_aspect("equal")
+        top.set_xlabel("x [mm]")
+        top.set_ylabel("y [mm]")
+        top.grid(alpha=0.3)
+        top.legend(fontsize=7, loc="upper left")
+        top.set_title(f"{first.scenario.path.describe()}: the last two laps", fontsize=9)
+        err.set_xlabel("time [s]")
+        err.set_ylabel("|ball - reference| [mm]")
+        err.grid(alpha=0.3, which="both")
+        err.set_title(f"{name} on the {first.plant} plant: distance from the path", fontsize=9)
+    return _save(fig, path)

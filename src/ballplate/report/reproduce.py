@@ -343,6 +343,11 @@ def _step_controllers(ctx):
     ctx["figures"]["controllers"] = [controllers_figure(runs, ctx["out"] / "controllers_test1_multibody.png")]
 
 
+def _step_paths(ctx):
+    from .paths import step_paths
+    step_paths(ctx)
+
+
 def _step_analysis(ctx):
     """``ballplate analyze`` for the paper's controller and for pid: margins, stability maps confirmed
     by nonlinear runs, the friction limit cycle predicted and simulated."""
@@ -441,6 +446,7 @@ STEPS = [
     ("nonlinear against multibody, friction sensitivity", _step_agreement),
     ("the paper's limits: test 3's reference, test 4 at the edge", _step_limits),
     ("controllers paper, pid, lqr on the mechanism", _step_controllers),
+    ("paths: a circle and a figure-8, with and without feedforward", _step_paths),
     ("loop analysis, stability maps, friction limit cycles", _step_analysis),
     ("a learned controller (augmented random search) beside them", _step_learned),
     ("videos of tests 1-3 and 4-6", _step_videos),
@@ -984,6 +990,8 @@ def write_report(ctx, rows: list[Row]) -> Path:
                                       for t, ps in sections if ps)
     body += agreement_section(ctx)
     body += controllers_section(ctx)
+    from .paths import paths_section
+    body += paths_section(ctx, lambda p_: _img(p_, ctx.get("captions", {})))
     body += learned_section(ctx)
     if ctx.get("analysis"):
         body += ("<h2>Loop analysis (ballplate analyze)</h2><p>Margins by python-control; the stability map's "
@@ -1063,6 +1071,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "plant_agreement": ctx.get("agreement"),
                        "friction_sensitivity": ctx.get("friction_sensitivity"),
                        "controllers": ctx.get("controllers"),
+                       "paths": ctx.get("paths"),
                        "analysis": (ctx.get("analysis") or {}).get("json"),
                        "learned": ctx.get("learned"),
                        "hmi": ctx.get("hmi"),
