@@ -147,3 +147,23 @@ def test_paths_that_need_a_compiled_law_say_so(user_module, tmp_path):
         design_controller("mine:Wrapped", default_params())
     with pytest.raises(InputError, match="gains"):
         simulate(load_scenario("test1"), controller=mine.Wrapped(), gains=Gains(1.0, 2.0, 3.0))
+
+
+def test_the_readmes_own_controller_does_what_the_readme_says(tmp_path):
+    # the README's example class, run as the README says, with the numbers it states
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = readme.split("```python\n# mine.py\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "readme_mine.py").write_text(code)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        import readme_mine
+        m = simulate(load_scenario("test1"), controller=readme_mine.BallPD()).metrics()
+        assert m["stability"] == "linkage folded" and m["ball_on_plate"]
+        assert m["axes"]["x"]["final_mm"] == pytest.approx(45.7, abs=0.1)          # "4.3 mm short"
+        assert m["linkage_folded"]["angle_deg"] == pytest.approx(66.1, abs=0.1)
+        tr = simulate(load_scenario("circle"), controller=readme_mine.BallPD()).metrics()["tracking"]
+        assert tr["rms_mm"] == pytest.approx(9.5, abs=0.05)
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("readme_mine", None)
