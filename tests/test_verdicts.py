@@ -317,7 +317,9 @@ def test_ctrl_c_while_the_cli_starts_ends_quietly():
         time.sleep(extra)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
-        if proc.returncode == 0:        # it finished first: nothing to interrupt
+        # it finished first: nothing to interrupt (a signal in the interpreter's last moments, after the
+        # run printed all it had, ends it as a shell's Ctrl-C does, silently: -2, no traceback)
+        if proc.returncode == 0 or (proc.returncode == -signal.SIGINT and out.strip() and not err.strip()):
             continue
         interrupted += 1
         assert proc.returncode == 130 and "Traceback" not in err and err.strip() == "ballplate: interrupted", err
