@@ -28,3 +28,17 @@ def test_the_contract_catches_a_layer_violation(tmp_path):
                        cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode != 0
     assert "ballplate.models is not allowed to import ballplate.sim" in r.stdout
+
+
+def test_ruff_finds_nothing():
+    # pyflakes' checks ([tool.ruff.lint] in pyproject.toml): an undefined name, an unused import
+    r = subprocess.run([sys.executable, "-m", "ruff", "check", "src", "tests"], cwd=ROOT, capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-1000:]
+
+
+def test_ruff_would_see_an_undefined_name(tmp_path):
+    (tmp_path / "bad.py").write_text("def f():\n    return undefined_name\n")
+    r = subprocess.run([sys.executable, "-m", "ruff", "check", "--config", str(ROOT / "pyproject.toml"), "bad.py"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 1 and "F821" in r.stdout

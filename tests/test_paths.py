@@ -17,7 +17,6 @@ from ballplate.sim import loop
 from ballplate.sim.paths import Path, path_from_dict
 from ballplate.sim.runner import SimResult, run_metrics, simulate
 from ballplate.sim.scenario import load_scenario, scenario_from_dict
-from ballplate.sim.tracking import tracking
 
 REACH = limits().reference
 
