@@ -299,3 +299,22 @@ def test_bad_calls_are_refused_in_one_line():
         BallPlateVectorEnv(num_envs=0)
     with pytest.raises(InputError, match="seed"):
         BallPlateVectorEnv(num_envs=2, plant="linear").reset(seed=[1, 2, 3])
+
+
+@pytest.mark.parametrize("plant", ["nonlinear", "multibody"])
+def test_the_environment_sees_through_the_sensors_and_drives_through_the_driver(plant):
+    # as simulate's loops (control.hardware): a 1 mm touch panel, encoders of 1000 counts, a 6-bit PWM
+    p = default_params().with_overrides({"sensor": {"touch_resolution": 0.001, "encoder_counts": 1000},
+                                         "driver": {"pwm_bits": 6}})
+    env = BallPlateEnv(plant=plant, action="motor_angle", params=p, record=True)
+    obs, _ = env.reset(seed=3)
+    for _ in range(40):
+        obs, *_ = env.step(np.array([0.3, -0.2], dtype=np.float32))
+    x = env.history()[:, 1:3]
+    assert np.allclose(x / 1e-3, np.round(x / 1e-3), atol=1e-9)            # the panel's 1 mm steps
+    th_step = 2 * np.pi / 1000
+    assert np.allclose(obs[6:8] / th_step, np.round(obs[6:8] / th_step), atol=1e-6)   # the encoders' counts
+    v = env.history()[:, 9:11]
+    v_step = p.motor.supply_voltage / 63
+    assert np.allclose(v / v_step, np.round(v / v_step), atol=1e-9) and np.abs(v).max() > 0   # the PWM's
+    env.close()

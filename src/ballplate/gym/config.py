@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control import CascadeGains, ControllerOptions, controller_records
+from ..control import CascadeGains, ControllerOptions, controller_records, hardware
 from ..errors import InputError
 from ..models.constants import ball_height, plant_records
 from ..models.linkage import LinkageGeometry
@@ -337,9 +337,11 @@ class EnvConfig:
 
     def controller_records(self, params_list: list[Params]) -> np.ndarray:
         """One controller record per environment: the inner gains designed from the nominal parameters,
-        the voltage and motor-angle limits of each environment's own."""
-        return controller_records([(self.gains, self.options)] * len(params_list), self.params) \
+        the voltage and motor-angle limits, the sensors and the driver of each environment's own."""
+        rec = controller_records([(self.gains, self.options)] * len(params_list), self.params) \
             if not self.randomizer else _per_env_controller(self.gains, self.options, params_list)
+        hardware.fill(rec, params_list)   # as sim's loops: the sensors and the driver of the parameters
+        return rec
 
 
 def _per_env_controller(gains, opts, params_list):

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..control import law
+from ..control import hardware, law
 from ..errors import InputError
 from ..models.constants import plant_records
 from ..plants import compiled as pc
@@ -269,9 +269,9 @@ class BallPlateEnv(gym.Env):
         plant = self._plant
         m = plant.reset({"x": float(self._x0[0]), "y": float(self._y0[0])})
         self._k[0] = 0
-        self._meas[0] = (m.x, m.y, m.theta_x, m.theta_y)
         self._est[0] = 0.0
         law.controller_reset(self._cs[0], m.x, m.y, m.theta_x, m.theta_y)
+        self._meas[0] = hardware.sense(0, self._crec[0], self._cs[0], m.x, m.y, m.theta_x, m.theta_y)
         al, be = plant.platform_angles()
         xr, yr = reference_at(0.0, self.cfg.ref_t, self.cfg.ref_x, self.cfg.ref_y)
         kn.observe(self._meas[0], self._est[0], al, be, xr, yr, self.cfg.env.low, self.cfg.env.high, False,
@@ -296,7 +296,7 @@ class BallPlateEnv(gym.Env):
                 break
             t = k * ts
             fx, fy = push_at(t, cfg.pushes)
-            vx, vy = kn.drive(cfg.mode, cs, c, a0, a1, meas[2], meas[3])
+            vx, vy = hardware.drive(c, *kn.drive(cfg.mode, cs, c, a0, a1, meas[2], meas[3]))
             if recording:
                 al, be = plant.platform_angles()
                 xr, yr = reference_at(t, cfg.ref_t, cfg.ref_x, cfg.ref_y)
@@ -305,7 +305,7 @@ class BallPlateEnv(gym.Env):
             m = plant.step((vx, vy), (fx, fy), ts)
             self._k[0] = k + 1
             ran += 1
-            kn.new_reading(meas, est, m.x, m.y, m.theta_x, m.theta_y, ts)
+            kn.sensed_reading(k + 1, c, cs, meas, est, m.x, m.y, m.theta_x, m.theta_y, ts)
             xp, yp = plant.plate_position()
             st = kn.status_of(xp, yp, half, meas, est, self._th)
             if st != kn.RUNNING:

@@ -21,7 +21,7 @@ import numba as nb
 import numpy as np
 
 from ..jit import FAST
-from ..control import law, pid
+from ..control import hardware, law, pid
 from ..plants import compiled as pc
 from ..sim.loop import push_at, reference_at
 
@@ -86,6 +86,14 @@ def status_of(xp, yp, half, meas, est, th):
 
 
 @nb.njit(cache=True, fastmath=FAST)
+def sensed_reading(k, c, cs, meas, est, xm, ym, thx, thy, ts):
+    """What the sensors report at sample k (``control.hardware.sense``, as every loop of ``sim``: the
+    position sensor's frames in ``cs``, the encoders' steps), stored with its backward difference."""
+    xs, ys, tx, ty = hardware.sense(k, c, cs, xm, ym, thx, thy)
+    new_reading(meas, est, xs, ys, tx, ty, ts)
+
+
+@nb.njit(cache=True, fastmath=FAST)
 def new_reading(meas, est, xm, ym, thx, thy, ts):
     """Store a sample's measurement and its backward difference over ``ts``."""
     est[0] = (xm - meas[0]) / ts
@@ -121,16 +129,17 @@ def reward_of(o, a0, a1, dt, st, w):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _reset_one(j, kind, s, cs, meas, est, k, p, x0, y0, ref_t, ref_x, ref_y, lo, hi, obs):
+def _reset_one(j, kind, s, cs, meas, est, k, p, c, x0, y0, ref_t, ref_x, ref_y, lo, hi, obs):
     for i in range(pc.NS):
         s[j, i] = 0.0
     s[j, 0], s[j, 2] = x0[j], y0[j]
     k[j] = 0
     xm, ym = pc.measure(kind, s[j], p)
-    meas[j, 0], meas[j, 1], meas[j, 2], meas[j, 3] = xm, ym, 0.0, 0.0
+    law.controller_reset(cs[j], xm, ym, 0.0, 0.0)
+    xs, ys, tx, ty = hardware.sense(0, c, cs[j], xm, ym, 0.0, 0.0)   # sample 0's reading
+    meas[j, 0], meas[j, 1], meas[j, 2], meas[j, 3] = xs, ys, tx, ty
     for i in range(4):
         est[j, i] = 0.0
-    law.controller_reset(cs[j], xm, ym, 0.0, 0.0)
     al, be = pc.platform_angles(kind, s[j], p)
     xr, yr = reference_at(0.0, ref_t, ref_x, ref_y)
     observe(meas[j], est[j], al, be, xr, yr, lo, hi, False, obs[j])
@@ -158,7 +167,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
     th, w, lo, hi = bounds
     p = p_batch[j]
     if reset[j]:
-        _reset_one(j, kind, s, cs, meas, est, k, p, x0, y0, ref_t, ref_x, ref_y, lo, hi, obs)
+        _reset_one(j, kind, s, cs, meas, est, k, p, c_batch[j], x0, y0, ref_t, ref_x, ref_y, lo, hi, obs)
         reward[j] = 0.0
         terminated[j] = False
         truncated[j] = False
@@ -179,7 +188,9 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
         t = k[j] * ts
         fx, fy = push_at(t, pushes)
         thx, thy = sj[4], sj[7]
-        vx, vy = drive(mode, cs[j], c, a0, a1, thx, thy)
+        # the inner PIDs on what the encoders report, the voltages through the driver (as sim.loop)
+        ux, uy = drive(mode, cs[j], c, a0, a1, meas[j, 2], meas[j, 3])
+        vx, vy = hardware.drive(c, ux, uy)
         al, be, xr, yr = 0.0, 0.0, 0.0, 0.0
         gap = sj[pc.S_GAP]
         if recording:
@@ -194,7 +205,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
         k[j] += 1
         ran += 1
         xm, ym = pc.measure(kind, sj, p)
-        new_reading(meas[j], est[j], xm, ym, sj[4], sj[7], ts)
+        sensed_reading(k[j], c, cs[j], meas[j], est[j], xm, ym, sj[4], sj[7], ts)
         st = status_of(sj[0], sj[2], p.half_side, meas[j], est[j], th)
         if st != RUNNING:
             break
