@@ -302,7 +302,7 @@ def _cmd_simulate(args) -> int:
             raise InputError(f"--video: {args.video!r} is a folder; give a file name ending in .mp4")
         from .plants.multibody import MultibodyPlant
         plant = MultibodyPlant(p, capture_fps=30.0)
-    from .sim.controllers import check_controller_name
+    from .sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
     from .sim.user import is_python_spec, load_user_controller
     if args.controller_params is not None and not is_python_spec(args.controller):
         raise InputError("--controller-params: only for --controller package.module:ClassName (your own class)")
@@ -312,8 +312,9 @@ def _cmd_simulate(args) -> int:
         controller = load_user_controller(args.controller, args.controller_params)
     else:
         controller = check_controller_name(args.controller, "--controller") if args.controller else None
-    if gains is not None and (controller or sc.controller_name) == "lqr":
-        raise InputError("--gains: the lqr controller has no PID gains (choose --controller paper or pid)")
+    name = controller or sc.controller_name
+    if gains is not None and isinstance(name, str) and not has_pid_gains(name):
+        refuse_pid_gains(name, "--gains")
     res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
                    disturbances=not args.no_disturbances, controller=controller)
     m = res.metrics()
@@ -600,7 +601,8 @@ def _cmd_hmi(args) -> int:
         import secrets
         token = secrets.token_urlsafe(18)   # beyond loopback a token is required
     controller = args.controller or (sc.controller_name if args.scenario else "paper")
-    if controller == "lqr":
+    from .sim.controllers import has_pid_gains
+    if not has_pid_gains(controller):
         kw.pop("gains", None)       # a scenario's tuned gains belong to its cascade
     sim = LiveSim(p, plant=args.plant, controller=controller, **kw)
     if hasattr(signal, "SIGPIPE"):

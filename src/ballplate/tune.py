@@ -22,7 +22,7 @@ from .errors import InputError
 from .params import Params, check_number, default_params, limits
 from .plants import BATCH_PLANTS, check_plant_name
 from .sim import loop
-from .sim.controllers import design_controller
+from .sim.controllers import design_controller, refuse_pid_gains
 from .sim.runner import batch_simulate, folded_runs, settled_in_window, simulate
 from .sim.scenario import Scenario
 
@@ -153,8 +153,8 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
             raise InputError(f"{name}: a whole number from 1 to {hi}, got {v!r}")
     design = design_controller(controller, p, sc.controller)
-    if design.law != "cascade":
-        raise InputError(f"controller: {controller} has no PID gains to tune (choose paper or pid)")
+    if not design.has_pid_gains:
+        refuse_pid_gains(controller, "controller", "no PID gains to tune")
     search_plant = plant if plant in BATCH_PLANTS else "nonlinear"
     check_plant_name(search_plant, "plant", BATCH_PLANTS)
     g0 = np.array(design.gains.outer.as_tuple())

@@ -28,7 +28,7 @@ from ..control import ControllerOptions, hardware, law, lqr, pid
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
-from ..sim.controllers import check_controller_name, design_controller
+from ..sim.controllers import check_controller_name, design_controller, has_pid_gains, refuse_pid_gains
 from . import hil, hil_serial
 from .toolchain import CFLAGS, PRECISIONS
 
@@ -611,8 +611,8 @@ def make_record(controller: str = "paper", params: Params | None = None, *, gain
         opts = ControllerOptions(sample_time=sample_time)
     except InputError as exc:
         raise InputError(f"--sample-time:{str(exc).split(':', 1)[1]}") from None
-    if gains is not None and controller == "lqr":
-        raise InputError("--gains: the lqr controller has no PID gains (choose --controller paper or pid)")
+    if gains is not None and not has_pid_gains(controller):
+        refuse_pid_gains(controller, "--gains")
     d = design_controller(controller, p, opts, outer_gains=gains)
     return d.records(opts, p), d.describe()
 

@@ -296,8 +296,8 @@ def _page(sim: LiveSim, ui) -> None:
             show(plant, s["plant"])
         if ctl.value != s["controller"]:
             show(ctl, s["controller"])
-        if gains_on[0] != (s["controller"] != "lqr"):
-            gains_on[0] = s["controller"] != "lqr"
+        if gains_on[0] != s["pid_gains"]:
+            gains_on[0] = s["pid_gains"]
             for key in ("kp", "ki", "kd"):
                 for el in (knobs[key][0], fields[key][0]):
                     el.enable() if gains_on[0] else el.disable()

@@ -23,7 +23,7 @@ from ..errors import InputError
 from ..params import Params, default_params, limits
 from ..plants import make_plant
 from ..plants.registry import LIVE_PLANTS
-from ..sim.controllers import check_controller_name, design_controller
+from ..sim.controllers import check_controller_name, design_controller, has_pid_gains, refuse_pid_gains
 from ..sim.metrics import step_info
 
 STEP = 1e-3              # s, the control and plant step
@@ -62,8 +62,8 @@ class LiveSim:
         self._options = ControllerOptions(sample_time=STEP)
         self._controller_name = check_controller_name(controller, "--controller")
         self._design = design_controller(controller, self.params, self._options)
-        if gains is not None and self._design.law != "cascade":
-            raise InputError(f"--gains: the {controller} controller has no PID gains (choose paper or pid)")
+        if gains is not None and not self._design.has_pid_gains:
+            refuse_pid_gains(controller, "--gains")
         self._designed = self._design.gains            # the cascade's design (None for the LQR)
         self._gains = gains or (self._designed.outer if self._designed else Gains(0.0, 0.0, 0.0))
         self._x_ref, self._y_ref = x_ref, y_ref
@@ -119,7 +119,7 @@ class LiveSim:
         return min(int(round(tp / STEP)), len(self._ff) - 1)
 
     def _make_controller(self) -> None:
-        d = self._design.with_outer_gains(self._gains) if self._design.law == "cascade" else self._design
+        d = self._design.with_outer_gains(self._gains) if self._design.has_pid_gains else self._design
         self.ctrl = RecordController(d.records(self._options, self.params))
 
     def _record(self) -> None:
@@ -267,12 +267,11 @@ class LiveSim:
                 out[key] = _number(key, body[key], -half, half, "m (on the plate)")
         if "controller" in body:
             out["controller"] = check_controller_name(body["controller"], "controller")
-        law_after = design_controller(out["controller"], self.params, self._options).law if "controller" in out \
-            else self._design.law
+        name_after = out.get("controller", self._controller_name)
         for key in ("kp", "ki", "kd"):
             if key in body:
-                if law_after != "cascade":
-                    raise InputError(f"{key}: the lqr controller has no PID gains (choose controller paper or pid)")
+                if not has_pid_gains(name_after):
+                    refuse_pid_gains(name_after, key)
                 out[key] = _number(key, body[key], 0.0, lim.max_gain, "")
         for key in ("disturbances", "pause", "reset"):
             if key in body:
@@ -327,6 +326,7 @@ class LiveSim:
                     "disturbances": self.disturbances, "plant": self._plant_name, "ball_on_plate": self.on_plate,
                     "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes),
                     "path": dict(self._path_spec) if self._path_spec else None,
+                    "pid_gains": self._design.has_pid_gains,
                     "gap": max(0.0, float(self.plant.gap()))}
 
     def scope(self, since: float | None = None) -> np.ndarray:

@@ -58,6 +58,11 @@ class ControllerDesign:
     outer_filter_n: float | None = None       # cascade: the design's outer derivative filter, rad/s
     outer_rate_limit: float | None = None     # cascade: the limit of θ_ref's rate, rad/s
 
+    @property
+    def has_pid_gains(self) -> bool:
+        """A cascade, whose outer PID gains a run, a tune or a sweep may set."""
+        return self.gains is not None
+
     def options_for(self, options: ControllerOptions) -> ControllerOptions:
         """``options`` with the design's own outer derivative filter where they name none."""
         if options.outer_filter_n is None and self.outer_filter_n is not None:
@@ -80,8 +85,8 @@ class ControllerDesign:
         return rec
 
     def with_outer_gains(self, g: Gains) -> "ControllerDesign":
-        if self.law != "cascade":
-            raise InputError(f"gains: the {self.name} controller has no PID gains (choose paper or pid)")
+        if not self.has_pid_gains:
+            refuse_pid_gains(self.name, "gains")
         return replace(self, gains=CascadeGains(g, self.gains.inner))
 
     def describe(self) -> dict:
@@ -148,6 +153,18 @@ CONTROLLERS = {
     "lqr": ("LQR with integral action and a Kalman filter on the linearised mechanism", _lqr),
 }
 CONTROLLER_NAMES = tuple(CONTROLLERS)
+#: the named controllers whose design is a cascade of PIDs (outer gains may be given, tuned, swept)
+WITH_PID_GAINS = ("paper", "pid")
+
+
+def has_pid_gains(name: str) -> bool:
+    """Whether the named controller takes outer PID gains (the registry's answer; no design is made)."""
+    return name in WITH_PID_GAINS
+
+
+def refuse_pid_gains(name: str, where: str, what: str = "no PID gains") -> None:
+    """The one-line refusal of gains for a controller without them (``where``: the field or flag)."""
+    raise InputError(f"{where}: the {name} controller has {what} (choose {' or '.join(WITH_PID_GAINS)})")
 
 
 def check_controller_name(name, where: str = "controller") -> str:

@@ -73,7 +73,7 @@ def feedforward_table(path, t: np.ndarray, design, options, p: Params) -> np.nda
         z = motion(np.asarray(mod.A), np.asarray(mod.B)[:, 0], r, v, acc, ts)
         th_col = pid.FF_THX + a
         v_col = pid.FF_VOLTX + a
-        if design.law == "lqr":
+        if design.lqr is not None:   # a state feedback: its own gains carry the reference state
             d = design.lqr[a]
             k = np.asarray(d["k"], dtype=float)
             zr = np.column_stack([z["x"], z["v"], z["theta"], z["omega"], z["current"]])

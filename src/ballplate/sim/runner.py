@@ -26,7 +26,7 @@ from ..params import Params, default_params
 from ..plants import BATCH_PLANTS, check_plant_name, make_plant
 from ..plants import compiled as pc
 from . import loop
-from .controllers import ControllerDesign, design_controller
+from .controllers import ControllerDesign, design_controller, refuse_pid_gains
 from .metrics import hops, oscillation_verdict, push_response, step_info
 from .scenario import Scenario
 
@@ -231,7 +231,7 @@ def _controller(c, p: Params, opts: ControllerOptions, asked: Gains | None, scen
     """The run's controller: gains asked for replace a cascade's outer gains (and are refused by an LQR);
     a scenario's tuned gains belong to its cascade, so a run with an LQR leaves them out."""
     d = c if isinstance(c, ControllerDesign) else design_controller(c, p, opts)
-    outer = asked if asked is not None else (scenario if d.law == "cascade" else None)
+    outer = asked if asked is not None else (scenario if d.has_pid_gains else None)
     return d.with_outer_gains(outer) if outer is not None else d
 
 
@@ -452,8 +452,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
         ctrl = design_controller(controller, p, opts)
     else:   # the scenario's gains belong to its cascade, as in simulate()
         ctrl = _controller(controller, p, opts, None, scenario.gains)
-    if outer_gains is not None and ctrl.law != "cascade":
-        raise InputError(f"outer_gains: the {ctrl.name} controller has no PID gains (choose paper or pid)")
+    if outer_gains is not None and not ctrl.has_pid_gains:
+        refuse_pid_gains(ctrl.name, "outer_gains")
     default = ctrl.gains.outer.as_tuple() if ctrl.gains is not None else (0.0, 0.0, 0.0)
     g = np.atleast_2d(np.asarray(default if outer_gains is None else outer_gains, dtype=float))
     if g.ndim != 2 or g.shape[1] != 3 or not np.all(np.isfinite(g)):
@@ -468,7 +468,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     crec = ctrl.records(opts, p, n)
     if param_sets:
         hardware.fill(crec, param_sets)   # each run's own sensors, driver and noise seed
-    if ctrl.law == "cascade":
+    if ctrl.has_pid_gains:
         crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
     kind = pc.KIND_NAMES[plant]
     dur = duration or scenario.duration

@@ -37,7 +37,7 @@ COL = {n: i for i, n in enumerate(loop.SUMMARY)}
 def default_gains(spec: SweepSpec) -> tuple[float, float, float] | None:
     """The outer gains every run starts from: the scenario's, else the controller's design (None: LQR)."""
     d = design_controller(spec.controller, spec.base, spec.scenario.controller)
-    if d.law != "cascade":
+    if not d.has_pid_gains:
         return None
     return spec.scenario.gains.as_tuple() if spec.scenario.gains is not None else d.gains.outer.as_tuple()
 

@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import InputError
 from ..params import Params, _SECTIONS, _short, check_number, default_params, load_params, read_text_file
 from ..plants import PLANTS
-from ..sim.controllers import check_controller_name
+from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
 from ..sim.scenario import Scenario, load_scenario
 
 TOP_KEYS = {"scenario", "plant", "controller", "runs", "seed", "chunk", "duration", "params", "vary"}
@@ -176,8 +176,8 @@ def spec_from_dict(d: dict, base_dir: Path = Path("."), source: str = "spec") ->
     if not isinstance(vtab, dict):
         raise InputError(f"{source}.vary: expected a table of dotted parameter names")
     vary = tuple(_parse_vary(k, v) for k, v in vtab.items())
-    if controller == "lqr" and any(v.name.startswith("gains.") for v in vary):
-        raise InputError(f"{source}.vary: the lqr controller has no PID gains to vary (choose paper or pid)")
+    if not has_pid_gains(controller) and any(v.name.startswith("gains.") for v in vary):
+        refuse_pid_gains(controller, f"{source}.vary", "no PID gains to vary")
     spec = SweepSpec(scenario, sc_arg, plant, controller, runs, seed, chunk, dur, base, vary, d)
     if spec.n_runs > MAX_RUNS:
         raise InputError(f"{source}.runs: {spec.n_runs:,} runs with the grid; at most {MAX_RUNS:,}")
