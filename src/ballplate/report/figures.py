@@ -83,6 +83,19 @@ def voltage_figure(res, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _plate_axes(ax, half_mm: float, title: str, legend_size: int, title_size: int) -> None:
+    """A top view of the plate: its outline (half side ``half_mm``), equal axes in mm, a legend."""
+    ax.add_patch(plt.Rectangle((-half_mm, -half_mm), 2 * half_mm, 2 * half_mm, fill=False, lw=1.4))
+    ax.set_xlim(-half_mm * 1.05, half_mm * 1.05)
+    ax.set_ylim(-half_mm * 1.05, half_mm * 1.05)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend_size, loc="upper left")
+    ax.set_title(title, fontsize=title_size)
+
+
 def path_figure(res, path: Path, side: float = 0.2) -> Path:
     """The ball's path on the plate seen from above; on a moving reference (a scenario's path) also
     the reference's curve, the tracking window in bold, and the error over time."""
@@ -92,7 +105,6 @@ def path_figure(res, path: Path, side: float = 0.2) -> Path:
     else:
         fig, ax = plt.subplots(figsize=(4.6, 4.6))
     h = side / 2 * 1e3
-    ax.add_patch(plt.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=1.5))
     t = res.t
     x, y = res.col("x") * 1e3, res.col("y") * 1e3
     xr, yr = res.col("x_ref") * 1e3, res.col("y_ref") * 1e3
@@ -109,14 +121,7 @@ def path_figure(res, path: Path, side: float = 0.2) -> Path:
         refs = np.unique(np.c_[xr, yr], axis=0)
         ax.plot(refs[:, 0], refs[:, 1], "x", color="tab:red", ms=10, mew=2, label="reference")
     ax.plot(x[0], y[0], "o", color="k", label="start")
-    ax.set_xlim(-h * 1.05, h * 1.05)
-    ax.set_ylim(-h * 1.05, h * 1.05)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [mm]")
-    ax.set_ylabel("y [mm]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    ax.set_title(f"{res.scenario.name}: path on the plate (top view)", fontsize=10)
+    _plate_axes(ax, h, f"{res.scenario.name}: path on the plate (top view)", 8, 10)
     if track:
         err = np.hypot(x - xr, y - yr)
         ae.plot(t, err, lw=1, color="tab:blue")
@@ -389,16 +394,8 @@ def paths_figure(runs: dict, path: Path, order=()) -> Path:
             e = np.hypot(r.col("x") - r.col("x_ref"), r.col("y") - r.col("y_ref")) * 1e3
             err.semilogy(t, np.maximum(e, 1e-3), ls=ls, color=col, lw=lw, label=lab)
             err.axvspan(lo, t[-1], color="0.9", lw=0, zorder=0)
-        h = 100.0
-        top.add_patch(plt.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=1.2))
-        top.set_xlim(-h * 1.05, h * 1.05)
-        top.set_ylim(-h * 1.05, h * 1.05)
-        top.set_aspect("equal")
-        top.set_xlabel("x [mm]")
-        top.set_ylabel("y [mm]")
-        top.grid(alpha=0.3)
-        top.legend(fontsize=7, loc="upper left")
-        top.set_title(f"{first.scenario.path.describe()}: the last two laps", fontsize=9)
+        side = first.params.platform.side if first.params is not None else 0.2
+        _plate_axes(top, side / 2 * 1e3, f"{first.scenario.path.describe()}: the last two laps", 7, 9)
         err.set_xlabel("time [s]")
         err.set_ylabel("|ball - reference| [mm]")
         err.grid(alpha=0.3, which="both")
