@@ -120,6 +120,8 @@ def test_a_csv_path_and_its_refusals(tmp_path):
 
 @pytest.mark.parametrize("table, field", [
     ({"path": "circle", "radius": 0.1, "period": 4.0}, "s.reference: the circle reaches"),
+    # past the reach only once grown: the check sees the path after its ramp, not only during it
+    ({"path": "figure8", "size": [0.095, 0.03], "period": 6.0}, "s.reference: the figure8 reaches 95.0 mm"),
     ({"path": "circle", "radius": 0.05}, "s.reference.period"),
     ({"path": "spiral"}, "s.reference.path"),
     ({"path": "circle", "radius": 0.05, "period": 4.0, "speed": 1}, "s.reference.speed"),
@@ -195,6 +197,7 @@ def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
     assert rc == 0, err
     d = json.loads(out)
     assert set(d["tracking"]) >= {"rms_mm", "max_mm", "lag_s", "window_s"} and d["path"].startswith("circle of radius 50")
+    assert d["feedforward"] is True and "feedforward on" in run_cli("simulate", "circle", "--duration", "1")[1]
 
 
 @pytest.mark.parametrize("name", ["circle", "figure8"])
@@ -237,7 +240,8 @@ def test_the_feedforward_is_the_models_own_motion():
         assert np.max(np.abs(res[inner, row])) < 1e-6 * np.max(np.abs(dZ[inner, row])), row
     # the motor angle is the tilt the ball needs: ẍ = -b θ with b = 5 g d / (7 L) (eq. 21)
     from ballplate.models.ball import ball_plant_gain
-    assert np.allclose(z["theta"][inner], -ax[inner] / ball_plant_gain(default_params()), rtol=0.01, atol=1e-5)
+    # (to 0.1 mrad: θ is smoothed over 20 ms, which shows where the ramp's jerk steps)
+    assert np.allclose(z["theta"][inner], -ax[inner] / ball_plant_gain(default_params()), rtol=0.01, atol=1e-4)
 
 
 def test_the_batch_measures_a_path_as_simulate_does():
@@ -274,3 +278,27 @@ def test_a_sweep_over_a_path_succeeds_by_being_tracked():
             "settled": np.array([False, False, False, True]),
             "tracking_rms_mm": np.array([0.2, 0.3, np.nan, np.nan])}
     assert list(success(cols)) == [True, False, False, True]
+
+
+def test_a_corner_asks_no_voltage_spike_of_the_feedforward():
+    # a square's curvature jumps at each corner: the tilt it asks steps there; differentiated raw, the
+    # step asked 12 V spikes and the ball hopped 20 times (pid and lqr); smoothed, none
+    for c in ("pid", "lqr"):
+        m = simulate(load_scenario("square"), controller=c).metrics()
+        assert m["stability"] == "tracking" and m["hops"] == 0 and m["max_voltage_v"] < 2.0, (c, m["hops"])
+        assert m["tracking"]["rms_mm"] < 0.5
+
+
+def test_a_tuned_path_scenario_keeps_its_path(tmp_path):
+    import tomllib
+    from ballplate.tune import scenario_snippet
+    for name in ("circle", "figure8", "square"):
+        sc = load_scenario(name)
+        again = scenario_from_dict(tomllib.loads(scenario_snippet(sc, "pid", (20.0, 1.0, 8.0))), "again")
+        assert again.path == sc.path and again.gains.kp == 20.0 and again.controller.feedforward
+    f = tmp_path / "p.csv"
+    f.write_text("0,0,0\n1,0.02,0.01\n3,0,0\n")
+    (tmp_path / "s.toml").write_text('duration = 4.0\n[reference]\npath = "csv"\nfile = "p.csv"\n')
+    sc = load_scenario(str(tmp_path / "s.toml"))
+    again = scenario_from_dict(tomllib.loads(scenario_snippet(sc, "pid", (20.0, 1.0, 8.0))), "again")
+    assert again.path.knots == sc.path.knots       # the file found from anywhere: its absolute path

@@ -51,6 +51,12 @@ MODULE = textwrap.dedent('''
     class Junk(Wrapped):
         def step(self, k, m, ref):
             return "volts"
+
+    class Raises(Wrapped):
+        def step(self, k, m, ref):
+            if k > 5:
+                raise ValueError("boom")
+            return 0.0, 0.0
 ''')
 
 
@@ -129,6 +135,7 @@ def test_the_cli_builds_a_users_class_with_its_parameters(user_module):
     (["--controller", "mine:Wrapped", "--gains", "1,2,3"], "--gains"),
     (["--controller", "paper", "--controller-params", "x.toml"], "--controller-params"),
     (["--controller", "mine:Junk"], "controller: Junk.step returned"),
+    (["--controller", "mine:Raises"], "controller: Raises.step raised ValueError at sample 6: boom"),
     (["--controller", "mine:"], "--controller: expected package.module:ClassName"),
 ])
 def test_a_users_class_that_cannot_run_is_one_line(user_module, args, says):

@@ -234,7 +234,7 @@ def _print_metrics(m: dict) -> None:
     tr = m.get("tracking")
     if tr is not None:
         w = tr["window_s"]
-        print(f"  path: {m['path']}")
+        print(f"  path: {m['path']}; feedforward {'on' if m.get('feedforward') else 'off'}")
         if tr["rms_mm"] is None:
             print(f"  tracking: {tr['verdict']} ({w[1] - w[0]:.2f} s of path)")
         else:
@@ -344,7 +344,8 @@ def _register_sim(sub) -> None:
     sp = sub.add_parser("simulate", help="run a scenario in closed loop",
                         description="Run a scenario in closed loop and print its step and push metrics "
                                     "(SI inside; mm, degrees at the edges).")
-    sp.add_argument("scenario", metavar="SCENARIO|FILE", help="test1..test6 or a scenario TOML file")
+    sp.add_argument("scenario", metavar="SCENARIO|FILE",
+                    help="test1..test6, the paths circle, figure8, square, or a scenario TOML file")
     sp.add_argument("--params", metavar="FILE", help="parameter overrides (TOML, any subset of `ballplate params`)")
     from .plants.registry import PLANTS
     sp.add_argument("--plant", choices=tuple(PLANTS),

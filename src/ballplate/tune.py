@@ -200,14 +200,17 @@ def scenario_snippet(sc: Scenario, controller: str, gains: tuple[float, float, f
     """The scenario with the tuned gains, as a TOML file ``ballplate simulate FILE`` runs."""
     lines = [f'name = "{sc.name}-tuned"', f'description = "{sc.name} with gains tuned by ballplate tune"',
              f"duration = {sc.duration!r}", f'plant = "{sc.plant}"']
-    for t, x, y in sc.references:
-        lines += ["[[reference]]", f"t = {t!r}", f"x = {x!r}", f"y = {y!r}"]
+    if sc.path is not None:   # the path as it was read
+        lines += ["[reference]", sc.path.toml]
+    else:
+        for t, x, y in sc.references:
+            lines += ["[[reference]]", f"t = {t!r}", f"x = {x!r}", f"y = {y!r}"]
     for pu in sc.pushes:
         lines += ["[[push]]", f"t = {pu.t!r}", f"duration = {pu.duration!r}", f"fx = {pu.fx!r}", f"fy = {pu.fy!r}"]
     lines += ["[gains]", f"kp = {gains[0]!r}", f"ki = {gains[1]!r}", f"kd = {gains[2]!r}"]
     o = sc.controller
     lines += ["[controller]", f'name = "{controller}"', f'derivative = "{o.derivative}"', f"sample_time = {o.sample_time!r}",
-              f"saturate = {'true' if o.saturate else 'false'}"]
+              f"saturate = {'true' if o.saturate else 'false'}", f"feedforward = {'true' if o.feedforward else 'false'}"]
     if o.filter_n is not None:
         lines.append(f"filter_n = {o.filter_n!r}")
     if o.outer_filter_n is not None:

@@ -146,7 +146,8 @@ C_SERIAL_CONTROLLER = r"""/* hil_serial_controller.c: the exported controller as
  *
  * DEVICE is opened raw, 8N1, at BAUD. "pty" makes a pseudo-terminal pair instead and prints its
  * other end on the first line of stdout ("device /dev/pts/N"): `ballplate hil --serial` opens that
- * end. Exits after S s (default 2) without a byte, printing its counts on stderr. */
+ * end. Waits up to 60 s for the first frame (the bridge takes seconds to start), then exits after
+ * S s (default 2) without a byte, printing its counts on stderr. */
 #include <errno.h>
 #include <fcntl.h>
 #include <stdio.h>
@@ -218,7 +219,7 @@ int main(int argc, char **argv)
     uint8_t buf[512], out[BALLPLATE_HIL_VOLT_SIZE];
     size_t have = 0, i;
     long baud, frames = 0, garbage = 0;
-    double idle = 2.0, waited = 0.0;
+    double idle = 2.0, waited = 0.0, wait;
     int fd, started = 0, in_garbage = 0;
     struct timeval tv;
     fd_set rd;
@@ -246,14 +247,15 @@ int main(int argc, char **argv)
         ssize_t n;
         FD_ZERO(&rd);
         FD_SET(fd, &rd);
-        tv.tv_sec = (long)idle;
-        tv.tv_usec = (long)((idle - (double)(long)idle) * 1e6);
+        wait = frames ? idle : 60.0;   /* before the first frame the bridge may still be starting */
+        tv.tv_sec = (long)wait;
+        tv.tv_usec = (long)((wait - (double)(long)wait) * 1e6);
         if (select(fd + 1, &rd, NULL, NULL, &tv) <= 0) break;   /* idle: the bridge is done */
         n = read(fd, buf + have, sizeof buf - have);
         if (n <= 0) {
             if (n < 0 && errno == EINTR) continue;
             /* EIO on a pty: its other end is not open yet (wait, within the idle time) or was closed (done) */
-            if (n < 0 && errno == EIO && !frames && (waited += 1e-3) < idle) { usleep(1000); continue; }
+            if (n < 0 && errno == EIO && !frames && (waited += 1e-3) < 60.0) { usleep(1000); continue; }
             break;
         }
         have += (size_t)n;

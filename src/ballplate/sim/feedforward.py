@@ -7,9 +7,10 @@ axis, states x, ẋ, θ, θ̇, i and the voltage V), the one ``lqr`` is designed
 
 are solved backwards along the reference x_r(t) (ball → plate tilt → motor angle → current →
 voltage). Eliminating i between the first two leaves c₂θ̈ + c₁θ̇ + c₀θ = ẍ_r − d₁ẋ_r − d₀x_r: θ is not
-an algebraic function of x_r (the zero dynamics have a fast pair of real zeros, ±24 rad/s for Table I),
-so it is solved by fixed-point iteration from the quasi-static θ = (ẍ_r − d₁ẋ_r − d₀x_r)/c₀ (two
-corrections: the path is far slower than the zeros). The current and the voltage then follow from
+an algebraic function of x_r (the zero dynamics have a fast pair of real zeros, ±24 rad/s for Table I).
+θ is taken quasi-static, θ = (ẍ_r − d₁ẋ_r − d₀x_r)/c₀: a path is far slower than those zeros, and
+the terms left out are under 1 % of ẍ_r (tested; iterating the correction amplifies the sampled
+signal's noise above 24 rad/s instead). θ is then smoothed over :data:`SMOOTH_S`, and the current and the voltage follow from
 the θ̈ and i̇ rows; derivatives of sampled signals are central differences at the controller's rate.
 
 What each law adds (a row per sample, ``control.pid.FF_WIDTH`` wide):
@@ -33,6 +34,11 @@ from ..plants.linearise import axis_model
 
 FRICTION_SMOOTH = 0.05   # rad/s: the motor speed over which the friction feedforward changes sign (tanh)
 ITERATIONS = 0
+#: s: θ_r is smoothed (a zero-phase Gaussian of this width) before it is differentiated. Where a path's
+#: curvature jumps (a square's corners, a spline that stops dead) it asks a step of tilt, whose
+#: derivatives ask 12 V spikes: the square threw the ball 20 times (hops) with pid and with lqr.
+#: Smoothed: no hop, at most 1.1 V, and the circle and the figure-8 within 0.002 mm of before.
+SMOOTH_S = 0.02
 
 
 def motion(model_a: np.ndarray, model_b: np.ndarray, r, v, a, ts: float) -> dict[str, np.ndarray]:
@@ -49,6 +55,8 @@ def motion(model_a: np.ndarray, model_b: np.ndarray, r, v, a, ts: float) -> dict
     for _ in range(ITERATIONS):
         thd = np.gradient(th, ts)
         th = (rhs - c2 * np.gradient(thd, ts) - c1 * thd) / c0
+    from scipy.ndimage import gaussian_filter1d
+    th = gaussian_filter1d(th, SMOOTH_S / ts, mode="nearest")
     thd = np.gradient(th, ts)
     thdd = np.gradient(thd, ts)
     cur = (thdd - A[3, 0] * r - A[3, 1] * v - A[3, 2] * th - A[3, 3] * thd) / A[3, 4]

@@ -67,6 +67,7 @@ class Path:
     closed: bool = False
     source: str = ""                     # csv: the file
     ramp: float = 0.0                    # s: the growth from the centre to the full path (see above)
+    toml: str = ""                       # the [reference] table it was read from, as TOML (to write it back)
 
     # --- sampling ----------------------------------------------------------------------------------
     def sample(self, t) -> tuple[np.ndarray, ...]:
@@ -290,15 +291,30 @@ def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None 
         kw.update(knots=tuple(map(tuple, k)), source=fp.name)
     if periodic and "ramp" not in d:
         kw["ramp"] = kw["period"]     # one lap from the centre out
+    table = dict(d)
+    if kind == "csv":
+        table["file"] = str(fp.resolve())   # written back, it must be found from anywhere
+    kw["toml"] = "\n".join(f"{k} = {_toml_value(v)}" for k, v in table.items())
     path = Path(**kw)
     _check_reach(path, where, reach)
     return path
 
 
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
 def _check_reach(path: Path, where: str, reach: float) -> None:
-    """Every point of the path (sampled finely over a lap, or over its whole length) on the plate."""
-    span = path.period or (path.end() - path.start) or 1.0
-    t = path.start + np.linspace(0.0, span, 4001)
+    """Every point of the path on the plate: sampled finely over its ramp and a whole lap after it
+    (the ramp alone would see a path that has not reached its size), or over its whole length."""
+    span = path.ramp + (path.period or (path.end() - path.start) or 1.0)
+    t = path.start + np.linspace(0.0, span, 8001)
     x, y, *_ = path.sample(t)
     far = max(float(np.max(np.abs(x))), float(np.max(np.abs(y))))
     if far > reach + 1e-12:

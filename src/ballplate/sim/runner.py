@@ -118,6 +118,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         if gains is not None:
             raise InputError("gains: a controller of your own takes no PID gains from the run")
         n_steps = check_budget(sc.duration, opts.sample_time, record_every)
+        opts = replace(opts, feedforward=False)   # a class of one's own gets the path's derivatives instead
         uc = UserControl(controller, sc, p, opts, n_steps)
         data, fell_at, fell_pos = closed_loop(sc, plant_obj, uc, plant_obj.reset(initial_state), opts.sample_time,
                                               n_steps, record_every, progress)
@@ -335,6 +336,7 @@ def run_metrics(res: SimResult) -> dict:
         "duration_s": float(t[-1]) if len(t) else 0.0,
         "tracking": track,
         "path": sc.path.describe() if sc.path is not None else None,
+        "feedforward": bool(res.options.feedforward) if sc.path is not None else None,   # only a path has one
     }
     fn = res.col("normal_force")
     lost = np.flatnonzero(fn <= 0.0)

@@ -122,12 +122,19 @@ class UserControl:
 
     def reset(self, x, y, thx, thy) -> None:
         hardware.sensor_reset(self.cs, x, y)
-        self.user.reset(Measurement(float(x), float(y), float(thx), float(thy)))
+        try:
+            self.user.reset(Measurement(float(x), float(y), float(thx), float(thy)))
+        except Exception as exc:
+            raise InputError(f"controller: {self.name}.reset raised {type(exc).__name__}: {_short(str(exc), 80)}") from None
 
     def control(self, k, x, y, thx, thy, xr, yr):
         xs, ys, tx, ty = hardware.sense(k, self.c, self.cs, x, y, thx, thy)
         r = self.ref[min(k, len(self.ref) - 1)]
-        out = self.user.step(k, Measurement(float(xs), float(ys), float(tx), float(ty)), Reference(*map(float, r)))
+        try:
+            out = self.user.step(k, Measurement(float(xs), float(ys), float(tx), float(ty)), Reference(*map(float, r)))
+        except Exception as exc:   # the user's code: what it raises is reported, in one line, as theirs
+            raise InputError(f"controller: {self.name}.step raised {type(exc).__name__} at sample {k}: "
+                             f"{_short(str(exc), 80)}") from None
         try:
             vx, vy = (float(v) for v in out)
         except (TypeError, ValueError):
