@@ -255,3 +255,20 @@ def test_bad_sensor_params_refused(over, words):
     with pytest.raises(InputError) as e:
         default_params().with_overrides(over)
     assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_sweep_over_a_path_is_judged_by_its_tracking(tmp_path):
+    from ballplate.cli import main
+    import json
+    spec = tmp_path / "s.toml"
+    spec.write_text('scenario = "circle"\ncontroller = "pid"\nruns = 4\nseed = 1\nchunk = 2\nduration = 12.0\n'
+                    '[vary]\n"ball.mass" = { dist = "uniform", low = 0.02, high = 0.05 }\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    rows = pq.read_table(out / "runs.parquet")
+    rms = rows.column("tracking_rms_mm").to_pylist()
+    # every run follows the circle (no step, so none "settles"): a success, and none counted unsettled
+    assert s["success_rate"] == 1.0 and s["unsettled"] == 0 and "tracking window" in s["success"]
+    assert s["tracking_rms_mm"]["n"] == 4 and max(rms) < 1.0 and not any(rows.column("settled").to_pylist())
+    assert (out / "tracking.png").exists() and not (out / "settling_time.png").exists()

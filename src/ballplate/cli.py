@@ -1084,7 +1084,8 @@ def _cmd_sweep(args) -> int:
     else:
         from .sweep.report import summary_text
         sys.stdout.write(summary_text(s))
-        print(f"  wrote {args.out}/runs.parquet, summary.json, summary.txt, success_rate.png, settling_time.png, "
+        hist = "tracking.png" if s.get("tracking_rms_mm") is not None else "settling_time.png"
+        print(f"  wrote {args.out}/runs.parquet, summary.json, summary.txt, success_rate.png, {hist}, "
               "worst_runs.png, worst_*.toml")
     return 0
 

@@ -52,22 +52,28 @@ def write_results(spec: SweepSpec, table, tmp: Path, out: Path, *, wall_s: float
         worst_rows.append({"rank": rank, "run": i, **{k: float(cols[k][i]) for k in spec.names},
                            **{k: (bool(cols[k][i]) if k in BOOLEAN else float(cols[k][i]))
                               for k in ("settling_time_s", "settled", "overshoot_pct", "push_peak_mm", "ball_ripple_mm",
-                                        "fell", "fell_at_s", "linkage_folded", "max_motor_angle_deg")},
+                                        "fell", "fell_at_s", "linkage_folded", "max_motor_angle_deg",
+                                        "tracking_rms_mm")},
                            "params": f"worst_{rank}.toml", "replay": shlex.join(cmd)})
     st = cols["settling_time_s"][ok]
+    on_path = spec.scenario.path is not None   # a path has no step: its runs are judged by their tracking
+    done = np.isfinite(cols["tracking_rms_mm"]) if on_path else cols["settled"]
     summary = {
         "scenario": spec.scenario.name, "plant": spec.plant, "controller": spec.controller,
         "outer_gains": list(g_all) if g_all is not None else None,
         "runs": n, "seed": spec.seed, "varied": {v.name: {"dist": v.dist, "args": list(v.args)} for v in spec.vary},
         "success_rate": float(ok.mean()) if n else math.nan,
         "fell": int(cols["fell"].sum()), "linkage_folded": int((~cols["fell"] & cols["linkage_folded"]).sum()),
-        "unsettled": int((~cols["fell"] & ~cols["linkage_folded"] & ~cols["settled"]).sum()),
-        "settled_late": int((~cols["fell"] & ~cols["linkage_folded"] & ~cols["settled"]
-                             & np.isfinite(cols["settling_time_s"])).sum()),
+        "unsettled": int((~cols["fell"] & ~cols["linkage_folded"] & ~done).sum()),
+        "settled_late": 0 if on_path else int((~cols["fell"] & ~cols["linkage_folded"] & ~cols["settled"]
+                                                & np.isfinite(cols["settling_time_s"])).sum()),
         "settling_time_s": _stats(st), "overshoot_pct": _stats(cols["overshoot_pct"][ok]),
         "push_peak_mm": _stats(cols["push_peak_mm"][ok]), "ball_ripple_mm": _stats(cols["ball_ripple_mm"][ok]),
+        "tracking_rms_mm": _stats(cols["tracking_rms_mm"][ok]) if on_path else None,
         "worst": worst_rows, "wall_s": wall_s,
-        "success": ("the ball stays on the plate, no linkage folds (a motor past its toggle angle), and the step "
+        "success": ("the ball stays on the plate and no linkage folds (a motor past its toggle angle) over the "
+                    "path's whole tracking window (its last two laps)") if on_path else
+                   ("the ball stays on the plate, no linkage folds (a motor past its toggle angle), and the step "
                     f"settles (2 % band, at least 1 mm) at least {SETTLE_MARGIN:g} s before its window ends"),
     }
     (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
@@ -97,14 +103,16 @@ def _stats(x: np.ndarray) -> dict:
 
 
 def summary_text(s: dict) -> str:
+    on_path = s.get("tracking_rms_mm") is not None   # a sweep over a path: judged by its tracking
     lines = [f"sweep: {s['runs']} runs of {s['scenario']} on the {s['plant']} plant, controller {s['controller']}, "
              f"seed {s['seed']}",
              f"success rate {100 * s['success_rate']:.2f} % ({s['fell']} fell, {s.get('linkage_folded', 0)} folded a "
-             f"linkage, {s['unsettled']} did not settle" + (f", {s['settled_late']} of them only within the last "
+             f"linkage, {s['unsettled']} {'not tracked' if on_path else 'did not settle'}"
+             + (f", {s['settled_late']} of them only within the last "
                                                             f"{SETTLE_MARGIN:g} s of the window" if s.get('settled_late')
                                                             else "") + ")",
              f"success: {s['success']}"]
-    for k in ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm"):
+    for k in ("tracking_rms_mm",) if on_path else ("settling_time_s", "overshoot_pct", "push_peak_mm", "ball_ripple_mm"):
         v = s[k]
         if v.get("n"):
             lines.append(f"  {k:16s} median {v['median']:.4g}  p95 {v['p95']:.4g}  max {v['max']:.4g}  (successful runs)")
@@ -113,6 +121,7 @@ def summary_text(s: dict) -> str:
         vals = ", ".join(f"{k} = {w[k]:.6g}" for k in s["varied"])
         what = (f"fell at {w['fell_at_s']:.3g} s" if w["fell"] else
                 f"linkage folded (motor angle {w['max_motor_angle_deg']:.1f} deg)" if w.get("linkage_folded") else
+                f"tracked with {w['tracking_rms_mm']:.3g} mm RMS" if on_path else
                 "did not settle" if not math.isfinite(w["settling_time_s"]) else
                 f"entered its band at {w['settling_time_s']:.3g} s, too late to count as settled"
                 if not w.get("settled", True) else f"settled in {w['settling_time_s']:.3g} s")
@@ -150,14 +159,24 @@ def _plots(spec: SweepSpec, cols: dict, ok: np.ndarray, traj, tmp: Path) -> None
         fig.savefig(tmp / "success_rate.png", dpi=110)
         plt.close(fig)
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    st = cols["settling_time_s"][ok]
-    if st.size:
-        ax.hist(st, bins=40)
-    ax.set_xlabel("settling time [s] (the slower axis, successful runs)")
+    if spec.scenario.path is not None:   # a path: how closely each successful run followed it
+        tr = cols["tracking_rms_mm"][ok]
+        tr = tr[np.isfinite(tr)]
+        if tr.size:
+            ax.hist(tr, bins=40)
+        ax.set_xlabel("tracking error RMS [mm] (the last two laps, successful runs)")
+        ax.set_title(f"tracking, {ok.sum()} of {len(ok)} runs followed the path")
+        name = "tracking.png"
+    else:
+        st = cols["settling_time_s"][ok]
+        if st.size:
+            ax.hist(st, bins=40)
+        ax.set_xlabel("settling time [s] (the slower axis, successful runs)")
+        ax.set_title(f"settling time, {ok.sum()} of {len(ok)} runs settled")
+        name = "settling_time.png"
     ax.set_ylabel("runs")
-    ax.set_title(f"settling time, {ok.sum()} of {len(ok)} runs settled")
     fig.tight_layout()
-    fig.savefig(tmp / "settling_time.png", dpi=110)
+    fig.savefig(tmp / name, dpi=110)
     plt.close(fig)
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for i, res in traj:
