@@ -114,17 +114,24 @@ def test_a_float_build_computes_in_float_and_a_mixed_one_says_it_is_not(tmp_path
         ccode.export_c(d, name, precision=prec)
         for src in ("ballplate_ctrl.c", "ballplate_hil.c"):
             r = subprocess.run([CC, *flags, src], cwd=d, capture_output=True, text=True)
-            if src == "ballplate_hil.c" or clean:
+            if src == "ballplate_hil.c" or clean or name == "pid":
+                # (the PID's mixed build casts to and from its double integrals explicitly)
                 assert r.returncode == 0 and r.stderr == "", (prec, src, r.stderr)
-            else:   # the mixed build widens on purpose, and its source says so
+            else:   # the mixed LQR widens on purpose (its Kalman filter in double), and its source says so
                 assert r.returncode != 0 and "double-promotion" in r.stderr
-                assert "A mixed build" in (d / "ballplate_ctrl.c").read_text()
+        if not clean:
+            assert "A mixed build" in (d / "ballplate_ctrl.c").read_text()
+            assert "typedef double ballplate_est;" in (d / "ballplate_ctrl.h").read_text()
 
 
 def test_generator_refuses_a_record_field_the_c_does_not_read():
-    ccode._check_every_field_used(ccode._STEP)
+    from ballplate.control import lqr, pid
+    ccode._check_every_field_used(lqr.LAW.c.code, "lqr")
+    ccode._check_every_field_used(pid.LAW.c.code, "cascade")
     with pytest.raises(RuntimeError, match="lqr_kd"):
-        ccode._check_every_field_used(ccode._STEP.replace("P->lqr_kd", "P->lqr_k"))
+        ccode._check_every_field_used(lqr.LAW.c.code.replace("P->lqr_kd", "P->lqr_k"), "lqr")
+    with pytest.raises(RuntimeError, match="outer_rate_limit"):
+        ccode._check_every_field_used(pid.LAW.c.code.replace("P->outer_rate_limit", "P->outer_kd"), "cascade")
 
 
 def test_c_step_matches_the_python_step_on_recorded_measurements(exports):

@@ -192,7 +192,7 @@ def _sensed(p, ts, n):
 
     @nb.njit
     def run(c, n):
-        cs = np.zeros(law.STATE_SHAPE)
+        cs = np.zeros(1, law.STATE_DTYPE)[0]
         law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
         out = np.empty((n, 2))
         for k in range(n):

@@ -181,14 +181,14 @@ def test_bench_refuses_what_it_cannot_run(run_cli, args, field):
 @pytest.mark.parametrize("bad", [0.0, float("nan")])
 def test_an_export_with_no_usable_sample_time_is_refused(tmp_path, bad):
     from ballplate.export.sil import record_from_manifest
-    from ballplate.export.ccode import EXPORTED
+    from ballplate.export.ccode import exported
     from ballplate.control import law
-    fields = {n: np.zeros(law.CONTROLLER_DTYPE[n].shape).tolist() for n in EXPORTED}
+    fields = {n: np.zeros(law.CONTROLLER_DTYPE[n].shape).tolist() for n in exported("cascade")}
     fields["sample_time"] = bad
     with pytest.raises(InputError, match="sample_time must be from 0.0001 to 0.05 s"):
-        record_from_manifest({"record": fields})
+        record_from_manifest({"law": "cascade", "record": fields})
     fields["sample_time"] = 1e-3
-    assert record_from_manifest({"record": fields})[0]["sample_time"] == 1e-3
+    assert record_from_manifest({"law": "cascade", "record": fields})[0]["sample_time"] == 1e-3
 
 
 # --- the HMI's guard, at the ASGI level -----------------------------------------------------------

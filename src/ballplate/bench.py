@@ -52,14 +52,16 @@ def python_control_run(sc, p: Params, duration: float):
     c = controller_record(CascadeGains.designed(p), opts, p)[0]
     plant = NonlinearPlant(p)
     rec, n_sub = plant.record, plant.n_sub(ts)
-    n_cs = law.new_state().size
+    # the controller's memory rides in the state vector as floats (every field of it is one)
+    n_cs = law.STATE_DTYPE.itemsize // 8
 
     def update(t, x, u, params):
-        s, cs = x[:pc.NS].copy(), x[pc.NS:].reshape(law.STATE_SHAPE).copy()
+        s, flat = x[:pc.NS].copy(), x[pc.NS:].copy()
+        cs = flat.view(law.STATE_DTYPE)[0]
         xm, ym = pc.measure(pc.NONLINEAR, s, rec)
         vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[4], s[7], u[0], u[1], law.NO_FEEDFORWARD)
         pc.plant_step(pc.NONLINEAR, s, vx, vy, u[2], u[3], ts, n_sub, rec)
-        return np.concatenate([s, cs.ravel()])
+        return np.concatenate([s, flat])
 
     def output(t, x, u, params):
         return np.array(pc.measure(pc.NONLINEAR, x[:pc.NS], rec))
@@ -70,9 +72,9 @@ def python_control_run(sc, p: Params, duration: float):
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
     u = np.array([[*loop.reference_at(tk, ref_t, ref_x, ref_y), *loop.push_at(tk, pushes)] for tk in t]).T
-    cs0 = law.new_state()
-    law.controller_reset(cs0, 0.0, 0.0, 0.0, 0.0)
-    x0 = np.concatenate([np.zeros(pc.NS), cs0.ravel()])
+    cs0 = np.zeros(1, law.STATE_DTYPE)
+    law.controller_reset(cs0[0], 0.0, 0.0, 0.0, 0.0)
+    x0 = np.concatenate([np.zeros(pc.NS), cs0.view(np.float64)])
     return t, ct.input_output_response(sys, t, u, x0).outputs
 
 

@@ -67,13 +67,18 @@ def _module_file(name: str) -> Path | None:
 def _imports(path: Path) -> set[Path]:
     """The ballplate modules ``path`` imports (anywhere in it, lazily or not): ``from .x import y`` names
     module ``x.y`` when that is a module, else ``x`` itself."""
-    rel = path.relative_to(PACKAGE).with_suffix("").parts
-    package = [PACKAGE.name, *rel[:-1]]   # the package a relative import starts from
+    try:
+        rel = path.relative_to(PACKAGE).with_suffix("").parts
+        package = [PACKAGE.name, *rel[:-1]]   # the package a relative import starts from
+    except ValueError:
+        package = None                        # a plug-in outside the package: its absolute imports only
     out: set[Path] = set()
     for node in ast.walk(ast.parse(path.read_bytes())):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
+            if node.level and package is None:
+                continue
             if node.level:
                 base = package[: len(package) - node.level + 1]
                 stem = ".".join(base + ([node.module] if node.module else []))
@@ -88,9 +93,22 @@ def _imports(path: Path) -> set[Path]:
     return out
 
 
+#: sources a module's kernels depend on beyond its imports: ``control.law``'s plug-in laws
+_EXTRA: dict[Path, tuple[Path, ...]] = {}
+
+
+def depend_on(module: Path, files) -> None:
+    """Make every kernel that imports ``module`` (transitively) depend on ``files`` too: ``control.law``
+    names its plug-in laws' modules here, before any kernel is looked up in the cache."""
+    _EXTRA[module] = tuple(files)
+    dependency_files.cache_clear()
+    source_stamp.cache_clear()
+
+
 @functools.lru_cache(maxsize=None)
 def dependency_files(path: Path) -> tuple[Path, ...]:
-    """``path`` and every ballplate module it imports, transitively, sorted."""
+    """``path`` and every ballplate module it imports, transitively (and what :func:`depend_on`
+    added), sorted."""
     seen: set[Path] = set()
     todo = [path]
     while todo:
@@ -98,6 +116,7 @@ def dependency_files(path: Path) -> tuple[Path, ...]:
         if f not in seen:
             seen.add(f)
             todo.extend(_imports(f))
+            todo.extend(_EXTRA.get(f, ()))
     return tuple(sorted(seen))
 
 
@@ -106,7 +125,8 @@ def source_stamp(path: Path) -> str:
     """The hash of ``path``'s source and its dependencies' (:func:`dependency_files`)."""
     h = hashlib.sha256()
     for f in dependency_files(path):
-        h.update(str(f.relative_to(PACKAGE)).encode() + b"\0" + f.read_bytes() + b"\0")
+        name = str(f.relative_to(PACKAGE)) if f.is_relative_to(PACKAGE) else str(f)
+        h.update(name.encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from ..design import Gains, design_cascade
 from ..errors import InputError
 from ..params import Params, check_number, default_params
-from . import law
+from . import law, pid
 
 DERIVATIVES = ("measurement", "error")
 MIN_SAMPLE_TIME = 1e-5  # s: 100 kHz, far past any real controller (and past what a run can afford)
@@ -88,7 +88,7 @@ def controller_records(rows: list[tuple["CascadeGains", "ControllerOptions"]], p
         r["max_motor_angle"] = p.linkage.max_motor_angle
         r["max_voltage"] = p.motor.supply_voltage
         r["outer_setpoint_weight"] = 1.0
-        r["law"] = law.CASCADE
+        r["law"] = law.code(pid.LAW.name)
     return rec.view(np.recarray)  # records read by attribute, compiled or not
 
 
@@ -99,7 +99,7 @@ def controller_record(g: "CascadeGains", opts: "ControllerOptions", p: Params) -
 
 @dataclass
 class RecordController:
-    """Any controller record of ``control.law`` (cascade PID or LQR) stepped from Python, sample by
+    """Any controller record of ``control.law`` (any registered law) stepped from Python, sample by
     sample: what the HMI runs. ``rec`` is a one-row array of ``law.CONTROLLER_DTYPE``."""
     rec: np.ndarray
 
@@ -112,7 +112,7 @@ class RecordController:
 
     @property
     def is_cascade(self) -> bool:
-        return int(self.rec[0]["law"]) == law.CASCADE
+        return law.LAWS[law.name_of(self.rec[0])] is pid.LAW
 
     def set_outer_gains(self, g: Gains) -> None:
         """Change a cascade's outer gains on the fly; the integrators keep their state."""

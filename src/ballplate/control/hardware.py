@@ -20,7 +20,8 @@ Frames in time: the plant is known at the controller's samples, so frame f (take
 measurement of the first sample at or after that instant; a sensor whose rate divides the
 controller's (100 Hz panel, 1 kHz loop) is exact, another is off by less than one sample period.
 Before its first frame has arrived the controller reads the start position (the ball at rest there).
-The frames in flight live in the controller's memory, rows :data:`META` to :data:`RING_Y`.
+The frames in flight live in the sensor's own memory (:data:`STATE`), a part of the controller's
+memory (``control.law.STATE_DTYPE``'s ``sensor``).
 """
 
 from __future__ import annotations
@@ -45,12 +46,12 @@ HARDWARE_FIELDS = (
     ("hw_seed", "-", "noise seed"),
 )
 
-#: rows of the controller memory (``control.law.STATE_SHAPE``) that hold the frames in flight:
-#: META (col 0 the newest frame taken, cols 1-2 the start position), then x and y of the last
-#: MAX_LATENCY + 1 frames by frame number modulo latency + 1
-META, RING_X, RING_Y = 4, 5, 6
-MEMORY_ROWS = 3
 MAX_LATENCY = CAMERA_MAX_LATENCY  # one limit: the Params validation refuses more
+#: the position sensor's memory: the newest frame taken (-1: none yet), the start position (x, y) shown
+#: until the first frame arrives, and x and y of the last MAX_LATENCY + 1 frames by frame number
+#: modulo (latency + 1)
+STATE = np.dtype([("newest", np.float64), ("start", np.float64, (2,)),
+                  ("ring", np.float64, (2, MAX_LATENCY + 1))])
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -95,29 +96,30 @@ def _capture(c, f, x, y):
 
 
 @nb.njit(cache=True)
-def _framed(k, c, cs, x, y):
-    """The position the controller holds at sample k from a sensor with its own rate and latency."""
+def _framed(k, c, ss, x, y):
+    """The position the controller holds at sample k from a sensor with its own rate and latency
+    (``ss``: the sensor's memory, :data:`STATE`)."""
     n = int(c.hw_pos_latency) + 1                      # frames in flight, the newest included
     newest = k if c.hw_pos_rate <= 0.0 else int(math.floor(k * c.sample_time * c.hw_pos_rate + 1e-9))
-    last = int(cs[META, 0])
+    last = int(ss.newest)
     if newest > last:                                  # frames taken since the last sample: this one's view
         for f in range(max(last + 1, newest - n + 1), newest + 1):
             xs, ys = _capture(c, f, x, y)
-            cs[RING_X, f % n] = xs
-            cs[RING_Y, f % n] = ys
-        cs[META, 0] = newest
+            ss.ring[0, f % n] = xs
+            ss.ring[1, f % n] = ys
+        ss.newest = newest
     shown = newest - (n - 1)
     if shown < 0:
-        return cs[META, 1], cs[META, 2]
-    return cs[RING_X, shown % n], cs[RING_Y, shown % n]
+        return ss.start[0], ss.start[1]
+    return ss.ring[0, shown % n], ss.ring[1, shown % n]
 
 
 @nb.njit(cache=True, inline="always")
 def sense(k, c, cs, x, y, thx, thy):
     """What the controller reads at sample k: ball position (x, y) and encoders (θx, θy). ``cs``: the
-    controller memory, whose rows META..RING_Y hold the position sensor's frames."""
+    controller memory (``control.law.STATE_DTYPE``), whose ``sensor`` holds the position sensor's frames."""
     if c.hw_pos_rate > 0.0 or c.hw_pos_latency > 0.0:
-        x, y = _framed(k, c, cs, x, y)
+        x, y = _framed(k, c, cs.sensor, x, y)
     else:
         x, y = _capture(c, k, x, y)
     thx = _quantise(thx, c.hw_encoder_step)
@@ -126,12 +128,15 @@ def sense(k, c, cs, x, y, thx, thy):
 
 
 @nb.njit(cache=True)
-def sensor_reset(cs, x, y):
-    """No frame taken yet (the first is taken at t = 0); until one arrives the start position shows."""
-    cs[META:RING_Y + 1, :] = 0.0
-    cs[META, 0] = -1.0
-    cs[META, 1] = x
-    cs[META, 2] = y
+def sensor_reset(ss, x, y):
+    """No frame taken yet (the first is taken at t = 0); until one arrives the start position shows
+    (``ss``: the sensor's memory, :data:`STATE`)."""
+    for i in range(ss.ring.shape[1]):
+        ss.ring[0, i] = 0.0
+        ss.ring[1, i] = 0.0
+    ss.newest = -1.0
+    ss.start[0] = x
+    ss.start[1] = y
 
 
 @nb.njit(cache=True, inline="always")

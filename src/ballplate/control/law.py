@@ -1,50 +1,161 @@
-"""The controller record and the one compiled step every loop calls, whichever law it holds.
+"""The registry of compiled laws, and what is made from it: the controller record, the controller's
+memory and the one compiled step every loop calls, whichever law a record holds.
 
-``CONTROLLER_DTYPE`` = the PID's fields (``control.pid.CONTROLLER_FIELDS``), ``law`` and the LQR's
-matrices (``control.lqr.LQR_FIELDS``). ``law`` 0 is the cascade PID (Fig. 19), 1 the LQR with a
-Kalman filter. The memory (:func:`new_state`) is 7 × 11: in rows 0-3 the PID uses columns 0-2 and
-10, the LQR 3-9; rows 4-6 hold the position sensor's frames in flight (``control.hardware``).
+- :data:`LAWS`: name -> ``control.lawspec.Law``, in order: the built-ins (:data:`BUILTIN`, one line
+  per law), then the plug-ins, each a module with a ``LAW`` named by an entry point of the group
+  ``ballplate.laws`` or in ``$BALLPLATE_LAWS`` (module names, comma-separated). They are read when
+  this module is first imported, before any kernel compiles; a plug-in's source is part of the
+  kernels' cache stamp (``ballplate.jit``), so a cached loop never runs without it.
+- :data:`CONTROLLER_DTYPE`: the common fields (``lawspec.COMMON_FIELDS``), ``law`` (the record's law,
+  its :func:`code`), every law's own fields, the sensors' and driver's (``hardware.HARDWARE_FIELDS``).
+- :data:`STATE_DTYPE`: the memory, one named part per law (its ``state`` dtype) and ``sensor``
+  (``hardware.STATE``); :func:`new_state` makes one.
+- :func:`controller_reset`, :func:`controller_step`: generated from the registry, one branch per law
+  (an unknown ``law`` code gives NaN voltages: the run diverges and says so, rather than running
+  another law's code).
 """
 
 from __future__ import annotations
 
+import math
+import os
+from importlib import import_module, metadata
+from pathlib import Path
+
 import numba as nb
 import numpy as np
 
-from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
+from .. import jit
+from ..errors import InputError
 from . import hardware, lqr, pid
+from .lawspec import COMMON_FIELDS, FF_WIDTH, Law
 
-CASCADE, LQR = 0, 1
-LAWS = {"cascade": CASCADE, "lqr": LQR}
-CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, _, _ in pid.CONTROLLER_FIELDS] + [("law", np.float64)]
-                            + [(n, np.float64, shape) for n, shape, _, _ in lqr.LQR_FIELDS]
+#: the built-in laws, in their codes' order (0, 1, ...): adding a law is its module and one entry here
+BUILTIN = (pid.LAW, lqr.LAW)
+ENTRY_POINTS = "ballplate.laws"
+ENV = "BALLPLATE_LAWS"
+
+
+def _plugins() -> list[tuple[Law, Path | None]]:
+    """The plug-in laws (entry points, then ``$BALLPLATE_LAWS``) with their modules' files."""
+    mods = [ep.value.split(":")[0] for ep in metadata.entry_points(group=ENTRY_POINTS)]
+    mods += [m.strip() for m in os.environ.get(ENV, "").split(",") if m.strip()]
+    out = []
+    for name in dict.fromkeys(mods):
+        try:
+            mod = import_module(name)
+        except ImportError as exc:
+            raise InputError(f"{ENV}: cannot import the law module {name!r} ({exc})") from None
+        lw = getattr(mod, "LAW", None)
+        if not isinstance(lw, Law):
+            raise InputError(f"{ENV}: {name} has no LAW (a ballplate.control.lawspec.Law; a law module imports "
+                             "only ballplate.control.lawspec at its top, the rest inside its functions)")
+        f = getattr(mod, "__file__", None)
+        out.append((lw, Path(f).resolve() if f else None))
+    return out
+
+
+def _registry() -> dict[str, Law]:
+    laws: dict[str, Law] = {}
+    taken = {n for n, *_ in COMMON_FIELDS} | {n for n, *_ in hardware.HARDWARE_FIELDS} | {"law"}
+    plugins = _plugins()
+    jit.depend_on(Path(__file__).resolve(), [f for _, f in plugins if f is not None])
+    for lw in [*BUILTIN, *(lw for lw, _ in plugins)]:
+        if not lw.name.isidentifier() or lw.name in laws or lw.name == "sensor":
+            raise InputError(f"{ENV}: a law's name must be a new identifier, got {lw.name!r}")
+        clash = taken & {n for n, *_ in lw.fields}
+        if clash:
+            raise InputError(f"{ENV}: the law {lw.name} reuses the record field(s) {', '.join(sorted(clash))}")
+        taken |= {n for n, *_ in lw.fields}
+        laws[lw.name] = lw
+    return laws
+
+
+LAWS = _registry()
+CONTROLLER_DTYPE = np.dtype([(n, np.float64) for n, *_ in COMMON_FIELDS] + [("law", np.float64)]
+                            + [f for lw in LAWS.values() for f in lw.record_fields()]
                             + [(n, np.float64) for n, _, _ in hardware.HARDWARE_FIELDS])
-STATE_SHAPE = (4 + hardware.MEMORY_ROWS, pid.LAST_OUTPUT + 1)
-assert lqr.ZINT < pid.LAST_OUTPUT   # the two laws' memories do not overlap
-assert hardware.META == 4 and hardware.MAX_LATENCY + 1 <= STATE_SHAPE[1]   # the sensor's rows follow
-
+STATE_DTYPE = np.dtype([(lw.name, lw.state) for lw in LAWS.values()] + [("sensor", hardware.STATE)])
 
 #: a feedforward row that adds nothing (a reference without a path, or feedforward off)
-NO_FEEDFORWARD = np.zeros(pid.FF_WIDTH)
+NO_FEEDFORWARD = np.zeros(FF_WIDTH)
 
 
-def new_state() -> np.ndarray:
-    """The controller's memory (see the module docstring)."""
-    return np.zeros(STATE_SHAPE)
+def code(name: str) -> float:
+    """The ``law`` field's value of the named law."""
+    return float(list(LAWS).index(name))
 
 
-@nb.njit(cache=True)
+def name_of(rec) -> str:
+    """The name of the law a record holds."""
+    return list(LAWS)[int(rec["law"])]
+
+
+def units() -> dict[str, tuple[str, str]]:
+    """(unit, meaning) of every field of the record but the sensors'."""
+    out = {n: (u, d) for n, u, d in COMMON_FIELDS}
+    out["law"] = ("-", "the law: " + ", ".join(f"{i}: {n}" for i, n in enumerate(LAWS)))
+    for lw in LAWS.values():
+        out.update({n: (u, d) for n, _, u, d in lw.fields})
+    return out
+
+
+def new_state():
+    """The controller's memory (:data:`STATE_DTYPE`, zeros), for stepping a law from Python: a record
+    that the compiled functions change in place."""
+    return np.zeros(1, STATE_DTYPE)[0]
+
+
+def _generated(name: str, src: list[str], scope: dict):
+    """A numba function from generated source (its text kept as the function's ``__doc__``)."""
+    text = "\n".join(src) + "\n"
+    exec(compile(text, f"<ballplate.control.law: {name}>", "exec"), scope)  # noqa: S102 - our own text
+    fn = scope[name]
+    fn.__doc__ = text
+    return nb.njit(inline="always")(fn)
+
+
+def _zeros(part: str, dtype: np.dtype) -> list[str]:
+    """Source lines that set every field of ``part`` (a record of ``dtype``) to 0, element by element."""
+    lines = []
+    for name in dtype.names:
+        shape = dtype[name].shape
+        if not shape:
+            lines.append(f"    {part}.{name} = 0.0")
+            continue
+        idx = [f"i{d}" for d in range(len(shape))]
+        for d, n in enumerate(shape):
+            lines.append("    " + "    " * d + f"for {idx[d]} in range({n}):")
+        lines.append("    " + "    " * len(shape) + f"{part}.{name}[{', '.join(idx)}] = 0.0")
+    return lines
+
+
+def _dispatch():
+    scope = {"math": math, "sensor_reset": hardware.sensor_reset}
+    reset = ["def _reset(cs, x, y, thx, thy):"]
+    step = ["def _step(cs, c, x, y, thx, thy, xr, yr, ff):"]
+    for i, lw in enumerate(LAWS.values()):
+        scope[f"reset_{i}"], scope[f"step_{i}"] = lw.reset, lw.step
+        reset += _zeros(f"cs.{lw.name}", lw.state)    # a law's reset starts from zeros, every time
+        reset.append(f"    reset_{i}(cs.{lw.name}, x, y, thx, thy)")
+        step += [f"    if c.law == {float(i)!r}:", f"        return step_{i}(cs.{lw.name}, c, x, y, thx, thy, xr, yr, ff)"]
+    reset.append("    sensor_reset(cs.sensor, x, y)")
+    step.append("    return math.nan, math.nan, 0.0, 0.0")
+    return _generated("_reset", reset, scope), _generated("_step", step, scope)
+
+
+_reset, _step = _dispatch()
+
+
+@nb.njit(cache=True, inline="always")
 def controller_reset(cs, x, y, thx, thy):
-    """Both laws' memory for a start at this measurement (only the record's law reads its part)."""
-    pid.pid_reset(cs, x, y, thx, thy)
-    lqr.lqr_reset(cs, x, y, thx, thy)
-    hardware.sensor_reset(cs, x, y)
+    """Every law's memory and the sensor's for a start at this measurement (only the record's law
+    reads its part). ``cs``: a record of :data:`STATE_DTYPE`."""
+    _reset(cs, x, y, thx, thy)
 
 
 @nb.njit(cache=True, inline="always")
 def controller_step(cs, c, x, y, thx, thy, xr, yr, ff):
-    """One sample: (V_x, V_y, θref_x, θref_y) from the measurement and the references (SI); ``ff`` a
-    feedforward row (``control.pid.FF_WIDTH``; :data:`NO_FEEDFORWARD`: none)."""
-    if c.law == LQR:
-        return lqr.lqr_step(cs, c, x, y, thx, thy, xr, yr, ff)
-    return pid.cascade_step(cs, c, x, y, thx, thy, xr, yr, ff)
+    """One sample of the record's law: (V_x, V_y, θref_x, θref_y) from the measurement and the
+    references (SI); ``ff`` a feedforward row (``lawspec.FF_WIDTH``; :data:`NO_FEEDFORWARD`: none)."""
+    return _step(cs, c, x, y, thx, thy, xr, yr, ff)

@@ -1,11 +1,12 @@
 """``ballplate export c``: the controller record (``control.law.CONTROLLER_DTYPE``) as a C99 module.
 
-The C mirrors ``control.pid`` (cascade: derivative on the measurement or the error, filter
-N·s/(s+N) by backward Euler, clamping anti-windup, saturation, set-point weight) and ``control.lqr``
-(Kalman filter form, integral, feedback, torque compensation) line by line, and reads every number
-from one ``static const`` struct whose members are the record's fields, generated from the dtype: a
-field added to the record that the C does not read stops the generator (:func:`render` checks every
-field name against the step code), so the export cannot silently drop part of a controller.
+The C is the record's law alone: each law brings its own C (``control.lawspec.CCode``: ``control.pid``'s
+cascade and ``control.lqr``'s Kalman filter and feedback, each line by line), its memory's members and
+its functions; this module adds what every law shares (the types, the compensated sum, the API) and
+one ``static const`` struct whose members are the common fields and the law's own, generated from the
+dtype: a field of the law that its C does not read stops the generator (:func:`render` checks every
+field name against the code), so the export cannot silently drop part of a controller. A law without
+C is refused in one line.
 
 Files written: ``ballplate_ctrl.h/.c`` (the controller), ``ballplate_hil.h/.c`` (the HIL frames,
 ``export.hil``), ``PROTOCOL.md``, ``example_arduino.ino``, ``host_test.c``,
@@ -24,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..control import ControllerOptions, hardware, law, lqr, pid
+from ..control import ControllerOptions, law
+from ..control.lawspec import COMMON_FIELDS
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
@@ -33,17 +35,26 @@ from . import hil, hil_serial
 from .toolchain import CFLAGS, PRECISIONS
 
 FORMAT = "ballplate-export"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: the manifest names its law; the record holds the common fields and the law's
 FILES = ("ballplate_ctrl.h", "ballplate_ctrl.c", "ballplate_hil.h", "ballplate_hil.c", "PROTOCOL.md",
          "example_arduino.ino", "host_test.c", "hil_host_controller.c", "hil_serial_controller.c", "Makefile",
          "controller.json")
 
-# the controller record less the simulated sensors and driver (``control.hardware``): on a board
-# those are the real ones, so they are the plant's side of the loop, not the controller's
-EXPORTED = tuple(n for n in law.CONTROLLER_DTYPE.names if n not in {f[0] for f in hardware.HARDWARE_FIELDS})
-_UNITS = {n: (u, d) for n, u, d in pid.CONTROLLER_FIELDS}
-_UNITS.update({n: (u, d) for n, _, u, d in lqr.LQR_FIELDS})
-_UNITS["law"] = ("-", "0: cascade PID, 1: LQR with Kalman filter")
+
+
+def exported(name: str) -> tuple[str, ...]:
+    """The record's fields an export of law ``name`` holds: the common ones and the law's own. The
+    simulated sensors and driver (``control.hardware``) are not among them: on a board those are the
+    real ones, the plant's side of the loop, not the controller's."""
+    return tuple(n for n, *_ in COMMON_FIELDS) + tuple(n for n, *_ in law.LAWS[name].fields)
+
+
+def c_of(name: str, where: str = "--controller"):
+    """The C of law ``name`` (``lawspec.CCode``), or the one-line refusal of a law without one."""
+    code = law.LAWS[name].c
+    if code is None:
+        raise InputError(f"{where}: the {name} law has no C code (its module gives none), so it cannot be exported")
+    return code
 
 
 def _lit(v: float, float32: bool) -> str:
@@ -69,35 +80,31 @@ def _init(a, float32: bool, indent: str) -> str:
 
 
 def _derived(rec, precision: str) -> dict:
-    """Fields the C reads beyond the record: a float build's A_d - I, formed in double before it is
-    rounded (float(A_d) - 1 would keep only the float's last bits of the O(ts) part)."""
-    if precision != "float":
-        return {}
-    ad = np.asarray(rec["lqr_ad"], dtype=float)
-    return {"lqr_adi": ad - np.eye(ad.shape[-1])}
+    """Fields the law's C reads beyond the record ({name: (array, comment)}: ``CCode.derived``)."""
+    code = c_of(law.name_of(rec))
+    return code.derived(rec, precision) if code.derived is not None else {}
 
 
 def _config_struct(rec, precision: str = "double") -> str:
-    """The typedef of the config struct: one member per record field (from ``law.CONTROLLER_DTYPE``),
-    with its unit, and the derived ones (:func:`_derived`)."""
+    """The typedef of the config struct: one member per exported field (:func:`exported`), with its
+    unit, and the derived ones (:func:`_derived`)."""
+    name_ = law.name_of(rec)
+    est = set(c_of(name_).est_fields)
+    units = law.units()
     lines = []
-    for name in EXPORTED:
+    for name in exported(name_):
         shape = law.CONTROLLER_DTYPE[name].shape
         dims = "".join(f"[{n}]" for n in shape)
-        unit, desc = _UNITS[name]
-        ctype = "est_t" if name.startswith("lqr_") else "real_t"
+        unit, desc = units[name]
+        ctype = "est_t" if name in est else "real_t"
         lines.append(f"    {ctype} {name}{dims};  /* {unit}: {desc} */")
-    for name, v in _derived(rec, precision).items():
+    for name, (v, why) in _derived(rec, precision).items():
         dims = "".join(f"[{n}]" for n in np.shape(v))
-        lines.append(f"    est_t {name}{dims};  /* -: lqr_ad minus the identity, formed in double */")
+        lines.append(f"    est_t {name}{dims};  /* -: {why} */")
     return "typedef struct {\n" + "\n".join(lines) + "\n} bp_config;"
 
 
-_STEP = r"""
-/* --- the cascade PID: control.pid, line by line -------------------------------------------------- */
-enum { BP_OUTER_X = 0, BP_INNER_X = 1, BP_OUTER_Y = 2, BP_INNER_Y = 3 };
-enum { BP_PREVIOUS = 0, BP_FILTERED = 1 };   /* the integral is kept apart, in est_t */
-
+_COMMON = r"""
 /* sum + add. In a float build (BP_COMPENSATED), Kahan's compensated sum: *carry keeps the low-order
    part the float sum drops, so that a long run of small increments (an integral over minutes at 1 ms,
    an estimate moving by ts * velocity) is not rounded away. Elsewhere a plain sum, as the Python law. */
@@ -113,182 +120,20 @@ static est_t bp_add(est_t sum, est_t *carry, est_t add)
     return sum + add;
 #endif
 }
+"""
 
-/* One sample of one PID (control.pid.pid_update): e the error, ep the error the P term sees, meas the
-   measurement (for the derivative on the measurement). Returns the output, limited to [lo, hi] when
-   saturate is set, with clamping anti-windup (the integral update is undone when the output is limited
-   and the error would drive it further into the limit). */
-static real_t bp_pid(real_t s[2], est_t *integral, est_t *carry, real_t kp, real_t ki, real_t kd, real_t e,
-                     real_t ep, real_t meas, int dmeas, real_t n_filt, real_t ts, real_t lo, real_t hi, int saturate)
-{
-    const real_t dsig = dmeas ? -meas : e;
-    const real_t raw = (dsig - s[BP_PREVIOUS]) / ts;
-    real_t dterm, u;
-    est_t integ, carried = *carry;
-    s[BP_PREVIOUS] = dsig;
-    if (n_filt > ZERO) {
-        /* K_D N s / (s + N), backward Euler */
-        s[BP_FILTERED] = (s[BP_FILTERED] + kd * n_filt * ts * raw) / (ONE + n_filt * ts);
-        dterm = s[BP_FILTERED];
-    } else {
-        dterm = kd * raw;
-    }
-    integ = bp_add(*integral, &carried, (est_t)(ki * e * ts));
-    u = kp * ep + (real_t)integ + dterm;
-    if (saturate) {
-        if (u > hi) {
-            if (e > ZERO) { integ = *integral; carried = *carry; }
-            u = hi;
-        } else if (u < lo) {
-            if (e < ZERO) { integ = *integral; carried = *carry; }
-            u = lo;
-        }
-    }
-    *integral = integ;
-    *carry = carried;
-    return u;
-}
-
-/* u within du of the last output *last, remembered (control.pid._slew: theta_ref's rate limit). */
-static real_t bp_slew(real_t *last, real_t u, real_t du)
-{
-    if (u < *last - du) u = *last - du;
-    if (u > *last + du) u = *last + du;
-    *last = u;
-    return u;
-}
-
-/* Both axes' cascade (control.pid.cascade_step). Outer: theta_ref = -PID(x_ref - x) (X/theta < 0,
-   eq. 6), its P term on w*x_ref - x, its rate within outer_rate_limit; inner: V = PID(theta_ref - theta). */
-static void bp_cascade(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
-                       const ballplate_refs *r, ballplate_out *o)
-{
-    const int dmeas = P->derivative_on_measurement > HALF;
-    const int sat = P->saturate > HALF;
-    const real_t ts = P->sample_time, thmax = P->max_motor_angle, vmax = P->max_voltage;
-    const real_t w = P->outer_setpoint_weight;
-    real_t ux, uy, ex, ey;
-    ux = bp_pid(st->pid[BP_OUTER_X], &st->pid_integral[BP_OUTER_X], &st->carry[BP_OUTER_X], P->outer_kp, P->outer_ki, P->outer_kd, r->x_ref - m->x,
-                w * r->x_ref - m->x, m->x, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
-    if (P->outer_rate_limit > ZERO)
-        ux = bp_slew(&st->last_out[0], ux, P->outer_rate_limit * ts);
-    ex = -ux - m->theta_x;
-    o->volt_x = bp_pid(st->pid[BP_INNER_X], &st->pid_integral[BP_INNER_X], &st->carry[BP_INNER_X], P->inner_kp, P->inner_ki, P->inner_kd, ex, ex, m->theta_x,
-                       dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
-    uy = bp_pid(st->pid[BP_OUTER_Y], &st->pid_integral[BP_OUTER_Y], &st->carry[BP_OUTER_Y], P->outer_kp, P->outer_ki, P->outer_kd, r->y_ref - m->y,
-                w * r->y_ref - m->y, m->y, dmeas, P->outer_filter_n, ts, -thmax, thmax, sat);
-    if (P->outer_rate_limit > ZERO)
-        uy = bp_slew(&st->last_out[1], uy, P->outer_rate_limit * ts);
-    ey = -uy - m->theta_y;
-    o->volt_y = bp_pid(st->pid[BP_INNER_Y], &st->pid_integral[BP_INNER_Y], &st->carry[BP_INNER_Y], P->inner_kp, P->inner_ki, P->inner_kd, ey, ey, m->theta_y,
-                       dmeas, P->inner_filter_n, ts, -vmax, vmax, sat);
-    o->theta_ref_x = -ux;
-    o->theta_ref_y = -uy;
-}
-
-/* --- the LQR with its Kalman filter: control.lqr, line by line ----------------------------------- */
-/* One axis: correct the prediction with (pos, theta), the voltage from the estimate, then predict. */
-static real_t bp_lqr_axis(est_t est[BP_NE], est_t carry[BP_NE + 1], est_t *zint, const bp_config *P, int a,
-                          real_t pos_in, real_t th_in, real_t r_in)
-{
-    const est_t pos = (est_t)pos_in, th = (est_t)th_in, r = (est_t)r_in;
-    est_t e0 = pos, e1 = th, xh[BP_NE], u, err, z_next, acc, zc = carry[BP_NE];
-    const est_t z = *zint, vmax = (est_t)P->max_voltage;
-    int i, j;
-    for (i = 0; i < BP_NE; i++) {
-        e0 -= P->lqr_cm[a][0][i] * est[i];
-        e1 -= P->lqr_cm[a][1][i] * est[i];
-    }
-    for (i = 0; i < BP_NE; i++)
-#if BP_COMPENSATED   /* the correction, summed on with the prediction's carry */
-        xh[i] = bp_add(est[i], &carry[i], P->lqr_m[a][i][0] * e0 + P->lqr_m[a][i][1] * e1);
-#else                /* as control.lqr, term by term */
-        xh[i] = est[i] + P->lqr_m[a][i][0] * e0 + P->lqr_m[a][i][1] * e1;
-#endif
-    u = P->lqr_uss[a] * r - P->lqr_k[a][BP_NX] * z - P->lqr_kd[a] * xh[BP_NX];
-    for (i = 0; i < BP_NX; i++)
-        u -= P->lqr_k[a][i] * (xh[i] - P->outer_setpoint_weight * P->lqr_xss[a][i] * r);
-    err = pos - r;
-    z_next = bp_add(z, &zc, BP_TS_EST * err);
-    if (P->saturate > HALF) {
-        /* clamping anti-windup: hold the integral while V is limited and it would push further */
-        if (u > vmax) {
-            u = vmax;
-            if (-P->lqr_k[a][BP_NX] * err > EZERO) { z_next = z; zc = carry[BP_NE]; }
-        } else if (u < -vmax) {
-            u = -vmax;
-            if (-P->lqr_k[a][BP_NX] * err < EZERO) { z_next = z; zc = carry[BP_NE]; }
-        }
-    }
-    *zint = z_next;
-    carry[BP_NE] = zc;
-    /* predict: x_{k+1} = A_d x + B_d u. A float build takes it as xh + ((A_d - I) xh + B_d u) and adds the
-       small step to the state by the compensated sum (A_d is the identity plus O(ts)): the estimate
-       moves by ts * velocity per sample, which float's 24 bits would round away at rest */
-    for (i = 0; i < BP_NE; i++) {
-        acc = P->lqr_bd[a][i] * u;
-#if BP_COMPENSATED
-        for (j = 0; j < BP_NE; j++)
-            acc += P->lqr_adi[a][i][j] * xh[j];
-        est[i] = bp_add(xh[i], &carry[i], acc);
-#else
-        for (j = 0; j < BP_NE; j++)
-            acc += P->lqr_ad[a][i][j] * xh[j];
-        est[i] = acc;
-#endif
-    }
-    return (real_t)u;
-}
-
-static void bp_lqr(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
-                   const ballplate_refs *r, ballplate_out *o)
-{
-    o->volt_x = bp_lqr_axis(st->est[0], st->est_carry[0], &st->integ[0], P, 0, m->x, m->theta_x, r->x_ref);
-    o->volt_y = bp_lqr_axis(st->est[1], st->est_carry[1], &st->integ[1], P, 1, m->y, m->theta_y, r->y_ref);
-    o->theta_ref_x = ZERO;   /* an LQR has no motor-angle reference */
-    o->theta_ref_y = ZERO;
-}
-
+_API = r"""
 /* --- the API ------------------------------------------------------------------------------------ */
 void ballplate_ctrl_init(ballplate_ctrl_state *st, ballplate_real x, ballplate_real y,
                          ballplate_real theta_x, ballplate_real theta_y)
 {
-    int i, j;
-    for (i = 0; i < 4; i++) {
-        for (j = 0; j < 2; j++)
-            st->pid[i][j] = ZERO;
-        st->pid_integral[i] = EZERO;
-        st->carry[i] = EZERO;
-    }
-    /* as if the references had been at the start position before t = 0 (control.pid.pid_reset) */
-    st->pid[BP_OUTER_X][BP_PREVIOUS] = -x;
-    st->pid[BP_OUTER_Y][BP_PREVIOUS] = -y;
-    st->pid[BP_INNER_X][BP_PREVIOUS] = -theta_x;
-    st->pid[BP_INNER_Y][BP_PREVIOUS] = -theta_y;
-    st->last_out[0] = ZERO;
-    st->last_out[1] = ZERO;
-    /* the estimate starts at the measured ball and motor angle, at rest (control.lqr.lqr_reset) */
-    for (i = 0; i < 2; i++) {
-        for (j = 0; j < BP_NE; j++)
-            st->est[i][j] = EZERO;
-        for (j = 0; j <= BP_NE; j++)
-            st->est_carry[i][j] = EZERO;
-        st->integ[i] = EZERO;
-    }
-    st->est[0][0] = x;
-    st->est[0][2] = theta_x;
-    st->est[1][0] = y;
-    st->est[1][2] = theta_y;
+    bp_law_init(st, x, y, theta_x, theta_y);
 }
 
 void ballplate_ctrl_step(ballplate_ctrl_state *st, const ballplate_meas *m, const ballplate_refs *r,
                          ballplate_out *o)
 {
-    const bp_config *P = &BP_CONFIG;
-    if (P->law > HALF)
-        bp_lqr(st, P, m, r, o);
-    else
-        bp_cascade(st, P, m, r, o);
+    bp_law_step(st, &BP_CONFIG, m, r, o);
 }
 
 unsigned ballplate_ctrl_state_size(void)
@@ -303,9 +148,10 @@ unsigned ballplate_ctrl_real_size(void)
 """
 
 
-def _check_every_field_used(code: str) -> None:
+def _check_every_field_used(code: str, name: str) -> None:
     # the record is the controller: a field the C never reads is a part of it the board would lack
-    missing = [n for n in EXPORTED if f"P->{n}" not in code]
+    # (the law's own fields: the common ones are the period and limits, which the header states too)
+    missing = [n for n, *_ in law.LAWS[name].fields if f"P->{n}" not in code]
     if missing:
         raise RuntimeError(f"export: the C step does not read the record's field(s) {', '.join(missing)}")
 
@@ -358,26 +204,13 @@ typedef struct {{
 typedef struct {{
     ballplate_real volt_x;       /* V: x motor's voltage, within +-BALLPLATE_CTRL_MAX_VOLTAGE_V when saturating */
     ballplate_real volt_y;       /* V: y motor's voltage */
-    ballplate_real theta_ref_x;  /* rad: the outer loop's motor-angle reference (0 for the LQR) */
+    ballplate_real theta_ref_x;  /* rad: the outer loop's motor-angle reference (0 for a law without one) */
     ballplate_real theta_ref_y;  /* rad */
 }} ballplate_out;
 
 /* The controller's memory: fixed size, owned by the caller (a static or a stack variable). */
 typedef struct {{
-    /* per PID (outer x, inner x, outer y, inner y): the derivative's last input (m or rad), the
-       filtered derivative term (rad or V) */
-    ballplate_real pid[4][2];
-    /* per PID: its integral (rad or V), and what a compensated sum carries (float build only) */
-    ballplate_est pid_integral[4];
-    ballplate_est carry[4];
-    /* per axis: the outer loop's last output (rad), for theta_ref's rate limit */
-    ballplate_real last_out[2];
-    /* per axis: the Kalman prediction of (x m, x' m/s, theta rad, theta' rad/s, i A, d N*m) */
-    ballplate_est est[2][{lqr.NE}];
-    /* per axis: what the compensated sums of the estimate and of the integral carry (float build only) */
-    ballplate_est est_carry[2][{lqr.NE + 1}];
-    /* per axis: the integral of the ball error, m*s */
-    ballplate_est integ[2];
+{c_of(law.name_of(rec)).state}
 }} ballplate_ctrl_state;
 
 /* Start at this measurement (m, m, rad, rad): as if the references had been here before t = 0. */
@@ -409,10 +242,12 @@ def _source(rec, meta: dict, precision: str) -> str:
     float32 = precision != "double"
     est32 = precision == "float"
     typedef = _config_struct(rec, precision)
+    name_ = law.name_of(rec)
+    code = c_of(name_)
     values = []
-    for name in EXPORTED:
-        values.append(f"    /* .{name} */ " + _init(rec[name], est32 if name.startswith("lqr_") else float32, "    "))
-    for name, v in _derived(rec, precision).items():
+    for name in exported(name_):
+        values.append(f"    /* .{name} */ " + _init(rec[name], est32 if name in code.est_fields else float32, "    "))
+    for name, (v, _) in _derived(rec, precision).items():
         values.append(f"    /* .{name} */ " + _init(v, est32, "    "))
     lit = lambda v: _lit(v, float32)   # noqa: E731
     why = {"double": "Everything in double.",
@@ -438,11 +273,10 @@ typedef ballplate_est est_t;
 #define ONE {lit(1.0)}
 #define HALF {lit(0.5)}
 #define EZERO ((est_t)0)
-#define BP_TS_EST {_lit(float(rec['sample_time']), est32)}   /* s: the sample time as est_t, for the LQR's integral */
-#define BP_NX {lqr.NX}   /* the plant's states per axis: x, x', theta, theta', i */
-#define BP_NE {lqr.NE}   /* the estimator's: and the shaft torque d */
+#define BP_TS_EST {_lit(float(rec['sample_time']), est32)}   /* s: the sample time as est_t, for sums in est_t */
 
-/* Every field of the controller record (ballplate.control.law.CONTROLLER_DTYPE), with its unit. */
+/* The fields of the controller record (ballplate.control.law.CONTROLLER_DTYPE) the {name_} law reads,
+   with their units. */
 {typedef}
 
 /* The numbers of the design (const: they live in flash on a board). */
@@ -450,9 +284,9 @@ static const bp_config BP_CONFIG = {{
 {(','+chr(10)).join(values)}
 }};
 """
-    code = body + _STEP
-    _check_every_field_used(_STEP)
-    return code
+    text = body + _COMMON + code.code + _API
+    _check_every_field_used(code.code, name_)
+    return text
 
 
 def _makefile() -> str:
@@ -616,6 +450,7 @@ def make_record(controller: str = "paper", params: Params | None = None, *, gain
     if gains is not None and not has_pid_gains(controller):
         refuse_pid_gains(controller, "--gains")
     d = design_controller(controller, p, opts, outer_gains=gains)
+    c_of(d.law)     # a law without C: refused before anything is written
     return d.records(opts, p), d.describe()
 
 
@@ -625,8 +460,9 @@ def render(rec, meta: dict, *, precision: str = "double") -> dict[str, str]:
     if precision not in PRECISIONS:
         raise InputError(f"--precision: one of {', '.join(PRECISIONS)}, got {precision!r}")
     meta = {**meta, "precision": precision}
-    fields = {n: np.asarray(rec[n], dtype=float).tolist() for n in EXPORTED}
-    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta,
+    name = law.name_of(rec)
+    fields = {n: np.asarray(rec[n], dtype=float).tolist() for n in exported(name)}
+    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta, "law": name,
                 "float32": precision != "double", "cflags": list(CFLAGS), "record": fields}
     return {
         "ballplate_ctrl.h": _header(meta, precision, rec),

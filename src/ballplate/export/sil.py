@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control import CascadeGains, ControllerOptions, law
+from ..control import CascadeGains, ControllerOptions, law, pid
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
@@ -51,8 +51,12 @@ def record_from_manifest(m: dict) -> np.ndarray:
     round-trip)."""
     rec = np.zeros(1, dtype=law.CONTROLLER_DTYPE)
     fields = m.get("record", {})
-    from .ccode import EXPORTED
-    for name in EXPORTED:      # the simulated sensors and driver are not the controller's: they stay 0
+    name_ = m.get("law")
+    if not isinstance(name_, str) or name_ not in law.LAWS:
+        raise InputError(f"DIR: controller.json's law must be one of {', '.join(law.LAWS)}")
+    rec[0]["law"] = law.code(name_)
+    from .ccode import exported
+    for name in exported(name_):   # the simulated sensors and driver are not the controller's: they stay 0
         if name not in fields:
             raise InputError(f"DIR: controller.json lacks the record's field {name!r}")
         try:
@@ -145,7 +149,7 @@ def closed_loop(sc: Scenario, plant, ctrl, sample_time: float, n_steps: int):
 def _result(sc, pname, data, fell_at, fell_pos, rec, name) -> SimResult:
     r = rec[0]
     gains = None
-    if int(r["law"]) == law.CASCADE:
+    if law.LAWS[law.name_of(r)] is pid.LAW:   # a cascade: its gains are the result's
         gains = CascadeGains(Gains(r["outer_kp"], r["outer_ki"], r["outer_kd"]),
                              Gains(r["inner_kp"], r["inner_ki"], r["inner_kd"]))
     opts = ControllerOptions(derivative="measurement" if r["derivative_on_measurement"] > 0.5 else "error",

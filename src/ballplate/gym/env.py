@@ -141,7 +141,7 @@ class BallPlateEnv(gym.Env):
         self._th = cfg.env.thresholds
         # the kernel's arrays for one environment
         self._s = np.zeros((1, pc.NS))
-        self._cs = np.zeros((1, *law.STATE_SHAPE))
+        self._cs = np.zeros(1, law.STATE_DTYPE)
         self._meas = np.zeros((1, 4))
         self._est = np.zeros((1, 4))
         self._k = np.zeros(1, dtype=np.int64)

@@ -3,8 +3,8 @@ once, blocks of them in parallel threads) and, through its per-sample pieces, th
 Python loop.
 
 Per environment ``j`` the arrays hold: ``s[j]`` the plant state (``plants.compiled``, 10 floats),
-``cs[j]`` the inner PIDs' memory (``control.pid``), ``meas[j]`` the last measurement (x, y as the
-sensor reports them, θ_x, θ_y), ``est[j]`` its backward difference over the last controller sample
+``cs[j]`` the controller's memory (``control.law.STATE_DTYPE``: the inner PIDs' ``cascade`` part,
+the sensor's), ``meas[j]`` the last measurement (x, y as the sensor reports them, θ_x, θ_y), ``est[j]`` its backward difference over the last controller sample
 (the velocity estimate), ``k[j]`` the controller samples run since the reset.
 
 One environment step holds the action for ``frame_skip`` controller samples; each sample is the
@@ -59,9 +59,9 @@ def drive(mode, cs, c, a0, a1, thx, thy):
     rx, ry = clip(a0, -thmax, thmax), clip(a1, -thmax, thmax)
     dmeas = c.derivative_on_measurement > 0.5
     sat = c.saturate > 0.5
-    vx = pid.pid_update(cs, pid.INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, rx - thx, rx - thx, thx, dmeas, c.inner_filter_n,
+    vx = pid.pid_update(cs.cascade, pid.INNER_X, c.inner_kp, c.inner_ki, c.inner_kd, rx - thx, rx - thx, thx, dmeas, c.inner_filter_n,
                         c.sample_time, -vmax, vmax, sat)
-    vy = pid.pid_update(cs, pid.INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, ry - thy, ry - thy, thy, dmeas, c.inner_filter_n,
+    vy = pid.pid_update(cs.cascade, pid.INNER_Y, c.inner_kp, c.inner_ki, c.inner_kd, ry - thy, ry - thy, thy, dmeas, c.inner_filter_n,
                         c.sample_time, -vmax, vmax, sat)
     return vx, vy
 

@@ -103,6 +103,37 @@ class CascadePolicy:
         return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
 
 
+class LawPolicy:
+    """Any named controller (``sim.controllers``: whichever compiled law it runs, a plug-in's included)
+    as a policy: its record designed for the environment's parameters and sample time, stepped by
+    ``control.law``. In ``voltage`` mode it gives the law's voltages; in ``motor_angle`` mode its
+    motor-angle references, which only a law with an outer loop has (an InputError otherwise)."""
+
+    def __init__(self, env: BallPlateEnv, controller: str = "lqr"):
+        from ..sim.controllers import design_controller
+        cfg = env.cfg
+        design = design_controller(controller, cfg.params, cfg.options)
+        self._voltage = cfg.action == "voltage"
+        if not self._voltage and not law.LAWS[design.law].motor_angle_reference:
+            raise InputError(f"action: the {controller} controller gives no motor-angle reference; "
+                             "evaluate it with action='voltage'")
+        self._rec = design.records(cfg.options, cfg.params)
+        self._per_unit = 1.0 if cfg.action_units else 1.0 / cfg.action_limit
+        self.cs = law.new_state()
+        self.gains = design.gains
+        self.name = controller
+
+    def reset(self, obs) -> None:
+        o = np.asarray(obs, dtype=float)
+        law.controller_reset(self.cs, o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]], o[_OBS["theta_y"]])
+
+    def __call__(self, obs) -> np.ndarray:
+        o = np.asarray(obs, dtype=float)
+        vx, vy, rx, ry = law.controller_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
+                                             o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]], law.NO_FEEDFORWARD)
+        return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
+
+
 def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = "test1",
                     *, plant: str = "nonlinear", action: str | None = None, frame_skip: int | None = None,
                     params: Any = None, **env_kwargs) -> dict:
@@ -112,7 +143,8 @@ def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = 
     ``controller``, ``action``, ``frame_skip``, ``return`` (the episode's summed reward) and ``end``
     (the ball and its distance from the reference at the run's last sample, mm).
 
-    ``policy`` may also be a class taking the env (``CascadePolicy``). ``action`` and
+    ``policy`` may also be a class taking the env (``CascadePolicy``), or a named controller's name
+    (a :class:`LawPolicy` of it: ``evaluate_policy("lqr")``). ``action`` and
     ``frame_skip`` default to the policy's own (a ``LinearPolicy`` knows them), else "voltage", 1.
     """
     action = action or getattr(policy, "action", "voltage")
@@ -120,7 +152,9 @@ def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = 
     env_kwargs.setdefault("action_units", True)     # the policies here act in V or rad
     env = BallPlateEnv(plant=plant, scenario=scenario, action=action, params=params, frame_skip=frame_skip,
                        record=True, init_range=0.0, **env_kwargs)
-    if isinstance(policy, type):
+    if isinstance(policy, str):
+        policy = LawPolicy(env, policy)
+    elif isinstance(policy, type):
         policy = policy(env)
     obs, _ = env.reset(options={"x": 0.0, "y": 0.0})
     if hasattr(policy, "reset"):

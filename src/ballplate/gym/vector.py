@@ -87,7 +87,7 @@ class BallPlateVectorEnv(VectorEnv):
             np.recarray)
         self._th = cfg.env.thresholds
         self._s = np.zeros((n, pc.NS))
-        self._cs = np.zeros((n, *law.STATE_SHAPE))
+        self._cs = np.zeros(n, law.STATE_DTYPE)
         self._meas = np.zeros((n, 4))
         self._est = np.zeros((n, 4))
         self._k = np.zeros(n, dtype=np.int64)

@@ -22,6 +22,7 @@ import control as ct
 import numpy as np
 
 from ..control import CascadeGains, ControllerOptions, controller_records, hardware, law
+from ..control import lqr as lqr_law
 from ..design import Gains, KalmanNoise, LqrWeights, Spec, design_cascade, design_loop, design_lqr_axis
 from ..errors import InputError
 from ..params import Params, _short
@@ -50,13 +51,16 @@ PID_OUTER_RATE_LIMIT = 20.0   # rad/s
 class ControllerDesign:
     """What a run needs of a controller: its law, gains or matrices, and how it was designed."""
     name: str
-    law: str                                  # 'cascade' or 'lqr'
+    law: str                                  # a law of control.law.LAWS ('cascade', 'lqr', a plug-in's)
     gains: CascadeGains | None = None         # cascade: outer and inner PID gains
     setpoint_weight: float = 1.0              # cascade: outer P on w·x_ref - x
     lqr: tuple | None = None                  # lqr: the x and y axes' design_lqr_axis dicts
     notes: dict = field(default_factory=dict)
     outer_filter_n: float | None = None       # cascade: the design's outer derivative filter, rad/s
     outer_rate_limit: float | None = None     # cascade: the limit of θ_ref's rate, rad/s
+    #: the values of the law's own record fields a design sets (the LQR's matrices, a plug-in's gains):
+    #: name -> number or array of the field's shape
+    fields: dict = field(default_factory=dict)
 
     @property
     def has_pid_gains(self) -> bool:
@@ -76,12 +80,9 @@ class ControllerDesign:
         rec["outer_setpoint_weight"] = self.setpoint_weight
         rec["outer_rate_limit"] = self.outer_rate_limit or 0.0
         hardware.fill(rec, p)     # the sensors and the driver of p (ideal by default)
-        if self.law == "lqr":
-            rec["law"] = law.LQR
-            for a, d in enumerate(self.lqr):
-                rec["lqr_ad"][:, a], rec["lqr_bd"][:, a], rec["lqr_cm"][:, a] = d["ad"], d["bd"], d["cm"]
-                rec["lqr_m"][:, a], rec["lqr_k"][:, a] = d["m"], d["k"]
-                rec["lqr_xss"][:, a], rec["lqr_uss"][:, a], rec["lqr_kd"][:, a] = d["xss"], d["uss"], d["kd"]
+        rec["law"] = law.code(self.law)
+        for name, v in self.fields.items():
+            rec[name] = v
         return rec
 
     def with_outer_gains(self, g: Gains) -> "ControllerDesign":
@@ -138,9 +139,11 @@ def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights
         d = design_lqr_axis(axis_model(p, axis=axis), ts, weights, noise)
         d["ts"] = ts
         axes.append(d)
+    # the law's record fields: per field the two axes' matrices (control.lqr.FIELDS: lqr_ad is d["ad"], ...)
+    fields = {name: np.stack([d[name[len("lqr_"):]] for d in axes]) for name, *_ in lqr_law.FIELDS}
     # the reference enters through the integral alone (weight 0): with the defaults a 50 mm step then
     # settles in 2.2 s without overshoot; at weight 1 the same gains overshoot 16 % (test 1, nonlinear)
-    return ControllerDesign("lqr", "lqr", None, 0.0, tuple(axes),
+    return ControllerDesign("lqr", "lqr", None, 0.0, tuple(axes), fields=fields,
                             notes={"model": "the derived mechanism linearised at the centre (plants.linearise)",
                                    "weights": {k: getattr(weights, k) for k in weights.__dataclass_fields__},
                                    "kalman_noise": {k: getattr(noise, k) for k in noise.__dataclass_fields__}})
@@ -152,6 +155,12 @@ CONTROLLERS = {
             "anti-windup", _pid),
     "lqr": ("LQR with integral action and a Kalman filter on the linearised mechanism", _lqr),
 }
+# the plug-in laws' named controllers (control.law: by entry point or $BALLPLATE_LAWS)
+for _lw in law.LAWS.values():
+    for _name, _entry in _lw.controllers.items():
+        if _name in CONTROLLERS:
+            raise InputError(f"{law.ENV}: the law {_lw.name} names a controller {_name!r} that exists already")
+        CONTROLLERS[_name] = _entry
 CONTROLLER_NAMES = tuple(CONTROLLERS)
 #: the named controllers whose design is a cascade of PIDs (outer gains may be given, tuned, swept)
 WITH_PID_GAINS = ("paper", "pid")

@@ -13,7 +13,7 @@ the terms left out are under 1 % of ẍ_r (tested; iterating the correction ampl
 signal's noise above 24 rad/s instead). θ is then smoothed over :data:`SMOOTH_S`, and the current and the voltage follow from
 the θ̈ and i̇ rows; derivatives of sampled signals are central differences at the controller's rate.
 
-What each law adds (a row per sample, ``control.pid.FF_WIDTH`` wide):
+What each law adds (a row per sample, ``control.lawspec.FF_WIDTH`` wide):
 
 - the cascade: its outer output gains K_P (1 − w) x_r + K_D v_r in the kernel (the reference's part
   of the P and D terms it would otherwise not see); θ_ref gains θ_r; V gains the model's voltage, the
@@ -21,14 +21,16 @@ What each law adds (a row per sample, ``control.pid.FF_WIDTH`` wide):
   dry friction ahead of the motion (R T_f / K_t, its sign from θ̇_r, smoothed over
   :data:`FRICTION_SMOOTH`);
 - the LQR: V gains u_r + K z_r − (u_ss + w K x_ss) r, so that its law becomes u = u_r − K (x̂ − z_r) −
-  K_z ∫e − k_d d̂ (its Kalman filter estimates the friction already).
+  K_z ∫e − k_d d̂ (its Kalman filter estimates the friction already);
+- another law (a plug-in's): the row holds the path's velocity, θ_r and the model's voltage, for the
+  law to use as it will.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..control import pid
+from ..control import lawspec
 from ..params import Params
 from ..plants.linearise import axis_model
 
@@ -66,21 +68,21 @@ def motion(model_a: np.ndarray, model_b: np.ndarray, r, v, a, ts: float) -> dict
 
 
 def feedforward_table(path, t: np.ndarray, design, options, p: Params) -> np.ndarray:
-    """The feedforward rows (``control.pid.FF_WIDTH``) of ``design`` (a ``sim.controllers.
+    """The feedforward rows (``control.lawspec.FF_WIDTH``) of ``design`` (a ``sim.controllers.
     ControllerDesign``) along ``path`` at the controller's samples ``t`` (s)."""
     ts = float(t[1] - t[0]) if len(t) > 1 else options.sample_time
     x, y, vx, vy, ax, ay = path.sample(t)
-    out = np.zeros((len(t), pid.FF_WIDTH))
-    out[:, pid.FF_ON] = 1.0
-    out[:, pid.FF_VX], out[:, pid.FF_VY] = vx, vy
+    out = np.zeros((len(t), lawspec.FF_WIDTH))
+    out[:, lawspec.FF_ON] = 1.0
+    out[:, lawspec.FF_VX], out[:, lawspec.FF_VY] = vx, vy
     dmeas = options.derivative == "measurement"
     m = p.motor
     v_fric = m.resistance * m.friction_torque / m.torque_constant    # V that holds the dry friction
     for a, (axis, r, v, acc) in enumerate((("x", x, vx, ax), ("y", y, vy, ay))):
         mod = axis_model(p, axis=axis)
         z = motion(np.asarray(mod.A), np.asarray(mod.B)[:, 0], r, v, acc, ts)
-        th_col = pid.FF_THX + a
-        v_col = pid.FF_VOLTX + a
+        th_col = lawspec.FF_THX + a
+        v_col = lawspec.FF_VOLTX + a
         if design.lqr is not None:   # a state feedback: its own gains carry the reference state
             d = design.lqr[a]
             k = np.asarray(d["k"], dtype=float)
@@ -89,6 +91,9 @@ def feedforward_table(path, t: np.ndarray, design, options, p: Params) -> np.nda
             w = design.setpoint_weight
             out[:, v_col] = (z["volt"] + zr @ k[:nx] - (float(d["uss"]) + w * float(k[:nx] @ np.asarray(d["xss"])))
                              * r)
+        elif design.gains is None:   # another law: the plant's inverse alone, for it to read
+            out[:, th_col] = z["theta"]
+            out[:, v_col] = z["volt"]
         else:
             kd_inner = design.gains.inner.kd if dmeas else 0.0
             out[:, th_col] = z["theta"]

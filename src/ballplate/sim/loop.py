@@ -31,7 +31,6 @@ COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "al
            "force_x", "force_y", "normal_force", "gap")
 UNITS = ("s", "m", "m", "m", "m", "rad", "rad", "rad", "rad", "V", "V", "N", "N", "N", "m")
 # summary columns of run_batch
-CS_SHAPE = law.STATE_SHAPE  # the controller memory, made inside the compiled loops
 SUMMARY = ("x_window", "y_window", "settling_x", "settling_y", "peak_x", "peak_y", "fell_at", "itae",
            "push_peak", "max_voltage", "max_motor_angle", "ripple_x", "ripple_y", "hops", "max_hop_height",
            "airtime", "lift_offs", "track_rms", "track_max")
@@ -117,7 +116,7 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_
     ``s`` is overwritten with the final state. Returns (rows written, index of the sample where the
     ball left the plate or the state diverged, or -1).
     """
-    cs = np.zeros(CS_SHAPE)
+    cs = np.zeros(1, law.STATE_DTYPE)[0]   # the controller's memory
     xm, ym = pc.measure(kind, s, p)
     law.controller_reset(cs, xm, ym, s[4], s[7])
     row = 0
@@ -257,27 +256,37 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
     """
     n = p_batch.shape[0]
     for j in nb.prange(n):
-        p = p_batch[j]
-        c = c_batch[j]
-        ts = c.sample_time
-        s = s0.copy()
-        cs = np.zeros(CS_SHAPE)
-        acc = np.empty(NACC)
-        _acc_init(acc)
+        _batch_one(kind, s0, p_batch[j], c_batch[j], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band,
+                   t_window, t_track, summary[j])
+
+
+# Why the parallel kernels' bodies are functions of their own: numba's parfor pass hoists stores of
+# constants into a record's nested arrays (the controller's memory, ``law.STATE_DTYPE``) out of a
+# ``prange`` loop it inlines them into, so that a reset ran once per thread instead of once per run
+# (measured: a 4-element integral zeroed once, then summed across the runs of a thread). Called, the
+# body is opaque to that pass and compiled as the one-run code is.
+@nb.njit(cache=True, fastmath=FAST)
+def _batch_one(kind, s0, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window, t_track, out):
+    """One run of :func:`run_batch`, its summary into ``out``."""
+    ts = c.sample_time
+    s = s0.copy()
+    cs = np.zeros(1, law.STATE_DTYPE)[0]
+    acc = np.empty(NACC)
+    _acc_init(acc)
+    xm, ym = pc.measure(kind, s, p)
+    law.controller_reset(cs, xm, ym, s[4], s[7])
+    xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
+    for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
-        law.controller_reset(cs, xm, ym, s[4], s[7])
-        xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
-        for k in range(n_steps + 1):
-            xm, ym = pc.measure(kind, s, p)
-            t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
-            _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
-                        w_start, w_end, t_track)
-            if not pc.on_plate(s, p):
-                acc[A_FELL] = t
-                break
-            if k < n_steps:
-                pc.plant_step(kind, s, vx, vy, fx, fy, ts, n_sub, p)
-        _acc_finish(acc, summary[j], ts, n_steps, t_window, w_start)
+        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
+        _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
+                    w_start, w_end, t_track)
+        if not pc.on_plate(s, p):
+            acc[A_FELL] = t
+            break
+        if k < n_steps:
+            pc.plant_step(kind, s, vx, vy, fx, fy, ts, n_sub, p)
+    _acc_finish(acc, out, ts, n_steps, t_window, w_start)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
@@ -293,61 +302,71 @@ def run_batch_lanes(s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
     n = p_batch.shape[0]
     L = lanes.LANES
     for b in nb.prange((n + L - 1) // L):
-        X = np.zeros(lanes.NROWS * L)
-        E = np.zeros(lanes.NROWS * L)
-        P = np.zeros(lanes.NPARAMS * L)
-        cs = np.zeros((L, CS_SHAPE[0], CS_SHAPE[1]))
-        acc = np.empty((L, NACC))
-        alive = np.zeros(L, np.bool_)
-        dry = False
+        _lanes_block(b, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window,
+                     t_track, summary, traj)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def _lanes_block(b, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_sub, band, t_window,
+                 t_track, summary, traj):
+    """Block ``b`` of :func:`run_batch_lanes` (a function of its own: see :func:`_batch_one`)."""
+    n = p_batch.shape[0]
+    L = lanes.LANES
+    X = np.zeros(lanes.NROWS * L)
+    E = np.zeros(lanes.NROWS * L)
+    P = np.zeros(lanes.NPARAMS * L)
+    cs = np.zeros(L, law.STATE_DTYPE)
+    acc = np.empty((L, NACC))
+    alive = np.zeros(L, np.bool_)
+    dry = False
+    for l in range(L):
+        j = min(b * L + l, n - 1)      # a last, partial block repeats its last run in the spare lanes
+        lanes.pack_params(P, l, p_batch[j])
+        for i in range(pc.NS):
+            X[i * L + l] = s0[i]
+        alive[l] = b * L + l < n
+        dry = dry or p_batch[j].friction_torque > 0.0
+    lanes.measure(X, P)
+    c0 = c_batch[b * L]
+    ts = c0.sample_time
+    xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
+    for l in range(L):
+        _acc_init(acc[l])
+        law.controller_reset(cs[l], X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l], s0[4], s0[7])
+    h = ts / n_sub
+    for k in range(n_steps + 1):
+        running = False
+        t = k * ts
+        i = ref_index(t, ref_t)   # the reference, shared by the block's runs
+        xr, yr = (ref_x[i], ref_y[i]) if i >= 0 else (0.0, 0.0)
+        ff = ref_ff[max(i, 0)]
+        fx, fy = push_at(t, pushes)
         for l in range(L):
-            j = min(b * L + l, n - 1)      # a last, partial block repeats its last run in the spare lanes
-            lanes.pack_params(P, l, p_batch[j])
-            for i in range(pc.NS):
-                X[i * L + l] = s0[i]
-            alive[l] = b * L + l < n
-            dry = dry or p_batch[j].friction_torque > 0.0
-        lanes.measure(X, P)
-        c0 = c_batch[b * L]
-        ts = c0.sample_time
-        xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
-        for l in range(L):
-            _acc_init(acc[l])
-            law.controller_reset(cs[l], X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l], s0[4], s0[7])
-        h = ts / n_sub
-        for k in range(n_steps + 1):
-            running = False
-            t = k * ts
-            i = ref_index(t, ref_t)   # the reference, shared by the block's runs
-            xr, yr = (ref_x[i], ref_y[i]) if i >= 0 else (0.0, 0.0)
-            ff = ref_ff[max(i, 0)]
-            fx, fy = push_at(t, pushes)
-            for l in range(L):
-                if not alive[l]:
-                    continue
-                j = b * L + l
-                xm, ym = X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l]
-                thx, thy = X[4 * L + l], X[7 * L + l]
-                vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr, ff)
-                _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, X[pc.S_GAP * L + l], t_window, xr_f,
-                            yr_f, bx, by, w_start, w_end, t_track)
-                if traj.shape[0] > 0:
-                    traj[j, k, 0], traj[j, k, 1] = xm, ym
-                if not pc.on_plate_at(X[0 * L + l], X[2 * L + l], thx, thy, p_batch[j].half_side):
-                    acc[l, A_FELL] = t
-                    alive[l] = False
-                    for i in range(lanes.R_MEAS):   # parked: at rest, no input (its numbers are never read)
-                        X[i * L + l] = 0.0
-                    continue
-                running = True
-                X[lanes.R_VOLT * L + l], X[(lanes.R_VOLT + 1) * L + l] = vx, vy
-                X[lanes.R_PUSH * L + l], X[(lanes.R_PUSH + 1) * L + l] = fx, fy
-            if not running or k == n_steps:
-                break
-            for _ in range(n_sub):
-                lanes.substep(X, E, P, h, dry)
-            lanes.measure(X, P)
-        for l in range(L):
+            if not alive[l]:
+                continue
             j = b * L + l
-            if j < n:
-                _acc_finish(acc[l], summary[j], ts, n_steps, t_window, w_start)
+            xm, ym = X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l]
+            thx, thy = X[4 * L + l], X[7 * L + l]
+            vx, vy = control(k, cs[l], c_batch[j], xm, ym, thx, thy, xr, yr, ff)
+            _acc_sample(acc[l], t, ts, xm, ym, xr, yr, vx, vy, thx, thy, X[pc.S_GAP * L + l], t_window, xr_f,
+                        yr_f, bx, by, w_start, w_end, t_track)
+            if traj.shape[0] > 0:
+                traj[j, k, 0], traj[j, k, 1] = xm, ym
+            if not pc.on_plate_at(X[0 * L + l], X[2 * L + l], thx, thy, p_batch[j].half_side):
+                acc[l, A_FELL] = t
+                alive[l] = False
+                for i in range(lanes.R_MEAS):   # parked: at rest, no input (its numbers are never read)
+                    X[i * L + l] = 0.0
+                continue
+            running = True
+            X[lanes.R_VOLT * L + l], X[(lanes.R_VOLT + 1) * L + l] = vx, vy
+            X[lanes.R_PUSH * L + l], X[(lanes.R_PUSH + 1) * L + l] = fx, fy
+        if not running or k == n_steps:
+            break
+        for _ in range(n_sub):
+            lanes.substep(X, E, P, h, dry)
+        lanes.measure(X, P)
+    for l in range(L):
+        j = b * L + l
+        if j < n:
+            _acc_finish(acc[l], summary[j], ts, n_steps, t_window, w_start)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control import CascadeGains, ControllerOptions
-from ..control import hardware, law, pid
+from ..control import hardware, law, lawspec
 from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
@@ -220,10 +220,10 @@ def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, reco
 
 def _feedforward(sc: Scenario, ref_t: np.ndarray, ctrl: ControllerDesign, opts: ControllerOptions,
                  p: Params) -> np.ndarray:
-    """The reference table's feedforward rows (``control.pid.FF_WIDTH`` per row of ``ref_t``): a path's
+    """The reference table's feedforward rows (``control.lawspec.FF_WIDTH`` per row of ``ref_t``): a path's
     (``sim.feedforward``) when ``opts.feedforward``, else none."""
     if sc.path is None or not opts.feedforward:
-        return np.zeros((len(ref_t), pid.FF_WIDTH))
+        return np.zeros((len(ref_t), lawspec.FF_WIDTH))
     from .feedforward import feedforward_table
     return feedforward_table(sc.path, ref_t, ctrl, opts, p)
 

@@ -121,7 +121,7 @@ class UserControl:
         self.name = type(user).__name__
 
     def reset(self, x, y, thx, thy) -> None:
-        hardware.sensor_reset(self.cs, x, y)
+        law.controller_reset(self.cs, x, y, thx, thy)   # the sensor's frames (the law's part is unread)
         try:
             self.user.reset(Measurement(float(x), float(y), float(thx), float(thy)))
         except Exception as exc:

@@ -134,8 +134,8 @@ def summary_text(s: dict) -> str:
 
 def _unit(name: str) -> str:
     """The SI unit of a varied parameter (``ballplate params``' own), or of an outer gain."""
-    from ..control.pid import CONTROLLER_FIELDS
-    gains = {f"gains.{n[len('outer_'):]}": u for n, u, _ in CONTROLLER_FIELDS if n in ("outer_kp", "outer_ki", "outer_kd")}
+    from ..control.pid import FIELDS
+    gains = {f"gains.{n[len('outer_'):]}": u for n, _, u, _ in FIELDS if n in ("outer_kp", "outer_ki", "outer_kd")}
     if name in gains:
         return gains[name]
     f = _param_field(name)
