@@ -677,6 +677,14 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
         assert 0.0 <= s["kp"] <= limits().max_gain and abs(s["x_ref"]) <= limits().reference
         page.evaluate(emit, ["kp", 20])            # the same path with a value a knob can take
         assert _wait(lambda: httpx.get(url + "/api/state").json()["kp"] == 20.0, 5)
+        # the draw pad's mouse events, with coordinates no pad sends: a stroke of them draws nothing
+        mouse = """([tid, a]) => { const el = document.querySelector(`[data-testid="${tid}"]`);
+            getElement(el.id.replace(/^[^0-9]+/, "")).$emit("mouse", a); }"""
+        for x, y in ((80, 80), ("x", 3), ([1], None), ({"a": 1}, 2), (float("nan"), 4), (1e9, -1e9), (-5, 200), (81, 80)):
+            page.evaluate(mouse, ["path-pad", {"mouse_event_type": "mousemove" if x not in (80, 81) else
+                                               ("mousedown" if x == 80 else "mouseup"), "image_x": x, "image_y": y}])
+        time.sleep(1.0)
+        assert httpx.get(url + "/api/state").json()["path"] is None
         page.close()
         log = Path(proc.log_path).read_text()
         assert "Traceback" not in log and "Error" not in log, log[-2000:]
@@ -698,3 +706,49 @@ def test_page_loads_in_a_loop_are_capped_and_let_go():
             assert _wait(lambda: c.get(url + "/").status_code == 200, PAGE_CONNECT_S + 3 * PRUNE_EVERY_S + 5, 1.0)
     finally:
         _stop_server(proc)
+
+
+def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
+    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(server + "/")
+    try:
+        page.get_by_test_id("path-period").fill("5")
+        page.get_by_test_id("path-period").press("Tab")
+        pad = page.get_by_test_id("path-pad")
+        box = pad.bounding_box()
+        cx, cy, r = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, box["width"] * 0.2
+        # an ellipse 2r wide, r high, with a tremor, drawn with the mouse
+        page.mouse.move(cx + r, cy)
+        page.mouse.down()
+        for i in range(1, 61):
+            a = 2 * math.pi * i / 60
+            page.mouse.move(cx + r * math.cos(a) + 1.5 * math.sin(9 * a), cy - 0.5 * r * math.sin(a))
+        page.mouse.up()
+        st = _wait(lambda: (lambda s: s if s["path"] else None)(httpx.get(server + "/api/state").json()), 10)
+        assert st["path"]["kind"] == "drawn" and st["path"]["period"] == 5.0
+        pts = np.array(st["path"]["points"])
+        side = 0.2                              # the pad is the plate: 0.2 m across
+        half_w = r / box["width"] * side        # m: the ellipse's half width on the plate
+        assert 8 <= len(pts) <= 64
+        assert np.max(np.abs(pts[:, 0])) == pytest.approx(half_w, rel=0.15)
+        assert np.max(np.abs(pts[:, 1])) == pytest.approx(half_w / 2, rel=0.15)
+        assert np.all(pts[:, 1] <= np.max(np.abs(pts[:, 1])) + 1e-9)
+        # the pad shows the loop being followed, the select says "drawn", and the ball follows it
+        assert _wait(lambda: "polygon" in pad.inner_html(), 10)
+        shown = "e => (e.closest('.q-field') || e).innerText"
+        assert _wait(lambda: "drawn" in page.get_by_test_id("path").evaluate(shown), 10)
+        assert _wait(lambda: abs(httpx.get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
+        assert _wait(lambda: "following the path" in page.locator("body").inner_text(), 10)
+        # a stroke too small for a loop is refused, said on the page, and the path stays
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        page.mouse.move(cx + 3, cy + 1)
+        page.mouse.move(cx + 1, cy + 3)
+        page.mouse.move(cx + 4, cy + 4)
+        page.mouse.up()
+        assert _wait(lambda: "draw a loop of at least" in page.locator("body").inner_text(), 10)
+        assert httpx.get(server + "/api/state").json()["path"]["points"] == st["path"]["points"]
+    finally:
+        httpx.post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
+        page.close()

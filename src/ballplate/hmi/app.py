@@ -2,7 +2,8 @@
 
 - ``GET /api/state``: the live state (SI units).
 - ``POST /api/control``: any of ``x_ref, y_ref, kp, ki, kd, disturbances, push: {fx, fy}, pause,
-  reset, plant, controller, path: {kind: none|circle|figure8|square, size (m), period (s)}``, as
+  reset, plant, controller, path: {kind: none|circle|figure8|square, size (m), period (s)} or {kind:
+  drawn, points: [[x, y], ...] (m), period (s)}``, as
   ``application/json``. A bad body is answered 422 with ``{"error": ...}`` (which
   never repeats the body) and changes nothing.
 
@@ -11,7 +12,7 @@ beyond loopback.
 
 No endpoint evaluates or opens anything the request names. Every control of the page has a
 ``data-testid`` (x-ref, y-ref, kp, ki, kd and their fields x-ref-value ... kd-value, disturbances,
-push, plant, pause, reset, preset-*, path, path-size, path-period, scope, scope-freeze, scope-span, scene,
+push, plant, pause, reset, preset-*, path, path-size, path-period, path-pad, scope, scope-freeze, scope-span, scene,
 tilt-x5) and an
 accessible name.
 """
@@ -29,7 +30,7 @@ from fastapi import Request  # at module level: the route's annotation is resolv
 from fastapi.responses import JSONResponse
 
 from ..errors import InputError
-from .live import HISTORY_DT, LIVE_PLANTS, PUSH_FORCE, LiveSim
+from .live import HISTORY_DT, LIVE_PLANTS, MAX_DRAWN, PUSH_FORCE, LiveSim
 
 
 def is_loopback(host: str) -> bool:
@@ -79,6 +80,24 @@ def _label(el, text: str):
 
 def _real(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _pad_svg(points, side: float, reach: float, closed: bool = False) -> str:
+    """The draw pad's picture: the plate's outline, the square the ball may be asked to reach (dashed)
+    and ``points`` (plate m) as a line. Only numbers of ours go into it."""
+    def px(x, y):
+        return (x / side + 0.5) * PAD_PX, (0.5 - y / side) * PAD_PX
+    r0, r1 = px(-reach, reach)
+    w = 2 * reach / side * PAD_PX
+    out = [f'<rect x="1" y="1" width="{PAD_PX - 2}" height="{PAD_PX - 2}" fill="#f8fafc" stroke="#475569"/>',
+           f'<rect x="{r0:.1f}" y="{r1:.1f}" width="{w:.1f}" height="{w:.1f}" fill="none" stroke="#94a3b8" '
+           'stroke-dasharray="4 3"/>',
+           f'<circle cx="{PAD_PX / 2}" cy="{PAD_PX / 2}" r="2" fill="#475569"/>']
+    if len(points) >= 2:
+        d = " ".join(f"{a:.1f},{b:.1f}" for a, b in (px(float(x), float(y)) for x, y in points))
+        tag = "polygon" if closed else "polyline"
+        out.append(f'<{tag} points="{d}" fill="none" stroke="#0f766e" stroke-width="2"/>')
+    return "".join(out)
 
 
 def _guarded(cls, accepts):
@@ -199,8 +218,8 @@ def _page(sim: LiveSim, ui) -> None:
                            f"gains of {label}")
             ui.label("path to follow").classes("font-bold mt-2")
             with ui.row().classes("items-center gap-2"):
-                pkind = c["select"]({"none": "none", "circle": "circle", "figure8": "figure-8", "square": "square"},
-                                    value="none", label="path")
+                pkind = c["select"]({"none": "none", "circle": "circle", "figure8": "figure-8", "square": "square",
+                                     "drawn": "drawn"}, value="none", label="path")
                 _label(_testid(pkind.classes("w-28"), "path"), "path for the ball to follow")
                 psize = c["number"](label="size [mm]", value=50.0, min=5.0, max=2 * half_mm, step=1.0,
                                     format="%.0f").classes("w-20").props("dense")
@@ -213,10 +232,53 @@ def _page(sim: LiveSim, ui) -> None:
             def on_path(_=None):
                 if from_server[0] or psize.value is None or pperiod.value is None:
                     return
+                if pkind.value == "drawn":   # drawn on the pad below; the select only shows it
+                    if stroke:
+                        send_stroke()
+                    return
                 control(path={"kind": pkind.value, "size": float(psize.value) / 1e3, "period": float(pperiod.value)})
             pkind.on_value_change(on_path)
             psize.on("change", on_path)
             pperiod.on("change", on_path)
+            # the pad: the plate seen from above (x right, y up); a stroke drawn on it becomes a closed
+            # path (LiveSim._validate_drawn), one lap in the lap time above
+            side = p.platform.side
+            stroke: list = []
+            drawing = [False]
+            shown_path = [None]
+
+            def send_stroke():
+                r = lim.reference
+                pts = [[min(max(x, -r), r), min(max(y, -r), r)] for x, y in stroke]
+                control(path={"kind": "drawn", "points": pts, "period": float(pperiod.value or 6.0)})
+
+            def on_pad(e):
+                x, y = e.image_x, e.image_y
+                if not (_real(x) and _real(y) and 0.0 <= x <= PAD_PX and 0.0 <= y <= PAD_PX):
+                    return            # not a pad of ours that sent it
+                pt = ((x / PAD_PX - 0.5) * side, (0.5 - y / PAD_PX) * side)
+                if e.type == "mousedown":
+                    drawing[0] = True
+                    stroke[:] = [pt]
+                elif e.type == "mousemove" and drawing[0]:
+                    if len(stroke) < MAX_DRAWN:
+                        stroke.append(pt)
+                    if len(stroke) % 4:
+                        return        # the pad redrawn every 4th point: a stroke is 60 events a second
+                elif e.type in ("mouseup", "mouseleave") and drawing[0]:
+                    drawing[0] = False
+                    if len(stroke) >= 3:
+                        send_stroke()
+                else:
+                    return
+                pad.content = _pad_svg(stroke, side, lim.reference)
+
+            ui.label("or draw a loop on the plate:").classes("text-sm")
+            pad = ui.interactive_image(size=(PAD_PX, PAD_PX), content=_pad_svg([], side, lim.reference),
+                                       events=["mousedown", "mousemove", "mouseup", "mouseleave"], on_mouse=on_pad,
+                                       sanitize=False).classes("border rounded").style(
+                                           f"width: {PAD_PX}px; height: {PAD_PX}px; cursor: crosshair")
+            _label(_testid(pad, "path-pad"), "draw a closed path for the ball with the mouse")
             ui.separator()
             dist = _testid(c["switch"]("periodic disturbances", value=st["disturbances"]), "disturbances")
             _label(dist, "periodic disturbances")
@@ -292,6 +354,10 @@ def _page(sim: LiveSim, ui) -> None:
         want = s["path"]["kind"] if s["path"] else "none"   # another tab, the API or a typed reference
         if pkind.value != want:
             show(pkind, want)
+        drawn = s["path"]["points"] if s["path"] and s["path"]["kind"] == "drawn" else None
+        if drawn != shown_path[0] and not drawing[0]:   # the loop being followed, on the pad
+            shown_path[0] = drawn
+            pad.content = _pad_svg([tuple(q) for q in drawn] if drawn else [], side, lim.reference, closed=True)
         if plant.value != s["plant"]:
             show(plant, s["plant"])
         if ctl.value != s["controller"]:
@@ -325,6 +391,7 @@ def _page(sim: LiveSim, ui) -> None:
     ui.timer(UPDATE_S, update)
 
 
+PAD_PX = 160         # px: the draw pad's side
 UPDATE_S = 0.04      # s, page refresh: 25 Hz asked, so that at least 20 Hz arrive
 METRICS_S = 0.4      # s between refreshes of the step-metrics panel
 SCOPE_S = 0.1        # s between scope redraws: 10 Hz moves a 5-30 s trace smoothly enough

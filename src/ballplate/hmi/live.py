@@ -40,6 +40,14 @@ CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "p
 #: the paths the HMI offers: kind -> what its size means (m): a circle's radius, a figure-8's half
 #: width (its half height is half that), a square's side
 PATH_KINDS = {"circle": "radius", "figure8": "size", "square": "side"}
+#: a path drawn on the page's pad (``kind: "drawn"``): at most this many points (m) come in; the stroke
+#: is thinned to points DRAWN_SPACING apart, smoothed over DRAWN_SMOOTH of them (a hand's tremor
+#: would otherwise ask the plate for accelerations it cannot give) and resampled every DRAWN_STEP of
+#: its length into the closed spline a waypoints path is (``sim.paths``)
+MAX_DRAWN = 400
+DRAWN_SPACING = 0.002
+DRAWN_SMOOTH = 5
+DRAWN_STEP = 0.01
 
 
 @dataclass
@@ -300,8 +308,11 @@ class LiveSim:
         """(Path or None, the spec as the state shows it) from {kind, size, period} (m, s); kind
         "none" stops following."""
         from ..sim.paths import path_from_dict
+        if isinstance(spec, dict) and spec.get("kind") == "drawn":
+            return LiveSim._validate_drawn(spec, half)
         if not isinstance(spec, dict) or not set(spec) <= {"kind", "size", "period"} or "kind" not in spec:
-            raise InputError(f"path: expected {{kind, size, period}} with kind one of none, {', '.join(PATH_KINDS)}")
+            raise InputError(f"path: expected {{kind, size, period}} with kind one of none, {', '.join(PATH_KINDS)}, "
+                             "or {kind: drawn, points, period}")
         kind = spec["kind"]
         if kind == "none":
             return None, None
@@ -313,6 +324,48 @@ class LiveSim:
         table[PATH_KINDS[kind]] = [size, size / 2] if kind == "figure8" else size
         path = path_from_dict(table, "path", half)
         return path, {"kind": kind, "size": size, "period": period}
+
+    @staticmethod
+    def _validate_drawn(spec: dict, half: float):
+        """(Path, spec) of a drawn path {kind: drawn, points: [[x, y], ...] (m), period (s)}: the stroke
+        closed, thinned, smoothed and resampled (:data:`MAX_DRAWN`), one lap in ``period``, growing
+        from the centre over its first lap as the other paths do."""
+        from ..sim.paths import path_from_dict
+        if not set(spec) <= {"kind", "points", "period"}:
+            raise InputError("path: a drawn path is {kind: drawn, points: [[x, y], ...] (m), period (s)}")
+        pts = spec.get("points")
+        if not isinstance(pts, list) or not 3 <= len(pts) <= MAX_DRAWN:
+            raise InputError(f"path.points: expected 3 to {MAX_DRAWN} [x, y] pairs (m)")
+        xy = []
+        for i, q in enumerate(pts):
+            if not isinstance(q, list) or len(q) != 2:
+                raise InputError(f"path.points[{i}]: expected [x, y] (m)")
+            xy.append((_number(f"path.points[{i}].x", q[0], -half, half, "m (on the plate)"),
+                       _number(f"path.points[{i}].y", q[1], -half, half, "m (on the plate)")))
+        kept = [xy[0]]
+        for q in xy[1:]:
+            if math.hypot(q[0] - kept[-1][0], q[1] - kept[-1][1]) >= DRAWN_SPACING:
+                kept.append(q)
+        while len(kept) > 1 and math.hypot(kept[-1][0] - kept[0][0], kept[-1][1] - kept[0][1]) < DRAWN_SPACING:
+            kept.pop()      # the stroke's end where it began: the loop closes there
+        a = np.array(kept)
+        closed = np.vstack([a, a[:1]])
+        length = _length(closed)
+        if len(a) < 3 or length < 8 * DRAWN_STEP:
+            raise InputError(f"path.points: draw a loop of at least {8 * DRAWN_STEP * 1e3:.0f} mm")
+        period = _number("path.period", spec.get("period", 6.0), 1.0, 60.0, "s")
+        # evenly every DRAWN_SPACING along the loop (a stroke's points are as dense as the hand was slow),
+        # a circular moving average over DRAWN_SMOOTH of them, then points every DRAWN_STEP of its length
+        even = _along(closed, int(length / DRAWN_SPACING))
+        k = DRAWN_SMOOTH
+        sm = np.array([np.convolve(np.concatenate([even[-k:, j], even[:, j], even[:k, j]]), np.ones(k) / k,
+                                   "same")[k:-k] for j in range(2)]).T
+        loop = np.vstack([sm, sm[:1]])
+        res = _along(loop, int(np.clip(round(_length(loop) / DRAWN_STEP), 8, 64)))
+        table = {"path": "waypoints", "points": res.tolist(), "speed": _length(np.vstack([res, res[:1]])) / period,
+                 "closed": True, "ramp": period}
+        path = path_from_dict(table, "path", half)
+        return path, {"kind": "drawn", "points": np.round(res, 5).tolist(), "period": period}
 
     # --- reading ----------------------------------------------------------------------------------
     def state(self) -> dict:
@@ -372,6 +425,18 @@ class LiveSim:
             out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3, "rise_time_s": info["rise_time"],
                          "settling_time_s": info["settling_time"], "overshoot_pct": info["overshoot"]}
         return out
+
+
+def _length(line: np.ndarray) -> float:
+    """The length of a polyline (rows x, y), m."""
+    return float(np.sum(np.hypot(*np.diff(line, axis=0).T)))
+
+
+def _along(loop: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points evenly spaced along a closed polyline (its last row its first), from its start."""
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(loop, axis=0).T))])
+    at = np.linspace(0.0, s[-1], n, endpoint=False)
+    return np.column_stack([np.interp(at, s, loop[:, 0]), np.interp(at, s, loop[:, 1])])
 
 
 def _number(where: str, value, lo: float, hi: float, unit: str) -> float:
