@@ -96,8 +96,9 @@ def test_the_hmi_is_photographed(run):
 
 def test_no_browser_no_picture_and_the_report_says_why(tmp_path, monkeypatch):
     from ballplate.report import reproduce as R
+    from ballplate.report import steps
     monkeypatch.setenv("BALLPLATE_CHROMIUM", str(tmp_path / "no-chromium-here"))
-    res = R.reproduce(tmp_path, quick=True, progress=False, steps=[("the HMI, photographed (Fig. 23)", R._step_hmi)])
+    res = R.reproduce(tmp_path, quick=True, progress=False, steps=[("the HMI, photographed (Fig. 23)", steps.step_hmi)])
     assert res["failed_steps"] == [] and res["hmi"]["screenshot"] is None
     assert "chromium not found" in res["hmi"]["note"] and not (tmp_path / "fig23_hmi.png").exists()
     assert "Not photographed: chromium not found" in (tmp_path / "report.html").read_text()
@@ -105,11 +106,12 @@ def test_no_browser_no_picture_and_the_report_says_why(tmp_path, monkeypatch):
 
 def test_a_failing_step_is_reported_and_the_rest_runs(tmp_path):
     from ballplate.report import reproduce as R
+    from ballplate.report import steps as S
 
     def broken(ctx):
         raise RuntimeError("simulated failure")
-    steps = [("parameters and models (§IV-B)", R._step_models), ("plant validation (Fig. 24)", broken),
-             ("control design (eq. 25-35) and loop analysis", R._step_design)]
+    steps = [("parameters and models (§IV-B)", S.step_models), ("plant validation (Fig. 24)", broken),
+             ("control design (eq. 25-35) and loop analysis", S.step_design)]
     res = R.reproduce(tmp_path, quick=True, progress=False, steps=steps)
     assert res["failed_steps"] == [{"step": "plant validation (Fig. 24)", "error": "RuntimeError: simulated failure"}]
     rows = {r["quantity"]: r for r in res["comparisons"]}
@@ -141,21 +143,22 @@ def test_input_rows_are_not_counted_as_matches(run):
 def test_table_i_is_read_back_from_the_model():
     # a parameter set that is not Table I must show up as "differs" (the rows read the compiled model)
     from ballplate.params import default_params
-    from ballplate.report.reproduce import _table_i_in_the_models
+    from ballplate.report.steps import table_i_in_the_models as _table_i_in_the_models
     t = _table_i_in_the_models(default_params().with_overrides({"linkage": {"coupler": 0.035}}))
     assert t["coupler"] == pytest.approx(0.035) and t["lever_arm"] == pytest.approx(paper.TABLE_I["lever_arm"])
 
 
 def test_discussion_follows_the_numbers():
     # the prose is built from the run: change a result and the sentence changes with it
-    from ballplate.report.reproduce import discussion
+    from ballplate.report.context import Context
+    from ballplate.report.sections import discussion
     from ballplate.design import analyse_outer_gains, design_cascade, Gains
     d = design_cascade()
     d["tuned"] = {n: analyse_outer_gains(Gains(*g)) for n, g in paper.TUNED_GAINS.items()}
-    text = " ".join(discussion({"design": d}))
+    text = " ".join(discussion(Context(design=d)))
     assert "agree with the paper within 0.038 %" in text
     d["outer"]["kp"] *= 1.05
-    assert "agree with the paper within 5 %" in " ".join(discussion({"design": d}))
+    assert "agree with the paper within 5 %" in " ".join(discussion(Context(design=d)))
 
 
 def test_cli_exit_codes(tmp_path, monkeypatch):

@@ -4,6 +4,7 @@ inverse (``sim.feedforward``); the table and the figure of that section. Not in 
 steps its references only."""
 
 from __future__ import annotations
+from .context import Context
 
 import html
 
@@ -11,13 +12,13 @@ PATHS = ("circle", "figure8")
 CONTROLLERS = ("pid", "lqr")
 
 
-def step_paths(ctx) -> None:
+def step_paths(ctx: Context) -> None:
     """Run them (quick: the circle on the nonlinear plant, 12 s) and keep the rows and the figure."""
     from dataclasses import replace
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
-    p = ctx["params"]
-    quick = ctx["quick"]
+    p = ctx.params
+    quick = ctx.quick
     plant = "nonlinear" if quick else "multibody"
     rows, runs = [], {}
     for name in PATHS[:1] if quick else PATHS:
@@ -36,16 +37,16 @@ def step_paths(ctx) -> None:
                              "max_tilt_deg": m["max_tilt_deg"], "max_motor_angle_deg": m["max_motor_angle_deg"],
                              "max_voltage_v": m["max_voltage_v"]})
                 runs[name, c, ff] = r
-    ctx["paths"] = rows
+    ctx.paths = rows
     from .figures import paths_figure
-    ctx["figures"]["paths"] = [paths_figure(runs, ctx["out"] / "paths_multibody.png", PATHS)]
-    ctx.setdefault("captions", {})["paths_multibody.png"] = (
+    ctx.figures["paths"] = [paths_figure(runs, ctx.out / "paths_multibody.png", PATHS)]
+    ctx.captions["paths_multibody.png"] = (
         "Paths on the plate (top view) and the distance from them over time, pid and lqr, with and without "
         "the feedforward; the shaded span is the tracking window (the last two laps)")
 
 
-def paths_section(ctx, img) -> str:
-    rows = ctx.get("paths")
+def paths_section(ctx: Context, img) -> str:
+    rows = ctx.paths
     if not rows:
         return ""
 
@@ -73,4 +74,4 @@ def paths_section(ctx, img) -> str:
             "current to voltage) the error falls by " + ", ".join(ratio) + ".</p>"
             "<table><tr><th>path</th><th>controller</th><th>feedforward</th><th>verdict</th><th>RMS [mm]</th>"
             "<th>max [mm]</th><th>lag [ms]</th><th>max tilt [°]</th><th>max motor angle [°]</th></tr>"
-            + body + "</table>" + "".join(img(p_) for p_ in ctx["figures"].get("paths", [])))
+            + body + "</table>" + "".join(img(p_) for p_ in ctx.figures.get("paths", [])))
