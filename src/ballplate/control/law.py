@@ -147,14 +147,17 @@ def _dispatch():
 _reset, _step = _dispatch()
 
 
-@nb.njit(cache=True, inline="always")
+# Called, not inlined, by the loops: compiled once (and cached) for every loop that runs a law, instead
+# of typed and lowered again inside each (measured: a cold `simulate test1` compiles in 19.0 s against
+# 23.1 s inlined; one run and the batch as fast, within the machine's noise)
+@nb.njit(cache=True)
 def controller_reset(cs, x, y, thx, thy):
     """Every law's memory and the sensor's for a start at this measurement (only the record's law
     reads its part). ``cs``: a record of :data:`STATE_DTYPE`."""
     _reset(cs, x, y, thx, thy)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def controller_step(cs, c, x, y, thx, thy, xr, yr, ff):
     """One sample of the record's law: (V_x, V_y, θref_x, θref_y) from the measurement and the
     references (SI); ``ff`` a feedforward row (``lawspec.FF_WIDTH``; :data:`NO_FEEDFORWARD`: none)."""
