@@ -1,0 +1,43 @@
+"""The package people install: the wheel holds every file the package reads, one version everywhere."""
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import ballplate
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "ballplate"
+
+
+def _wheel(tmp_path) -> zipfile.ZipFile:
+    # from a clean copy of what a release is built from: an editable install's egg-info in the tree
+    # lists every file already, and would hide a package-data pattern missing from pyproject.toml
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "src", src / "src", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__"))
+    for f in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / f, src / f)
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    (whl,) = tmp_path.glob("ballplate-*.whl")
+    return zipfile.ZipFile(whl)
+
+
+def test_the_wheel_holds_every_file_of_the_package(tmp_path):
+    z = _wheel(tmp_path)
+    names = set(z.namelist())
+    # every file under src/ballplate (data files too: the scenarios) is in the wheel, where the
+    # package reads it; a package-data pattern left out of pyproject.toml fails here, not at a user's
+    want = {"ballplate/" + f.relative_to(PACKAGE).as_posix() for f in PACKAGE.rglob("*")
+            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc"}
+    assert want - names == set()
+    assert any(n.startswith("ballplate/scenarios/") and n.endswith(".toml") for n in names)
+    assert not any(n.startswith("tests/") for n in names)
+    # one version: the wheel's is the package's (pyproject.toml reads it from ballplate.__version__)
+    meta = next(n for n in names if n.endswith(".dist-info/METADATA"))
+    assert f"Version: {ballplate.__version__}\n" in z.read(meta).decode()
+    eps = z.read(next(n for n in names if n.endswith(".dist-info/entry_points.txt"))).decode()
+    assert "ballplate = ballplate.cli:main" in eps
