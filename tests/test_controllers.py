@@ -279,3 +279,22 @@ def test_identify_reads_a_long_measured_log(tmp_path):
     assert f.stat().st_size > 1_000_000
     r = identify_motor(p=P, csv_path=f)
     assert r["first"]["gain"] == pytest.approx(k, rel=1e-3) and r["first"]["pole"] == pytest.approx(pole, rel=1e-3)
+
+
+@pytest.mark.parametrize("n_filt", [30.0, 200.0])
+def test_the_filtered_derivative_is_python_controls_backward_euler(n_filt):
+    # the D term with a filter is K_D N s / (s + N), discretised by backward Euler: python-control's
+    # own discretisation of that transfer function, driven by the same error, is the independent truth
+    from ballplate.control import pid
+    ts, kd = 1e-3, 0.7
+    rng = np.random.default_rng(5)
+    e = np.concatenate([[0.0], np.cumsum(rng.normal(0.0, 0.01, 400))])
+    st = np.zeros(1, pid.STATE)[0]
+    got = [pid.pid_update(st, pid.INNER_X, 0.0, 0.0, kd, ek, ek, 0.0, False, n_filt, ts, -1e9, 1e9, False)
+           for ek in e]
+    d = ct.c2d(ct.tf([kd * n_filt, 0.0], [1.0, n_filt]), ts, method="backward_diff")
+    want = ct.forced_response(d, T=np.arange(len(e)) * ts, U=e).outputs
+    assert np.max(np.abs(np.array(got) - want)) < 1e-9 * max(1.0, np.max(np.abs(want)))
+    # ... and it is not the unfiltered derivative (which this test would then not have checked)
+    raw = kd * np.diff(e, prepend=0.0) / ts
+    assert np.max(np.abs(np.array(got) - raw)) > 0.1 * np.max(np.abs(raw))

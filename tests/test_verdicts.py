@@ -378,3 +378,30 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsy
     assert rc == 1 and err.startswith("ballplate: error: cannot write") and "No space left" in err
     assert len(err.splitlines()) == 1 and not (tmp_path / "out").exists()
     assert not list(tmp_path.glob(".ballplate-*"))        # the staged folder went too
+
+
+def test_a_page_on_the_same_host_but_another_port_is_another_origin():
+    # another server on this machine (a dev server on :3000) is another web page: for the websocket
+    # the Origin check is the only barrier (no CORS preflight), so it must compare the port too
+    auth = (b"authorization", f"Bearer {TOKEN}".encode())
+    for origin in (b"http://127.0.0.1:3000", b"http://127.0.0.1", b"http://127.0.0.1:80", b"http://localhost:8080"):
+        status, _, reached = _ask("/api/state", headers=[auth, (b"origin", origin)])
+        assert status == 403 and not reached, origin
+    status, _, reached = _ask("/api/state", headers=[auth, (b"origin", b"http://127.0.0.1:8080")])
+    assert status == 200 and reached
+    # the socket, at the ASGI level: closed before the app sees it
+    from ballplate.hmi.guard import Guard
+    seen, sent = {}, []
+
+    async def app(scope, receive, send):
+        seen["app"] = True
+
+    async def send(msg):
+        sent.append(msg)
+
+    async def receive():
+        return {"type": "websocket.connect"}
+    scope = {"type": "websocket", "path": "/_nicegui_ws/socket.io/", "query_string": b"",
+             "headers": [(b"host", b"127.0.0.1:8080"), (b"origin", b"http://127.0.0.1:3000"), auth]}
+    asyncio.run(Guard(app, allowed_hosts={"127.0.0.1", "localhost"}, token=TOKEN)(scope, receive, send))
+    assert not seen and sent and sent[0]["type"] == "websocket.close"
