@@ -41,3 +41,16 @@ def test_the_wheel_holds_every_file_of_the_package(tmp_path):
     assert f"Version: {ballplate.__version__}\n" in z.read(meta).decode()
     eps = z.read(next(n for n in names if n.endswith(".dist-info/entry_points.txt"))).decode()
     assert "ballplate = ballplate.cli:main" in eps
+
+
+def test_the_public_api_is_the_package_root_and_loads_on_use():
+    import inspect
+    for name in ballplate.__all__:
+        obj = getattr(ballplate, name)
+        if callable(obj):
+            assert inspect.getdoc(obj), name   # every public function and class says what it does
+    assert ballplate.simulate is __import__("ballplate.sim.runner", fromlist=["simulate"]).simulate
+    # `import ballplate` (and so the CLI's start) loads none of the heavy libraries
+    code = "import sys, ballplate; print(sorted(m for m in ('numba', 'mujoco', 'control', 'nicegui') if m in sys.modules))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr

@@ -34,4 +34,34 @@ _wide_simd()
 from .errors import InputError  # noqa: E402
 from .params import Params, default_params, load_params, motor_preset  # noqa: E402
 
-__all__ = ["InputError", "Params", "default_params", "load_params", "motor_preset", "__version__"]
+#: the public API beyond the parameters: name -> the module that defines it. They load on first use
+#: (``ballplate.simulate`` imports the simulation then), so that ``import ballplate`` and the CLI's
+#: start stay light (numba, MuJoCo and python-control load with what needs them).
+_LAZY = {
+    "Scenario": "sim.scenario", "load_scenario": "sim.scenario", "list_scenarios": "sim.scenario",
+    "simulate": "sim.runner", "batch_simulate": "sim.runner", "SimResult": "sim.runner",
+    "design_controller": "sim.controllers", "ControllerDesign": "sim.controllers",
+    "CONTROLLER_NAMES": "sim.controllers",
+    "ControllerOptions": "control.cascade", "CascadeGains": "control.cascade",
+    "Gains": "design", "Spec": "design", "design_cascade": "design",
+    "make_plant": "plants.registry", "PLANTS": "plants.registry",
+    "identify_motor": "sim.identify", "validate_plant": "validate", "analyze": "analyze.core",
+    "tune": "tune", "run_sweep": "sweep.core", "export_c": "export.ccode", "run_sil": "export.sil",
+    "BallPlateEnv": "gym.env", "evaluate_policy": "gym.policy", "reproduce": "report.reproduce",
+    "run_bench": "bench",
+}
+
+__all__ = ["InputError", "Params", "default_params", "load_params", "motor_preset", "__version__", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        from importlib import import_module
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value     # once: later lookups are plain attributes
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -285,6 +285,9 @@ def cold_start(scenario: str = "test1") -> dict:
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
               hmi_seconds: float = 0.0, hmi_browsers: bool = False, vector_envs: int = 4096, progress=None,
               hil_seconds: float = 0.0, hil_only: bool = False, cold: bool = True) -> dict:
+    """``ballplate bench``: one run, the batch, the multibody plant (and, when asked, the HMI and the
+    HIL link) timed, each beside what a user would otherwise use (python-control, raw MuJoCo) in the
+    same run; returns what ``bench --json`` prints."""
     p = params or default_params()
     say = progress or (lambda msg: None)
     if hil_only:
