@@ -59,7 +59,7 @@ def python_control_run(sc, p: Params, duration: float):
         s, flat = x[:pc.NS].copy(), x[pc.NS:].copy()
         cs = flat.view(law.STATE_DTYPE)[0]
         xm, ym = pc.measure(pc.NONLINEAR, s, rec)
-        vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[4], s[7], u[0], u[1], law.NO_FEEDFORWARD)
+        vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y], u[0], u[1], law.NO_FEEDFORWARD)
         pc.plant_step(pc.NONLINEAR, s, vx, vy, u[2], u[3], ts, n_sub, rec)
         return np.concatenate([s, flat])
 

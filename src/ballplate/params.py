@@ -285,10 +285,10 @@ def limits(p: "Params | None" = None) -> Limits:
 
 
 # --- validation -----------------------------------------------------------------------------------
-_SECTIONS = {f.name: f.type for f in fields(Params)}
+SECTIONS = {f.name: f.type for f in fields(Params)}
 
 
-def _short(value: Any, limit: int = 40) -> str:
+def short_text(value: Any, limit: int = 40) -> str:
     """A user's value for a message: as written when it is a short printable name, else its repr,
     cut, so that a message stays one short line."""
     if isinstance(value, str) and value.isprintable() and len(value) <= limit and value.strip() == value and value:
@@ -302,19 +302,19 @@ def check_number(where: str, value: Any, *, positive: bool = True, minimum: floa
     """Return ``value`` as float or raise :class:`InputError` naming ``where``."""
     u = f" {unit}" if unit and unit != "-" else ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{where}: expected a number{u}, got {type(value).__name__} {_short(value)}")
+        raise InputError(f"{where}: expected a number{u}, got {type(value).__name__} {short_text(value)}")
     try:
         v = float(value)
     except OverflowError:
         raise InputError(f"{where}: must be a finite number{u}, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(v):
-        raise InputError(f"{where}: must be a finite number{u}, got {_short(value)}")
+        raise InputError(f"{where}: must be a finite number{u}, got {short_text(value)}")
     if positive and v <= 0:
-        raise InputError(f"{where}: must be > 0{u}, got {_short(value)}")
+        raise InputError(f"{where}: must be > 0{u}, got {short_text(value)}")
     if minimum is not None and v < minimum:
-        raise InputError(f"{where}: must be >= {minimum:g}{u}, got {_short(value)}")
+        raise InputError(f"{where}: must be >= {minimum:g}{u}, got {short_text(value)}")
     if maximum is not None and v > maximum:
-        raise InputError(f"{where}: must be <= {maximum:g}{u}, got {_short(value)}")
+        raise InputError(f"{where}: must be <= {maximum:g}{u}, got {short_text(value)}")
     return v
 
 
@@ -329,7 +329,7 @@ def _validate_section(name: str, obj: Any) -> None:
 
 def validate(p: Params) -> Params:
     """Check every field of ``p`` and the geometry; return ``p`` or raise :class:`InputError`."""
-    for s in _SECTIONS:
+    for s in SECTIONS:
         _validate_section(s, getattr(p, s))
     if p.sensor.frame not in SENSOR_FRAMES:
         raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {p.sensor.frame!r}")
@@ -367,8 +367,8 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
         raise InputError(f"{source}: expected a table of sections")
     sections = {}
     for sname, svalue in data.items():
-        if sname not in _SECTIONS:
-            raise InputError(f"{source}: unknown section [{_short(sname)}]; allowed: {', '.join(_SECTIONS)}")
+        if sname not in SECTIONS:
+            raise InputError(f"{source}: unknown section [{short_text(sname)}]; allowed: {', '.join(SECTIONS)}")
         if not isinstance(svalue, dict):
             raise InputError(f"{sname}: expected a table [{sname}], got {type(svalue).__name__}")
         current = getattr(base, sname)
@@ -381,13 +381,13 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
         if sname == "sensor" and "frame" in svalue:
             frame = svalue.pop("frame")
             if frame not in SENSOR_FRAMES:
-                raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {_short(frame)}")
+                raise InputError(f"sensor.frame: must be one of {', '.join(SENSOR_FRAMES)}, got {short_text(frame)}")
             current = replace(current, frame=frame)
         allowed = {f.name for f in fields(current)} - {"name", "frame"}
         for key in svalue:
             if key not in allowed:
                 extra = ", preset" if sname == "motor" else ""
-                raise InputError(f"{sname}.{_short(key)}: unknown key; allowed: {', '.join(sorted(allowed))}{extra}")
+                raise InputError(f"{sname}.{short_text(key)}: unknown key; allowed: {', '.join(sorted(allowed))}{extra}")
         for key, value in svalue.items():
             f = next(f for f in fields(current) if f.name == key)
             m = f.metadata
@@ -410,18 +410,18 @@ def read_text_file(path: Path, flag: str, *, max_bytes: int = MAX_INPUT_BYTES, k
     try:
         # a FIFO, a device or a folder is refused before it is opened (reading a FIFO would wait forever)
         if path.exists() and not path.is_file():
-            raise InputError(f"{flag}: {_short(str(path))} is not a regular file")
+            raise InputError(f"{flag}: {short_text(str(path))} is not a regular file")
         with open(path, "rb") as f:
             raw = f.read(max_bytes + 1)
     except OSError as exc:
-        raise InputError(f"{flag}: cannot read {_short(str(path))}: {exc.strerror}") from None
+        raise InputError(f"{flag}: cannot read {short_text(str(path))}: {exc.strerror}") from None
     if len(raw) > max_bytes:
-        raise InputError(f"{flag}: {_short(path.name)} is larger than {max_bytes // 1000:,} kB; not a {kind} file "
+        raise InputError(f"{flag}: {short_text(path.name)} is larger than {max_bytes // 1000:,} kB; not a {kind} file "
                          "this command reads")
     try:
         return raw.decode("utf-8-sig")      # a byte-order mark (spreadsheets write one) is not content
     except UnicodeDecodeError:
-        raise InputError(f"{flag}: {_short(path.name)} is not a UTF-8 text ({kind}) file") from None
+        raise InputError(f"{flag}: {short_text(path.name)} is not a UTF-8 text ({kind}) file") from None
 
 
 def load_params(path: str | Path | None = None) -> Params:
@@ -445,7 +445,7 @@ def params_toml(p: Params | None = None) -> str:
     p = p or default_params()
     out = ["# ballplate parameters, SI units. Any subset may be given to --params FILE.",
            "# Sources: Table I (mechanism), Table II and the C23 datasheet (motor), eq. (23) (identified motor).", ""]
-    for sname in _SECTIONS:
+    for sname in SECTIONS:
         sec = getattr(p, sname)
         out.append(f"[{sname}]")
         if sname == "motor":

@@ -70,7 +70,7 @@ def pack_volt(seq: int, vx: float, vy: float) -> bytes:
     return _frame(TYPE_VOLT, seq, _VOLT.pack(vx, vy))
 
 
-def _check(buf: bytes, kind: int, size: int) -> int:
+def check_frame(buf: bytes, kind: int, size: int) -> int:
     if len(buf) != size:
         return BAD_SIZE
     magic, ver, typ, _ = _HEAD.unpack_from(buf)
@@ -87,7 +87,7 @@ def _check(buf: bytes, kind: int, size: int) -> int:
 
 def unpack_meas(buf: bytes):
     """(status, seq, (t_s, x, y, θx, θy, x_ref, y_ref)); status :data:`OK` or a BAD_* code."""
-    st = _check(buf, TYPE_MEAS, MEAS_SIZE)
+    st = check_frame(buf, TYPE_MEAS, MEAS_SIZE)
     if st != OK:
         return st, None, None
     seq = _HEAD.unpack_from(buf)[3]
@@ -97,7 +97,7 @@ def unpack_meas(buf: bytes):
 
 def unpack_volt(buf: bytes):
     """(status, seq, (V_x, V_y))."""
-    st = _check(buf, TYPE_VOLT, VOLT_SIZE)
+    st = check_frame(buf, TYPE_VOLT, VOLT_SIZE)
     if st != OK:
         return st, None, None
     return OK, _HEAD.unpack_from(buf)[3], _VOLT.unpack_from(buf, _HEAD.size)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from ..errors import InputError
-from .hil import MAGIC, MEAS_SIZE, TYPE_MEAS, TYPE_VOLT, VERSION, VOLT_SIZE, _check
+from .hil import MAGIC, MEAS_SIZE, TYPE_MEAS, TYPE_VOLT, VERSION, VOLT_SIZE, check_frame
 
 BITS_PER_BYTE = 10          # 8N1: a start bit, 8 data bits, a stop bit
 SIZES = {TYPE_MEAS: MEAS_SIZE, TYPE_VOLT: VOLT_SIZE}
@@ -83,7 +83,7 @@ class FrameReader:
             if len(self.buf) < size:
                 return out
             frame = bytes(self.buf[:size])
-            if _check(frame, self.buf[3], size) != 0:   # a header by chance, or a frame hit by noise
+            if check_frame(frame, self.buf[3], size) != 0:   # a header by chance, or a frame hit by noise
                 self._drop(1)
                 continue
             del self.buf[:size]

@@ -29,7 +29,7 @@ from ..control import CascadeGains, ControllerOptions, controller_records, hardw
 from ..errors import InputError
 from ..models.constants import ball_height, plant_records
 from ..models.linkage import LinkageGeometry
-from ..params import Params, _short, check_number, default_params, limits, load_params
+from ..params import Params, short_text, check_number, default_params, limits, load_params
 from ..plants import check_plant_name
 from ..sim.scenario import Scenario, load_scenario
 from . import kernel as kn
@@ -76,15 +76,15 @@ def _field(p: Params, dotted: Any, where: str):
     """(section, key, dataclass field) of a dotted parameter name like ``motor.friction_torque``."""
     secs = _section_fields(p)
     if not isinstance(dotted, str) or dotted.count(".") != 1:
-        raise InputError(f"{where}: unknown parameter {_short(dotted)}; give section.field, e.g. "
+        raise InputError(f"{where}: unknown parameter {short_text(dotted)}; give section.field, e.g. "
                          f"motor.friction_torque (sections: {', '.join(secs)})")
     sec, key = dotted.split(".")
     if sec not in secs:
-        raise InputError(f"{where}: unknown section {_short(sec)} in {_short(dotted)}; allowed: {', '.join(secs)}")
+        raise InputError(f"{where}: unknown section {short_text(sec)} in {short_text(dotted)}; allowed: {', '.join(secs)}")
     if key not in secs[sec]:
         what = "is not a number" if key in {f.name for f in fields(getattr(p, sec))} else "is unknown"
         allowed = ", ".join(secs[sec]) or "none"
-        raise InputError(f"{where}: {_short(dotted)} {what}; the numeric fields of {sec}: {allowed}")
+        raise InputError(f"{where}: {short_text(dotted)} {what}; the numeric fields of {sec}: {allowed}")
     return sec, key, secs[sec][key]
 
 
@@ -108,7 +108,7 @@ def params_option(value: Any) -> Params:
             nested.setdefault(sec, {})[key] = v
         else:
             if not isinstance(v, dict):
-                raise InputError(f"params.{_short(name)}: expected a table of fields or a dotted name "
+                raise InputError(f"params.{short_text(name)}: expected a table of fields or a dotted name "
                                  "like motor.friction_torque")
             nested.setdefault(name, {}).update(v)
     return base.with_overrides(nested)
@@ -153,11 +153,11 @@ class Randomizer:
                                  f"{{\"dist\": \"normal\", \"mean\": .., \"std\": ..}}")
             dist = d.get("dist")
             if dist not in DISTS:
-                raise InputError(f"{w}.dist: must be one of {', '.join(DISTS)}, got {_short(dist)}")
+                raise InputError(f"{w}.dist: must be one of {', '.join(DISTS)}, got {short_text(dist)}")
             allowed = {"uniform": {"dist", "low", "high"}, "normal": {"dist", "mean", "std", "low", "high"}}[dist]
             for k in d:
                 if k not in allowed:
-                    raise InputError(f"{w}.{_short(k)}: unknown key for a {dist} distribution; allowed: "
+                    raise InputError(f"{w}.{short_text(k)}: unknown key for a {dist} distribution; allowed: "
                                      f"{', '.join(sorted(allowed))}")
 
             def num(k, **kw):
@@ -279,13 +279,13 @@ def _scenario_option(value: Any, p: Params) -> Scenario:
 
 def _choice(where: str, value: Any, allowed) -> Any:
     if not isinstance(value, str) or value not in allowed:
-        raise InputError(f"{where}: must be one of {', '.join(allowed)}, got {_short(value)}")
+        raise InputError(f"{where}: must be one of {', '.join(allowed)}, got {short_text(value)}")
     return value
 
 
 def _whole(where: str, value: Any, lo: int, hi: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-        raise InputError(f"{where}: must be a whole number from {lo} to {hi}, got {_short(value)}")
+        raise InputError(f"{where}: must be a whole number from {lo} to {hi}, got {short_text(value)}")
     return int(value)
 
 
@@ -377,7 +377,7 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
     wu = check_number("effort_weight", effort_weight, positive=False, minimum=0.0, maximum=1e3)
     fall = check_number("fall_penalty", fall_penalty, positive=False, minimum=0.0, maximum=1e6)
     if not isinstance(pushes, bool):
-        raise InputError(f"pushes: expected True or False, got {_short(pushes)}")
+        raise InputError(f"pushes: expected True or False, got {short_text(pushes)}")
     if plant == "multibody":
         from ..plants.multibody import TIMESTEP
         n = opts.sample_time / TIMESTEP
@@ -411,7 +411,7 @@ def reset_options(options: Any, cfg: EnvConfig, n: int | None = None) -> tuple[A
         raise InputError(f"options: expected a dict with any of {', '.join(RESET_OPTIONS)}, got {type(options).__name__}")
     for key in options:
         if key not in RESET_OPTIONS:
-            raise InputError(f"options.{_short(key)}: unknown reset option; allowed: {', '.join(RESET_OPTIONS)}")
+            raise InputError(f"options.{short_text(key)}: unknown reset option; allowed: {', '.join(RESET_OPTIONS)}")
     ref = limits(cfg.params).reference
 
     def pos(key):

@@ -207,7 +207,7 @@ class BallPlateEnv(gym.Env):
             return self._renderer.frame(ref)
         s = self._s[0]
         al, be = pc.platform_angles(self.cfg.kind, s, self._prec[0])
-        return self._renderer.frame(ref, ((float(s[4]), float(s[7])), (float(al), float(be)),
+        return self._renderer.frame(ref, ((float(s[pc.S_THETA_X]), float(s[pc.S_THETA_Y])), (float(al), float(be)),
                                           (float(s[0]), float(s[2]))))
 
     def close(self):

@@ -187,7 +187,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
             break
         t = k[j] * ts
         fx, fy = push_at(t, pushes)
-        thx, thy = sj[4], sj[7]
+        thx, thy = sj[pc.S_THETA_X], sj[pc.S_THETA_Y]
         # the inner PIDs on what the encoders report, the voltages through the driver (as sim.loop)
         ux, uy = drive(mode, cs[j], c, a0, a1, meas[j, 2], meas[j, 3])
         vx, vy = hardware.drive(c, ux, uy)
@@ -205,7 +205,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
         k[j] += 1
         ran += 1
         xm, ym = pc.measure(kind, sj, p)
-        sensed_reading(k[j], c, cs[j], meas[j], est[j], xm, ym, sj[4], sj[7], ts)
+        sensed_reading(k[j], c, cs[j], meas[j], est[j], xm, ym, sj[pc.S_THETA_X], sj[pc.S_THETA_Y], ts)
         st = status_of(sj[0], sj[2], p.half_side, meas[j], est[j], th)
         if st != RUNNING:
             break

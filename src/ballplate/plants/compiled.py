@@ -31,6 +31,7 @@ from . import trig
 NS = 16
 NR = 10          # the rolling phase's rows (0-9): what its RK4 integrates
 S_GAP, S_GAP_RATE, S_SPIN, S_AIR = 10, 11, 12, 15
+S_THETA_X, S_THETA_Y = 4, 7   # the motors' angles (what the encoders read)
 LINEAR, NONLINEAR = 0, 1
 KIND_NAMES = {"linear": LINEAR, "nonlinear": NONLINEAR}
 MAX_SUBSTEP = 1e-3  # s: the armature pole R/L_a = 1400 1/s needs h·λ below RK4's 2.8 (stability)

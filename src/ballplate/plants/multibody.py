@@ -207,14 +207,14 @@ class MultibodyPlant:
         decay = math.exp(-self._r * h / self._la)
         # [R, L_a, K_t, K_b, half side, world sensor?, current decay over a step, mean-current factor,
         #  ball mass, gravity, the ball centre's height over the tilt axes when it touches]
-        self._mb = np.array([self._r, self._la, self._kt, self._kb, self.params.platform.side / 2,
-                             1.0 if self._world else 0.0, decay, (1.0 - decay) * self._la / (self._r * h),
-                             self.params.ball.mass, self.params.environment.gravity,
-                             self.params.platform.pivot_depth + self.params.ball.radius])
+        self.kernel_params = np.array([self._r, self._la, self._kt, self._kb, self.params.platform.side / 2,
+                                       1.0 if self._world else 0.0, decay, (1.0 - decay) * self._la / (self._r * h),
+                                       self.params.ball.mass, self.params.environment.gravity,
+                                       self.params.platform.pivot_depth + self.params.ball.radius])
         ball_dof = int(mj.jnt_dofadr[jid("ball_free")])
         # [ball body, platform body, qpos of motor x, motor y, tilt x, tilt y, dof of motor x, motor y, ball dof]
-        self._idx = np.array([self.ids.ball_body, self.ids.platform, *self._qadr, *self._vadr, ball_dof],
-                             dtype=np.int64)
+        self.kernel_index = np.array([self.ids.ball_body, self.ids.platform, *self._qadr, *self._vadr, ball_dof],
+                                     dtype=np.int64)
         self.current = np.zeros(2)
         self.capture_fps = capture_fps
         self.frames: list[tuple[float, np.ndarray, float, float]] = []
@@ -242,7 +242,7 @@ class MultibodyPlant:
         self.frames = []
         self._next_frame = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self._capture()
+        self.capture()
         return self.measure()
 
     def _assemble(self, theta) -> None:
@@ -290,12 +290,12 @@ class MultibodyPlant:
         d, mj = self.data, self.model
         n = self.steps_per_sample(dt)
         for _ in range(n):
-            actuate(self._mb, self._idx, self.current, float(volts[0]), float(volts[1]), float(force[0]),
+            actuate(self.kernel_params, self.kernel_index, self.current, float(volts[0]), float(volts[1]), float(force[0]),
                      float(force[1]), d.qvel, d.xmat, d.ctrl, d.xfrc_applied)
             mujoco.mj_step2(mj, d)
             mujoco.mj_step1(mj, d)
         self.t += n * mj.opt.timestep
-        self._capture()
+        self.capture()
         return self.measure()
 
     def measure(self) -> Measurement:
@@ -333,11 +333,11 @@ class MultibodyPlant:
         """The ball centre's height in the platform's axes less its height when touching, m (MuJoCo's
         contact is soft: a little below 0 while it touches; positive in flight)."""
         d = self.data
-        return float(gap_state(self._mb, self._idx, d.xpos, d.xmat))
+        return float(gap_state(self.kernel_params, self.kernel_index, d.xpos, d.xmat))
 
     def normal_force(self, volts=None, force=None, dt: float = 0.0) -> float:
         """The contact's normal force on the ball (N), from the ball's last acceleration."""
-        return float(normal_force_state(self._mb, self._idx, self.data.qacc, self.data.xmat))
+        return float(normal_force_state(self.kernel_params, self.kernel_index, self.data.qacc, self.data.xmat))
 
     def set_reference(self, x: float, y: float) -> None:
         self.reference = (x, y)
@@ -373,7 +373,8 @@ class MultibodyPlant:
         d.qvel[:] = 0.0
         mujoco.mj_forward(mj, d)
 
-    def _capture(self) -> None:
+    def capture(self) -> None:
+        """Keep a frame for the video when one is due (``capture_fps`` > 0)."""
         if self.capture_fps > 0 and self.t + 1e-9 >= self._next_frame:
             self.frames.append((self.t, self.data.qpos.copy(), *self.reference))
             self._next_frame += 1.0 / self.capture_fps

@@ -271,7 +271,7 @@ def step_controllers(ctx: Context):
         m = r.metrics()
         runs[name] = r
         ax = m["axes"]["x"]
-        v = np.abs(r.data[:, [9, 10]])
+        v = np.abs(r.cols("volt_x", "volt_y"))
         rows[name] = {"settling_time_s": ax["settling_time_s"], "overshoot_pct": ax["overshoot_pct"],
                       "push_peaks_mm": [d["peak_deviation_mm"] for d in m["disturbances"]],
                       "recovery_s": [d["recovery_time_s"] for d in m["disturbances"]],

@@ -25,11 +25,10 @@ from ..control import CascadeGains, ControllerOptions, controller_records, hardw
 from ..control import lqr as lqr_law
 from ..design import Gains, KalmanNoise, LqrWeights, Spec, design_cascade, design_loop, design_lqr_axis
 from ..errors import InputError
-from ..params import Params, _short
+from ..params import Params, short_text
 from ..plants.linearise import axis_model
 from .identify import loaded_motor_tf
 
-INNER_SPEC = Spec(5.0, 0.2, 10.0)      # §IV-E's inner spec (eq. 25-30)
 # The inner spec of `pid`: Coulomb friction is a dead zone of V_f = R·T_f/K_t (0.43 V here) in the
 # inner loop's voltage, so the motor stops up to V_f/K_P short of θ_ref and the outer integrator
 # drives a limit cycle through it. On the loaded motor, 0.2 s gives K_P = 28 V/rad and the motor
@@ -43,7 +42,6 @@ PID_INNER_SPEC = Spec(5.0, 0.1, 10.0)
 # but slows every response (test 1's push peaks 16.6 mm); the rate limit acts only on such kicks:
 # test 1's push peaks 15.4 mm, test 3 kept (multibody plant; 40 rad/s loses test 3, 8 rad/s gives 21 mm).
 PID_OUTER_SPEC = Spec(5.0, 2.6, 10.0)
-PID_OUTER_FILTER_N = None
 PID_OUTER_RATE_LIMIT = 20.0   # rad/s
 
 
@@ -128,7 +126,7 @@ def _pid(p: Params, options: ControllerOptions) -> ControllerDesign:
                                    "inner_spec": f"Mp {PID_INNER_SPEC.overshoot_pct:g} %, ts {PID_INNER_SPEC.settling_time:g} s",
                                    "outer_spec": f"Mp {PID_OUTER_SPEC.overshoot_pct:g} %, ts "
                                                  f"{PID_OUTER_SPEC.settling_time:g} s on the ideal inner loop"},
-                            outer_filter_n=PID_OUTER_FILTER_N, outer_rate_limit=PID_OUTER_RATE_LIMIT)
+                            outer_rate_limit=PID_OUTER_RATE_LIMIT)
 
 
 def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights(),
@@ -180,11 +178,11 @@ def check_controller_name(name, where: str = "controller") -> str:
     """A compiled law's name, or an InputError (one that says why for a Python class, ``module:Class``:
     the batch, tune, sweep, the HMI and ``export c`` run compiled laws only)."""
     if isinstance(name, str) and ":" in name:
-        raise InputError(f"{where}: {_short(name)} is a Python controller; this runs compiled laws only "
+        raise InputError(f"{where}: {short_text(name)} is a Python controller; this runs compiled laws only "
                          f"({', '.join(CONTROLLERS)}): use `ballplate simulate --controller MODULE:CLASS` or the "
                          "API's simulate() for your own class")
     if not isinstance(name, str) or name not in CONTROLLERS:
-        raise InputError(f"{where}: must be one of {', '.join(CONTROLLERS)}, got {_short(name)}")
+        raise InputError(f"{where}: must be one of {', '.join(CONTROLLERS)}, got {short_text(name)}")
     return name
 
 

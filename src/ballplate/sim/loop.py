@@ -91,7 +91,7 @@ def control(k, cs, c, xm, ym, thx, thy, xr, yr, ff):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline="always")
-def _record(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn, gap):
+def record_row(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn, gap):
     rec[row, 0] = t
     rec[row, 1] = xm
     rec[row, 2] = ym
@@ -118,15 +118,15 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_
     """
     cs = np.zeros(1, law.STATE_DTYPE)[0]   # the controller's memory
     xm, ym = pc.measure(kind, s, p)
-    law.controller_reset(cs, xm, ym, s[4], s[7])
+    law.controller_reset(cs, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y])
     row = 0
     for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
-        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
+        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y], ref_t, ref_x, ref_y, ref_ff, pushes)
         recording = k % record_every == 0 and row < rec.shape[0]
         if recording:
             al, be = pc.platform_angles(kind, s, p)
-            _record(rec, row, t, xm, ym, xr, yr, s[4], s[7], al, be, vx, vy, fx, fy, math.nan, s[pc.S_GAP])
+            record_row(rec, row, t, xm, ym, xr, yr, s[pc.S_THETA_X], s[pc.S_THETA_Y], al, be, vx, vy, fx, fy, math.nan, s[pc.S_GAP])
             row += 1
         if not pc.on_plate(s, p):
             return row, k
@@ -274,12 +274,12 @@ def _batch_one(kind, s0, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_s
     acc = np.empty(NACC)
     _acc_init(acc)
     xm, ym = pc.measure(kind, s, p)
-    law.controller_reset(cs, xm, ym, s[4], s[7])
+    law.controller_reset(cs, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y])
     xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
     for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
-        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[4], s[7], ref_t, ref_x, ref_y, ref_ff, pushes)
-        _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[4], s[7], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
+        t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y], ref_t, ref_x, ref_y, ref_ff, pushes)
+        _acc_sample(acc, t, ts, xm, ym, xr, yr, vx, vy, s[pc.S_THETA_X], s[pc.S_THETA_Y], s[pc.S_GAP], t_window, xr_f, yr_f, bx, by,
                     w_start, w_end, t_track)
         if not pc.on_plate(s, p):
             acc[A_FELL] = t
@@ -332,7 +332,7 @@ def _lanes_block(b, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
     xr_f, yr_f, bx, by, w_start, w_end = _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y)
     for l in range(L):
         _acc_init(acc[l])
-        law.controller_reset(cs[l], X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l], s0[4], s0[7])
+        law.controller_reset(cs[l], X[lanes.R_MEAS * L + l], X[(lanes.R_MEAS + 1) * L + l], s0[pc.S_THETA_X], s0[pc.S_THETA_Y])
     h = ts / n_sub
     for k in range(n_steps + 1):
         running = False

@@ -10,7 +10,7 @@ import numpy as np
 from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from ..control import law
 from ..plants.multibody import actuate, gap_state, measure_state, normal_force_state
-from .loop import COLUMNS, _record, sample
+from .loop import COLUMNS, record_row, sample
 
 
 @nb.njit(cache=True)
@@ -23,7 +23,7 @@ def _multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qac
     thx, thy = qpos[idx[2]], qpos[idx[3]]
     t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, ref_ff, pushes)
     if k % record_every == 0:
-        _record(rec, k // record_every, t, xm, ym, xr, yr, thx, thy, qpos[idx[4]], qpos[idx[5]], vx, vy, fx, fy,
+        record_row(rec, k // record_every, t, xm, ym, xr, yr, thx, thy, qpos[idx[4]], qpos[idx[5]], vx, vy, fx, fy,
                 normal_force_state(mb, idx, qacc, xmat), gap_state(mb, idx, xpos, xmat))
     io[0], io[1], io[2], io[3] = xr, yr, px, py
     if not (abs(px) <= mb[4] and abs(py) <= mb[4]):
@@ -50,14 +50,14 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, r
     io = np.zeros(8)
     step1, step2 = mujoco.mj_step1, mujoco.mj_step2
     qpos, qvel, qacc, xpos, xmat, ctrl, xfrc = d.qpos, d.qvel, d.qacc, d.xpos, d.xmat, d.ctrl, d.xfrc_applied
-    mb, idx, cur = plant._mb, plant._idx, plant.current
+    mb, idx, cur = plant.kernel_params, plant.kernel_index, plant.current
     capture = plant.capture_fps > 0
     for k in range(n_steps + 1):
         fell = _multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
                                  xmat, ctrl, xfrc, ref_t, ref_x, ref_y, ref_ff, pushes, rec, io)
         if capture:
             plant.reference = (io[0], io[1])
-            plant._capture()
+            plant.capture()
         if fell:
             rows = k // record_every + (1 if k % record_every == 0 else 0)
             return rec[:rows], k * float(c["sample_time"]), (io[2], io[3])

@@ -41,7 +41,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from ..errors import InputError
-from ..params import _short, check_number, read_text_file
+from ..params import short_text, check_number, read_text_file
 
 KINDS = ("circle", "figure8", "square", "waypoints", "csv")
 _COMMON = {"path", "centre", "start", "ramp"}
@@ -211,11 +211,11 @@ def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None 
     stay within ``reach`` (m) of the plate's centre on each axis (``params.limits().reference``)."""
     kind = d.get("path")
     if kind not in KINDS:
-        raise InputError(f"{where}.path: one of {', '.join(KINDS)}, got {_short(kind)}")
+        raise InputError(f"{where}.path: one of {', '.join(KINDS)}, got {short_text(kind)}")
     allowed = _COMMON | _KEYS[kind]
     for k in d:
         if k not in allowed:
-            raise InputError(f"{where}.{_short(k)}: unknown key for a {kind} path; allowed: {', '.join(sorted(allowed))}")
+            raise InputError(f"{where}.{short_text(k)}: unknown key for a {kind} path; allowed: {', '.join(sorted(allowed))}")
     centre = _vec2(f"{where}.centre", d.get("centre", [0.0, 0.0]), minimum=-reach, maximum=reach)
     start = check_number(f"{where}.start", d.get("start", 0.0), positive=False, minimum=0.0, maximum=3600.0, unit="s")
     periodic = kind in ("circle", "figure8", "square")
@@ -226,7 +226,7 @@ def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None 
     if "direction" in _KEYS[kind]:
         direction = d.get("direction", "ccw")
         if direction not in ("ccw", "cw"):
-            raise InputError(f"{where}.direction: ccw or cw, got {_short(direction)}")
+            raise InputError(f"{where}.direction: ccw or cw, got {short_text(direction)}")
         kw["sign"] = 1.0 if direction == "ccw" else -1.0
     if "period" in _KEYS[kind]:
         if "period" not in d:

@@ -44,7 +44,12 @@ class SimResult:
     params: Params | None = None  # the run's parameters (None: the defaults), for its physical limits
 
     def col(self, name: str) -> np.ndarray:
+        """One column of the record (``sim.loop.COLUMNS``), SI."""
         return self.data[:, loop.COLUMNS.index(name)]
+
+    def cols(self, *names: str) -> np.ndarray:
+        """Several columns of the record, in this order (rows: samples)."""
+        return self.data[:, [loop.COLUMNS.index(n) for n in names]]
 
     @property
     def t(self) -> np.ndarray:
@@ -324,11 +329,11 @@ def run_metrics(res: SimResult) -> dict:
         "scenario": sc.name, "plant": res.plant, "ball_on_plate": on_plate, "stable": stable,
         "stability": stability,
         "axes": axes, "disturbances": dist,
-        "max_tilt_deg": math.degrees(float(np.max(np.abs(res.data[:, [7, 8]])))) if len(t) else math.nan,
-        "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.data[:, [5, 6]])))),
+        "max_tilt_deg": math.degrees(float(np.max(np.abs(res.cols("alpha_x", "alpha_y"))))) if len(t) else math.nan,
+        "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.cols("theta_x", "theta_y"))))),
         "fold_angle_deg": math.degrees(fa),
         "linkage_folded_at_s": fold["t_s"] if fold else None,
-        "max_voltage_v": float(np.max(np.abs(res.data[:, [9, 10]]))),
+        "max_voltage_v": float(np.max(np.abs(res.cols("volt_x", "volt_y")))),
         "controller": res.controller,
         "gains": ({"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())}
                   if res.gains is not None else None),

@@ -40,7 +40,7 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import _short, check_number, limits, read_text_file
+from ..params import short_text, check_number, limits, read_text_file
 from ..plants import check_plant_name
 from .controllers import check_controller_name
 from .paths import Path, path_from_dict
@@ -102,7 +102,7 @@ def _table_keys(where: str, d: dict, allowed: set[str]) -> None:
         raise InputError(f"{where}: expected a table")
     for k in d:
         if k not in allowed:
-            raise InputError(f"{where}.{_short(k)}: unknown key; allowed: {', '.join(sorted(allowed))}")
+            raise InputError(f"{where}.{short_text(k)}: unknown key; allowed: {', '.join(sorted(allowed))}")
 
 
 def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir: FilePath | None = None) -> Scenario:

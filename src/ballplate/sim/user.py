@@ -27,7 +27,7 @@ import numpy as np
 
 from ..control import ControllerOptions, hardware, law
 from ..errors import InputError
-from ..params import Params, _short, read_text_file
+from ..params import Params, short_text, read_text_file
 from ..plants.base import Measurement
 
 
@@ -57,13 +57,13 @@ def load_user_controller(spec: str, params_file: str | None = None, where: str =
     mod_name, _, cls_name = spec.partition(":")
     if not mod_name or not cls_name or not all(p.isidentifier() for p in mod_name.split(".")) \
             or not cls_name.isidentifier():
-        raise InputError(f"{where}: expected package.module:ClassName, got {_short(spec)}")
+        raise InputError(f"{where}: expected package.module:ClassName, got {short_text(spec)}")
     if "" not in sys.path and str(Path.cwd()) not in sys.path:
         sys.path.insert(0, str(Path.cwd()))     # a module in the folder the command runs in
     try:
         mod = importlib.import_module(mod_name)
     except Exception as exc:   # the user's module: whatever it raises on import is theirs
-        raise InputError(f"{where}: cannot import {mod_name!r} ({type(exc).__name__}: {_short(str(exc), 80)})") from None
+        raise InputError(f"{where}: cannot import {mod_name!r} ({type(exc).__name__}: {short_text(str(exc), 80)})") from None
     cls = getattr(mod, cls_name, None)
     if cls is None:
         raise InputError(f"{where}: {mod_name!r} has no {cls_name!r}")
@@ -78,7 +78,7 @@ def load_user_controller(spec: str, params_file: str | None = None, where: str =
         obj = cls(**kwargs)
     except Exception as exc:
         raise InputError(f"{where}: {cls_name}({', '.join(kwargs)}) failed ({type(exc).__name__}: "
-                         f"{_short(str(exc), 80)})") from None
+                         f"{short_text(str(exc), 80)})") from None
     check_user_controller(obj, where)
     return obj
 
@@ -125,7 +125,7 @@ class UserControl:
         try:
             self.user.reset(Measurement(float(x), float(y), float(thx), float(thy)))
         except Exception as exc:
-            raise InputError(f"controller: {self.name}.reset raised {type(exc).__name__}: {_short(str(exc), 80)}") from None
+            raise InputError(f"controller: {self.name}.reset raised {type(exc).__name__}: {short_text(str(exc), 80)}") from None
 
     def control(self, k, x, y, thx, thy, xr, yr):
         xs, ys, tx, ty = hardware.sense(k, self.c, self.cs, x, y, thx, thy)
@@ -134,11 +134,11 @@ class UserControl:
             out = self.user.step(k, Measurement(float(xs), float(ys), float(tx), float(ty)), Reference(*map(float, r)))
         except Exception as exc:   # the user's code: what it raises is reported, in one line, as theirs
             raise InputError(f"controller: {self.name}.step raised {type(exc).__name__} at sample {k}: "
-                             f"{_short(str(exc), 80)}") from None
+                             f"{short_text(str(exc), 80)}") from None
         try:
             vx, vy = (float(v) for v in out)
         except (TypeError, ValueError):
-            raise InputError(f"controller: {self.name}.step returned {_short(out)}; expected (V_x, V_y)") from None
+            raise InputError(f"controller: {self.name}.step returned {short_text(out)}; expected (V_x, V_y)") from None
         if not (math.isfinite(vx) and math.isfinite(vy)):
             raise InputError(f"controller: {self.name}.step returned ({vx}, {vy}) at sample {k}; expected finite volts")
         vx, vy = (min(max(v, -self.vmax), self.vmax) for v in (vx, vy))   # the supply

@@ -19,7 +19,7 @@ from ..params import params_toml  # noqa: E402
 from ..report.figures import json_safe  # noqa: E402
 from ..sim.runner import SETTLE_MARGIN, simulate  # noqa: E402
 from .core import BOOLEAN, columns, default_gains, run_gains, success, worst  # noqa: E402
-from .spec import SweepSpec, _param_field, draw, param_sets  # noqa: E402
+from .spec import SweepSpec, param_field, draw, param_sets  # noqa: E402
 
 N_WORST = 5
 
@@ -138,7 +138,7 @@ def _unit(name: str) -> str:
     gains = {f"gains.{n[len('outer_'):]}": u for n, _, u, _ in FIELDS if n in ("outer_kp", "outer_ki", "outer_kd")}
     if name in gains:
         return gains[name]
-    f = _param_field(name)
+    f = param_field(name)
     return f.metadata.get("unit", "SI") if f is not None else "SI"
 
 

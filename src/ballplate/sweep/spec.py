@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..params import Params, _SECTIONS, _short, check_number, default_params, load_params, read_text_file
+from ..params import Params, SECTIONS, short_text, check_number, default_params, load_params, read_text_file
 from ..plants import PLANTS
 from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
 from ..sim.scenario import Scenario, load_scenario
@@ -89,35 +89,35 @@ class SweepSpec:
         return hashlib.sha256(json.dumps(self.source, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _param_field(name: str):
+def param_field(name: str):
     """The dataclass field of a dotted parameter name, or an InputError listing what is allowed."""
     sec, _, key = name.partition(".")
     if sec == "gains":
         if key not in GAINS:
-            raise InputError(f"vary.{_short(name)}: unknown gain; allowed: gains.kp, gains.ki, gains.kd")
+            raise InputError(f"vary.{short_text(name)}: unknown gain; allowed: gains.kp, gains.ki, gains.kd")
         return None
-    if sec not in _SECTIONS or not key:
-        raise InputError(f"vary.{_short(name)}: unknown parameter; give section.field of `ballplate params` "
-                         f"({', '.join(_SECTIONS)}) or gains.kp/ki/kd")
+    if sec not in SECTIONS or not key:
+        raise InputError(f"vary.{short_text(name)}: unknown parameter; give section.field of `ballplate params` "
+                         f"({', '.join(SECTIONS)}) or gains.kp/ki/kd")
     sec_obj = getattr(default_params(), sec)
     numeric = [f.name for f in fields(sec_obj) if f.type not in ("str", str)]
     if key not in numeric:
-        raise InputError(f"vary.{_short(name)}: unknown or non-numeric parameter; allowed in [{sec}]: {', '.join(numeric)}")
+        raise InputError(f"vary.{short_text(name)}: unknown or non-numeric parameter; allowed in [{sec}]: {', '.join(numeric)}")
     return next(f for f in fields(sec_obj) if f.name == key)
 
 
 def _parse_vary(name: str, d) -> Vary:
-    where = f"vary.{_short(name)}"
-    _param_field(name)
+    where = f"vary.{short_text(name)}"
+    param_field(name)
     if not isinstance(d, dict):
         raise InputError(f"{where}: expected a table {{ dist = \"uniform\", low = .., high = .. }}")
     dist = d.get("dist")
     if dist not in DISTS:
-        raise InputError(f"{where}.dist: must be one of {', '.join(DISTS)}, got {_short(dist)}")
+        raise InputError(f"{where}.dist: must be one of {', '.join(DISTS)}, got {short_text(dist)}")
     keys = set(d) - {"dist"}
     if keys != set(DISTS[dist]):
         extra = sorted(keys - set(DISTS[dist]))
-        what = f"unknown key {_short(extra[0])}" if extra else "missing " + ", ".join(sorted(set(DISTS[dist]) - keys))
+        what = f"unknown key {short_text(extra[0])}" if extra else "missing " + ", ".join(sorted(set(DISTS[dist]) - keys))
         raise InputError(f"{where}: {what}; {dist} takes {', '.join(DISTS[dist])}")
     if dist == "grid":
         vals = d["values"]
@@ -136,7 +136,7 @@ def _parse_vary(name: str, d) -> Vary:
 
 def _int(where: str, v, lo: int, hi: int) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise InputError(f"{where}: must be a whole number from {lo} to {hi}, got {_short(v)}")
+        raise InputError(f"{where}: must be a whole number from {lo} to {hi}, got {short_text(v)}")
     return v
 
 
@@ -146,7 +146,7 @@ def spec_from_dict(d: dict, base_dir: Path = Path("."), source: str = "spec") ->
         raise InputError(f"{source}: expected a table of keys")
     for k in d:
         if k not in TOP_KEYS:
-            raise InputError(f"{source}.{_short(k)}: unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
+            raise InputError(f"{source}.{short_text(k)}: unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
     base = default_params()
     ptab = d.get("params")
     if isinstance(ptab, str):
@@ -163,7 +163,7 @@ def spec_from_dict(d: dict, base_dir: Path = Path("."), source: str = "spec") ->
     scenario = load_scenario(sc_arg, base)
     plant = d.get("plant", "nonlinear")
     if plant not in SWEEP_PLANTS:
-        raise InputError(f"{source}.plant: must be one of {', '.join(SWEEP_PLANTS)}, got {_short(plant)}")
+        raise InputError(f"{source}.plant: must be one of {', '.join(SWEEP_PLANTS)}, got {short_text(plant)}")
     assert set(SWEEP_PLANTS) <= set(PLANTS)
     controller = check_controller_name(d.get("controller", scenario.controller_name), f"{source}.controller")
     runs = _int(f"{source}.runs", d.get("runs", 64), 1, MAX_RUNS)
