@@ -318,3 +318,12 @@ def test_the_environment_sees_through_the_sensors_and_drives_through_the_driver(
     v_step = p.motor.supply_voltage / 63
     assert np.allclose(v / v_step, np.round(v / v_step), atol=1e-9) and np.abs(v).max() > 0   # the PWM's
     env.close()
+
+
+def test_any_named_controller_is_a_policy_and_one_without_an_outer_loop_says_so():
+    from ballplate.errors import InputError
+    from ballplate.gym.policy import evaluate_policy
+    m = evaluate_policy("lqr", "test1", plant="nonlinear", max_episode_seconds=6.0)
+    assert m["controller"] == "lqr" and m["ball_on_plate"] and m["end"]["error_mm"] < 3.0
+    with pytest.raises(InputError, match="action: the lqr controller gives no motor-angle reference"):
+        evaluate_policy("lqr", "test1", plant="nonlinear", action="motor_angle", max_episode_seconds=1.0)

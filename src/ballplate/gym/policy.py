@@ -76,52 +76,17 @@ class LinearPolicy:
             raise InputError(f"policy: cannot read {Path(path).name}: {exc}") from None
 
 
-class CascadePolicy:
-    """The cascade PID of Fig. 19 as a policy: in ``voltage`` mode both loops (the voltages), in
-    ``motor_angle`` mode the outer loop (θ_ref; the environment's inner loop is the same PID).
-    Outer gains: ``gains`` or the §IV-E design."""
+class _RecordPolicy:
+    """A controller record (``control.law``) stepped as a policy: the voltages in ``voltage`` mode,
+    the motor-angle references in ``motor_angle`` mode, in the environment's action units."""
 
-    def __init__(self, env: BallPlateEnv, gains: Gains | None = None):
+    def __init__(self, env: BallPlateEnv, rec: np.ndarray, name: str):
         cfg = env.cfg
-        designed = CascadeGains.designed(cfg.params)
-        self.gains = CascadeGains(gains or cfg.scenario.gains or designed.outer, designed.inner)
-        self.options: ControllerOptions = cfg.options
-        self._rec = controller_record(self.gains, self.options, cfg.params)
+        self._rec = rec
         self._voltage = cfg.action == "voltage"
         self._per_unit = 1.0 if cfg.action_units else 1.0 / cfg.action_limit   # the env's action scale
         self.cs = law.new_state()
-        self.name = "paper"     # the named controller it is (sim.controllers)
-
-    def reset(self, obs) -> None:
-        o = np.asarray(obs, dtype=float)
-        law.controller_reset(self.cs, o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]], o[_OBS["theta_y"]])
-
-    def __call__(self, obs) -> np.ndarray:
-        o = np.asarray(obs, dtype=float)
-        vx, vy, rx, ry = law.controller_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
-                                          o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]], law.NO_FEEDFORWARD)
-        return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
-
-
-class LawPolicy:
-    """Any named controller (``sim.controllers``: whichever compiled law it runs, a plug-in's included)
-    as a policy: its record designed for the environment's parameters and sample time, stepped by
-    ``control.law``. In ``voltage`` mode it gives the law's voltages; in ``motor_angle`` mode its
-    motor-angle references, which only a law with an outer loop has (an InputError otherwise)."""
-
-    def __init__(self, env: BallPlateEnv, controller: str = "lqr"):
-        from ..sim.controllers import design_controller
-        cfg = env.cfg
-        design = design_controller(controller, cfg.params, cfg.options)
-        self._voltage = cfg.action == "voltage"
-        if not self._voltage and not law.LAWS[design.law].motor_angle_reference:
-            raise InputError(f"action: the {controller} controller gives no motor-angle reference; "
-                             "evaluate it with action='voltage'")
-        self._rec = design.records(cfg.options, cfg.params)
-        self._per_unit = 1.0 if cfg.action_units else 1.0 / cfg.action_limit
-        self.cs = law.new_state()
-        self.gains = design.gains
-        self.name = controller
+        self.name = name     # the named controller it is (sim.controllers)
 
     def reset(self, obs) -> None:
         o = np.asarray(obs, dtype=float)
@@ -132,6 +97,36 @@ class LawPolicy:
         vx, vy, rx, ry = law.controller_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
                                              o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]], law.NO_FEEDFORWARD)
         return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
+
+
+class CascadePolicy(_RecordPolicy):
+    """The cascade PID of Fig. 19 as a policy: in ``voltage`` mode both loops (the voltages), in
+    ``motor_angle`` mode the outer loop (θ_ref; the environment's inner loop is the same PID).
+    Outer gains: ``gains`` or the §IV-E design."""
+
+    def __init__(self, env: BallPlateEnv, gains: Gains | None = None):
+        cfg = env.cfg
+        designed = CascadeGains.designed(cfg.params)
+        self.gains = CascadeGains(gains or cfg.scenario.gains or designed.outer, designed.inner)
+        self.options: ControllerOptions = cfg.options
+        super().__init__(env, controller_record(self.gains, self.options, cfg.params), "paper")
+
+
+class LawPolicy(_RecordPolicy):
+    """Any named controller (``sim.controllers``: whichever compiled law it runs, a plug-in's included)
+    as a policy: its record designed for the environment's parameters and sample time, stepped by
+    ``control.law``. In ``voltage`` mode it gives the law's voltages; in ``motor_angle`` mode its
+    motor-angle references, which only a law with an outer loop has (an InputError otherwise)."""
+
+    def __init__(self, env: BallPlateEnv, controller: str = "lqr"):
+        from ..sim.controllers import design_controller
+        cfg = env.cfg
+        design = design_controller(controller, cfg.params, cfg.options)
+        if cfg.action != "voltage" and not law.LAWS[design.law].motor_angle_reference:
+            raise InputError(f"action: the {controller} controller gives no motor-angle reference; "
+                             "evaluate it with action='voltage'")
+        self.gains = design.gains
+        super().__init__(env, design.records(cfg.options, cfg.params), controller)
 
 
 def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = "test1",
