@@ -10,13 +10,18 @@ import pytest
 
 from ballplate.analyze.limit_cycle import friction_limit_cycle, relay_limit_cycles, simulated_limit_cycle
 from ballplate.analyze.loops import analyse_loops, critical_gains, loop_spec, margins, outer_loop_tf, root_locus
-from ballplate.analyze.maps import (batch_outcomes, boundary_crossing, controller_design, labelled_points,
-                                     max_real_part, stability_map)
-from ballplate.sim.scenario import load_scenario
+from ballplate.analyze.maps import (
+    batch_outcomes,
+    boundary_crossing,
+    controller_design,
+    labelled_points,
+    max_real_part,
+    stability_map,
+)
 from ballplate.cli import main
-from ballplate.design import (Gains, design_cascade, design_pid_pole_placement,
-                             inner_closed_loop, outer_closed_loop)
+from ballplate.design import Gains, design_cascade, design_pid_pole_placement, inner_closed_loop, outer_closed_loop
 from ballplate.params import default_params
+from ballplate.sim.scenario import load_scenario
 
 P = default_params()
 B = 5 * 9.80665 * 0.025 / (7 * 0.100)          # 5gd/(7L), eq. (34)

@@ -5,7 +5,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ballplate.models import eom
 from ballplate.models.constants import refresh_derived
@@ -172,6 +173,7 @@ def test_restitution_and_damping_ratio_are_one_relation():
 def test_the_flight_is_generated_from_the_flight_derivation():
     # the generated flight accelerations against the symbolic flight model, at random states
     import sympy as sm
+
     from ballplate.models.derivation import derive
     fv = derive(phase="flight")
     s = fv.symbols

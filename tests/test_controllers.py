@@ -8,15 +8,15 @@ import control as ct
 import numpy as np
 import pytest
 
+from ballplate import paper
 from ballplate.cli import main
 from ballplate.control import law
-from ballplate.design import design_loop, Spec
+from ballplate.design import Spec, design_loop
 from ballplate.params import default_params
 from ballplate.sim.controllers import CONTROLLERS, design_controller
-from ballplate.sim.identify import identify_motor, read_step_csv, identify_first_order
+from ballplate.sim.identify import identify_first_order, identify_motor, read_step_csv
 from ballplate.sim.runner import batch_simulate, simulate
 from ballplate.sim.scenario import load_scenario
-from ballplate import paper
 
 P = default_params()
 

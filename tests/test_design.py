@@ -6,9 +6,17 @@ import numpy as np
 import pytest
 
 from ballplate import paper
-from ballplate.design import (Gains, Spec, analyse_outer_gains, damping_ratio, design_cascade,
-                              design_pid_pole_placement, inner_closed_loop, natural_frequency,
-                              outer_closed_loop)
+from ballplate.design import (
+    Gains,
+    Spec,
+    analyse_outer_gains,
+    damping_ratio,
+    design_cascade,
+    design_pid_pole_placement,
+    inner_closed_loop,
+    natural_frequency,
+    outer_closed_loop,
+)
 from ballplate.errors import InputError
 
 REL = 2e-3  # the 0.2 %

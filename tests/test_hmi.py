@@ -2,9 +2,9 @@
 the page in a real browser (Playwright driving Debian's chromium)."""
 
 import json
-import re
 import math
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from ballplate.errors import InputError
-from ballplate.params import limits
 from ballplate.hmi.app import SCOPE_PIXELS, _scope_payload, is_loopback, scope_stride
 from ballplate.hmi.live import HISTORY_DT, HISTORY_S, LiveSim
 from ballplate.hmi.mechanism import mechanism_points, plate_rotation
+from ballplate.params import limits
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
@@ -154,6 +154,7 @@ def test_loopback_and_plate_geometry():
 def test_the_3d_view_draws_the_multibody_mechanism():
     # the view's joints against MuJoCo's own bodies and sites, at tilted states of a running plant
     import mujoco
+
     from ballplate.plants.multibody import MultibodyPlant
     plant = MultibodyPlant()
     m, d = plant.model, plant.data

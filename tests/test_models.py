@@ -4,8 +4,16 @@ import numpy as np
 import pytest
 
 from ballplate import paper
-from ballplate.models import (LinkageGeometry, ball_plant_gain, ball_tf, identified_motor_tf,
-                              linear_platform_angle, motor_first_order, motor_first_order_tf, motor_speed_tf)
+from ballplate.models import (
+    LinkageGeometry,
+    ball_plant_gain,
+    ball_tf,
+    identified_motor_tf,
+    linear_platform_angle,
+    motor_first_order,
+    motor_first_order_tf,
+    motor_speed_tf,
+)
 from ballplate.params import default_params
 
 P = default_params()

@@ -13,7 +13,13 @@ from ballplate.params import default_params
 from ballplate.plants.multibody import MultibodyPlant, build_mjcf
 from ballplate.sim.runner import simulate
 from ballplate.sim.scenario import load_scenario
-from ballplate.validate import identify_first_order, motor_step_data, simulate_first_order, validate_motor, validate_plant
+from ballplate.validate import (
+    identify_first_order,
+    motor_step_data,
+    simulate_first_order,
+    validate_motor,
+    validate_plant,
+)
 
 P = default_params()
 
@@ -113,6 +119,7 @@ def test_identification_recovers_a_known_first_order_system():
 
 def test_motor_validation_against_eq16():
     import control as ct
+
     from ballplate.models.motor import motor_first_order, motor_speed_tf
     v = validate_motor(P)
     k_dc, _ = motor_first_order(P.motor)

@@ -4,8 +4,17 @@ import tomllib
 import pytest
 
 from ballplate.errors import InputError
-from ballplate.params import (MOTOR_PRESETS, default_params, g_cm2_to_kg_m2, load_params, motor_preset,
-                              oz_in_to_nm, oz_in_per_krpm_to_nm_s_per_rad, params_toml, v_per_krpm_to_v_s_per_rad)
+from ballplate.params import (
+    MOTOR_PRESETS,
+    default_params,
+    g_cm2_to_kg_m2,
+    load_params,
+    motor_preset,
+    oz_in_per_krpm_to_nm_s_per_rad,
+    oz_in_to_nm,
+    params_toml,
+    v_per_krpm_to_v_s_per_rad,
+)
 
 
 def test_unit_conversions_by_hand():

@@ -245,8 +245,8 @@ def test_the_feedforward_is_the_models_own_motion():
 
 
 def test_the_batch_measures_a_path_as_simulate_does():
-    from ballplate.sim.runner import batch_simulate
     from ballplate.sim.loop import SUMMARY
+    from ballplate.sim.runner import batch_simulate
     sc = replace(load_scenario("circle"), duration=14.0)
     for c in ("pid", "lqr"):
         for ff in (True, False):
@@ -291,6 +291,7 @@ def test_a_corner_asks_no_voltage_spike_of_the_feedforward():
 
 def test_a_tuned_path_scenario_keeps_its_path(tmp_path):
     import tomllib
+
     from ballplate.tune import scenario_snippet
     for name in ("circle", "figure8", "square"):
         sc = load_scenario(name)

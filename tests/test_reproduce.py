@@ -82,6 +82,7 @@ def test_report_is_self_contained(run):
 def test_the_hmi_is_photographed(run):
     # a real picture of the page (not blank, its viewport's size), and the very file in the report
     import base64
+
     import numpy as np
     from PIL import Image
     out, res, _ = run
@@ -150,9 +151,9 @@ def test_table_i_is_read_back_from_the_model():
 
 def test_discussion_follows_the_numbers():
     # the prose is built from the run: change a result and the sentence changes with it
+    from ballplate.design import Gains, analyse_outer_gains, design_cascade
     from ballplate.report.context import Context
     from ballplate.report.sections import discussion
-    from ballplate.design import analyse_outer_gains, design_cascade, Gains
     d = design_cascade()
     d["tuned"] = {n: analyse_outer_gains(Gains(*g)) for n, g in paper.TUNED_GAINS.items()}
     text = " ".join(discussion(Context(design=d)))

@@ -258,8 +258,9 @@ def test_bad_sensor_params_refused(over, words):
 
 
 def test_a_sweep_over_a_path_is_judged_by_its_tracking(tmp_path):
-    from ballplate.cli import main
     import json
+
+    from ballplate.cli import main
     spec = tmp_path / "s.toml"
     spec.write_text('scenario = "circle"\ncontroller = "pid"\nruns = 4\nseed = 1\nchunk = 2\nduration = 12.0\n'
                     '[vary]\n"ball.mass" = { dist = "uniform", low = 0.02, high = 0.05 }\n')

@@ -16,7 +16,15 @@ from ballplate import default_params
 from ballplate.errors import InputError
 from ballplate.models.linkage import LinkageGeometry
 from ballplate.sim import loop
-from ballplate.sim.runner import SETTLE_MARGIN, SimResult, fold_angle, folded_runs, run_metrics, settled_in_window, simulate
+from ballplate.sim.runner import (
+    SETTLE_MARGIN,
+    SimResult,
+    fold_angle,
+    folded_runs,
+    run_metrics,
+    settled_in_window,
+    simulate,
+)
 from ballplate.sim.scenario import load_scenario
 
 
@@ -180,9 +188,9 @@ def test_bench_refuses_what_it_cannot_run(run_cli, args, field):
 
 @pytest.mark.parametrize("bad", [0.0, float("nan")])
 def test_an_export_with_no_usable_sample_time_is_refused(tmp_path, bad):
-    from ballplate.export.sil import record_from_manifest
-    from ballplate.export.ccode import exported
     from ballplate.control import law
+    from ballplate.export.ccode import exported
+    from ballplate.export.sil import record_from_manifest
     fields = {n: np.zeros(law.CONTROLLER_DTYPE[n].shape).tolist() for n in exported("cascade")}
     fields["sample_time"] = bad
     with pytest.raises(InputError, match="sample_time must be from 0.0001 to 0.05 s"):
@@ -367,6 +375,7 @@ def test_an_inner_plant_file_without_the_identified_motor_is_refused(tmp_path, r
 
 def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
     import errno
+
     from ballplate import cli
     from ballplate.report import figures
 

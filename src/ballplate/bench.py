@@ -27,9 +27,8 @@ import numpy as np
 
 from .control import CascadeGains, controller_record, law
 from .params import Params, default_params
-from .plants import NonlinearPlant
+from .plants import NonlinearPlant, lanes
 from .plants import compiled as pc
-from .plants import lanes
 from .sim import loop
 from .sim.runner import batch_simulate, simulate
 from .sim.scenario import load_scenario
@@ -126,6 +125,7 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
     import socket
     import subprocess
     import sys
+
     import httpx
     from playwright.sync_api import sync_playwright
     with socket.socket() as sk:
@@ -230,6 +230,7 @@ def bench_hil(p: Params | None = None, seconds: float = 60.0, controller: str = 
     the nonlinear plant in real time on test 1 for ``seconds``: frame counts, the sample period's
     percentiles and jitter, and whether the ball stayed on and reached its reference."""
     import tempfile
+
     from .export import ccode, hil
     from .plants import make_plant
     p = p or default_params()
@@ -397,6 +398,7 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
 def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
     """Closed loop on the MuJoCo plant against raw ``mj_step`` on the same model, same process."""
     import mujoco
+
     from .plants.multibody import MultibodyPlant
     p = p or default_params()
     sc = load_scenario("test1")

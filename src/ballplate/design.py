@@ -19,6 +19,7 @@ from .models.ball import ball_plant_gain
 from .models.motor import identified_motor_tf
 from .params import Params, check_number, default_params
 
+
 @dataclass(frozen=True)
 class Spec:
     """A time-domain spec for one loop: overshoot (percent), 2 % settling time (s), pole factor."""

@@ -12,11 +12,10 @@ import math
 import control as ct
 import numpy as np
 
-from .design import Gains, design_loop, Spec
+from .design import Gains, Spec, design_loop
 from .models.ball import ball_plant_gain
 from .params import Params, default_params
-from .sim.identify import (fit_percent, identify_first_order, loaded_motor_data, motor_step_data,  # noqa: F401
-                           simulate_first_order)
+from .sim.identify import fit_percent, identify_first_order, loaded_motor_data, motor_step_data, simulate_first_order  # noqa: F401
 from .sim.metrics import step_info
 
 

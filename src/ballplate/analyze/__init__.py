@@ -6,10 +6,25 @@ Layer: beside ``analysis`` and ``validate``, which it cannot import (independent
 import ``sim`` and everything below."""
 
 from .core import TEST5_SLICES, analyze, friction_limit_cycles, public, summary_text
-from .limit_cycle import (friction_limit_cycle, friction_path, relay_describing_function, relay_limit_cycles,
-                          simulated_limit_cycle)
-from .loops import (LoopSpec, analyse_loops, critical_gains, gain_locus_tf, inner_loop_tf, loop_spec, margins,
-                    outer_loop_tf, outer_plant_tf, root_locus)
+from .limit_cycle import (
+                          friction_limit_cycle,
+                          friction_path,
+                          relay_describing_function,
+                          relay_limit_cycles,
+                          simulated_limit_cycle,
+)
+from .loops import (
+                          LoopSpec,
+                          analyse_loops,
+                          critical_gains,
+                          gain_locus_tf,
+                          inner_loop_tf,
+                          loop_spec,
+                          margins,
+                          outer_loop_tf,
+                          outer_plant_tf,
+                          root_locus,
+)
 from .maps import batch_outcomes, boundary_crossing, confirm_map, max_real_part, stability_map
 
 __all__ = ["TEST5_SLICES", "analyse_loops", "analyze", "batch_outcomes", "boundary_crossing", "confirm_map", "critical_gains",

@@ -117,9 +117,9 @@ def simulated_limit_cycle(p: Params, spec: LoopSpec, *, scenario: str = "test1",
     """The scenario on the nonlinear plant with the motors' dry friction of ``p``: the motor ripple of
     the metrics (peak to peak, last 2 s before the first push) and the x motor angle's dominant
     oscillation over ``window`` (after the step has settled, before the first push)."""
-    from .maps import controller_design
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
+    from .maps import controller_design
     q = p
     sc = load_scenario(scenario, q)
     res = simulate(sc, plant="nonlinear", params=q, controller=controller_design(spec),

@@ -11,7 +11,9 @@ from .args import float_arg, gains_arg
 
 def _cmd_analyze(args) -> int:
     from dataclasses import replace
+
     import control as ct
+
     from ..analysis import cascade_max_real_part
     from ..analyze import TEST5_SLICES, analyze, loop_spec, public, summary_text
     from ..models.motor import identified_motor_tf

@@ -90,8 +90,8 @@ def _cmd_bench(args) -> int:
 
 def _cmd_validate(args) -> int:
     from ..params import load_params
-    from ..validate import strip_series, validate_motor, validate_plant
     from ..report.outdir import check_out_dir, staged
+    from ..validate import strip_series, validate_motor, validate_plant
     p = load_params(args.params)
     if args.out:
         check_out_dir(args.out)
@@ -131,8 +131,8 @@ def _cmd_validate(args) -> int:
 
 def _cmd_reproduce(args) -> int:
     from ..params import load_params
-    from ..report.reproduce import reproduce
     from ..report.outdir import check_out_dir, staged
+    from ..report.reproduce import reproduce
     out = check_out_dir(args.out)
     p = load_params(args.params)
     with staged(out) as tmp:

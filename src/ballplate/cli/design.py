@@ -83,6 +83,7 @@ def _cmd_design(args) -> int:
 def _inner_plant(choice: str, p):
     """(θ/V transfer function, words) for ``design --inner-plant``."""
     import control as ct
+
     from ..params import load_params
     if choice == "paper":
         im = p.identified_motor
@@ -94,6 +95,7 @@ def _inner_plant(choice: str, p):
     if not choice.strip():
         raise InputError("--inner-plant: expected paper, loaded or a params file, got nothing")
     import tomllib
+
     from ..params import read_text_file
     try:
         text = read_text_file(choice, "--inner-plant")
@@ -135,6 +137,7 @@ def _cmd_controllers(args) -> int:
 
 def _cmd_identify(args) -> int:
     from pathlib import Path
+
     from ..params import load_params
     from ..report.outdir import check_out_dir, staged
     from ..sim.identify import identify_motor, params_snippet

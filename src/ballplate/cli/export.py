@@ -14,6 +14,7 @@ from .show import print_metrics
 
 def _cmd_export(args) -> int:
     from pathlib import Path
+
     from ..export.ccode import FILES, export_c
     from ..params import check_number, load_params
     from ..report.outdir import check_out_dir, staged

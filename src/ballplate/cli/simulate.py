@@ -43,12 +43,12 @@ def _simulation_options(args, sc):
 
 def _cmd_simulate(args) -> int:
     from pathlib import Path
-    from ..params import load_params
+
+    from ..params import check_number, load_params
     from ..report.figures import write_outputs
+    from ..report.outdir import check_out_dir, staged
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
-    from ..params import check_number
-    from ..report.outdir import check_out_dir, staged
     p = load_params(args.params)
     sc = load_scenario(args.scenario, p)
     if args.duration is not None:

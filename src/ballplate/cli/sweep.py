@@ -11,6 +11,7 @@ from ..errors import InputError
 def _cmd_sweep(args) -> int:
     import time
     from pathlib import Path
+
     from ..report.outdir import check_out_dir, staged
     from ..sweep.core import finish, run_sweep
     from ..sweep.report import write_results

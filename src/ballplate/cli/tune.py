@@ -11,6 +11,7 @@ from .args import float_arg
 
 def _cmd_tune(args) -> int:
     from pathlib import Path
+
     from ..params import load_params
     from ..report.outdir import check_out_dir, staged
     from ..sim.scenario import load_scenario

@@ -611,6 +611,7 @@ def build_host_controller(export_dir, build_dir, name: str = "hil_host_controlle
     """Compile ``NAME.c`` of an export (a host controller: UDP or serial; warnings are errors) into
     ``build_dir``."""
     import subprocess
+
     from .toolchain import CFLAGS, find_compiler
     cc = find_compiler()
     if cc is None:

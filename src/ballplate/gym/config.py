@@ -29,7 +29,7 @@ from ..control import CascadeGains, ControllerOptions, controller_records, hardw
 from ..errors import InputError
 from ..models.constants import ball_height, plant_records
 from ..models.linkage import LinkageGeometry
-from ..params import Params, short_text, check_number, default_params, limits, load_params
+from ..params import Params, check_number, default_params, limits, load_params, short_text
 from ..plants import check_plant_name
 from ..sim.scenario import Scenario, load_scenario
 from . import kernel as kn

@@ -20,8 +20,8 @@ import math
 import numba as nb
 import numpy as np
 
-from ..jit import FAST
 from ..control import hardware, law, pid
+from ..jit import FAST
 from ..plants import compiled as pc
 from ..sim.loop import push_at, reference_at
 

@@ -16,6 +16,7 @@ class Renderer:
 
     def __init__(self, params, width: int, height: int, plant=None):
         import mujoco
+
         from ..plants.multibody import MultibodyPlant, camera
         self._own = plant is None
         self.plant = MultibodyPlant(params) if plant is None else plant

@@ -25,7 +25,6 @@ import math
 import time
 
 import numpy as np
-
 from fastapi import Request  # at module level: the route's annotation is resolved from here
 from fastapi.responses import JSONResponse
 
@@ -468,8 +467,8 @@ def _scope_payload(sim: LiveSim, scope: dict, span: float, ids: list) -> dict | 
 
 def _presets(sim: LiveSim) -> dict:
     """One-click outer gains: the §IV-E design and the tuned gains of tests 4-6 (§V)."""
-    from ..paper import TUNED_GAINS
     from ..control import CascadeGains
+    from ..paper import TUNED_GAINS
     d = (sim._designed or CascadeGains.designed(sim.params)).outer   # the running cascade's design
     return {"design": (d.kp, d.ki, d.kd), **{f"test {n[-1]}": g for n, g in TUNED_GAINS.items()}}
 
@@ -532,6 +531,7 @@ def allowed_hosts(host: str, extra=()) -> set[str]:
 def serve(sim: LiveSim, host: str = "127.0.0.1", port: int = 8080, *, allow_hosts=(), token: str | None = None) -> None:
     """Run the HMI until interrupted, behind ``hmi.guard.Guard``."""
     from nicegui import Client, app, ui
+
     from .guard import Guard
     app.add_middleware(Guard, allowed_hosts=allowed_hosts(host, allow_hosts), token=token,
                        pages_open=lambda: len(Client.instances))

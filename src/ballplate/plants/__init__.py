@@ -9,8 +9,8 @@
 """
 
 from .base import Measurement, Plant
-from .registry import BATCH_PLANTS, PLANTS, check_plant_name, make_plant
 from .compiled import MAX_SUBSTEP, LinearPlant, NonlinearPlant
+from .registry import BATCH_PLANTS, PLANTS, check_plant_name, make_plant
 
 __all__ = ["BATCH_PLANTS", "PLANTS", "MAX_SUBSTEP", "Measurement", "Plant", "LinearPlant", "NonlinearPlant",
            "check_plant_name", "make_plant"]

@@ -498,8 +498,9 @@ def _stamper(width: int, height: int):
 
 def render_video(plant: MultibodyPlant, path, *, width: int = 640, height: int = 480) -> int:
     """Write the captured run as an MP4 (H.264 by imageio's bundled ffmpeg); returns the frame count."""
-    import imageio.v2 as imageio
     from pathlib import Path
+
+    import imageio.v2 as imageio
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n = 0

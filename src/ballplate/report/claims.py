@@ -9,7 +9,6 @@ import math
 from .. import paper
 from .context import Context, Row, claim_row, input_row, num_row
 
-
 #: Fig. 27's "almost non-existent difference", in numbers: the identified tf's largest errors over the
 #: 12 V step as a share of the final speed and of the final angle
 SPEED_ERROR_SHARE = 0.05

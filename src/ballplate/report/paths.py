@@ -4,9 +4,10 @@ inverse (``sim.feedforward``); the table and the figure of that section. Not in 
 steps its references only."""
 
 from __future__ import annotations
-from .context import Context
 
 import html
+
+from .context import Context
 
 PATHS = ("circle", "figure8")
 CONTROLLERS = ("pid", "lqr")
@@ -15,6 +16,7 @@ CONTROLLERS = ("pid", "lqr")
 def step_paths(ctx: Context) -> None:
     """Run them (quick: the circle on the nonlinear plant, 12 s) and keep the rows and the figure."""
     from dataclasses import replace
+
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
     p = ctx.params

@@ -10,8 +10,7 @@ import math
 from pathlib import Path
 
 from .. import paper
-from .context import Context, TESTS
-
+from .context import TESTS, Context
 
 # --- the report -----------------------------------------------------------------------------------
 CAPTIONS = {"fig24_plant_validation.png": "Fig. 24 - the x motor held at 1°: the multibody ball against eq. (21)",

@@ -32,6 +32,7 @@ def table_i_in_the_models(p) -> dict:
     """Table I as the models actually hold it: read back from the compiled MuJoCo model (masses,
     geom sizes, joint and site positions), not from the parameters that built it."""
     import mujoco
+
     from ..plants.multibody import MultibodyPlant
     mj = MultibodyPlant(p).model
 
@@ -111,8 +112,9 @@ def step_motor(ctx: Context):
     ctx.figures["motor"] = renamed
     import control as ct
     import numpy as np
-    from ..models.motor import motor_speed_tf
+
     from ..models.constants import motor_side_inertia, platform_inertia
+    from ..models.motor import motor_speed_tf
     p = ctx.params
     poles = np.sort(np.real(ct.poles(motor_speed_tf(p.motor))))
     k = p.linkage.driving_link / p.platform.lever_arm
@@ -214,6 +216,7 @@ def _render_video(args) -> str:
     test and the clock on every frame, and write its poster (a frame from the first test) beside it."""
     names, path, quick, fps, size, controller = args
     import imageio.v2 as imageio
+
     from ..plants.multibody import MultibodyPlant, render_frames
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
@@ -258,11 +261,12 @@ def step_videos(ctx: Context):
 def step_controllers(ctx: Context):
     """paper, pid and lqr on test 1 on the multibody plant with the datasheet friction: the table and
     the figure of the report's controller section."""
+    import numpy as np
+
     from ..sim.controllers import CONTROLLERS, design_controller
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
     from .figures import controllers_figure
-    import numpy as np
     p = ctx.params
     sc = load_scenario("test1")
     runs, rows = {}, {}
@@ -289,6 +293,7 @@ def step_analysis(ctx: Context):
     """``ballplate analyze`` for the paper's controller and for pid: margins, stability maps confirmed
     by nonlinear runs, the friction limit cycle predicted and simulated."""
     import control as ct
+
     from ..analysis import cascade_max_real_part
     from ..analyze import TEST5_SLICES, analyze, loop_spec, public, summary_text
     from ..analyze.figures import write_figures

@@ -21,11 +21,11 @@ import math
 import numba as nb
 import numpy as np
 
-from ..jit import FAST
 from ..control import hardware, law
+from ..jit import FAST
 from ..plants import compiled as pc
 from ..plants import lanes
-from .metrics import HOP_GAP   # a flight counts as a hop above it (m)
+from .metrics import HOP_GAP  # a flight counts as a hop above it (m)
 
 COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha_x", "alpha_y", "volt_x", "volt_y",
            "force_x", "force_y", "normal_force", "gap")

@@ -41,7 +41,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from ..errors import InputError
-from ..params import short_text, check_number, read_text_file
+from ..params import check_number, read_text_file, short_text
 
 KINDS = ("circle", "figure8", "square", "waypoints", "csv")
 _COMMON = {"path", "centre", "start", "ramp"}

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control import CascadeGains, ControllerOptions
-from ..control import hardware, law, lawspec
+from ..control import CascadeGains, ControllerOptions, hardware, law, lawspec
 from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
@@ -486,7 +485,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     n_sub = pc.substeps(opts.sample_time)
     sc = replace(scenario, duration=dur)
     t_window = min(sc.first_event_after_start, dur + opts.sample_time)
-    from .tracking import window_start   # a path's tracking window, as run_metrics' (none for steps)
+    from .tracking import window_start  # a path's tracking window, as run_metrics' (none for steps)
     t_track = window_start(sc.path, n_steps * opts.sample_time) if sc.path is not None else math.inf
     chunk = max(64, n // 40) if progress else n
     announce_compile([loop.run_batch_lanes if kind == pc.NONLINEAR and lockstep else loop.run_batch],

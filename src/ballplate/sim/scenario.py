@@ -40,7 +40,7 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import short_text, check_number, limits, read_text_file
+from ..params import check_number, limits, read_text_file, short_text
 from ..plants import check_plant_name
 from .controllers import check_controller_name
 from .paths import Path, path_from_dict

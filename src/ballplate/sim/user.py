@@ -27,7 +27,7 @@ import numpy as np
 
 from ..control import ControllerOptions, hardware, law
 from ..errors import InputError
-from ..params import Params, short_text, read_text_file
+from ..params import Params, read_text_file, short_text
 from ..plants.base import Measurement
 
 

@@ -19,7 +19,7 @@ from ..params import params_toml  # noqa: E402
 from ..report.figures import json_safe  # noqa: E402
 from ..sim.runner import SETTLE_MARGIN, simulate  # noqa: E402
 from .core import BOOLEAN, columns, default_gains, run_gains, success, worst  # noqa: E402
-from .spec import SweepSpec, param_field, draw, param_sets  # noqa: E402
+from .spec import SweepSpec, draw, param_field, param_sets  # noqa: E402
 
 N_WORST = 5
 

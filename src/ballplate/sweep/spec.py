@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..params import Params, SECTIONS, short_text, check_number, default_params, load_params, read_text_file
+from ..params import SECTIONS, Params, check_number, default_params, load_params, read_text_file, short_text
 from ..plants import PLANTS
 from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
 from ..sim.scenario import Scenario, load_scenario
