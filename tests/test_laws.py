@@ -87,6 +87,13 @@ def test_export_refuses_a_law_without_c_in_one_line(tmp_path):
     assert "pdfix law has no C code" in r.stderr and not (tmp_path / "out").exists()
 
 
+def test_the_plugged_controller_is_listed_with_its_numbers():
+    r = subprocess.run([sys.executable, "-m", "ballplate.cli", "controllers"], capture_output=True, text=True,
+                       env=_env(), timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "pdfix" in r.stdout and "law pdfix: pdfix_kp 16.5, pdfix_kd 7.8" in r.stdout
+
+
 def test_a_plugin_that_is_not_a_law_is_one_line():
     env = _env()
     env["BALLPLATE_LAWS"] = "json"      # a module without LAW

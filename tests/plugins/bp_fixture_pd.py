@@ -49,9 +49,10 @@ def step(st, c, x, y, thx, thy, xr, yr, ff):
 def design(p, options):
     from ballplate.sim.controllers import ControllerDesign
     return ControllerDesign("pdfix", "pdfix", fields={"pdfix_kp": 16.5, "pdfix_kd": 7.8, "pdfix_inner": 60.0, "pdfix_inner_kd": 0.2},
-                            notes={"law": "a test fixture: PD on the ball, P on the motor"})
+                            notes={"about": "a test fixture: a PD on the ball, a PD on the motor"})
 
 
-LAW = Law("pdfix", "a PD on the ball with a fixed proportional inner loop (a test fixture)", FIELDS, STATE,
+LAW = Law("pdfix", "a PD on the ball giving the motor angle, a PD on the motor giving the voltage (a test fixture)",
+          FIELDS, STATE,
           reset, step, motor_angle_reference=True,
-          controllers={"pdfix": ("a PD on the ball, P on the motor (test fixture)", design)})
+          controllers={"pdfix": ("a PD on the ball, a PD on the motor (test fixture)", design)})

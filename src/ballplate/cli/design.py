@@ -129,9 +129,12 @@ def _cmd_controllers(args) -> int:
                   + (f"; outer derivative filter {d['outer_filter_n']:g} rad/s" if d.get("outer_filter_n") else "")
                   + (f"; θ_ref rate within {d['outer_rate_limit']:g} rad/s" if d.get("outer_rate_limit") else ""))
             print(f"       inner loop designed on {d['inner_plant']}")
-        else:
+        elif "axes" in d:
             dom = max(d["axes"]["x"]["poles_s"], key=lambda z: z[0])
             print(f"       slowest closed-loop pole {dom[0]:.3g}{dom[1]:+.3g}j rad/s (x axis); {d['model']}")
+        else:   # another law (a plug-in's): its own fields, as its design sets them
+            fields = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in d.get("fields", {}).items())
+            print(f"       law {d['law']}" + (f": {fields}" if fields else ""))
     return 0
 
 

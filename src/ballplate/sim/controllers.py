@@ -97,6 +97,8 @@ class ControllerDesign:
             d["setpoint_weight"] = self.setpoint_weight
             d["outer_filter_n"] = self.outer_filter_n
             d["outer_rate_limit"] = self.outer_rate_limit
+        if self.fields and self.lqr is None and self.gains is None:   # another law's numbers, as set
+            d["fields"] = {k: (np.asarray(v).tolist() if np.ndim(v) else float(v)) for k, v in self.fields.items()}
         if self.lqr is not None:
             d["axes"] = {ax: {"k": a["k"].tolist(), "poles_s": _s_plane(a["poles"], a["ts"]),
                               "observer_poles_s": _s_plane(a["observer_poles"], a["ts"])}
