@@ -167,7 +167,7 @@ def _page(sim: LiveSim, ui) -> None:
         _label(plant.classes("w-36").props("dark dense options-dense"), "plant model")
         from ..sim.controllers import CONTROLLER_NAMES
         ctl = _testid(c["select"](list(CONTROLLER_NAMES), value=st["controller"], label="controller"), "controller")
-        _label(ctl.classes("w-28").props("dark dense options-dense"), "named controller: paper, pid or lqr")
+        _label(ctl.classes("w-28").props("dark dense options-dense"), "named controller: " + ", ".join(CONTROLLER_NAMES))
         pause = _label(_testid(ui.button("pause"), "pause"), "pause or resume the simulation")
         _label(_testid(ui.button("reset", on_click=lambda: control(reset=True)), "reset"), "reset the simulation")
         status = ui.label().classes("text-base").props('aria-live="polite"')
