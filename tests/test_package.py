@@ -50,6 +50,9 @@ def test_the_public_api_is_the_package_root_and_loads_on_use():
         if callable(obj):
             assert inspect.getdoc(obj), name   # every public function and class says what it does
     assert ballplate.simulate is __import__("ballplate.sim.runner", fromlist=["simulate"]).simulate
+    # no public name is also a subpackage's (an import of the subpackage would replace it)
+    import pkgutil
+    assert not set(ballplate.__all__) & {m.name for m in pkgutil.iter_modules(ballplate.__path__)}
     # `import ballplate` (and so the CLI's start) loads none of the heavy libraries
     code = "import sys, ballplate; print(sorted(m for m in ('numba', 'mujoco', 'control', 'nicegui') if m in sys.modules))"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -37,6 +37,8 @@ from .params import Params, default_params, load_params, motor_preset  # noqa: E
 #: the public API beyond the parameters: name -> the module that defines it. They load on first use
 #: (``ballplate.simulate`` imports the simulation then), so that ``import ballplate`` and the CLI's
 #: start stay light (numba, MuJoCo and python-control load with what needs them).
+#: (``tune`` and ``analyze`` are not among them: those names are the subpackages ``ballplate.tune`` and
+#: ``ballplate.analyze``, which an import of either would put in their place: ``ballplate.tune.tune``.)
 _LAZY = {
     "Scenario": "sim.scenario", "load_scenario": "sim.scenario", "list_scenarios": "sim.scenario",
     "simulate": "sim.runner", "batch_simulate": "sim.runner", "SimResult": "sim.runner",
@@ -45,8 +47,8 @@ _LAZY = {
     "ControllerOptions": "control.cascade", "CascadeGains": "control.cascade",
     "Gains": "design", "Spec": "design", "design_cascade": "design",
     "make_plant": "plants.registry", "PLANTS": "plants.registry",
-    "identify_motor": "sim.identify", "validate_plant": "validate", "analyze": "analyze.core",
-    "tune": "tune", "run_sweep": "sweep.core", "export_c": "export.ccode", "run_sil": "export.sil",
+    "identify_motor": "sim.identify", "validate_plant": "validate",
+    "run_sweep": "sweep.core", "export_c": "export.ccode", "run_sil": "export.sil",
     "BallPlateEnv": "gym.env", "evaluate_policy": "gym.policy", "reproduce": "report.reproduce",
     "run_bench": "bench",
 }

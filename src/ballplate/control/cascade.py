@@ -112,7 +112,7 @@ class RecordController:
 
     @property
     def is_cascade(self) -> bool:
-        return law.LAWS[law.name_of(self.rec[0])] is pid.LAW
+        return law.law_of(self.rec[0]) is pid.LAW
 
     def set_outer_gains(self, g: Gains) -> None:
         """Change a cascade's outer gains on the fly; the integrators keep their state."""

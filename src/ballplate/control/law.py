@@ -91,6 +91,11 @@ def name_of(rec) -> str:
     return list(LAWS)[int(rec["law"])]
 
 
+def law_of(rec) -> Law:
+    """The law a record holds."""
+    return LAWS[name_of(rec)]
+
+
 def units() -> dict[str, tuple[str, str]]:
     """(unit, meaning) of every field of the record but the sensors'."""
     out = {n: (u, d) for n, u, d in COMMON_FIELDS}

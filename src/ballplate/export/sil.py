@@ -149,7 +149,7 @@ def closed_loop(sc: Scenario, plant, ctrl, sample_time: float, n_steps: int):
 def _result(sc, pname, data, fell_at, fell_pos, rec, name) -> SimResult:
     r = rec[0]
     gains = None
-    if law.LAWS[law.name_of(r)] is pid.LAW:   # a cascade: its gains are the result's
+    if law.law_of(r) is pid.LAW:   # a cascade: its gains are the result's
         gains = CascadeGains(Gains(r["outer_kp"], r["outer_ki"], r["outer_kd"]),
                              Gains(r["inner_kp"], r["inner_ki"], r["inner_kd"]))
     opts = ControllerOptions(derivative="measurement" if r["derivative_on_measurement"] > 0.5 else "error",
