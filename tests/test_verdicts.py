@@ -330,7 +330,11 @@ def test_ctrl_c_while_the_cli_starts_ends_quietly():
         if proc.returncode == 0 or (proc.returncode == -signal.SIGINT and out.strip() and not err.strip()):
             continue
         interrupted += 1
-        assert proc.returncode == 130 and "Traceback" not in err and err.strip() == "ballplate: interrupted", err
+        # 130, or killed by the signal after the line was written (seen once in 5 fresh-clone runs: the
+        # interpreter's shutdown met the signal again); a shell reports both as 130, and the user sees
+        # the same one line either way
+        assert proc.returncode in (130, -signal.SIGINT), (proc.returncode, err)
+        assert "Traceback" not in err and err.strip() == "ballplate: interrupted", err
     assert interrupted
 
 
