@@ -67,7 +67,7 @@ def test_linear_plant_equals_python_control_sampled_loop(derivative, scenario):
 
 @pytest.mark.parametrize("derivative", ["measurement", "error"])
 def test_linear_plant_converges_to_continuous_closed_loop_tf(derivative):
-    """As the sample time shrinks, the sampled loop tends to the continuous closed loop of design.py."""
+    """As the sample time shrinks, the sampled loop tends to the continuous closed loop of ballplate.design."""
     sc = load_scenario("test1").without_pushes()
     cg = CascadeGains.designed(P)
     motor = ct.tf([P.identified_motor.gain], [1, P.identified_motor.pole, 0])

@@ -192,6 +192,53 @@ class Contact:
                               positive=False, minimum=0.0, maximum=1.0, default=0.0)
 
 
+MPC_MAX_HORIZON = 16            # blocks of the MPC's decisions (the solver's size, control.mpc)
+MPC_MAX_CONSTRAINT_HORIZON = 40  # blocks over which its constraints are checked
+
+
+@dataclass(frozen=True)
+class Mpc:
+    """The constrained MPC (``--controller mpc``, ``control.mpc``): its limits, horizon and weights.
+
+    Limits are in degrees here (a file's edge) and converted once, by ``design.mpc``. The weights are
+    Bryson's: the deviation of each quantity that costs as much as the others (the LQR's defaults,
+    ``design.LqrWeights``); the MPC is that LQR wherever no limit binds.
+    """
+    motor_angle_limit_deg: float = _num("deg", "limit of |theta|, the motor angle, at every sample (below the "
+                                        "linkage's fold, 65.8 deg for Table I)", maximum=89.0, default=40.0)
+    tilt_limit_deg: float = _num("deg", "limit of the plate's tilt |alpha| about each axis", maximum=45.0, default=10.0)
+    tilt_rate_limit_deg_s: float = _num("deg/s", "limit of the tilt's rate (Project Moab's plate: 300 deg/s)",
+                                        maximum=1e5, default=300.0)
+    back_off_deg: float = _num("deg", "the predictions keep the motor angle this far inside its limit: the margin for "
+                               "what the linear model does not foresee (an unmeasured push, the linkage's "
+                               "nonlinearity; without it test 3's pushes overrun the limit by 0.1 deg on the "
+                               "multibody plant)", positive=False, minimum=0.0, maximum=30.0, default=1.0)
+    plate_margin: float = _num("m", "the ball's centre is kept this far inside the usable plate (a soft limit)",
+                               positive=False, minimum=0.0, maximum=1.0, default=0.0)
+    block: float = _num("samples", "controller samples per decision block of the horizon", minimum=1.0,
+                        maximum=1000.0, default=5.0)
+    solve_every: float = _num("samples", "controller samples from one solve to the next (1: every sample; more "
+                              "holds the first block's move between solves: cheaper, but the fast LQR under a held "
+                              "move chatters against a limit)", minimum=1.0, maximum=1000.0, default=1.0)
+    horizon: float = _num("blocks", f"blocks of free decisions (1 to {MPC_MAX_HORIZON}); after them the LQR alone",
+                          minimum=1.0, maximum=float(MPC_MAX_HORIZON), default=8.0)
+    constraint_horizon: float = _num("blocks", f"blocks over which the limits are checked, >= horizon "
+                                     f"(to {MPC_MAX_CONSTRAINT_HORIZON})", minimum=1.0,
+                                     maximum=float(MPC_MAX_CONSTRAINT_HORIZON), default=30.0)
+    iterations: float = _num("-", "most interior-point iterations per solve (the solver's bounded cost)",
+                             minimum=5.0, maximum=200.0, default=40.0)
+    soft_penalty: float = _num("-", "weight of a limit's violation against the cost of one block's move at full "
+                               "voltage (linear and quadratic; the voltage's x10)", minimum=1e-3, maximum=1e6,
+                               default=100.0)
+    position: float = _num("m", "Bryson weight: ball error", minimum=1e-9, maximum=1e6, default=0.01)
+    speed: float = _num("m/s", "Bryson weight: ball speed", minimum=1e-9, maximum=1e6, default=0.05)
+    motor_angle: float = _num("rad", "Bryson weight: motor angle", minimum=1e-9, maximum=1e6, default=0.35)
+    motor_speed: float = _num("rad/s", "Bryson weight: motor speed", minimum=1e-9, maximum=1e6, default=10.0)
+    integral: float = _num("m*s", "Bryson weight: integral of the ball error", minimum=1e-9, maximum=1e6,
+                           default=0.005)
+    voltage: float = _num("V", "Bryson weight: voltage", minimum=1e-9, maximum=1e6, default=12.0)
+
+
 @dataclass(frozen=True)
 class Environment:
     gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)", minimum=0.1, maximum=100.0)
@@ -210,6 +257,7 @@ class Params:
     driver: Driver = field(default_factory=Driver)
     camera: Camera = field(default_factory=Camera)
     contact: Contact = field(default_factory=Contact)
+    mpc: Mpc = field(default_factory=Mpc)
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
@@ -257,6 +305,7 @@ def default_params() -> Params:
         driver=Driver(),
         camera=Camera(),
         contact=Contact(),
+        mpc=Mpc(),
     )
 
 
@@ -359,6 +408,15 @@ def validate(p: Params) -> Params:
         raise InputError(f"platform.lever_arm: must lie on the plate (<= {pl.side / 2 * math.sqrt(2):g} m)")
     if p.ball.radius * 2 >= pl.side:
         raise InputError("ball.radius: the ball must be smaller than the plate")
+    mpc = p.mpc
+    for name in ("block", "solve_every", "horizon", "constraint_horizon", "iterations"):
+        if getattr(mpc, name) != math.floor(getattr(mpc, name)):
+            raise InputError(f"mpc.{name}: must be a whole number, got {getattr(mpc, name):g}")
+    if mpc.constraint_horizon < mpc.horizon:
+        raise InputError(f"mpc.constraint_horizon: must be >= mpc.horizon ({mpc.horizon:g} blocks), "
+                         f"got {mpc.constraint_horizon:g}")
+    if mpc.plate_margin >= pl.side / 2 - p.ball.radius:
+        raise InputError(f"mpc.plate_margin: must be < the usable half-side, {pl.side / 2 - p.ball.radius:g} m")
     return p
 
 

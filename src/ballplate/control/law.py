@@ -27,11 +27,11 @@ import numpy as np
 
 from .. import jit
 from ..errors import InputError
-from . import hardware, lqr, pid
+from . import hardware, lqr, mpc, pid
 from .lawspec import COMMON_FIELDS, FF_WIDTH, Law
 
 #: the built-in laws, in their codes' order (0, 1, ...): adding a law is its module and one entry here
-BUILTIN = (pid.LAW, lqr.LAW)
+BUILTIN = (pid.LAW, lqr.LAW, mpc.LAW)
 ENTRY_POINTS = "ballplate.laws"
 ENV = "BALLPLATE_LAWS"
 

@@ -16,6 +16,7 @@ whose ``records`` every loop (fused, batch, multibody, generic, HMI) runs throug
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import control as ct
@@ -23,7 +24,10 @@ import numpy as np
 
 from ..control import CascadeGains, ControllerOptions, controller_records, hardware, law
 from ..control import lqr as lqr_law
+from ..control import mpc as mpc_law
 from ..design import Gains, KalmanNoise, LqrWeights, Spec, design_cascade, design_loop, design_lqr_axis
+from ..design import mpc as mpc_design
+from ..design.mpc import design_mpc_axis, mpc_limits
 from ..errors import InputError
 from ..params import Params, short_text
 from ..plants.linearise import axis_model
@@ -131,6 +135,37 @@ def _pid(p: Params, options: ControllerOptions) -> ControllerDesign:
                             outer_rate_limit=PID_OUTER_RATE_LIMIT)
 
 
+def _mpc(p: Params, options: ControllerOptions, noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
+    ts = options.sample_time
+    lim = mpc_limits(p)
+    axes = [design_mpc_axis(axis_model(p, axis=axis), ts, p, noise) for axis in ("x", "y")]
+    m = p.mpc
+    pen = np.full(mpc_law.NQ, m.soft_penalty)
+    pen[mpc_design.Q_VOLT] *= mpc_design.VOLT_PENALTY
+    fields = {"mpc_ad": [d["ad"] for d in axes], "mpc_bd": [d["bd"] for d in axes], "mpc_cm": [d["cm"] for d in axes],
+              "mpc_m": [d["m"] for d in axes], "mpc_kxi": [d["k_xi"] for d in axes],
+              "mpc_xss": [d["xss"] for d in axes], "mpc_uss": [d["uss"] for d in axes],
+              "mpc_phi": [d["phi_m"] for d in axes], "mpc_sc": [d["s_c"] for d in axes],
+              "mpc_sr": [d["s_r"] for d in axes], "mpc_phi1": [d["phi"] for d in axes],
+              "mpc_sc1": [d["b"] for d in axes], "mpc_sr1": [d["e_r"] for d in axes]}
+    fields = {k: np.stack([np.asarray(v, dtype=float) for v in vs]) for k, vs in fields.items()}
+    fields.update({"mpc_lim": np.array([lim["theta"], lim["theta_rate"], lim["ball"], lim["voltage"]]),
+                   "mpc_w1": pen, "mpc_w2": pen.copy(), "mpc_block": m.block, "mpc_every": m.solve_every, "mpc_nc": m.horizon,
+                   "mpc_np": m.constraint_horizon, "mpc_iters": m.iterations})
+    block_s = m.block * ts
+    return ControllerDesign("mpc", "mpc", None, 0.0, tuple(axes), fields=fields,
+                            notes={"model": "the derived mechanism linearised at the centre (plants.linearise), "
+                                            "the LQR of [mpc]'s weights wherever no limit binds",
+                                   "block_s": block_s, "horizon_s": m.horizon * block_s,
+                                   "constraint_horizon_s": m.constraint_horizon * block_s,
+                                   "limits": {"motor_angle_deg": math.degrees(lim["theta_limit"]), "bound_by": lim["theta_by"],
+                                              "predicted_motor_angle_deg": math.degrees(lim["theta"]),
+                                              "motor_speed_deg_s": math.degrees(lim["theta_rate"]),
+                                              "tilt_rate_deg_s": m.tilt_rate_limit_deg_s,
+                                              "ball_m": lim["ball"], "voltage_v": lim["voltage"]},
+                                   "kalman_noise": {k: getattr(noise, k) for k in noise.__dataclass_fields__}})
+
+
 def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights(),
          noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
     ts = options.sample_time
@@ -154,6 +189,8 @@ CONTROLLERS = {
     "pid": ("the same pole placement on the motor loaded by the platform, 2-DOF (set-point weight 0), "
             "anti-windup", _pid),
     "lqr": ("LQR with integral action and a Kalman filter on the linearised mechanism", _lqr),
+    "mpc": ("constrained MPC: that LQR plus the least correction keeping motor angle, tilt rate, ball and voltage "
+            "within [mpc]'s limits", _mpc),
 }
 # the plug-in laws' named controllers (control.law: by entry point or $BALLPLATE_LAWS)
 for _lw in law.LAWS.values():

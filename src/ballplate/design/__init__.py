@@ -14,10 +14,10 @@ from dataclasses import asdict, dataclass
 import control as ct
 import numpy as np
 
-from .errors import InputError
-from .models.ball import ball_plant_gain
-from .models.motor import identified_motor_tf
-from .params import Params, check_number, default_params
+from ..errors import InputError
+from ..models.ball import ball_plant_gain
+from ..models.motor import identified_motor_tf
+from ..params import Params, check_number, default_params
 
 
 @dataclass(frozen=True)
@@ -280,8 +280,9 @@ def design_lqr_axis(plant: ct.StateSpace, sample_time: float, weights: LqrWeight
       hunt through.
 
     Returns ``ad`` (6×6), ``bd`` (6), ``cm`` (2×6), ``m`` (6×2) for the estimator's six states,
-    ``k`` (6: five states and z), ``kd``, ``xss`` (5), ``uss``, ``poles`` (closed loop, z-plane) and
-    ``observer_poles``.
+    ``k`` (6: five states and z), ``kd``, ``xss`` (5), ``uss``, ``poles`` (closed loop, z-plane),
+    ``observer_poles``, and the design's own ``q``, ``r``, ``riccati`` (the DARE's solution) on the
+    augmented model ``a_aug``, ``b_aug`` (the MPC's cost rests on them: ``design.mpc``).
     """
     check_number("sample_time", sample_time, unit="s", minimum=1e-5, maximum=0.05)
     a_c, b_c = np.asarray(plant.A), np.asarray(plant.B)
@@ -298,7 +299,8 @@ def design_lqr_axis(plant: ct.StateSpace, sample_time: float, weights: LqrWeight
     w = weights
     q = np.diag([1 / w.position**2, 1 / w.speed**2, 1 / w.motor_angle**2, 1 / w.motor_speed**2, 0.0,
                  1 / w.integral**2])
-    k, _, poles = ct.dlqr(a_aug, b_aug, q, np.array([[1 / w.voltage**2]]))
+    r_w = np.array([[1 / w.voltage**2]])
+    k, riccati, poles = ct.dlqr(a_aug, b_aug, q, r_w)
     lhs = np.block([[ad - np.eye(n), bd.reshape(-1, 1)], [cm[:1, :], np.zeros((1, 1))]])
     sol = np.linalg.solve(lhs, np.concatenate([np.zeros(n), [1.0]]))
     g = np.hstack([bd_e[:, 1:3], np.eye(n + 1)[:, n:]])            # push, white torque, drift of d
@@ -309,4 +311,5 @@ def design_lqr_axis(plant: ct.StateSpace, sample_time: float, weights: LqrWeight
     # torque per ampere (θ̈ per A over θ̈ per N·m) and amperes per volt at rest (the armature's DC gain)
     newton_m_per_volt = (a_c[3, 4] / b_c[3, 2]) * (b_c[4, 0] / -a_c[4, 4])
     return {"ad": ad_e, "bd": bd_e[:, 0], "cm": c_e, "m": m, "k": np.asarray(k).ravel(), "kd": 1.0 / newton_m_per_volt,
-            "xss": sol[:n], "uss": float(sol[n]), "poles": np.asarray(poles), "observer_poles": np.asarray(obs_poles)}
+            "xss": sol[:n], "uss": float(sol[n]), "poles": np.asarray(poles), "observer_poles": np.asarray(obs_poles),
+            "q": q, "r": r_w, "riccati": np.asarray(riccati), "a_aug": a_aug, "b_aug": b_aug}
