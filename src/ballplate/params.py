@@ -221,10 +221,13 @@ class Mpc:
                               "holds the first block's move between solves: cheaper, but the fast LQR under a held "
                               "move chatters against a limit)", minimum=1.0, maximum=1000.0, default=1.0)
     horizon: float = _num("blocks", f"blocks of free decisions (1 to {MPC_MAX_HORIZON}); after them the LQR alone",
-                          minimum=1.0, maximum=float(MPC_MAX_HORIZON), default=8.0)
-    constraint_horizon: float = _num("blocks", f"blocks over which the limits are checked, >= horizon "
-                                     f"(to {MPC_MAX_CONSTRAINT_HORIZON})", minimum=1.0,
-                                     maximum=float(MPC_MAX_CONSTRAINT_HORIZON), default=30.0)
+                          minimum=1.0, maximum=float(MPC_MAX_HORIZON), default=16.0)
+    constraint_horizon: float = _num("blocks", f"blocks over which the limits are checked, >= horizon (to "
+                                     f"{MPC_MAX_CONSTRAINT_HORIZON}); beyond the horizon they check the LQR's free "
+                                     "tail, which a hard push can make infeasible whatever the moves: its soft "
+                                     "penalty then bends them (test 3 with a 25 deg limit ran to 40 deg at 30 "
+                                     "blocks, kept 24 at 16)", minimum=1.0,
+                                     maximum=float(MPC_MAX_CONSTRAINT_HORIZON), default=16.0)
     iterations: float = _num("-", "most interior-point iterations per solve (the solver's bounded cost)",
                              minimum=5.0, maximum=200.0, default=40.0)
     soft_penalty: float = _num("-", "weight of a limit's violation against the cost of one block's move at full "
