@@ -12,7 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ballplate.control import law
 from ballplate.export import ccode, hil, sil, toolchain
+from ballplate.params import default_params
+from ballplate.sim.controllers import design_controller
 from ballplate.sim.runner import simulate
 from ballplate.sim.scenario import Push, load_scenario
 
@@ -34,9 +37,10 @@ def _export(tmp_path_factory, controller, *, precision="double", gains=None):
 def exports(tmp_path_factory):
     """(dir, library) per (controller, precision); the paper cascade also with each scenario's gains."""
     out = {}
-    for name in ("paper", "pid", "lqr"):
+    for name in ("paper", "pid", "lqr", "mpc"):
         for prec in PRECISIONS:
-            out[name, prec] = _export(tmp_path_factory, name, precision=prec)
+            if prec in law.LAWS[design_controller(name, default_params()).law].c.precisions:
+                out[name, prec] = _export(tmp_path_factory, name, precision=prec)
     for t in TESTS:
         g = load_scenario(t).gains
         if g is not None:
@@ -124,6 +128,15 @@ def test_a_float_build_computes_in_float_and_a_mixed_one_says_it_is_not(tmp_path
             assert "typedef double ballplate_est;" in (d / "ballplate_ctrl.h").read_text()
 
 
+def test_the_mpc_exports_in_double_only_and_its_state_holds_its_workspace(tmp_path, capsys):
+    rc, out, err = _cli(capsys, "export", "c", "--controller", "mpc", "--precision", "float", "--out", str(tmp_path / "f"))
+    assert rc == 2 and "--precision: the mpc law's C supports double or mixed" in err and not (tmp_path / "f").exists()
+    ccode.export_c(tmp_path, "mpc")
+    h, c = (tmp_path / "ballplate_ctrl.h").read_text(), (tmp_path / "ballplate_ctrl.c").read_text()
+    assert "#define BP_MPC_N 16" in h and "qp_g[BP_MPC_ROWS / 2][BP_MPC_N]" in h
+    assert "malloc" not in c and "sqrt" not in c and "#include <math.h>" not in c
+
+
 def test_generator_refuses_a_record_field_the_c_does_not_read():
     from ballplate.control import lqr, pid
     ccode._check_every_field_used(lqr.LAW.c.code, "lqr")
@@ -136,7 +149,7 @@ def test_generator_refuses_a_record_field_the_c_does_not_read():
 
 def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
     # the tightest check: the same measurement sequence into both, output by output
-    for name in ("paper", "pid", "lqr"):
+    for name in ("paper", "pid", "lqr", "mpc"):
         d, lib = exports[name, "double"]
         man = sil.read_manifest(d)
         rec = sil.record_from_manifest(man)
@@ -144,23 +157,32 @@ def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
         meas = res.data[:, [1, 2, 5, 6]]
         refs = res.data[:, [3, 4]]
         worst = sil.step_deviation(sil.CController(lib, False), rec, meas, refs)
-        assert worst < 1e-9, (name, worst)
+        # the MPC solves its QP to a tolerance (complementarity < 1e-12): C and numba (fast-math) round
+        # differently inside the solver, so their moves agree to ~1e-8 V rather than to the last bits
+        assert worst < (1e-7 if name == "mpc" else 1e-9), (name, worst)
 
 
 # --- software in the loop -----------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["paper", "pid", "lqr"])
+@pytest.mark.parametrize("name", ["paper", "pid", "lqr", "mpc"])
 def test_sil_double_reproduces_python_on_tests_1_to_6(exports, name):
+    # the MPC through the first two pushes (10 s, 14 s), where its limits bind and its QP is solved
+    dur = 15.0 if name == "mpc" else SIL_S
     for t in TESTS:
         d, lib = _paper_for(exports, t) if name == "paper" else exports[name, "double"]
-        m = sil.run_sil(d, load_scenario(t), "nonlinear", duration=SIL_S, lib_path=lib)
-        assert m["samples_compared"] == int(SIL_S / 1e-3) + 1, (t, m["samples_compared"])
+        m = sil.run_sil(d, load_scenario(t), "nonlinear", duration=dur, lib_path=lib)
+        assert m["samples_compared"] == int(round(dur / 1e-3)) + 1, (t, m["samples_compared"])
         assert m["max_deviation_vs_python_mm"] < 1e-6, (t, m["max_deviation_vs_python_mm"])
         assert m["ball_on_plate"], t
+        if name == "mpc" and t != "test5":     # test 5's pushes stay inside the limits
+            assert m["max_motor_angle_deg"] > 38.0, (t, m["max_motor_angle_deg"])
 
 
 @pytest.mark.parametrize("precision", ["float", "mixed"])
-@pytest.mark.parametrize("name", ["paper", "pid", "lqr"])
+@pytest.mark.parametrize("name", ["paper", "pid", "lqr", "mpc"])
 def test_sil_float_builds_stay_within_005_mm(exports, name, precision):
+    if (name, precision) not in exports:
+        assert name == "mpc" and precision == "float"    # refused: test_the_mpc_exports_in_double_only
+        return
     d, lib = exports[name, precision]
     m = sil.run_sil(d, _with_push(load_scenario("test1")), "nonlinear", lib_path=lib)
     # above double's rounding (so float arithmetic really ran), below the bound

@@ -103,6 +103,26 @@ def test_gains_reach_the_controller_and_pause_stops_time():
     assert sim.state()["t"] == t
 
 
+def test_the_mpc_limits_are_live_fields():
+    sim = LiveSim(controller="lqr")
+    with pytest.raises(InputError, match="mpc_motor_angle_limit_deg: the lqr controller has no limits"):
+        sim.control({"mpc_motor_angle_limit_deg": 30.0})
+    with pytest.raises(InputError, match="mpc_motor_angle_limit_deg: must be below the linkage's fold"):
+        sim.control({"controller": "mpc", "mpc_motor_angle_limit_deg": 70.0})
+    assert sim.state()["controller"] == "lqr"          # all or nothing
+    st = sim.control({"controller": "mpc", "x_ref": 0.03})
+    assert st["mpc_limits"] and st["mpc_motor_angle_limit_deg"] == 40.0
+    sim.step(200)
+    est = sim.ctrl.cs["mpc"]["est"].copy()
+    st = sim.control({"mpc_motor_angle_limit_deg": 12.0})
+    # what the compiled step reads changed (the back-off inside it); the estimate went on
+    assert sim.ctrl.record["mpc_lim"][0] == pytest.approx(math.radians(12.0 - 1.0))
+    assert np.array_equal(sim.ctrl.cs["mpc"]["est"], est)
+    sim.control({"push": {"fx": -0.1, "fy": 0.0}})   # towards the centre (a 3 deg tilt cannot stop it outwards)
+    sim.step(3000)
+    assert np.degrees(np.max(np.abs(sim.scope()[-3000:, 5]))) <= 12.0 and sim.state()["ball_on_plate"]
+
+
 def test_ball_off_the_plate_and_reset():
     sim = LiveSim()
     sim.control({"push": {"fx": 2.0, "fy": 0.0}})
@@ -582,7 +602,8 @@ def test_every_control_is_named_and_fits_360_px(server, browser):
     page.goto(server + "/")
     page.get_by_test_id("tilt-x5").wait_for()
     ids = page.evaluate("() => [...document.querySelectorAll('[data-testid]')].map(e => e.dataset.testid)")
-    for tid in ("x-ref", "x-ref-value", "kp", "kp-value", "ki-value", "kd-value", "plant", "pause", "reset", "push",
+    for tid in ("x-ref", "x-ref-value", "kp", "kp-value", "ki-value", "kd-value", "mpc-motor-angle-limit-deg",
+                "mpc-tilt-limit-deg-value", "mpc-tilt-rate-limit-deg-s-value", "plant", "pause", "reset", "push",
                 "disturbances", "scene", "scope-freeze", "scope-span", "tilt-x5", "preset-design"):
         assert tid in ids, tid
     # every focusable control, whatever made it, has a name a screen reader can say
@@ -614,6 +635,14 @@ def test_the_page_follows_the_named_controller(server, browser):
         # the LQR has no PID gains: the page disables them, and the API refuses them
         assert _wait(lambda: page.get_by_test_id("kp-value").is_disabled(), 10)
         assert httpx.post(server + "/api/control", json={"kp": 20.0}).status_code == 422
+        # ... and only the MPC has limits
+        assert page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled()
+        assert httpx.post(server + "/api/control", json={"controller": "mpc"}).status_code == 200
+        assert _wait(lambda: not page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled(), 10)
+        field = page.get_by_test_id("mpc-tilt-limit-deg-value")
+        field.fill("8")
+        field.press("Enter")
+        assert _wait(lambda: httpx.get(server + "/api/state").json()["mpc_tilt_limit_deg"] == 8.0, 10)
         httpx.post(server + "/api/control", json={"controller": "paper"})
         assert _wait(lambda: not page.get_by_test_id("kp-value").is_disabled(), 10)
     finally:

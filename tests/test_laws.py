@@ -61,10 +61,10 @@ def plugged():
 
 
 def test_a_law_registers_by_its_module_alone(plugged):
-    assert plugged["laws"] == ["cascade", "lqr", "pdfix"]
+    assert plugged["laws"] == [lw.name for lw in law.BUILTIN] + ["pdfix"]
     assert "pdfix" in plugged["controllers"]
     # ... and only there: this process, without the variable, has the built-ins
-    assert list(law.LAWS) == ["cascade", "lqr"]
+    assert list(law.LAWS) == [lw.name for lw in law.BUILTIN] == ["cascade", "lqr", "mpc"]
 
 
 def test_the_plugged_law_balances_in_simulate_and_the_batch_agrees(plugged):
@@ -104,7 +104,7 @@ def test_a_plugin_that_is_not_a_law_is_one_line():
 
 def test_each_law_owns_its_named_memory():
     cs = law.new_state()
-    assert set(law.STATE_DTYPE.names) == {"cascade", "lqr", "sensor"}
+    assert set(law.STATE_DTYPE.names) == {"cascade", "lqr", "mpc", "sensor"}
     assert law.STATE_DTYPE["cascade"].names == ("integral", "previous", "filtered", "last_output")
     assert law.STATE_DTYPE["lqr"].names == ("est", "zint")
     rec = np.zeros(1, law.CONTROLLER_DTYPE)[0]
@@ -141,8 +141,10 @@ def test_no_law_is_told_by_its_name_outside_its_module_and_the_registry():
     # dispatches, exports, sweeps or draws; the laws' modules and the registries may name themselves
     import re
     root = Path(__file__).parents[1] / "src" / "ballplate"
-    own = {"control/law.py", "control/pid.py", "control/lqr.py", "control/lawspec.py", "sim/controllers.py"}
-    pattern = re.compile(r"""[=!]=\s*["'](lqr|cascade)["']|["'](lqr|cascade)["']\s*[=!]=|\bin\s*\(\s*["'](lqr|cascade)["']""")
+    own = {"control/law.py", "control/pid.py", "control/lqr.py", "control/mpc.py", "control/lawspec.py",
+           "sim/controllers.py"}
+    pattern = re.compile(r"""[=!]=\s*["'](lqr|cascade|mpc)["']|["'](lqr|cascade|mpc)["']\s*[=!]=|"""
+                         r"""\bin\s*\(\s*["'](lqr|cascade|mpc)["']""")
     found = [f"{f.relative_to(root)}:{i}" for f in root.rglob("*.py") if str(f.relative_to(root)) not in own
              for i, line in enumerate(f.read_text().splitlines(), 1) if pattern.search(line)]
     assert found == []

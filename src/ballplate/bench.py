@@ -14,6 +14,9 @@
 - The cold start: the first ``ballplate simulate test1 --json`` in a fresh process with an empty
   kernel cache (what a user waits for after an install), and the same command again on the cache it
   wrote; with the processor's SIMD vector width.
+- The MPC's QP (:func:`bench_mpc`): per sample, both axes, the compiled interior-point solve against
+  OSQP (warm-started, polished) on the states of test 3 (its pushes press the limits), p50/p99/max,
+  beside the period it runs at.
 - HIL (``--hil-seconds``): the exported C controller over loopback UDP against the nonlinear plant in
   real time at 1 kHz: missed, late and corrupt frames, the sample period's p50/p99/max.
 """
@@ -285,7 +288,7 @@ def cold_start(scenario: str = "test1") -> dict:
 
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
               hmi_seconds: float = 0.0, hmi_browsers: bool = False, vector_envs: int = 4096, progress=None,
-              hil_seconds: float = 0.0, hil_only: bool = False, cold: bool = True) -> dict:
+              hil_seconds: float = 0.0, hil_only: bool = False, cold: bool = True, mpc: bool = True) -> dict:
     """``ballplate bench``: one run, the batch, the multibody plant (and, when asked, the HMI and the
     HIL link) timed, each beside what a user would otherwise use (python-control, raw MuJoCo) in the
     same run; returns what ``bench --json`` prints."""
@@ -386,6 +389,9 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
                     "vector_env_linear_steps_per_s": lin["steps_per_s"],
                     "vector_env_one_thread_steps_per_s": one["steps_per_s"],
                     "cores": os.cpu_count()})
+    if mpc:
+        say("MPC: its QP per sample on test 3's states, compiled against OSQP")
+        res.update(bench_mpc(p))
     if multibody:
         say("multibody: closed loop against raw mj_step")
         res.update(bench_multibody(p))
@@ -393,6 +399,82 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
         say(f"HIL over loopback UDP for {hil_seconds:g} s")
         res.update(bench_hil(p, hil_seconds))
     return res
+
+
+class _MpcStates:
+    """The compiled MPC as a Python controller (``sim.user``) that keeps each solve's inputs (axis,
+    ξ, r), so that the solves can be timed one by one afterwards on the states a run visits."""
+
+    def __init__(self, rec):
+        from .control import mpc
+        self.mpc, self.c = mpc, rec[0]
+        self._st = np.zeros(1, mpc.STATE)
+        self.st = self._st[0]
+        self.solves: list[tuple] = []
+
+    def reset(self, m) -> None:
+        self.mpc.mpc_reset(self.st, m.x, m.y, m.theta_x, m.theta_y)
+
+    def step(self, k, m, ref):
+        mpc, now, out, pair = self.mpc, self.mpc.solves_now(self.st), [], []
+        for a, (pos, th, r) in enumerate(((m.x, m.theta_x, ref.x), (m.y, m.theta_y, ref.y))):
+            xi = np.empty(mpc.NXI)
+            mpc.correct(self.st, self.c, a, pos, th, xi)
+            if now:
+                pair.append((xi.copy(), r))
+                mpc.solve(self.st, self.c, a, xi, r, 0.0)
+            out.append(mpc.apply(self.st, self.c, a, xi, pos, r, 0.0))
+        if pair:
+            self.solves.append(pair)
+        mpc.advance(self.st, self.c)
+        return out[0], out[1]
+
+
+def bench_mpc(p: Params | None = None, scenario: str = "test3", duration: float = 20.0) -> dict:
+    """The MPC's solve per sample (both axes), compiled against OSQP, on the states of ``scenario``
+    (nonlinear plant): p50/p99/max in µs, the iterations, and the period the solver runs at. The
+    compiled time includes two Python-to-numba calls (~1 µs each); OSQP's its Python calls."""
+    from .control import mpc
+    from .sim.mpc_osqp import AxisQP, record
+    p = p or default_params()
+    rec = record(p)
+    probe = _MpcStates(rec)
+    simulate(load_scenario(scenario), controller=probe, params=p, duration=duration)
+    c = rec[0]
+    st = np.zeros(1, mpc.STATE)[0]
+    qps = [AxisQP(c, 0), AxisQP(c, 1)]
+    pairs = probe.solves
+    for (xi, r), a in zip(pairs[0], (0, 1)):   # compiled once before timing
+        mpc.solve(st, c, a, xi, r, 0.0)
+    ours, theirs, iters, worst = [], [], [], 0.0
+    for pair in pairs:
+        t0 = time.perf_counter_ns()
+        for a, (xi, r) in enumerate(pair):
+            mpc.solve(st, c, a, xi, r, 0.0)
+        ours.append(time.perf_counter_ns() - t0)
+        mine = st["hold"].copy()
+        iters.append(int(np.max(st["iters"])))
+        t0 = time.perf_counter_ns()
+        ys = [qps[a].solve(xi, r, 0.0)[0] for a, (xi, r) in enumerate(pair)]
+        theirs.append(time.perf_counter_ns() - t0)
+        worst = max(worst, float(np.max(np.abs(np.array(ys) * c["max_voltage"] - mine))))
+    ours_us, theirs_us = np.array(ours) / 1e3, np.array(theirs) / 1e3
+    active = np.array(iters) > 0
+    q = lambda a, pct: float(np.percentile(a, pct)) if len(a) else float("nan")   # noqa: E731
+    n, m = mpc.qp_size(c)
+    return {"mpc_scenario": scenario, "mpc_solves": len(pairs), "mpc_unknowns": n, "mpc_rows": m,
+            "mpc_sample_time_s": float(c["sample_time"] * c["mpc_every"]),
+            "mpc_solve_us_p50": q(ours_us, 50), "mpc_solve_us_p99": q(ours_us, 99),
+            "mpc_solve_us_max": float(ours_us.max()),
+            "mpc_solves_with_a_limit_binding": int(active.sum()),
+            "mpc_solve_us_p50_binding": q(ours_us[active], 50),
+            "mpc_iterations_p50_binding": q(np.array(iters)[active], 50),
+            "mpc_iterations_max": int(max(iters)),
+            "mpc_osqp_solve_us_p50": q(theirs_us, 50), "mpc_osqp_solve_us_p99": q(theirs_us, 99),
+            "mpc_osqp_solve_us_max": float(theirs_us.max()),
+            "mpc_osqp_solve_us_p50_binding": q(theirs_us[active], 50),
+            "mpc_speedup_vs_osqp_binding": q(theirs_us[active], 50) / q(ours_us[active], 50),
+            "mpc_max_first_move_difference_vs_osqp_v": worst}
 
 
 def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:

@@ -33,7 +33,8 @@ def _cmd_bench(args) -> int:
     res = run_bench(load_params(args.params), batch_runs=args.batch_runs, multibody=not args.no_multibody,
                     hmi_seconds=args.hmi_seconds, hmi_browsers=args.hmi_browsers, vector_envs=args.vector_envs,
                     progress=lambda msg: print(f"[bench] {msg}", file=sys.stderr, flush=True),
-                    hil_seconds=args.hil_seconds, hil_only=args.hil_only, cold=not args.no_cold_start)
+                    hil_seconds=args.hil_seconds, hil_only=args.hil_only, cold=not args.no_cold_start,
+                    mpc=not args.no_mpc)
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -82,6 +83,16 @@ def _cmd_bench(args) -> int:
         kb = ", ".join(f"{r / 1e3:.1f}" for r in res["hmi_bytes_per_s_per_tab_span_30_s"])
         print(f"HMI, {res['hmi_tabs']} tabs with 30 s scopes: {kb} kB/s per tab; typed gain reaches the simulation in "
               f"{res['hmi_knob_latency_median_ms']:.0f} ms (median, max {res['hmi_knob_latency_max_ms']:.0f} ms)")
+    if "mpc_solve_us_p50" in res:
+        print(f"MPC QP per sample, both axes ({res['mpc_unknowns']} unknowns, {res['mpc_rows']} rows each), "
+              f"{res['mpc_solves']} samples of {res['mpc_scenario']}, every {res['mpc_sample_time_s'] * 1e3:g} ms:")
+        print(f"  compiled interior point  p50/p99/max {res['mpc_solve_us_p50']:.1f}/{res['mpc_solve_us_p99']:.0f}/"
+              f"{res['mpc_solve_us_max']:.0f} us ({res['mpc_solves_with_a_limit_binding']} with a limit binding: "
+              f"p50 {res['mpc_solve_us_p50_binding']:.0f} us, {res['mpc_iterations_p50_binding']:.0f} iterations)")
+        print(f"  OSQP (warm, polished)    p50/p99/max {res['mpc_osqp_solve_us_p50']:.0f}/{res['mpc_osqp_solve_us_p99']:.0f}/"
+              f"{res['mpc_osqp_solve_us_max']:.0f} us; binding p50 {res['mpc_osqp_solve_us_p50_binding']:.0f} us: "
+              f"compiled {res['mpc_speedup_vs_osqp_binding']:.1f}x faster; first moves within "
+              f"{res['mpc_max_first_move_difference_vs_osqp_v']:.1e} V")
     if "multibody_realtime_factor" in res:
         print(f"multibody closed loop: {res['multibody_realtime_factor']:.1f}x real time; "
               f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate")
@@ -193,6 +204,7 @@ def register(sub) -> None:
     sp.add_argument("--hil-seconds", type=float_arg("--hil-seconds"), default=0.0, metavar="S",
                     help="also run the exported controller over loopback UDP in real time for S s (e.g. 60)")
     sp.add_argument("--hil-only", action="store_true", help="only the HIL measurement")
+    sp.add_argument("--no-mpc", action="store_true", help="skip the MPC's solve times (test 3, compiled and OSQP)")
     sp.add_argument("--no-cold-start", action="store_true",
                     help="skip the cold start (the first simulate with an empty kernel cache, ~30 s)")
     sp.add_argument("--json", action="store_true")

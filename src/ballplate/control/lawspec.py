@@ -50,12 +50,16 @@ class CCode:
     and ``static void bp_law_step(ballplate_ctrl_state *st, const bp_config *P, const ballplate_meas *m,
     const ballplate_refs *r, ballplate_out *o)``; it reads every field of the law as ``P->name``.
     ``est_fields``: the fields kept in ``est_t`` (a mixed build's double); ``derived(rec, precision)``:
-    more fields the C reads, {name: (array, comment)}, formed from the record.
+    more fields the C reads, {name: (array, comment)}, formed from the record; ``defines(rec)``:
+    preprocessor lines the header puts before the state (sizes the state's arrays take from the
+    design); ``precisions``: the builds the law's C supports (``export.toolchain.PRECISIONS``).
     """
     state: str
     code: str
     est_fields: tuple[str, ...] = ()
     derived: Callable[[Any, str], dict] | None = None
+    defines: Callable[[Any], str] | None = None
+    precisions: tuple[str, ...] = ("double", "float", "mixed")
 
 
 @dataclass(frozen=True)

@@ -82,6 +82,11 @@ def mpc_limits(p: Params) -> dict:
             "theta_by": "motor angle limit" if th_motor <= th_tilt else "tilt limit", "max_ratio": ratio}
 
 
+def limit_field(lim: dict):
+    """The record's ``mpc_lim`` (θ, θ̇, ball, V) from :func:`mpc_limits`."""
+    return np.array([lim["theta"], lim["theta_rate"], lim["ball"], lim["voltage"]])
+
+
 def block_model(lqr_axis: dict, sample_time: float, block: int) -> dict:
     """Φ_M, s_c, s_r and K_ξ, k_r of one axis (see the module docstring) from its ``design_lqr_axis``
     dict; ``w`` the set-point weight 0 of the LQR (the reference enters through the integral)."""

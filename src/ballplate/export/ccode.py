@@ -208,7 +208,7 @@ typedef struct {{
     ballplate_real theta_ref_y;  /* rad */
 }} ballplate_out;
 
-/* The controller's memory: fixed size, owned by the caller (a static or a stack variable). */
+{_defines(rec)}/* The controller's memory: fixed size, owned by the caller (a static or a stack variable). */
 typedef struct {{
 {c_of(law.name_of(rec)).state}
 }} ballplate_ctrl_state;
@@ -228,6 +228,12 @@ unsigned ballplate_ctrl_real_size(void);
 #endif
 #endif
 """
+
+
+def _defines(rec) -> str:
+    """The law's preprocessor lines for the header (``CCode.defines``), or nothing."""
+    code = c_of(law.name_of(rec))
+    return code.defines(rec) + "\n\n" if code.defines is not None else ""
 
 
 def _provenance(meta: dict) -> str:
@@ -461,6 +467,9 @@ def render(rec, meta: dict, *, precision: str = "double") -> dict[str, str]:
         raise InputError(f"--precision: one of {', '.join(PRECISIONS)}, got {precision!r}")
     meta = {**meta, "precision": precision}
     name = law.name_of(rec)
+    if precision not in c_of(name).precisions:
+        raise InputError(f"--precision: the {name} law's C supports {' or '.join(c_of(name).precisions)}, "
+                         f"got {precision}")
     fields = {n: np.asarray(rec[n], dtype=float).tolist() for n in exported(name)}
     manifest = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta, "law": name,
                 "float32": precision != "double", "cflags": list(CFLAGS), "record": fields}

@@ -3,7 +3,8 @@
 - ``GET /api/state``: the live state (SI units).
 - ``POST /api/control``: any of ``x_ref, y_ref, kp, ki, kd, disturbances, push: {fx, fy}, pause,
   reset, plant, controller, path: {kind: none|circle|figure8|square, size (m), period (s)} or {kind:
-  drawn, points: [[x, y], ...] (m), period (s)}``, as
+  drawn, points: [[x, y], ...] (m), period (s)}, mpc_motor_angle_limit_deg, mpc_tilt_limit_deg,
+  mpc_tilt_rate_limit_deg_s`` (the MPC's limits, live; refused for another law), as
   ``application/json``. A bad body is answered 422 with ``{"error": ...}`` (which
   never repeats the body) and changes nothing.
 
@@ -11,7 +12,8 @@ Every request passes ``hmi.guard.Guard`` first: Host, Origin, content type, size
 beyond loopback.
 
 No endpoint evaluates or opens anything the request names. Every control of the page has a
-``data-testid`` (x-ref, y-ref, kp, ki, kd and their fields x-ref-value ... kd-value, disturbances,
+``data-testid`` (x-ref, y-ref, kp, ki, kd, mpc-motor-angle-limit-deg, mpc-tilt-limit-deg,
+mpc-tilt-rate-limit-deg-s and their fields x-ref-value ... mpc-tilt-rate-limit-deg-s-value, disturbances,
 push, plant, pause, reset, preset-*, path, path-size, path-period, path-pad, scope, scope-freeze, scope-span, scene,
 tilt-x5) and an
 accessible name.
@@ -29,7 +31,7 @@ from fastapi import Request  # at module level: the route's annotation is resolv
 from fastapi.responses import JSONResponse
 
 from ..errors import InputError
-from .live import HISTORY_DT, LIVE_PLANTS, MAX_DRAWN, PUSH_FORCE, LiveSim
+from .live import HISTORY_DT, LIVE_PLANTS, MAX_DRAWN, MPC_LIVE, PUSH_FORCE, LiveSim
 
 
 def is_loopback(host: str) -> bool:
@@ -175,6 +177,7 @@ def _page(sim: LiveSim, ui) -> None:
     plant.on_value_change(lambda e: from_server[0] or e.value == sim.state()["plant"] or control(plant=e.value))
     ctl.on_value_change(lambda e: from_server[0] or e.value == sim.state()["controller"] or control(controller=e.value))
     gains_on = [True]   # the LQR has no PID gains: their knobs and fields are disabled while it runs
+    limits_on = [True]  # ... and only the MPC has limits
     pause.on_click(lambda: control(pause=not sim.state()["paused"]))
 
     knobs, fields, editing = {}, {}, set()   # a field being typed into is not overwritten
@@ -215,6 +218,14 @@ def _page(sim: LiveSim, ui) -> None:
                     b = ui.button(label, on_click=lambda g=g: control(kp=g[0], ki=g[1], kd=g[2]))
                     _label(_testid(b.props("dense flat no-caps size=sm"), "preset-" + label.replace(" ", "-")),
                            f"gains of {label}")
+            ui.label("MPC limits [deg, deg/s]").classes("font-bold mt-2")
+            with ui.row().classes("gap-2"):
+                for key, label, short, lo, hi, step in (
+                        ("mpc_motor_angle_limit_deg", "MPC motor angle limit in degrees", "motor", 5.0, 65.0, 1.0),
+                        ("mpc_tilt_limit_deg", "MPC plate tilt limit in degrees", "tilt", 1.0, 20.0, 0.5),
+                        ("mpc_tilt_rate_limit_deg_s", "MPC tilt rate limit in degrees per second", "rate", 10.0,
+                         1000.0, 10.0)):
+                    add_control(key, label, short, 1.0, step, lo, hi, "%.1f", size="70px", color="orange")
             ui.label("path to follow").classes("font-bold mt-2")
             with ui.row().classes("items-center gap-2"):
                 pkind = c["select"]({"none": "none", "circle": "circle", "figure8": "figure-8", "square": "square",
@@ -366,6 +377,11 @@ def _page(sim: LiveSim, ui) -> None:
             for key in ("kp", "ki", "kd"):
                 for el in (knobs[key][0], fields[key][0]):
                     el.enable() if gains_on[0] else el.disable()
+        if limits_on[0] != s["mpc_limits"]:   # the limits are the MPC's: disabled for the other laws
+            limits_on[0] = s["mpc_limits"]
+            for key in MPC_LIVE:
+                for el in (knobs[key][0], fields[key][0]):
+                    el.enable() if limits_on[0] else el.disable()
         if now >= next_scene[0]:         # as often as the view renders
             next_scene[0] = now + SCENE_S
             view.update(s, EXAGGERATION if x5.value else 1.0)

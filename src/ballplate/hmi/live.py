@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import ControllerOptions, RecordController
+from ..control import ControllerOptions, RecordController, law
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params, limits
@@ -35,8 +35,12 @@ STEP_MIN = 1e-3          # m: a reference change smaller than the 1 mm settling 
 PUSH_DURATION = 0.1      # s
 DISTURBANCE_PERIOD = 5.0  # s between periodic pushes
 
+#: the MPC's limits the HMI sets live (degrees, as ``[mpc]`` names them): API key -> (the [mpc] field, range)
+MPC_LIVE = {"mpc_motor_angle_limit_deg": ("motor_angle_limit_deg", 1.0, 89.0),
+            "mpc_tilt_limit_deg": ("tilt_limit_deg", 0.5, 45.0),
+            "mpc_tilt_rate_limit_deg_s": ("tilt_rate_limit_deg_s", 1.0, 1e5)}
 CONTROL_FIELDS = ("x_ref", "y_ref", "kp", "ki", "kd", "disturbances", "push", "pause", "reset", "plant", "controller",
-                  "path")
+                  "path", *MPC_LIVE)
 #: the paths the HMI offers: kind -> what its size means (m): a circle's radius, a figure-8's half
 #: width (its half height is half that), a square's side
 PATH_KINDS = {"circle": "radius", "figure8": "size", "square": "side"}
@@ -249,6 +253,12 @@ class LiveSim:
                 g = self._gains
                 self._gains = Gains(changes.get("kp", g.kp), changes.get("ki", g.ki), changes.get("kd", g.kd))
                 self.ctrl.set_outer_gains(self._gains)
+            if "mpc" in changes:
+                # new limits: the record's mpc_lim changes, the estimate and the integral go on
+                from ..design.mpc import limit_field, mpc_limits
+                self.params = changes["mpc"]
+                self._design = design_controller(self._controller_name, self.params, self._options)
+                self.ctrl.rec[0]["mpc_lim"] = limit_field(mpc_limits(self.params))
             if "disturbances" in changes:
                 self.disturbances = changes["disturbances"]
                 self._next_disturbance = self.t + 1.0
@@ -297,6 +307,22 @@ class LiveSim:
             if body["plant"] not in LIVE_PLANTS:
                 raise InputError(f"plant: must be one of {', '.join(LIVE_PLANTS)}")
             out["plant"] = body["plant"]
+        live = {MPC_LIVE[k][0]: _number(k, body[k], MPC_LIVE[k][1], MPC_LIVE[k][2], "deg" + ("/s" if "rate" in k else ""))
+                for k in MPC_LIVE if k in body}
+        if live:
+            d = self._design if name_after == self._controller_name else design_controller(name_after, self.params,
+                                                                                             self._options)
+            if not _has_limits(d):
+                key = next(k for k in MPC_LIVE if k in body)
+                raise InputError(f"{key}: the {name_after} controller has no limits to set (choose mpc)")
+            from ..design.mpc import mpc_limits
+            try:
+                p = self.params.with_overrides({"mpc": live})
+                mpc_limits(p)
+            except InputError as exc:    # named as the API names it
+                field, _, why = str(exc).partition(": ")
+                raise InputError(f"{'mpc_' + field.split('.', 1)[-1]}: {why}") from None
+            out["mpc"] = p
         if "path" in body:
             out["path"] = self._validate_path(body["path"], half)
             if "x_ref" in out or "y_ref" in out:
@@ -380,6 +406,8 @@ class LiveSim:
                     "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes),
                     "path": dict(self._path_spec) if self._path_spec else None,
                     "pid_gains": self._design.has_pid_gains,
+                    "mpc_limits": _has_limits(self._design),
+                    **{k: float(getattr(self.params.mpc, f)) for k, (f, _, _) in MPC_LIVE.items()},
                     "gap": max(0.0, float(self.plant.gap()))}
 
     def scope(self, since: float | None = None) -> np.ndarray:
@@ -425,6 +453,11 @@ class LiveSim:
             out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3, "rise_time_s": info["rise_time"],
                          "settling_time_s": info["settling_time"], "overshoot_pct": info["overshoot"]}
         return out
+
+
+def _has_limits(design) -> bool:
+    """Whether the design's law reads the MPC's limits (the record's ``mpc_lim``)."""
+    return "mpc_lim" in {n for n, *_ in law.LAWS[design.law].fields}
 
 
 def _length(line: np.ndarray) -> float:

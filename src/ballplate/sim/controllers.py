@@ -149,7 +149,7 @@ def _mpc(p: Params, options: ControllerOptions, noise: KalmanNoise = KalmanNoise
               "mpc_sr": [d["s_r"] for d in axes], "mpc_phi1": [d["phi"] for d in axes],
               "mpc_sc1": [d["b"] for d in axes], "mpc_sr1": [d["e_r"] for d in axes]}
     fields = {k: np.stack([np.asarray(v, dtype=float) for v in vs]) for k, vs in fields.items()}
-    fields.update({"mpc_lim": np.array([lim["theta"], lim["theta_rate"], lim["ball"], lim["voltage"]]),
+    fields.update({"mpc_lim": mpc_design.limit_field(lim),
                    "mpc_w1": pen, "mpc_w2": pen.copy(), "mpc_block": m.block, "mpc_every": m.solve_every, "mpc_nc": m.horizon,
                    "mpc_np": m.constraint_horizon, "mpc_iters": m.iterations})
     block_s = m.block * ts
