@@ -167,3 +167,17 @@ def test_the_osqp_path_runs_the_same_controller():
     assert len(ctl.solve_s) > 10000 and ctl.qp[0].failed == 0
     assert np.max(np.abs(a.cols("x", "y") - b.cols("x", "y"))) < 1e-6
     assert np.degrees(np.max(np.abs(b.cols("theta_x")))) > 37.0      # the limit was pressed
+
+
+def test_the_unconstrained_mpc_loop_is_the_designs_and_has_margins(tmp_path, run_cli):
+    """analyze --controller mpc: the loop at the plant input closes on exactly the design's poles (state
+    feedback and Kalman filter: separation), and its margins are those of the LQR of [mpc]'s weights."""
+    from ballplate.analyze.state_feedback import analyze_state_feedback
+    res = analyze_state_feedback(default_params(), "mpc")
+    for a in res["axes"].values():
+        assert a["closed_loop_poles_match_design"] < 1e-9 and a["max_pole_magnitude"] < 1.0
+        assert 0.2 < a["stability_margin"] < 1.0 and a["gain_margin_up_db"] > 3.0
+    lqr = analyze_state_feedback(default_params(), "lqr")     # the same weights: the same loop
+    assert res["axes"]["x"]["stability_margin"] == pytest.approx(lqr["axes"]["x"]["stability_margin"], rel=1e-9)
+    rc, out, err = run_cli("analyze", "--controller", "mpc", "--out", str(tmp_path / "a"))
+    assert rc == 0 and "stability margin" in out and (tmp_path / "a" / "nyquist_mpc.png").stat().st_size > 20000

@@ -37,6 +37,9 @@ def _cmd_analyze(args) -> int:
         except InputError as exc:
             raise InputError(f"--batch-scenario: {exc}") from None
     controller = args.controller or "paper"
+    from ..analyze.state_feedback import CONTROLLERS as STATE_FEEDBACK
+    if controller in STATE_FEEDBACK:
+        return _state_feedback(args, p, controller)
     inner_plant = args.inner_plant or ("loaded" if controller == "pid" else "paper")
     # θ/V of the x motor identified while it drives the platform (what `pid` is designed on)
     from ..sim.identify import loaded_motor_tf
@@ -68,6 +71,31 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+def _state_feedback(args, p, controller: str) -> int:
+    """``analyze --controller lqr|mpc``: the state-feedback loop's margins (the MPC's unconstrained)."""
+    from ..analyze.state_feedback import analyze_state_feedback, nyquist_figure, summary_text
+    from ..report.figures import json_safe
+    from ..report.outdir import staged
+    for flag in ("gains", "ki", "inner_plant"):
+        if getattr(args, flag, None) is not None:
+            raise InputError(f"--{flag.replace('_', '-')}: the {controller} controller is a state feedback, "
+                             "not a cascade (it has no PID gains or inner loop)")
+    res = analyze_state_feedback(p, controller)
+    doc = json_safe(res)
+    if args.out:
+        with staged(args.out, "--out") as tmp:
+            nyquist_figure(p, controller, tmp / f"nyquist_{controller}.png")
+            (tmp / "analysis.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    if args.json:
+        json.dump(doc, sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
+    print(summary_text(res))
+    if args.out:
+        print(f"  wrote {args.out}/analysis.json, nyquist_{controller}.png")
+    return 0
+
+
 def register(sub) -> None:
     sp = sub.add_parser("analyze", help="loop analysis: margins, Bode, Nyquist, root loci, stability maps, limit cycle",
                         description="Margins, Bode, Nyquist and root loci of the cascade's loops, the outer loop's "
@@ -75,9 +103,10 @@ def register(sub) -> None:
                                     "limit cycle by a describing function.")
     which = sp.add_mutually_exclusive_group()
     which.add_argument("--gains", metavar="KP,KI,KD", help="outer-loop gains on the paper's cascade (default: §IV-E's)")
-    which.add_argument("--controller", choices=("paper", "pid"),
+    which.add_argument("--controller", choices=("paper", "pid", "lqr", "mpc"),
                        help="paper: §IV-E's design; pid: the inner loop redesigned on the loaded motor, "
-                            "outer set-point weight 0 (default: paper)")
+                            "outer set-point weight 0; lqr, mpc: the state-feedback loop's margins (the MPC "
+                            "where no limit binds: the LQR of its weights) (default: paper)")
     sp.add_argument("--inner-plant", choices=("paper", "loaded"),
                     help="motor the actual inner loop is analysed on: the paper's 1796/(s(s+61.41)) or the one "
                          "identified driving the platform (default: paper for --controller paper, loaded for pid)")
