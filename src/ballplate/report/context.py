@@ -38,6 +38,7 @@ class Context:
     friction_sensitivity: dict | None = None
     videos: list[Path] = field(default_factory=list)   # the videos written (none until that step)
     controllers: dict | None = None
+    controller_limits: dict | None = None   # test 3 on the mechanism: what each controller reaches
     paths: dict | None = None
     analysis: dict | None = None
     learned: dict | None = None

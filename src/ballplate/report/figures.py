@@ -344,10 +344,41 @@ def identification_figure(res: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+CONTROLLER_COLOURS = {"paper": "#d62728", "pid": "#1f77b4", "lqr": "#2ca02c", "mpc": "#9467bd"}
+
+
+def limits_figure(runs: dict, limit_deg: float, fold_deg: float, path: Path) -> Path:
+    """What each named controller asks of the mechanism on one scenario: the motor angle θx (against
+    the MPC's limit and the linkage's fold), the plate's tilt αx, the ball's height over the plate."""
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    for i, (name, r) in enumerate(runs.items()):
+        c = CONTROLLER_COLOURS.get(name, f"C{i}")
+        axs[0].plot(r.t, np.degrees(r.col("theta_x")), color=c, lw=0.9, label=name)
+        axs[1].plot(r.t, np.degrees(r.col("alpha_x")), color=c, lw=0.9, label=name)
+        axs[2].plot(r.t, np.maximum(r.col("gap"), 0.0) * 1e3, color=c, lw=0.9, label=name)
+    for sgn in (1, -1):
+        axs[0].axhline(sgn * limit_deg, color="#9467bd", ls="--", lw=0.8)
+        axs[0].axhline(sgn * fold_deg, color="k", ls=":", lw=0.8)
+    first = next(iter(runs.values()))
+    axs[0].set_ylabel("motor angle θx [deg]")
+    axs[0].text(first.t[-1], limit_deg, f" MPC limit {limit_deg:g}", va="bottom", ha="right", fontsize=8, color="#9467bd")
+    axs[0].text(first.t[-1], fold_deg, f" linkage folds {fold_deg:.1f}", va="bottom", ha="right", fontsize=8)
+    axs[1].set_ylabel("plate tilt αx [deg]")
+    axs[2].set_ylabel("ball above plate [mm]")
+    axs[2].set_xlabel("time [s]")
+    axs[0].set_title(f"{first.scenario.name} on the {first.plant} plant: what each controller asks of the "
+                     "mechanism", fontsize=10)
+    for a in axs:
+        a.grid(alpha=0.3)
+        _mark_pushes(a, first)
+    axs[0].legend(fontsize=8, ncol=4)
+    return _save(fig, path)
+
+
 def controllers_figure(runs: dict, path: Path) -> Path:
     """The named controllers on one scenario: ball x and its reference, motor angle θ_x, voltage V_x."""
     fig, axs = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
-    colours = {"paper": "#d62728", "pid": "#1f77b4", "lqr": "#2ca02c"}
+    colours = CONTROLLER_COLOURS
     for i, (name, r) in enumerate(runs.items()):
         c = colours.get(name, f"C{i}")
         axs[0].plot(r.t, r.col("x") * 1e3, color=c, lw=1.2, label=name)

@@ -68,6 +68,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "plant_agreement": ctx.agreement,
                        "friction_sensitivity": ctx.friction_sensitivity,
                        "controllers": ctx.controllers,
+                       "controller_limits": ctx.controller_limits,
                        "paths": ctx.paths,
                        "analysis": (ctx.analysis or {}).get("json"),
                        "learned": ctx.learned,

@@ -247,19 +247,44 @@ def controllers_section(ctx: Context) -> str:
         f"<td>{html.escape(r['stability'])}</td></tr>" for n, r in rows.items())
     fold = next(iter(rows.values())).get("fold_angle_deg")
     pid = rows.get("pid", {}).get("design", {})
-    return ("<h2>Controllers on the real mechanism: paper, pid, lqr</h2><p>Test 1 on the multibody plant with "
+    return ("<h2>Controllers on the real mechanism: paper, pid, lqr, mpc</h2><p>Test 1 on the multibody plant with "
             "the datasheet's motor friction. <b>paper</b> is §IV-E exactly; <b>pid</b> is the same pole placement "
             f"with the inner loop designed on {html.escape(str(pid.get('inner_plant', 'the loaded motor')))}, "
             f"inner spec {html.escape(str(pid.get('inner_spec', '')))}, outer spec "
             f"{html.escape(str(pid.get('outer_spec', '')))}, set-point weight 0 and θ_ref's rate limited to "
             f"{f(pid.get('outer_rate_limit'), '{:g}')} rad/s (so a push's kick cannot whip the plate off the "
             "ball); <b>lqr</b> is an LQR with integral action and a "
-            "Kalman filter that also estimates the shaft's friction torque. Ripple: peak to peak over the 2 s "
+            "Kalman filter that also estimates the shaft's friction torque; <b>mpc</b> is that LQR plus, every "
+            "sample, the least correction that keeps the predicted motor angle, tilt rate, ball and voltage "
+            "inside the limits of <code>[mpc]</code> (a QP; where no limit binds it is the LQR). Ripple: peak to peak over the 2 s "
             "before the first push.</p><table><tr><th>controller</th><th>settling x [s]</th><th>overshoot x [%]"
             "</th><th>push peaks [mm]</th><th>recovery [s]</th><th>|V| max / rms [V]</th><th>motor ripple [deg]"
             f"</th><th>ball ripple [mm]</th><th>max |θ| [deg] (folds at {f(fold, '{:.1f}')})</th><th>verdict</th></tr>"
             + body + "</table>"
-            + "".join(img(p_, ctx.captions) for p_ in ctx.figures.get("controllers", [])))
+            + "".join(img(p_, ctx.captions) for p_ in ctx.figures.get("controllers", []))
+            + _limits_table(ctx))
+
+
+def _limits_table(ctx: Context) -> str:
+    lim = ctx.controller_limits
+    if not lim:
+        return ""
+    def f(v, fmt="{:.1f}"):
+        return "-" if v is None else fmt.format(v)
+    body = "".join(
+        f"<tr><td><b>{html.escape(n)}</b></td><td>{f(r['max_motor_angle_deg'])}</td><td>{f(r['max_tilt_deg'])}</td>"
+        f"<td>{r['hops']} / {f(r['max_hop_height_mm'], '{:.2f}')}</td><td>{'yes' if r['ball_on_plate'] else 'no'}</td>"
+        f"<td>{', '.join(f(v) for v in r['push_peaks_mm'])}</td>"
+        f"<td>{', '.join('-' if v is None else f'{v:.2f}' for v in r['recovery_s'])}</td>"
+        f"<td>{html.escape(r['stability'])}</td></tr>" for n, r in lim["rows"].items())
+    return (f"<h3>Their limits: {html.escape(lim['scenario'])} on the multibody plant</h3><p>The paper's limiting "
+            f"case (reference 75, -75 mm, three 0.1 N pushes), {lim['duration_s']:.0f} s, datasheet friction: what "
+            f"each controller asks of the mechanism. The MPC's limits: |θ| ≤ {lim['motor_angle_limit_deg']:g}° and "
+            f"tilt ≤ {lim['tilt_limit_deg']:g}° (<code>[mpc]</code>); the linkage folds at "
+            f"{lim['fold_angle_deg']:.1f}°. Measured at every sample of the run.</p><table><tr><th>controller</th>"
+            "<th>max |θ| [deg]</th><th>max tilt [deg]</th><th>hops / highest [mm]</th><th>ball kept</th>"
+            "<th>push peaks [mm]</th><th>recovery [s]</th><th>verdict</th></tr>" + body + "</table>"
+            + "".join(img(p_, ctx.captions) for p_ in ctx.figures.get("controller_limits", [])))
 
 
 def learned_section(ctx: Context) -> str:

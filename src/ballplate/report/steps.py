@@ -259,14 +259,14 @@ def step_videos(ctx: Context):
 
 
 def step_controllers(ctx: Context):
-    """paper, pid and lqr on test 1 on the multibody plant with the datasheet friction: the table and
-    the figure of the report's controller section."""
+    """The named controllers (paper, pid, lqr, mpc) on test 1 and on test 3 on the multibody plant with
+    the datasheet friction: the tables and figures of the report's controller section."""
     import numpy as np
 
     from ..sim.controllers import CONTROLLERS, design_controller
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
-    from .figures import controllers_figure
+    from .figures import controllers_figure, limits_figure
     p = ctx.params
     sc = load_scenario("test1")
     runs, rows = {}, {}
@@ -287,6 +287,25 @@ def step_controllers(ctx: Context):
                       "design": design_controller(name, p).describe()}
     ctx.controllers = rows
     ctx.figures["controllers"] = [controllers_figure(runs, ctx.out / "controllers_test1_multibody.png")]
+    # the limits: test 3 (the paper's limiting case) on the mechanism, where a push swings the motors
+    # furthest; what each controller reaches, against the limits the MPC keeps (quick: the first push)
+    sc3 = load_scenario("test3")
+    runs3, rows3 = {}, {}
+    for name in CONTROLLERS:
+        r = simulate(sc3, plant="multibody", params=p, controller=name, duration=11.0 if ctx.quick else None)
+        m = r.metrics()
+        runs3[name] = r
+        rows3[name] = {"max_motor_angle_deg": m["max_motor_angle_deg"], "max_tilt_deg": m["max_tilt_deg"],
+                       "max_voltage_v": m["max_voltage_v"], "hops": m["hops"],
+                       "max_hop_height_mm": m["max_hop_height_mm"], "ball_on_plate": m["ball_on_plate"],
+                       "push_peaks_mm": [d["peak_deviation_mm"] for d in m["disturbances"]],
+                       "recovery_s": [d["recovery_time_s"] for d in m["disturbances"]],
+                       "stability": m["stability"], "linkage_folded_at_s": m["linkage_folded_at_s"]}
+    ctx.controller_limits = {"scenario": "test3", "duration_s": float(runs3[next(iter(runs3))].t[-1]),
+                             "motor_angle_limit_deg": p.mpc.motor_angle_limit_deg, "tilt_limit_deg": p.mpc.tilt_limit_deg,
+                             "fold_angle_deg": m["fold_angle_deg"], "rows": rows3}
+    ctx.figures["controller_limits"] = [limits_figure(runs3, p.mpc.motor_angle_limit_deg, m["fold_angle_deg"],
+                                                      ctx.out / "controllers_test3_limits_multibody.png")]
 
 
 def step_analysis(ctx: Context):
@@ -387,7 +406,7 @@ STEPS = [
     ("tests 1-6 on the nonlinear plant", step_tests_nonlinear),
     ("nonlinear against multibody, friction sensitivity", step_agreement),
     ("the paper's limits: test 3's reference, test 4 at the edge", step_limits),
-    ("controllers paper, pid, lqr on the mechanism", step_controllers),
+    ("controllers paper, pid, lqr, mpc on the mechanism, and their limits", step_controllers),
     ("paths: a circle and a figure-8, with and without feedforward", step_paths),
     ("loop analysis, stability maps, friction limit cycles", step_analysis),
     ("a learned controller (augmented random search) beside them", step_learned),
