@@ -181,3 +181,15 @@ def test_the_unconstrained_mpc_loop_is_the_designs_and_has_margins(tmp_path, run
     assert res["axes"]["x"]["stability_margin"] == pytest.approx(lqr["axes"]["x"]["stability_margin"], rel=1e-9)
     rc, out, err = run_cli("analyze", "--controller", "mpc", "--out", str(tmp_path / "a"))
     assert rc == 0 and "stability margin" in out and (tmp_path / "a" / "nyquist_mpc.png").stat().st_size > 20000
+
+
+def test_each_run_of_a_batch_gets_its_own_mpc_section():
+    """A sweep that varies [mpc] varies the controller: each run's limits are its own (the plant's
+    parameters never enter the design)."""
+    from ballplate.sim.loop import SUMMARY
+    from ballplate.sim.runner import batch_simulate
+    p = default_params()
+    sets = [p.with_overrides({"mpc": {"motor_angle_limit_deg": v}}) for v in (25.0, 40.0, 30.0)]
+    s = batch_simulate(load_scenario("test3"), controller="mpc", params=p, param_sets=sets, duration=11.0)
+    reached = np.degrees(s[:, SUMMARY.index("max_motor_angle")])
+    assert np.all(reached <= [25.0, 40.0, 30.0]) and reached[1] > 37.0 and reached[0] < 24.5

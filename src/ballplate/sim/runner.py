@@ -409,6 +409,26 @@ def _ripple(res: SimResult, axis: str, win_end: float) -> dict:
             "ball_ripple_mm": float(np.ptp(res.col(axis)[sel])) * 1e3}
 
 
+def _own_controller_settings(crec, controller: str, ctrl: ControllerDesign, p: Params, param_sets: list,
+                             opts: ControllerOptions) -> None:
+    """Each run's own controller section (``[mpc]``: limits, horizon, weights) where a run's differs
+    from ``p``'s: the law's fields of the design made with it (one design per distinct section). The
+    plant's parameters never enter the controller (it is the one a user would build from ``p``)."""
+    own = {ps.mpc for ps in param_sets} - {p.mpc}
+    if not own:
+        return
+    designs = {}
+    for sec in own:
+        d = design_controller(controller, replace(p, mpc=sec), opts)
+        if not designs and all(np.array_equal(np.asarray(v), np.asarray(ctrl.fields.get(k))) for k, v in d.fields.items()):
+            return      # this controller does not read [mpc]
+        designs[sec] = d
+    for i, ps in enumerate(param_sets):
+        if ps.mpc in designs:
+            for k, v in designs[ps.mpc].fields.items():
+                crec[i][k] = v
+
+
 def _nan_none(v):
     return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
 
@@ -433,7 +453,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     controller : a name of ``sim.controllers.CONTROLLERS`` (every run gets it designed from ``params``)
         or a :class:`ControllerDesign`; None: the scenario's.
     param_sets : one :class:`Params` per run (e.g. a sweep of ball masses); None: ``params`` for all.
-        The inner loop keeps the design computed from ``params`` (the controller a user would build).
+        The inner loop keeps the design computed from ``params`` (the controller a user would build);
+        a run's own ``[mpc]`` section (limits, horizon, weights) makes that run's MPC.
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
     lockstep : the nonlinear plant's runs stepped ``plants.lanes.LANES`` at a time as SIMD code
         (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
@@ -474,6 +495,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     crec = ctrl.records(opts, p, n)
     if param_sets:
         hardware.fill(crec, param_sets)   # each run's own sensors, driver and noise seed
+        if not isinstance(controller, ControllerDesign):
+            _own_controller_settings(crec, controller, ctrl, p, param_sets, opts)
     if ctrl.has_pid_gains:
         crec["outer_kp"], crec["outer_ki"], crec["outer_kd"] = g[:, 0], g[:, 1], g[:, 2]
     kind = pc.KIND_NAMES[plant]
