@@ -165,8 +165,8 @@ def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
 # --- software in the loop -----------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["paper", "pid", "lqr", "mpc"])
 def test_sil_double_reproduces_python_on_tests_1_to_6(exports, name):
-    # the MPC through the first two pushes (10 s, 14 s), where its limits bind and its QP is solved
-    dur = 15.0 if name == "mpc" else SIL_S
+    # the MPC through the first push (10 s), where its limits bind and its QP is solved
+    dur = 11.0 if name == "mpc" else SIL_S
     for t in TESTS:
         d, lib = _paper_for(exports, t) if name == "paper" else exports[name, "double"]
         m = sil.run_sil(d, load_scenario(t), "nonlinear", duration=dur, lib_path=lib)

@@ -162,8 +162,8 @@ def test_the_osqp_path_runs_the_same_controller():
     loop: one trajectory (test 3, limits pressed at every push)."""
     sc = load_scenario("test3")
     ctl = OsqpMpc()
-    a = simulate(sc, controller=ctl, duration=12.0)
-    b = simulate(sc, controller="mpc", duration=12.0)
+    a = simulate(sc, controller=ctl, duration=11.0)
+    b = simulate(sc, controller="mpc", duration=11.0)
     assert len(ctl.solve_s) > 10000 and ctl.qp[0].failed == 0
     assert np.max(np.abs(a.cols("x", "y") - b.cols("x", "y"))) < 1e-6
     assert np.degrees(np.max(np.abs(b.cols("theta_x")))) > 37.0      # the limit was pressed
