@@ -193,3 +193,23 @@ def test_each_run_of_a_batch_gets_its_own_mpc_section():
     s = batch_simulate(load_scenario("test3"), controller="mpc", params=p, param_sets=sets, duration=11.0)
     reached = np.degrees(s[:, SUMMARY.index("max_motor_angle")])
     assert np.all(reached <= [25.0, 40.0, 30.0]) and reached[1] > 37.0 and reached[0] < 24.5
+
+
+def test_tune_finds_mpc_weights_that_simulate_replays(tmp_path, capsys):
+    """``tune --controller mpc`` searches [mpc]'s weights (each run of a generation its own section);
+    what it claims is what ``simulate --params tuned_params.toml`` measures."""
+    import json
+
+    from ballplate.cli import main
+    from ballplate.params import load_params
+    sc = tmp_path / "short.toml"
+    sc.write_text('name = "short"\nduration = 6.0\n[[reference]]\nt = 0.0\nx = 0.04\ny = 0.0\n')
+    assert main(["tune", "--scenario", str(sc), "--controller", "mpc", "--popsize", "2", "--generations", "2",
+                 "--json", "--out", str(tmp_path / "t")]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["gains"] is None and set(r["weights"]) == {"position", "speed", "integral"}
+    assert r["cost"] <= r["baseline"]["cost"]
+    p = load_params(tmp_path / "t" / "tuned_params.toml")
+    assert p.mpc.position == pytest.approx(r["weights"]["position"])
+    m = simulate(load_scenario(str(sc)), controller="mpc", params=p).metrics()
+    assert m["axes"]["x"]["settling_time_s"] == pytest.approx(r["settling_time_s"], rel=1e-9)

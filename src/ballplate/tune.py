@@ -1,4 +1,7 @@
-"""Auto-tuning of a cascade's outer gains (K_P, K_I, K_D): the part of §V the paper did by hand.
+"""Auto-tuning of a cascade's outer gains (K_P, K_I, K_D): the part of §V the paper did by hand; and
+of the MPC's weights (``[mpc]``'s Bryson weights on the ball's error, speed and integral: see
+:data:`WEIGHTS`), searched in log10 over a factor of 5 either way, each run of a generation with its
+own ``[mpc]`` (``sim.runner.batch_simulate``'s ``param_sets``).
 
 Differential evolution (``scipy.optimize.differential_evolution``) evaluates each generation as one
 compiled batch (``sim.runner.batch_simulate``, the whole population in parallel), under constraints
@@ -34,6 +37,9 @@ COSTS = {
 }
 PENALTY = 1e3
 COL = {n: i for i, n in enumerate(loop.SUMMARY)}
+#: the MPC's weights ``tune`` searches (``params.Mpc``; the others, the motor's and the voltage's, stay)
+WEIGHTS = ("position", "speed", "integral")
+WEIGHT_SPAN = 5.0     # the search's range: each weight from its value / 5 to x 5
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,8 @@ class TuneResult:
     evaluations: int
     search_plant: str
     cost_terms: dict         # the tuned gains' cost, part by part (cost_terms): the figure, then each penalty
+    weights: dict | None = None            # the MPC's tuned [mpc] weights (then gains are none: zeros)
+    baseline_weights: dict | None = None   # ... and those it started from
 
 
 def _step_reference(sc: Scenario) -> tuple[float, float]:
@@ -153,10 +161,13 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
             raise InputError(f"{name}: a whole number from 1 to {hi}, got {v!r}")
     design = design_controller(controller, p, sc.controller)
-    if not design.has_pid_gains:
-        refuse_pid_gains(controller, "controller", "no PID gains to tune")
     search_plant = plant if plant in BATCH_PLANTS else "nonlinear"
     check_plant_name(search_plant, "plant", BATCH_PLANTS)
+    if not design.has_pid_gains:
+        if not has_weights(design):
+            refuse_pid_gains(controller, "controller", "no PID gains or [mpc] weights to tune")
+        return _tune_weights(sc, plant, search_plant, controller, cost, p, max_overshoot_pct, popsize, generations,
+                             seed, progress)
     g0 = np.array(design.gains.outer.as_tuple())
     lim = limits(p)
     base_sum = batch_simulate(sc, g0, plant=search_plant, params=p, controller=controller)
@@ -194,6 +205,63 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
     return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant,
                       terms)
+
+
+def has_weights(design) -> bool:
+    """Whether the design's law is made from ``[mpc]`` (it reads the MPC's limits)."""
+    from .control import law
+    return "mpc_lim" in {n for n, *_ in law.LAWS[design.law].fields}
+
+
+def _with_weights(p: Params, w) -> Params:
+    from dataclasses import replace
+    return replace(p, mpc=replace(p.mpc, **{k: float(v) for k, v in zip(WEIGHTS, w)}))
+
+
+def _tune_weights(sc, plant, search_plant, controller, cost, p, max_overshoot_pct, popsize, generations, seed,
+                  progress) -> TuneResult:
+    """:func:`tune` for the MPC: its weights (:data:`WEIGHTS`), the same costs and constraints."""
+    from scipy.optimize import differential_evolution
+    from tqdm import tqdm
+    w0 = np.array([getattr(p.mpc, k) for k in WEIGHTS])
+    lim = limits(p)
+    base_sum = batch_simulate(sc, plant=search_plant, params=p, controller=controller)
+    push_limit = float(base_sum[0, COL["push_peak"]]) if sc.pushes else None
+    kw = dict(max_overshoot_pct=max_overshoot_pct, max_angle=lim.motor_angle * 1.2, push_limit=push_limit)
+    span = np.log10(WEIGHT_SPAN)
+    bounds = [(np.log10(w) - span, np.log10(w) + span) for w in w0]
+    evaluations = [0]
+    bar = tqdm(total=generations, desc="tune", unit="gen", disable=not progress)
+
+    def f(x):   # x: 3 × S, log10 of the weights: the population as one batch, each run its own [mpc]
+        sets = [_with_weights(p, 10.0 ** col) for col in np.asarray(x, dtype=float).T]
+        evaluations[0] += len(sets)
+        s = batch_simulate(sc, plant=search_plant, params=p, param_sets=sets, controller=controller)
+        return costs(batch_quantities(s, sc, sets), sc, cost, **kw)
+
+    try:
+        sol = differential_evolution(f, bounds, popsize=popsize, maxiter=generations, seed=seed, polish=False,
+                                     vectorized=True, updating="deferred", x0=np.log10(w0),
+                                     callback=lambda *a, **k: bar.update(1), tol=1e-6)
+    finally:
+        bar.close()
+    best = 10.0 ** np.asarray(sol.x)
+    pb = _with_weights(p, best)
+    best_sum = batch_simulate(sc, plant=search_plant, params=pb, controller=controller)
+    run = simulate(sc, plant=plant, params=pb, controller=controller)
+    run0 = simulate(sc, plant=plant, params=p, controller=controller)
+    q_best = run_quantities(run)
+    terms = {k: float(v[0]) for k, v in cost_terms(q_best, sc, cost, **kw).items()}
+    bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
+    return TuneResult((0.0, 0.0, 0.0), float(costs(q_best, sc, cost, **kw)[0]),
+                      float(costs(run_quantities(run0), sc, cost, **kw)[0]), (0.0, 0.0, 0.0), run.metrics(),
+                      run0.metrics(), bst, evaluations[0], search_plant, terms,
+                      weights=dict(zip(WEIGHTS, map(float, best))), baseline_weights=dict(zip(WEIGHTS, map(float, w0))))
+
+
+def weights_snippet(weights: dict) -> str:
+    """The tuned weights as a parameter file (``--params``)."""
+    return "# the MPC's weights tuned by ballplate tune\n[mpc]\n" + "".join(f"{k} = {v!r}\n" for k, v in weights.items())
 
 
 def scenario_snippet(sc: Scenario, controller: str, gains: tuple[float, float, float]) -> str:

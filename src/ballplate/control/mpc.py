@@ -451,10 +451,12 @@ def advance(st, c):
 def mpc_step(st, c, x, y, thx, thy, xr, yr, ff):
     """One sample of both axes: returns (V_x, V_y, 0, 0); ``ff`` a feedforward row (its voltages)."""
     now = st.count < 0.5
-    vx = _axis(st, c, 0, x, thx, xr, ff[FF_VOLTX], now)
-    vy = _axis(st, c, 1, y, thy, yr, ff[FF_VOLTY], now)
+    v = [0.0, 0.0]
+    for a in range(2):   # one call site: the solver is compiled (and optimised) once, not once per axis
+        v[a] = _axis(st, c, a, x if a == 0 else y, thx if a == 0 else thy, xr if a == 0 else yr,
+                     ff[FF_VOLTX] if a == 0 else ff[FF_VOLTY], now)
     advance(st, c)
-    return vx, vy, 0.0, 0.0
+    return v[0], v[1], 0.0, 0.0
 
 
 # --- the same law in C (``export.ccode`` assembles the module) ----------------------------------------

@@ -144,7 +144,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, pc.CompiledPlant):
         rec = np.zeros((n_steps // record_every + 1, len(loop.COLUMNS)))
         state = plant_obj.state.copy()
-        announce_compile([loop.run_compiled], "the simulation kernels", "20 s")
+        announce_compile([loop.run_compiled], "the simulation kernels", "30 s")
         rows, fell = loop.run_compiled(plant_obj.kind_code, state, plant_obj.record, crec[0], ref_t, ref_x,
                                        ref_y, ref_ff, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
@@ -154,7 +154,7 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     if compiled and kind == "multibody":
         from . import multibody_loop
         from .multibody_loop import run_multibody
-        announce_compile([multibody_loop._multibody_sample], "the multibody loop's kernels", "20 s")
+        announce_compile([multibody_loop._multibody_sample], "the multibody loop's kernels", "30 s")
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
                                                 record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
