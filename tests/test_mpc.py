@@ -213,3 +213,13 @@ def test_tune_finds_mpc_weights_that_simulate_replays(tmp_path, capsys):
     assert p.mpc.position == pytest.approx(r["weights"]["position"])
     m = simulate(load_scenario(str(sc)), controller="mpc", params=p).metrics()
     assert m["axes"]["x"]["settling_time_s"] == pytest.approx(r["settling_time_s"], rel=1e-9)
+
+
+def test_the_gymnasium_policy_evaluation_runs_the_mpc_as_simulate_does():
+    from ballplate.gym.policy import evaluate_policy
+    sc = dataclasses.replace(load_scenario("test3"), duration=11.0)
+    r = evaluate_policy("mpc", sc)
+    m = simulate(sc, controller="mpc").metrics()
+    assert r["controller"] == "mpc" and r["ball_on_plate"]
+    assert r["max_motor_angle_deg"] == pytest.approx(m["max_motor_angle_deg"], abs=1e-6)
+    assert 37.0 < r["max_motor_angle_deg"] <= 40.0

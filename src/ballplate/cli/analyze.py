@@ -19,7 +19,7 @@ def _cmd_analyze(args) -> int:
     from ..models.motor import identified_motor_tf
     from ..params import check_number, limits, load_params
     from ..report.figures import json_safe
-    from ..report.outdir import check_out_dir, staged
+    from ..report.outdir import check_out_dir
     if args.gains is not None and not args.gains.strip():
         raise InputError("--gains: expected KP,KI,KD (three numbers), got nothing")
     if args.out is not None and not args.out.strip():
@@ -55,17 +55,26 @@ def _cmd_analyze(args) -> int:
                   batch_friction=args.batch_friction, batch_scenario=args.batch_scenario, progress=not args.no_batch,
                   coupled_max_real_part=lambda o, i: cascade_max_real_part(o, i, p))
     res["controller"], res["inner_plant_name"] = controller, inner_plant
-    doc = json_safe(public(res))
+    from ..analyze.figures import write_figures
+    return _emit(args, json_safe(public(res)), summary_text(res),
+                 lambda tmp: [f.name for f in write_figures(spec, res, tmp,
+                                                            limit_cycle_spec=replace(spec, inner_plant=loaded))])
+
+
+def _emit(args, doc: dict, text: str, figures) -> int:
+    """The analysis as JSON or text, and with ``--out`` analysis.json and ``figures(folder)``'s files
+    (written whole or not at all)."""
+    from ..report.outdir import staged
+    names = []
     if args.out:
-        from ..analyze.figures import write_figures
         with staged(args.out, "--out") as tmp:
-            names = [f.name for f in write_figures(spec, res, tmp, limit_cycle_spec=replace(spec, inner_plant=loaded))]
+            names = figures(tmp)
             (tmp / "analysis.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     if args.json:
         json.dump(doc, sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
         return 0
-    print(summary_text(res))
+    print(text)
     if args.out:
         print(f"  wrote {args.out}/analysis.json, {', '.join(names)}")
     return 0
@@ -75,25 +84,13 @@ def _state_feedback(args, p, controller: str) -> int:
     """``analyze --controller lqr|mpc``: the state-feedback loop's margins (the MPC's unconstrained)."""
     from ..analyze.state_feedback import analyze_state_feedback, nyquist_figure, summary_text
     from ..report.figures import json_safe
-    from ..report.outdir import staged
     for flag in ("gains", "ki", "inner_plant"):
         if getattr(args, flag, None) is not None:
             raise InputError(f"--{flag.replace('_', '-')}: the {controller} controller is a state feedback, "
                              "not a cascade (it has no PID gains or inner loop)")
     res = analyze_state_feedback(p, controller)
-    doc = json_safe(res)
-    if args.out:
-        with staged(args.out, "--out") as tmp:
-            nyquist_figure(p, controller, tmp / f"nyquist_{controller}.png")
-            (tmp / "analysis.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
-    if args.json:
-        json.dump(doc, sys.stdout, indent=2, allow_nan=False)
-        sys.stdout.write("\n")
-        return 0
-    print(summary_text(res))
-    if args.out:
-        print(f"  wrote {args.out}/analysis.json, nyquist_{controller}.png")
-    return 0
+    return _emit(args, json_safe(res), summary_text(res),
+                 lambda tmp: [nyquist_figure(p, controller, tmp / f"nyquist_{controller}.png").name])
 
 
 def register(sub) -> None:

@@ -132,6 +132,12 @@ def _cmd_controllers(args) -> int:
         elif "axes" in d:
             dom = max(d["axes"]["x"]["poles_s"], key=lambda z: z[0])
             print(f"       slowest closed-loop pole {dom[0]:.3g}{dom[1]:+.3g}j rad/s (x axis); {d['model']}")
+            if "limits" in d:   # the MPC's: what it keeps, and over what horizon
+                lim = d["limits"]
+                print(f"       limits |θ| {lim['motor_angle_deg']:.1f} deg ({lim['bound_by']}; predicted within "
+                      f"{lim['predicted_motor_angle_deg']:.1f}), tilt {lim['tilt_deg']:g} deg, tilt rate {lim['tilt_rate_deg_s']:g} deg/s, ball "
+                      f"{lim['ball_m'] * 1e3:.0f} mm, {lim['voltage_v']:g} V; horizon {d['horizon_s'] * 1e3:.0f} ms "
+                      f"in blocks of {d['block_s'] * 1e3:g} ms")
         else:   # another law (a plug-in's): its own fields, as its design sets them
             fields = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in d.get("fields", {}).items())
             print(f"       law {d['law']}" + (f": {fields}" if fields else ""))

@@ -161,7 +161,7 @@ def _mpc(p: Params, options: ControllerOptions, noise: KalmanNoise = KalmanNoise
                                    "limits": {"motor_angle_deg": math.degrees(lim["theta_limit"]), "bound_by": lim["theta_by"],
                                               "predicted_motor_angle_deg": math.degrees(lim["theta"]),
                                               "motor_speed_deg_s": math.degrees(lim["theta_rate"]),
-                                              "tilt_rate_deg_s": m.tilt_rate_limit_deg_s,
+                                              "tilt_deg": m.tilt_limit_deg, "tilt_rate_deg_s": m.tilt_rate_limit_deg_s,
                                               "ball_m": lim["ball"], "voltage_v": lim["voltage"]},
                                    "kalman_noise": {k: getattr(noise, k) for k in noise.__dataclass_fields__}})
 
