@@ -203,11 +203,15 @@ def test_tune_finds_mpc_weights_that_simulate_replays(tmp_path, capsys):
     from ballplate.cli import main
     from ballplate.params import load_params
     sc = tmp_path / "short.toml"
-    sc.write_text('name = "short"\nduration = 6.0\n[[reference]]\nt = 0.0\nx = 0.04\ny = 0.0\n')
+    sc.write_text('name = "short"\nduration = 12.0\n[[reference]]\nt = 0.0\nx = 0.05\ny = 0.0\n'
+                  '[[push]]\nt = 8.0\nduration = 0.1\nfx = -0.1\nfy = 0.0\n')   # a push presses the limit
     assert main(["tune", "--scenario", str(sc), "--controller", "mpc", "--popsize", "2", "--generations", "2",
                  "--json", "--out", str(tmp_path / "t")]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["gains"] is None and set(r["weights"]) == {"position", "speed", "integral"}
+    # the MPC is held to its own limit (40 deg), not to the cascade's 36: no penalty where it keeps it
+    assert not any(k.startswith("motor angle past") and v > 0 for k, v in r["cost_terms"].items())
+    assert any(k == "motor angle past 40.0 deg" for k in r["cost_terms"])
     assert r["cost"] <= r["baseline"]["cost"]
     p = load_params(tmp_path / "t" / "tuned_params.toml")
     assert p.mpc.position == pytest.approx(r["weights"]["position"])

@@ -224,10 +224,12 @@ def _tune_weights(sc, plant, search_plant, controller, cost, p, max_overshoot_pc
     from scipy.optimize import differential_evolution
     from tqdm import tqdm
     w0 = np.array([getattr(p.mpc, k) for k in WEIGHTS])
-    lim = limits(p)
     base_sum = batch_simulate(sc, plant=search_plant, params=p, controller=controller)
     push_limit = float(base_sum[0, COL["push_peak"]]) if sc.pushes else None
-    kw = dict(max_overshoot_pct=max_overshoot_pct, max_angle=lim.motor_angle * 1.2, push_limit=push_limit)
+    # the motor-angle constraint is the MPC's own limit (the cascade's is 1.2 x its θ_ref limit, 36 deg,
+    # which the MPC rides past on every push by design: it made every candidate cost the same penalty)
+    kw = dict(max_overshoot_pct=max_overshoot_pct, max_angle=np.radians(p.mpc.motor_angle_limit_deg),
+              push_limit=push_limit)
     span = np.log10(WEIGHT_SPAN)
     bounds = [(np.log10(w) - span, np.log10(w) + span) for w in w0]
     evaluations = [0]

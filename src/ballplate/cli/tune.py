@@ -35,8 +35,9 @@ def _cmd_tune(args) -> int:
     cmd = (f"ballplate simulate {args.scenario} --plant {plant} --controller {args.controller} "
            f"--gains {g[0]:.6g},{g[1]:.6g},{g[2]:.6g}")
     if r.weights is not None:   # the MPC: its weights, as a parameter file
-        where = f"{args.out}/tuned_params.toml" if args.out else "tuned_params.toml"
-        cmd = f"ballplate simulate {args.scenario} --plant {plant} --controller {args.controller} --params {where}"
+        cmd = f"ballplate simulate {args.scenario} --plant {plant} --controller {args.controller} --params " + (
+            f"{args.out}/tuned_params.toml" if args.out else
+            "FILE (FILE: [mpc] " + ", ".join(f"{k} = {v:.6g}" for k, v in r.weights.items()) + "; --out DIR writes it)")
     ax = r.metrics["axes"]
     stepped = [a for a in ax.values() if a["reference_mm"] != 0.0] or list(ax.values())
     st = [a["settling_time_s"] for a in stepped]
