@@ -401,33 +401,27 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     return res
 
 
-class _MpcStates:
-    """The compiled MPC as a Python controller (``sim.user``) that keeps each solve's inputs (axis,
-    ξ, r), so that the solves can be timed one by one afterwards on the states a run visits."""
+def _mpc_states(rec):
+    """The compiled MPC as a Python controller (``sim.mpc_osqp.OsqpMpc`` with the compiled solve) that
+    keeps each solve's inputs (ξ, r per axis), so that the solves can be timed one by one afterwards on
+    the states a run visits."""
+    from .control import mpc
+    from .sim.mpc_osqp import OsqpMpc
 
-    def __init__(self, rec):
-        from .control import mpc
-        self.mpc, self.c = mpc, rec[0]
-        self._st = np.zeros(1, mpc.STATE)
-        self.st = self._st[0]
-        self.solves: list[tuple] = []
+    class Probe(OsqpMpc):
+        def __init__(self):
+            self.rec, self.c = rec, rec[0]
+            self._st = np.zeros(1, mpc.STATE)
+            self.st = self._st[0]
+            self.solve_s, self.solves = [], []
 
-    def reset(self, m) -> None:
-        self.mpc.mpc_reset(self.st, m.x, m.y, m.theta_x, m.theta_y)
+        def _solve(self, a, xi, r):
+            if a == 0:
+                self.solves.append([])
+            self.solves[-1].append((xi.copy(), r))
+            mpc.solve(self.st, self.c, a, xi, r, 0.0)
 
-    def step(self, k, m, ref):
-        mpc, now, out, pair = self.mpc, self.mpc.solves_now(self.st), [], []
-        for a, (pos, th, r) in enumerate(((m.x, m.theta_x, ref.x), (m.y, m.theta_y, ref.y))):
-            xi = np.empty(mpc.NXI)
-            mpc.correct(self.st, self.c, a, pos, th, xi)
-            if now:
-                pair.append((xi.copy(), r))
-                mpc.solve(self.st, self.c, a, xi, r, 0.0)
-            out.append(mpc.apply(self.st, self.c, a, xi, pos, r, 0.0))
-        if pair:
-            self.solves.append(pair)
-        mpc.advance(self.st, self.c)
-        return out[0], out[1]
+    return Probe()
 
 
 def bench_mpc(p: Params | None = None, scenario: str = "test3", duration: float = 20.0) -> dict:
@@ -438,7 +432,7 @@ def bench_mpc(p: Params | None = None, scenario: str = "test3", duration: float 
     from .sim.mpc_osqp import AxisQP, record
     p = p or default_params()
     rec = record(p)
-    probe = _MpcStates(rec)
+    probe = _mpc_states(rec)
     simulate(load_scenario(scenario), controller=probe, params=p, duration=duration)
     c = rec[0]
     st = np.zeros(1, mpc.STATE)[0]

@@ -164,7 +164,7 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     search_plant = plant if plant in BATCH_PLANTS else "nonlinear"
     check_plant_name(search_plant, "plant", BATCH_PLANTS)
     if not design.has_pid_gains:
-        if not has_weights(design):
+        if not design.keeps_limits:
             refuse_pid_gains(controller, "controller", "no PID gains or [mpc] weights to tune")
         return _tune_weights(sc, plant, search_plant, controller, cost, p, max_overshoot_pct, popsize, generations,
                              seed, progress)
@@ -205,12 +205,6 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
     return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant,
                       terms)
-
-
-def has_weights(design) -> bool:
-    """Whether the design's law is made from ``[mpc]`` (it reads the MPC's limits)."""
-    from .control import law
-    return "mpc_lim" in {n for n, *_ in law.LAWS[design.law].fields}
 
 
 def _with_weights(p: Params, w) -> Params:

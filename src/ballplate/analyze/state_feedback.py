@@ -29,13 +29,6 @@ from ..params import Params
 CONTROLLERS = ("lqr", "mpc")
 
 
-def _constrained(design) -> bool:
-    """Whether the design's law keeps limits (reads the record's ``mpc_lim``): then the loop here is
-    its unconstrained one."""
-    from ..control import law
-    return "mpc_lim" in {n for n, *_ in law.LAWS[design.law].fields}
-
-
 def axis_loop(d: dict) -> tuple[ct.StateSpace, ct.StateSpace]:
     """(plant P: V -> (pos, θ), controller C: (pos, θ) -> V) of one axis's design dict
     (``design.design_lqr_axis``, or ``design.mpc.design_mpc_axis``), discrete at its sample time."""
@@ -120,7 +113,7 @@ def analyze_state_feedback(p: Params, controller: str = "mpc", sample_time: floa
            "loop": "broken at the plant input: L = -C P, C the law's Kalman filter and feedback, P the mechanism "
                    "linearised at the centre (zero-order hold)",
            "axes": {ax: state_feedback_loop(d) for ax, d in zip("xy", des.lqr)}}
-    if _constrained(des):
+    if des.keeps_limits:
         out["equivalent"] = ("where no limit binds the MPC's perturbation is zero: this is the LQR of [mpc]'s "
                              "weights (design.mpc); the limits act only beyond this small-signal loop")
     return out
@@ -173,7 +166,7 @@ def nyquist_figure(p: Params, controller: str, path, sample_time: float = 1e-3):
         ax.set_ylabel("Im L")
         ax.set_title(f"{name} axis")
         ax.legend(loc="lower left", fontsize=8)
-    what = "the MPC where no limit binds (the LQR of its weights)" if _constrained(des) else "the LQR"
+    what = "the MPC where no limit binds (the LQR of its weights)" if des.keeps_limits else "the LQR"
     fig.suptitle(f"Loop at the plant input, {what}:\nits Kalman filter and feedback around the linearised mechanism")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

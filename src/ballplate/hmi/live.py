@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import ControllerOptions, RecordController, law
+from ..control import ControllerOptions, RecordController
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params, limits
@@ -312,7 +312,7 @@ class LiveSim:
         if live:
             d = self._design if name_after == self._controller_name else design_controller(name_after, self.params,
                                                                                              self._options)
-            if not _has_limits(d):
+            if not d.keeps_limits:
                 key = next(k for k in MPC_LIVE if k in body)
                 raise InputError(f"{key}: the {name_after} controller has no limits to set (choose mpc)")
             from ..design.mpc import mpc_limits
@@ -406,7 +406,7 @@ class LiveSim:
                     "paused": self.paused, "fell_at": self.fell_at, "pushing": bool(self._pushes),
                     "path": dict(self._path_spec) if self._path_spec else None,
                     "pid_gains": self._design.has_pid_gains,
-                    "mpc_limits": _has_limits(self._design),
+                    "mpc_limits": self._design.keeps_limits,
                     **{k: float(getattr(self.params.mpc, f)) for k, (f, _, _) in MPC_LIVE.items()},
                     "gap": max(0.0, float(self.plant.gap()))}
 
@@ -453,11 +453,6 @@ class LiveSim:
             out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3, "rise_time_s": info["rise_time"],
                          "settling_time_s": info["settling_time"], "overshoot_pct": info["overshoot"]}
         return out
-
-
-def _has_limits(design) -> bool:
-    """Whether the design's law reads the MPC's limits (the record's ``mpc_lim``)."""
-    return "mpc_lim" in {n for n, *_ in law.LAWS[design.law].fields}
 
 
 def _length(line: np.ndarray) -> float:

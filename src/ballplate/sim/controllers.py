@@ -69,6 +69,12 @@ class ControllerDesign:
         """A cascade, whose outer PID gains a run, a tune or a sweep may set."""
         return self.gains is not None
 
+    @property
+    def keeps_limits(self) -> bool:
+        """A law made from ``[mpc]`` (it reads the record's ``mpc_lim``): its limits the HMI sets live,
+        its weights ``tune`` searches, its loop ``analyze`` reads as unconstrained."""
+        return "mpc_lim" in {n for n, *_ in law.LAWS[self.law].fields}
+
     def options_for(self, options: ControllerOptions) -> ControllerOptions:
         """``options`` with the design's own outer derivative filter where they name none."""
         if options.outer_filter_n is None and self.outer_filter_n is not None:

@@ -107,6 +107,10 @@ class OsqpMpc:
     def reset(self, m) -> None:
         mpc.mpc_reset(self.st, m.x, m.y, m.theta_x, m.theta_y)
 
+    def _solve(self, a: int, xi, r: float) -> None:
+        """Axis ``a``'s QP at ``xi``: the first move held (V), by OSQP."""
+        self._st["hold"][0, a] = self.qp[a].solve(xi, r, 0.0)[0] * self.c["max_voltage"]
+
     def step(self, k, m, ref):
         now = mpc.solves_now(self.st)
         out = []
@@ -115,7 +119,7 @@ class OsqpMpc:
             xi = np.empty(mpc.NXI)
             mpc.correct(self.st, self.c, a, pos, th, xi)
             if now:
-                self._st["hold"][0, a] = self.qp[a].solve(xi, r, 0.0)[0] * self.c["max_voltage"]
+                self._solve(a, xi, r)
             out.append(mpc.apply(self.st, self.c, a, xi, pos, r, 0.0))
         if now:
             self.solve_s.append(time.perf_counter() - t0)
