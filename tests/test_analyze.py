@@ -173,7 +173,7 @@ def test_pid_is_the_registrys_controller_and_the_runs_use_it():
     assert spec.outer_setpoint_weight == d.setpoint_weight == 0.0 and spec.inner_plant is LOADED
     assert spec.outer_filter_n == d.outer_filter_n and spec.outer_rate_limit == d.outer_rate_limit > 0
     # the nonlinear runs use exactly these gains, weight, filter and rate limit
-    c = controller_design(spec).records(load_scenario("test1").controller, P)[0]
+    c = controller_design(spec).records(load_scenario("test1").options, P)[0]
     assert (c["inner_kp"], c["outer_kd"], c["outer_filter_n"], c["outer_setpoint_weight"], c["outer_rate_limit"]) == \
         pytest.approx((spec.inner.kp, spec.outer.kd, spec.outer_filter_n or 0.0, 0.0, spec.outer_rate_limit))
 

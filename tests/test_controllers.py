@@ -78,7 +78,7 @@ def _lqr_reference(c, a, meas, refs):
 
 
 def test_compiled_lqr_step_matches_its_equations():
-    rec = design_controller("lqr", P).records(load_scenario("test1").controller, P)[0]
+    rec = design_controller("lqr", P).records(load_scenario("test1").options, P)[0]
     rng = np.random.default_rng(3)
     meas = rng.normal(0, [0.002, 0.01], size=(200, 2)).cumsum(axis=0) * 0.05
     refs = np.where(np.arange(200) < 50, 0.0, 0.02)
@@ -239,7 +239,7 @@ def test_the_hmi_runs_and_switches_named_controllers():
 def test_pid_limits_the_rate_of_its_motor_angle_reference():
     # a push's velocity kick would make θ_ref jump; the pid design lets it move at most 20 rad/s
     from ballplate.sim.controllers import PID_OUTER_RATE_LIMIT
-    rec = design_controller("pid", P).records(load_scenario("test1").controller, P)[0]
+    rec = design_controller("pid", P).records(load_scenario("test1").options, P)[0]
     assert rec["outer_rate_limit"] == PID_OUTER_RATE_LIMIT > 0
     cs = law.new_state()
     law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
@@ -249,7 +249,7 @@ def test_pid_limits_the_rate_of_its_motor_angle_reference():
     assert steps.max() <= PID_OUTER_RATE_LIMIT * ts * (1 + 1e-12)
     assert steps.max() >= 0.99 * PID_OUTER_RATE_LIMIT * ts     # the kick hits the limit
     # ... and the paper's controller has none: the same kick jumps
-    prec = design_controller("paper", P).records(load_scenario("test1").controller, P)[0]
+    prec = design_controller("paper", P).records(load_scenario("test1").options, P)[0]
     cs = law.new_state()
     law.controller_reset(cs, 0.0, 0.0, 0.0, 0.0)
     prefs = [law.controller_step(cs, prec, x, 0.0, 0.0, 0.0, 0.05, 0.0, law.NO_FEEDFORWARD)[2] for x in [0.0] * 5 + [-0.04] * 50]

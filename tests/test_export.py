@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from ballplate.control import law
-from ballplate.export import ccode, hil, sil, toolchain
+from ballplate.export import ccode, hil, hil_c, sil, toolchain
 from ballplate.params import default_params
 from ballplate.sim.controllers import design_controller
 from ballplate.sim.runner import simulate
@@ -288,8 +288,8 @@ def test_hil_frames_agree_between_python_and_c(exports):
 
 
 def _hil(export_dir, *args, duration, on_silence="hold", sc=None):
-    exe = hil.build_host_controller(export_dir, export_dir)
-    proc, port = hil.start_host_controller(exe, "--idle-exit", "1", *args)
+    exe = hil_c.build_host_controller(export_dir, export_dir)
+    proc, port = hil_c.start_host_controller(exe, "--idle-exit", "1", *args)
     try:
         from ballplate.plants import make_plant
         sc = sc or load_scenario("test1")
@@ -380,8 +380,8 @@ def test_the_wire_time_of_a_sample_decides_what_a_baud_rate_carries():
 
 
 def _serial_controller(export_dir, baud="115200"):
-    exe = hil.build_host_controller(export_dir, export_dir, "hil_serial_controller")
-    return hil.start_host_controller(exe, baud, "--idle-exit", "1", first="pty", announces="device")
+    exe = hil_c.build_host_controller(export_dir, export_dir, "hil_serial_controller")
+    return hil_c.start_host_controller(exe, baud, "--idle-exit", "1", first="pty", announces="device")
 
 
 def test_hil_over_a_serial_pty_balances_the_ball(exports, capsys):

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 
 from ballplate.errors import InputError
-from ballplate.hmi.app import SCOPE_PIXELS, _scope_payload, is_loopback, scope_stride
+from ballplate.hmi.app import is_loopback
 from ballplate.hmi.live import HISTORY_DT, HISTORY_S, LiveSim
 from ballplate.hmi.mechanism import mechanism_points, plate_rotation
+from ballplate.hmi.scope import SCOPE_PIXELS, scope_payload, scope_stride
 from ballplate.params import limits
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -212,12 +213,12 @@ def test_history_holds_the_longest_span_and_stays_bounded():
     # what a page is sent: its span, thinned to no more samples than the scope has pixels
     for span in (5.0, 10.0, 30.0):
         page = {"t": None, "full": True}
-        p = _scope_payload(sim, page, span, ["a", "b", "c", "d"])
+        p = scope_payload(sim, page, span, ["a", "b", "c", "d"])
         t = np.array(p["t"])
         assert p["reset"] and t[-1] - t[0] == pytest.approx(span, abs=scope_stride(span) * HISTORY_DT)
         assert len(t) <= SCOPE_PIXELS + 1 and len(t) >= span / HISTORY_DT / scope_stride(span)
         sim.step(1000)                                           # the stream goes on on the same grid
-        q = _scope_payload(sim, page, span, ["a", "b", "c", "d"])
+        q = scope_payload(sim, page, span, ["a", "b", "c", "d"])
         assert not q["reset"] and q["t"][0] > t[-1]
         dt = np.diff(np.r_[t, q["t"]])
         assert dt == pytest.approx(scope_stride(span) * HISTORY_DT, abs=1.5e-3)   # times sent to the ms

@@ -15,8 +15,9 @@ from ballplate.errors import InputError
 from ballplate.params import limits
 from ballplate.sim import loop
 from ballplate.sim.paths import Path, path_from_dict
-from ballplate.sim.runner import SimResult, run_metrics, simulate
+from ballplate.sim.runner import SimResult, simulate
 from ballplate.sim.scenario import load_scenario, scenario_from_dict
+from ballplate.sim.verdict import run_metrics
 
 REACH = limits().reference
 
@@ -182,7 +183,7 @@ def test_tracking_figures_against_a_run_whose_error_is_known():
 
 def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
     sc = load_scenario("circle")
-    sc = replace(sc, controller=replace(sc.controller, feedforward=False))
+    sc = replace(sc, options=replace(sc.options, feedforward=False))
     res = simulate(replace(sc, duration=12.0), controller="pid")
     x_ref = res.col("x_ref")
     want, *_ = sc.path.sample(res.t)
@@ -206,8 +207,8 @@ def test_feedforward_from_the_plants_inverse_tracks_on_the_mechanism(name):
     # the datasheet's motor friction, error RMS over the last two laps at most 1 mm, and at least 3
     # times less than without the feedforward
     sc = load_scenario(name)
-    assert sc.controller.feedforward and default_params().motor.friction_torque > 0
-    off = replace(sc, controller=replace(sc.controller, feedforward=False))
+    assert sc.options.feedforward and default_params().motor.friction_torque > 0
+    off = replace(sc, options=replace(sc.options, feedforward=False))
     for c in ("pid", "lqr"):
         on_ = simulate(sc, plant="multibody", controller=c).metrics()
         off_ = simulate(off, plant="multibody", controller=c).metrics()
@@ -250,7 +251,7 @@ def test_the_batch_measures_a_path_as_simulate_does():
     sc = replace(load_scenario("circle"), duration=14.0)
     for c in ("pid", "lqr"):
         for ff in (True, False):
-            s = replace(sc, controller=replace(sc.controller, feedforward=ff))
+            s = replace(sc, options=replace(sc.options, feedforward=ff))
             row = batch_simulate(s, controller=c)[0]
             tr = simulate(s, controller=c).metrics()["tracking"]
             assert row[SUMMARY.index("track_rms")] * 1e3 == pytest.approx(tr["rms_mm"], rel=1e-3, abs=1e-4), (c, ff)
@@ -262,7 +263,7 @@ def test_the_batch_measures_a_path_as_simulate_does():
 def test_tune_by_tracking_on_a_path_and_only_there():
     from ballplate.tune import tune
     sc = replace(load_scenario("circle"), duration=12.0,
-                 controller=replace(load_scenario("circle").controller, feedforward=False))
+                 options=replace(load_scenario("circle").options, feedforward=False))
     r = tune(sc, controller="pid", cost="tracking", popsize=3, generations=2, seed=3)
     assert set(r.cost_terms) >= {"tracking", "ball fell"} and "not settled" not in r.cost_terms
     assert r.cost <= r.baseline_cost
@@ -296,7 +297,7 @@ def test_a_tuned_path_scenario_keeps_its_path(tmp_path):
     for name in ("circle", "figure8", "square"):
         sc = load_scenario(name)
         again = scenario_from_dict(tomllib.loads(scenario_snippet(sc, "pid", (20.0, 1.0, 8.0))), "again")
-        assert again.path == sc.path and again.gains.kp == 20.0 and again.controller.feedforward
+        assert again.path == sc.path and again.gains.kp == 20.0 and again.options.feedforward
     f = tmp_path / "p.csv"
     f.write_text("0,0,0\n1,0.02,0.01\n3,0,0\n")
     (tmp_path / "s.toml").write_text('duration = 4.0\n[reference]\npath = "csv"\nfile = "p.csv"\n')

@@ -302,5 +302,5 @@ def test_a_linkage_past_its_reach_is_a_reported_divergence():
 
 def test_the_compiled_equations_are_the_generators_output():
     # eom.py is generated: edited by hand or left stale after a derivation change, it is wrong physics
-    from ballplate.models.derivation import GENERATED, generate_source
-    assert GENERATED.read_text() == generate_source(), "run: python -m ballplate.models.derivation"
+    from ballplate.models.codegen import GENERATED, generate_source
+    assert GENERATED.read_text() == generate_source(), "run: python -m ballplate.models.codegen"

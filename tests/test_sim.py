@@ -377,15 +377,15 @@ def test_lockstep_trajectories_equal_the_fused_loop(name):
     sc = load_scenario(name)
     names = ["paper", "pid", "lqr"] * 2
     sets = _mixed_sets(len(names))
-    crec = np.concatenate([design_controller(c, q).records(sc.controller, q, 1) for c, q in zip(names, sets)]).view(np.recarray)
+    crec = np.concatenate([design_controller(c, q).records(sc.options, q, 1) for c, q in zip(names, sets)]).view(np.recarray)
     hardware.fill(crec, sets)
     prec = plant_records(sets)
-    n_steps = int(round(20.0 / sc.controller.sample_time))
+    n_steps = int(round(20.0 / sc.options.sample_time))
     traj = np.full((len(names), n_steps + 1, 2), np.nan)
     summary = np.zeros((len(names), len(loop.SUMMARY)))
     ref_t, ref_x, ref_y = sc.ref_arrays()
     loop.run_batch_lanes(np.zeros(pc.NS), prec, crec, ref_t, ref_x, ref_y, np.zeros((len(ref_t), 7)), sc.push_array(), n_steps,
-                         pc.substeps(sc.controller.sample_time), 0.02, sc.first_event_after_start, math.inf, summary,
+                         pc.substeps(sc.options.sample_time), 0.02, sc.first_event_after_start, math.inf, summary,
                          traj)
     for i, (c, q) in enumerate(zip(names, sets)):
         res = simulate(replace(sc, duration=20.0), plant="nonlinear", params=q, controller=c)

@@ -186,7 +186,7 @@ def _sensed(p, ts, n):
 
     from ballplate.control import hardware, law
     from ballplate.control.cascade import CascadeGains, controller_record
-    c = controller_record(CascadeGains.designed(p), load_scenario("test1").controller, p)
+    c = controller_record(CascadeGains.designed(p), load_scenario("test1").options, p)
     c["sample_time"] = ts
     hardware.fill(c, p)
 
@@ -238,7 +238,7 @@ def test_a_slow_panel_under_a_fast_derivative_loses_the_ball():
     p = default_params().with_overrides({"sensor": {"touch_rate": 100.0}})
     fast = simulate(sc, params=p, duration=5.0).metrics()
     assert not fast["ball_on_plate"]
-    sc10 = replace(sc, controller=replace(sc.controller, sample_time=0.01))
+    sc10 = replace(sc, options=replace(sc.options, sample_time=0.01))
     slow, ideal = simulate(sc10, params=p, duration=8.0), simulate(sc10, duration=8.0)
     assert slow.metrics()["ball_on_plate"] and np.array_equal(slow.data, ideal.data, equal_nan=True)
 

@@ -90,7 +90,7 @@ def test_the_sensors_and_the_driver_stand_between_the_plant_and_a_users_class(us
     sc = replace(load_scenario("test1"), duration=2.0)
     want = simulate(sc, controller="paper", compiled=False, params=p)
     ctrl = mine.Wrapped()
-    ctrl.c = design_controller("paper", p, sc.controller).records(sc.controller, p)[0]
+    ctrl.c = design_controller("paper", p, sc.options).records(sc.options, p)[0]
     got = simulate(sc, controller=ctrl, params=p)
     ideal = simulate(sc, controller=mine.Wrapped())
     dev = lambda a, b: np.max(np.abs(a.data[:, 1:3] - b.data[:, 1:3]))   # noqa: E731

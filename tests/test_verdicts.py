@@ -16,16 +16,9 @@ from ballplate import default_params
 from ballplate.errors import InputError
 from ballplate.models.linkage import LinkageGeometry
 from ballplate.sim import loop
-from ballplate.sim.runner import (
-    SETTLE_MARGIN,
-    SimResult,
-    fold_angle,
-    folded_runs,
-    run_metrics,
-    settled_in_window,
-    simulate,
-)
+from ballplate.sim.runner import SimResult, simulate
 from ballplate.sim.scenario import load_scenario
+from ballplate.sim.verdict import SETTLE_MARGIN, fold_angle, folded_runs, run_metrics, settled_in_window
 
 
 # --- the linkage's fold --------------------------------------------------------------------------

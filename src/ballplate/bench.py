@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -49,7 +51,7 @@ def _best(fn, repeat: int) -> float:
 def python_control_run(sc, p: Params, duration: float):
     """The same closed loop through python-control's ``input_output_response`` (discrete time)."""
     import control as ct
-    opts = sc.controller
+    opts = sc.options
     ts = opts.sample_time
     c = controller_record(CascadeGains.designed(p), opts, p)[0]
     plant = NonlinearPlant(p)
@@ -115,6 +117,13 @@ def hmi_realtime(p: Params, seconds: float) -> dict:
     return {"hmi_seconds": w1 - w0, "hmi_realtime_ratio": (t1 - t0) / (w1 - w0)}
 
 
+def _frame_counter(box: list[int]) -> Callable[[Any], None]:
+    """A page's websocket handler adding the bytes of every frame it receives to ``box[0]``."""
+    def on_socket(ws) -> None:
+        ws.on("framereceived", lambda f: box.__setitem__(0, box[0] + len(f)))
+    return on_socket
+
+
 def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
                     chromium: str = "/usr/bin/chromium") -> dict:
     """The HMI as its users see it: a real server, pages in Debian's chromium (Playwright).
@@ -161,14 +170,14 @@ def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
         httpx.post(url + "/api/control", json={"x_ref": 0.05, "y_ref": -0.03})
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
-            pages, received = [], []
+            pages: list[Any] = []
+            received: list[list[int]] = []
             for n in sorted({1, tabs}):
                 while len(pages) < n:
                     page = b.new_page(viewport={"width": 1400, "height": 900})
                     box = [0]
                     received.append(box)
-                    page.on("websocket", lambda ws, box=box: ws.on(
-                        "framereceived", lambda f, box=box: box.__setitem__(0, box[0] + len(f))))
+                    page.on("websocket", _frame_counter(box))
                     page.goto(url + "/")
                     pages.append(page)
                 pages[0].wait_for_timeout(3000)
@@ -209,7 +218,7 @@ def bench_vector_env(p: Params | None = None, n_envs: int = 4096, seconds: float
     from .gym.vector import BallPlateVectorEnv
     env = BallPlateVectorEnv(num_envs=n_envs, plant=plant, action="motor_angle", params=p, threads=threads)
     env.reset(seed=0)
-    lim = env.single_action_space.high
+    lim = env.single_action_space.high   # type: ignore[attr-defined]  # a Box
     acts = np.random.default_rng(0).uniform(-lim, lim, (16, n_envs, 2))
     for i in range(20):
         env.step(acts[i % 16])
@@ -234,14 +243,14 @@ def bench_hil(p: Params | None = None, seconds: float = 60.0, controller: str = 
     percentiles and jitter, and whether the ball stayed on and reached its reference."""
     import tempfile
 
-    from .export import ccode, hil
+    from .export import ccode, hil, hil_c
     from .plants import make_plant
     p = p or default_params()
     sc = load_scenario("test1")
     with tempfile.TemporaryDirectory(prefix="ballplate-hil-") as d:
-        ccode.export_c(d, controller, p, sample_time=sample_time)
-        exe = hil.build_host_controller(d, d)
-        proc, port = hil.start_host_controller(exe, "--idle-exit", "2")
+        ccode.export_c(Path(d), controller, p, sample_time=sample_time)
+        exe = hil_c.build_host_controller(d, d)
+        proc, port = hil_c.start_host_controller(exe, "--idle-exit", "2")
         try:
             data, fell_at, _, stats = hil.run_hil(("127.0.0.1", port), sc, make_plant("nonlinear", p),
                                                   sample_time=sample_time, duration=seconds)
@@ -303,11 +312,11 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     simulate(sc, duration=1.0)
     # ours: the fused loop, timed without the Python set-up around it
     prec = NonlinearPlant(p).record
-    c = controller_record(CascadeGains.designed(p), sc.controller, p)[0]
+    c = controller_record(CascadeGains.designed(p), sc.options, p)[0]
     ref_t, ref_x, ref_y = sc.ref_arrays()
     pushes = sc.push_array()
-    n = int(round(duration / sc.controller.sample_time))
-    n_sub = pc.substeps(sc.controller.sample_time)
+    n = int(round(duration / sc.options.sample_time))
+    n_sub = pc.substeps(sc.options.sample_time)
     rec = np.zeros((n + 1, len(loop.COLUMNS)))
 
     def fused():
@@ -327,7 +336,7 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     t_python_control_compiled = time.perf_counter() - t0
     dev2 = max(np.max(np.abs(ours.col("x") - y_pc2[0])), np.max(np.abs(ours.col("y") - y_pc2[1])))
     res = {
-        "scenario": "test1", "simulated_s": duration, "step_s": sc.controller.sample_time,
+        "scenario": "test1", "simulated_s": duration, "step_s": sc.options.sample_time,
         "nonlinear_run_ms": t_fused * 1e3,
         "nonlinear_run_with_api_overhead_ms": t_api * 1e3,
         "python_control_run_s": t_python_control,

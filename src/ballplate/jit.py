@@ -69,7 +69,7 @@ def _imports(path: Path) -> set[Path]:
     module ``x.y`` when that is a module, else ``x`` itself."""
     try:
         rel = path.relative_to(PACKAGE).with_suffix("").parts
-        package = [PACKAGE.name, *rel[:-1]]   # the package a relative import starts from
+        package: list[str] | None = [PACKAGE.name, *rel[:-1]]   # the package a relative import starts from
     except ValueError:
         package = None                        # a plug-in outside the package: its absolute imports only
     out: set[Path] = set()
@@ -79,7 +79,7 @@ def _imports(path: Path) -> set[Path]:
         elif isinstance(node, ast.ImportFrom):
             if node.level and package is None:
                 continue
-            if node.level:
+            if node.level and package is not None:
                 base = package[: len(package) - node.level + 1]
                 stem = ".".join(base + ([node.module] if node.module else []))
             else:

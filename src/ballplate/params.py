@@ -465,7 +465,7 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
 MAX_INPUT_BYTES = 1_000_000   # a params or scenario file is a few kB
 
 
-def read_text_file(path: Path, flag: str, *, max_bytes: int = MAX_INPUT_BYTES, kind: str = "TOML") -> str:
+def read_text_file(path: str | Path, flag: str, *, max_bytes: int = MAX_INPUT_BYTES, kind: str = "TOML") -> str:
     """The UTF-8 text of a small input file, or an InputError (missing, unreadable, binary, huge)."""
     path = Path(path)
     try:

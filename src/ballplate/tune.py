@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,8 +27,9 @@ from .params import Params, check_number, default_params, limits
 from .plants import BATCH_PLANTS, check_plant_name
 from .sim import loop
 from .sim.controllers import design_controller, refuse_pid_gains
-from .sim.runner import batch_simulate, folded_runs, settled_in_window, simulate
+from .sim.runner import batch_simulate, simulate
 from .sim.scenario import Scenario
+from .sim.verdict import folded_runs, settled_in_window
 
 COSTS = {
     "settle": "the slower axis' 2 % settling time (s)",
@@ -109,7 +111,7 @@ def cost_terms(q: dict, sc: Scenario, cost: str, *, max_overshoot_pct: float, ma
                push_limit: float | None) -> dict[str, np.ndarray]:
     """The parts of each run's cost, named (see the module docstring): ``cost`` (the figure asked
     for), then one penalty per broken constraint (zero where it holds). A step that enters its band
-    within ``sim.runner.SETTLE_MARGIN`` of its window's end counts as unsettled. On a path (cost
+    within ``sim.verdict.SETTLE_MARGIN`` of its window's end counts as unsettled. On a path (cost
     ``tracking``) there is no step: the tracking error, with the plate, the fold and the motor angle
     as constraints."""
     if cost == "tracking":
@@ -157,10 +159,10 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
         raise InputError("cost: tracking is for a scenario with a path, and a path is tuned by tracking "
                          f"({sc.name} {'has' if sc.path is not None else 'has no'} path)")
     check_number("max_overshoot", max_overshoot_pct, unit="%", minimum=0.1, maximum=99.0)
-    for name, v, hi in (("popsize", popsize, 200), ("generations", generations, 1000)):
-        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
-            raise InputError(f"{name}: a whole number from 1 to {hi}, got {v!r}")
-    design = design_controller(controller, p, sc.controller)
+    for name, v, top in (("popsize", popsize, 200), ("generations", generations, 1000)):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= top:
+            raise InputError(f"{name}: a whole number from 1 to {top}, got {v!r}")
+    design = design_controller(controller, p, sc.options)
     search_plant = plant if plant in BATCH_PLANTS else "nonlinear"
     check_plant_name(search_plant, "plant", BATCH_PLANTS)
     if not design.has_pid_gains:
@@ -168,11 +170,12 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
             refuse_pid_gains(controller, "controller", "no PID gains or [mpc] weights to tune")
         return _tune_weights(sc, plant, search_plant, controller, cost, p, max_overshoot_pct, popsize, generations,
                              seed, progress)
-    g0 = np.array(design.gains.outer.as_tuple())
+    g0 = np.array(design.pid_gains.outer.as_tuple())
     lim = limits(p)
     base_sum = batch_simulate(sc, g0, plant=search_plant, params=p, controller=controller)
     push_limit = float(base_sum[0, COL["push_peak"]]) if sc.pushes else None
-    kw = dict(max_overshoot_pct=max_overshoot_pct, max_angle=lim.motor_angle * 1.2, push_limit=push_limit)
+    kw: dict[str, Any] = dict(max_overshoot_pct=max_overshoot_pct, max_angle=lim.motor_angle * 1.2,
+                              push_limit=push_limit)
     hi = np.minimum(np.maximum(3.0 * g0, 1.0), lim.max_gain)
     bounds = [(0.05 * g0[0], hi[0]), (0.0, hi[1]), (0.0, hi[2])]
     evaluations = [0]
@@ -192,7 +195,7 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
                                      vectorized=True, updating="deferred", x0=g0, callback=cb, tol=1e-6)
     finally:
         bar.close()
-    best = tuple(float(v) for v in sol.x)
+    best = (float(sol.x[0]), float(sol.x[1]), float(sol.x[2]))
     best_sum = batch_simulate(sc, np.array(best), plant=search_plant, params=p, controller=controller)
     from .design import Gains
     run = simulate(sc, plant=plant, params=p, controller=controller, gains=Gains(*best))
@@ -203,7 +206,7 @@ def tune(sc: Scenario, *, plant: str = "nonlinear", controller: str = "pid", cos
     c_base = float(costs(run_quantities(run0), sc, cost, **kw)[0])
     m, m0 = run.metrics(), run0.metrics()
     bst = float(np.maximum(best_sum[0, COL["settling_x"]], best_sum[0, COL["settling_y"]]))
-    return TuneResult(best, c_best, c_base, tuple(float(v) for v in g0), m, m0, bst, evaluations[0], search_plant,
+    return TuneResult(best, c_best, c_base, (float(g0[0]), float(g0[1]), float(g0[2])), m, m0, bst, evaluations[0], search_plant,
                       terms)
 
 
@@ -272,7 +275,7 @@ def scenario_snippet(sc: Scenario, controller: str, gains: tuple[float, float, f
     for pu in sc.pushes:
         lines += ["[[push]]", f"t = {pu.t!r}", f"duration = {pu.duration!r}", f"fx = {pu.fx!r}", f"fy = {pu.fy!r}"]
     lines += ["[gains]", f"kp = {gains[0]!r}", f"ki = {gains[1]!r}", f"kd = {gains[2]!r}"]
-    o = sc.controller
+    o = sc.options
     lines += ["[controller]", f'name = "{controller}"', f'derivative = "{o.derivative}"', f"sample_time = {o.sample_time!r}",
               f"saturate = {'true' if o.saturate else 'false'}", f"feedforward = {'true' if o.feedforward else 'false'}"]
     if o.filter_n is not None:

@@ -176,13 +176,17 @@ def friction_sensitivity(p: Params | None = None, *, tests=("test1", "test2", "t
     from .plants import NonlinearPlant
     from .sim.runner import simulate
     from .sim.scenario import load_scenario
+
+    class _Finer(NonlinearPlant):
+        """The nonlinear plant at ``finer`` times its substeps per sample."""
+        def n_sub(self, dt: float) -> int:
+            return finer * super().n_sub(dt)
+
     p = p or default_params()
     out = {}
     for name in tests:
         sc = load_scenario(name)
-        fine = NonlinearPlant(p)
-        n_sub = fine.n_sub(sc.controller.sample_time)
-        fine.n_sub = lambda dt, k=finer * n_sub: k
+        fine = _Finer(p)
         ma = simulate(sc, plant="nonlinear", params=p).metrics()
         mb = simulate(sc, plant=fine, params=p).metrics()
         st = [(ma["axes"][ax]["settling_time_s"], mb["axes"][ax]["settling_time_s"]) for ax in ("x", "y")]

@@ -55,7 +55,7 @@ def analyze(p: Params, spec: LoopSpec, *, loaded_motor: ct.TransferFunction | No
         for m in maps:
             m["batch"] = confirm_map(m, spec, p, n=batch_n, friction=batch_friction, progress=progress,
                                      scenario=batch_scenario, duration=batch_duration)
-    merged = {}
+    merged: dict = {}
     for m in maps:
         for name, row in m["points"].items():
             r = merged.setdefault(name, {k: v for k, v in row.items() if not k.startswith("boundary_")
@@ -103,7 +103,7 @@ def friction_limit_cycles(p: Params, spec: LoopSpec, loaded_motor: ct.TransferFu
 
 def summary_text(r: dict) -> str:
     """The analysis as a short table (what ``ballplate analyze`` prints): SI, angles in degrees."""
-    lines = []
+    lines: list[str] = []
     print = lines.append  # noqa: A001  (the lines are collected, not printed)
 
     def f(v, fmt):

@@ -125,8 +125,8 @@ def root_locus_figure(spec: LoopSpec, result: dict, path: Path) -> Path:
             ax.set_ylabel("Im s [rad/s]")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=6, loc="lower left")
-    g = spec.outer
-    fig.suptitle(f"Outer-loop root loci, 1 + K·G(s) = 0, around K_P, K_I, K_D = {g.kp:.4g}, {g.ki:.4g}, {g.kd:.4g}",
+    go = spec.outer
+    fig.suptitle(f"Outer-loop root loci, 1 + K·G(s) = 0, around K_P, K_I, K_D = {go.kp:.4g}, {go.ki:.4g}, {go.kd:.4g}",
                  fontsize=10)
     return _save(fig, path)
 

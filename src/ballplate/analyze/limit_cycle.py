@@ -123,7 +123,7 @@ def simulated_limit_cycle(p: Params, spec: LoopSpec, *, scenario: str = "test1",
     q = p
     sc = load_scenario(scenario, q)
     res = simulate(sc, plant="nonlinear", params=q, controller=controller_design(spec),
-                   options=replace(sc.controller, derivative=spec.derivative))
+                   options=replace(sc.options, derivative=spec.derivative))
     m = res.metrics()
     t, th = res.t, res.col("theta_x")
     sel = (t >= window[0]) & (t < window[1])

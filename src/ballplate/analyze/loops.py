@@ -81,7 +81,7 @@ def loop_spec(p: Params, controller: str = "paper", gains: Gains | None = None,
         design_plant = ct.tf([k], [1.0, pole, 0.0])
     analysed = inner_plant if inner_plant is not None else (loaded_motor if (controller == "pid" and loaded_motor
                                                                              is not None) else design_plant)
-    return LoopSpec(d.gains.outer, d.gains.inner, analysed, b, outer_setpoint_weight=d.setpoint_weight,
+    return LoopSpec(d.pid_gains.outer, d.pid_gains.inner, analysed, b, outer_setpoint_weight=d.setpoint_weight,
                     inner_design_plant=design_plant, outer_filter_n=d.outer_filter_n, controller=controller,
                     outer_rate_limit=d.outer_rate_limit)
 
@@ -212,7 +212,7 @@ def analyse_loops(spec: LoopSpec) -> dict:
     """Margins of the inner loop and of the outer loop (ideal and actual inner loop), the closed-loop
     poles of the outer loop both ways, and the critical value of each outer gain."""
     l_in = inner_loop_tf(spec)
-    out = {"inner": {**margins(l_in), "poles": poles_list(closed_loop_poles(l_in))}}
+    out: dict = {"inner": {**margins(l_in), "poles": poles_list(closed_loop_poles(l_in))}}
     for key, inner in (("outer_ideal_inner", "ideal"), ("outer_actual_inner", "actual")):
         loop = outer_loop_tf(spec, inner)
         poles = closed_loop_poles(loop)

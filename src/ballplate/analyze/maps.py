@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 import contourpy
 import numpy as np
@@ -115,15 +116,15 @@ def stability_map(spec: LoopSpec, x: str = "kp", y: str = "kd", *, fixed: float 
         for k in (x, y):
             top = max((getattr(g, k) for g in (points or {}).values()), default=0.0)
             rng[k] = (rng[k][0], max(rng[k][1], 1.2 * top))
-    xs, ys = np.linspace(*rng[x], n), np.linspace(*rng[y], n)
+    xs, ys = np.linspace(rng[x][0], rng[x][1], n), np.linspace(rng[y][0], rng[y][1], n)
     gx, gy = np.meshgrid(xs, ys)   # rows: y, columns: x
     cell = np.array([xs[1] - xs[0], ys[1] - ys[0]])
     kw = {x: gx, y: gy, z: np.full_like(gx, fixed)}
-    out = {"x": x, "y": y, "held": z, "held_value": fixed, "x_range": list(rng[x]), "y_range": list(rng[y]),
+    out: dict[str, Any] = {"x": x, "y": y, "held": z, "held_value": fixed, "x_range": list(rng[x]), "y_range": list(rng[y]),
            "n": n, "cell": cell.tolist(), "units": {k: UNITS[k] for k in (x, y, z)}, "_grid": {"x": xs, "y": ys}}
     for inner in ("ideal", "actual"):
         mrp = max_real_part(spec, kw["kp"], kw["ki"], kw["kd"], inner)
-        lines = contourpy.contour_generator(xs, ys, mrp).lines(0.0)
+        lines: Any = contourpy.contour_generator(xs, ys, mrp).lines(0.0)   # a list of (n, 2) arrays
         out[inner] = {"boundary": [ln.tolist() for ln in lines if len(ln) >= 2],
                       "stable_fraction": float(np.mean(mrp < 0))}
         out["_grid"][inner] = mrp
@@ -205,7 +206,7 @@ def batch_outcomes(spec: LoopSpec, p: Params, gains, *, scenario: str = "test1",
         q = q.with_overrides({"motor": {"friction_torque": 0.0}})
     sc = load_scenario(scenario, q).without_pushes()
     g = np.atleast_2d(np.asarray(gains, dtype=float))
-    opts = replace(sc.controller, derivative=spec.derivative)
+    opts = replace(sc.options, derivative=spec.derivative)
     summ = batch_simulate(sc, g, plant="nonlinear", params=q, options=opts, duration=duration, progress=progress,
                           controller=controller_design(spec))
     kinds = classify(summ)
@@ -238,10 +239,11 @@ def confirm_map(m: dict, spec: LoopSpec, p: Params, *, n: int = 12, friction: bo
     res = batch_outcomes(spec, p, rows, friction=friction, progress=progress, **kw)
     for r in res:
         for inner in ("ideal", "actual"):
-            r[f"stable_{inner}"] = bool(max_real_part(spec, *r["gains"], inner) < 0)
+            kp, ki, kd = r["gains"]
+            r[f"stable_{inner}"] = bool(max_real_part(spec, kp, ki, kd, inner) < 0)
     for name, r in zip(names, res[len(grid):]):
         m["points"][name]["nonlinear"] = r["outcome"]
-    table = {}
+    table: dict[str, Any] = {}
     for r in res[:len(grid)]:
         key = "linear_stable" if r["stable_actual"] else "linear_unstable"
         table.setdefault(key, {k: 0 for k in OUTCOMES})[r["outcome"]] += 1

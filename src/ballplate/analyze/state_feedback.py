@@ -109,6 +109,7 @@ def analyze_state_feedback(p: Params, controller: str = "mpc", sample_time: floa
     if controller not in CONTROLLERS:
         raise InputError(f"controller: must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
     des = design_controller(controller, p, ControllerOptions(sample_time=sample_time))
+    assert des.lqr is not None       # a state-feedback law's design holds its two axes
     out = {"controller": controller, "sample_time_s": sample_time,
            "loop": "broken at the plant input: L = -C P, C the law's Kalman filter and feedback, P the mechanism "
                    "linearised at the centre (zero-order hold)",
@@ -144,6 +145,7 @@ def nyquist_figure(p: Params, controller: str, path, sample_time: float = 1e-3):
     from ..control import ControllerOptions
     from ..sim.controllers import design_controller
     des = design_controller(controller, p, ControllerOptions(sample_time=sample_time))
+    assert des.lqr is not None
     fig, axes = plt.subplots(1, 2, figsize=(11, 5))
     w = np.logspace(-1, math.log10(math.pi / sample_time * 0.999), 4000)
     for ax, d, name in zip(axes, des.lqr, "xy"):

@@ -149,7 +149,7 @@ def _cmd_reproduce(args) -> int:
     with staged(out) as tmp:
         res = reproduce(tmp, params=p, quick=args.quick, progress=not args.no_progress,
                         video_quality=args.video_quality, controller=args.controller)
-    counts = {}
+    counts: dict[str, int] = {}
     for r in res["comparisons"]:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     print(f"wrote {out / 'report.html'} and {out / 'results.json'}: {len(res['comparisons'])} comparisons "

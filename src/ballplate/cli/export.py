@@ -66,8 +66,9 @@ def _cmd_hil(args) -> int:
     from ..export.hil import UdpLink, is_loopback, parse_hostport, run_hil
     from ..params import check_number, load_params
     from ..plants import make_plant
-    from ..sim.runner import SimResult, check_budget, run_metrics
+    from ..sim.runner import SimResult, check_budget
     from ..sim.scenario import load_scenario
+    from ..sim.verdict import run_metrics
     if args.udp is not None:
         host, port = parse_hostport(args.udp, "--udp")
         if port == 0:
@@ -88,7 +89,7 @@ def _cmd_hil(args) -> int:
     timing = None
     if args.serial is not None:
         from ..export.hil_serial import SerialLink, timing_line, wire_timing
-        link = SerialLink(args.serial, args.baud)
+        link: SerialLink | UdpLink = SerialLink(args.serial, args.baud)
         timing = wire_timing(args.baud, args.sample_time)
         # before the run: whether this baud rate can carry this loop at all
         print(timing_line(timing, args.sample_time), file=sys.stderr if args.json else sys.stdout, flush=True)

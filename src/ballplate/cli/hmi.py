@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import signal
 import sys
+from typing import Any
 
 from ..errors import InputError
 from .args import law_arg
@@ -33,7 +34,7 @@ def _cmd_hmi(args) -> int:
     if not 1 <= args.port <= 65535:
         raise InputError(f"--port: must be 1..65535, got {args.port}")
     p = load_params(args.params)
-    kw = {}
+    kw: dict[str, Any] = {}
     if args.scenario:
         sc = load_scenario(args.scenario, p)
         _, x, y = sc.references[0]

@@ -36,7 +36,7 @@ def _simulation_options(args, sc):
     if getattr(args, "no_feedforward", False):
         kw["feedforward"] = False
     try:
-        return replace(sc.controller, **kw) if kw else sc.controller
+        return replace(sc.options, **kw) if kw else sc.options
     except InputError as exc:
         raise InputError(f"--{str(exc).split(':', 1)[0].replace('_', '-')}:{str(exc).split(':', 1)[1]}") from None
 
@@ -75,7 +75,7 @@ def _cmd_simulate(args) -> int:
         if vp.is_dir():
             raise InputError(f"--video: {args.video!r} is a folder; give a file name ending in .mp4")
         from ..plants.multibody import MultibodyPlant
-        plant = MultibodyPlant(p, capture_fps=30.0)
+        plant = video_plant = MultibodyPlant(p, capture_fps=30.0)
     from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
     from ..sim.user import is_python_spec, load_user_controller
     if args.controller_params is not None and not is_python_spec(args.controller):
@@ -98,7 +98,7 @@ def _cmd_simulate(args) -> int:
     if args.video:
         from ..plants.multibody import render_video
         with staged(Path(args.video).parent, "--video") as tmp:
-            render_video(plant, tmp / Path(args.video).name)
+            render_video(video_plant, tmp / Path(args.video).name)
     if args.json:
         from ..report.figures import json_safe
         json.dump(json_safe(m), sys.stdout, indent=2, allow_nan=False)

@@ -68,7 +68,7 @@ def _cmd_tune(args) -> int:
     print(f"tuned {args.controller} on {sc.name} ({r.evaluations} runs on the {r.search_plant} plant, cost {args.cost})")
     if r.weights is not None:
         print("  [mpc] weights  " + "  ".join(f"{k} {v:.4g}" for k, v in r.weights.items()) + "   (from: "
-              + ", ".join(f"{v:.4g}" for v in r.baseline_weights.values()) + ")")
+              + ", ".join(f"{v:.4g}" for v in (r.baseline_weights or {}).values()) + ")")
     else:
         print(f"  gains  KP {g[0]:.4g}  KI {g[1]:.4g}  KD {g[2]:.4g}   (design: {r.baseline_gains[0]:.4g}, "
               f"{r.baseline_gains[1]:.4g}, {r.baseline_gains[2]:.4g})")

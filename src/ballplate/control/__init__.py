@@ -9,7 +9,7 @@ must not build the registry (``control.law``) before the plug-in itself is defin
 
 from importlib import import_module
 
-__all__ = ["DERIVATIVES", "CascadeController", "CascadeGains", "ControllerOptions", "RecordController", "controller_record",
+__all__ = ["DERIVATIVES", "CascadeController", "CascadeGains", "ControllerOptions", "LawStepper", "controller_record",
            "controller_records"]
 
 

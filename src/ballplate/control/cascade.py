@@ -98,9 +98,11 @@ def controller_record(g: "CascadeGains", opts: "ControllerOptions", p: Params) -
 
 
 @dataclass
-class RecordController:
+class LawStepper:
     """Any controller record of ``control.law`` (any registered law) stepped from Python, sample by
-    sample: what the HMI runs. ``rec`` is a one-row array of ``law.CONTROLLER_DTYPE``."""
+    sample: the law alone, on the measurement it is given (what the HMI runs; the law with the
+    simulated sensors and driver around it is ``sim.runner.RigController``). ``rec`` is a one-row array
+    of ``law.CONTROLLER_DTYPE``."""
     rec: np.ndarray
 
     def __post_init__(self):
@@ -130,8 +132,8 @@ class RecordController:
                                             law.NO_FEEDFORWARD if ff is None else ff))
 
 
-class CascadeController(RecordController):
-    """The cascade of ``gains`` as a :class:`RecordController` (the record built by ``controller_record``)."""
+class CascadeController(LawStepper):
+    """The cascade of ``gains`` as a :class:`LawStepper` (the record built by ``controller_record``)."""
 
     def __init__(self, gains: CascadeGains, options: ControllerOptions | None = None, params: Params | None = None):
         self.gains = gains

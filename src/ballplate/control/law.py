@@ -123,7 +123,7 @@ def _generated(name: str, src: list[str], scope: dict):
 def _zeros(part: str, dtype: np.dtype) -> list[str]:
     """Source lines that set every field of ``part`` (a record of ``dtype``) to 0, element by element."""
     lines = []
-    for name in dtype.names:
+    for name in dtype.names or ():
         shape = dtype[name].shape
         if not shape:
             lines.append(f"    {part}.{name} = 0.0")

@@ -208,8 +208,8 @@ def analyse_outer_gains(gains: Gains, p: Params | None = None, *, inner_gains: G
     b = ball_plant_gain(p)
     motor = identified_motor_tf(p)
     if inner_gains is None:
-        inner_gains = design_cascade(p)["inner"]
-        inner_gains = Gains(inner_gains["kp"], inner_gains["ki"], inner_gains["kd"])
+        g = design_cascade(p)["inner"]
+        inner_gains = Gains(g["kp"], g["ki"], g["kd"])
     ideal = closed_loop_poles(gains, b)
     actual = ct.poles(outer_closed_loop(gains, b, inner_closed_loop(inner_gains, motor, derivative), derivative))
     return {"gains": asdict(gains), "ideal_inner": {"poles": _poles_list(ideal), **stability(ideal)},

@@ -31,7 +31,7 @@ from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
 from ..sim.controllers import check_controller_name, design_controller, has_pid_gains, refuse_pid_gains
-from . import hil, hil_serial
+from . import hil_c, hil_serial
 from .toolchain import CFLAGS, PRECISIONS
 
 FORMAT = "ballplate-export"
@@ -476,12 +476,12 @@ def render(rec, meta: dict, *, precision: str = "double") -> dict[str, str]:
     return {
         "ballplate_ctrl.h": _header(meta, precision, rec),
         "ballplate_ctrl.c": _source(rec, meta, precision),
-        "ballplate_hil.h": hil.C_HEADER,
-        "ballplate_hil.c": hil.C_SOURCE,
-        "PROTOCOL.md": hil.protocol_markdown(),
+        "ballplate_hil.h": hil_c.C_HEADER,
+        "ballplate_hil.c": hil_c.C_SOURCE,
+        "PROTOCOL.md": hil_c.protocol_markdown(),
         "example_arduino.ino": _arduino(meta),
         "host_test.c": _host_test(rec),
-        "hil_host_controller.c": hil.C_HOST_CONTROLLER,
+        "hil_host_controller.c": hil_c.C_HOST_CONTROLLER,
         "hil_serial_controller.c": hil_serial.C_SERIAL_CONTROLLER,
         "Makefile": _makefile(),
         "controller.json": json.dumps(manifest, indent=2, default=_jsonable) + "\n",

@@ -67,7 +67,7 @@ class FrameReader:
 
     def feed(self, data: bytes) -> list[bytes]:
         self.buf += data
-        out = []
+        out: list[bytes] = []
         while True:
             i = self.buf.find(MAGIC)
             if i < 0:   # keep a trailing 'B': it may begin the next frame

@@ -23,9 +23,10 @@ from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params
 from ..plants import make_plant
-from ..sim.runner import RecordControl, SimResult, check_budget, run_metrics
+from ..sim.runner import RigController, SimResult, check_budget
 from ..sim.runner import closed_loop as runner_closed_loop
 from ..sim.scenario import Scenario
+from ..sim.verdict import run_metrics
 from . import ccode
 from .toolchain import CFLAGS, find_compiler
 
@@ -131,7 +132,7 @@ class CController:
         return self.step(x, y, thx, thy, xr, yr)[:2]
 
 
-class PyController(RecordControl):
+class PyController(RigController):
     """``control.law`` on a record (ideal sensors: the manifest's record has none), with
     :class:`CController`'s interface."""
 

@@ -40,7 +40,7 @@ def train(iterations: int, directions: int, top: int, step: float, noise: float,
     env = BallPlateVectorEnv(num_envs=2 * directions, plant="nonlinear", scenario="test1", action="motor_angle",
                              frame_skip=frame_skip, max_episode_seconds=seconds, action_units=True)
     env.reset(seed=seed)
-    limit = float(env.single_action_space.high[0])
+    limit = float(env.single_action_space.high[0])   # type: ignore[attr-defined]  # a Box
     steps = int(np.ceil(seconds / env.cfg.step_seconds))
     init = env.cfg.init_range
     w = np.zeros((2, len(FEATURES)))

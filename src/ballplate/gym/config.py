@@ -367,7 +367,7 @@ def build_config(*, plant: Any = None, scenario: Any = "test1", action: Any = "v
     # the actions are bounded on every plant (the Box), and so is the inner loop's output, the
     # linear plant's too (``simulate`` runs that one unsaturated: eq. 21-24 as they stand)
     from ..sim.runner import check_budget
-    opts = sc.controller
+    opts = sc.options
     duration = sc.duration if max_episode_seconds is None else check_number(
         "max_episode_seconds", max_episode_seconds, unit="s", maximum=lim.duration)
     k_end = check_budget(duration, opts.sample_time, keep_record=False)

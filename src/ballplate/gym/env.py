@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -15,6 +15,9 @@ from ..plants import compiled as pc
 from ..sim.loop import push_at, reference_at
 from . import kernel as kn
 from .config import EnvConfig, build_config, draw_reset, reset_options
+
+if TYPE_CHECKING:
+    from ..plants.multibody import MultibodyPlant
 
 STATUS = {kn.RUNNING: "running", kn.OFF_PLATE: "off the plate", kn.DIVERGED: "diverged",
           kn.TIME_LIMIT: "time limit"}
@@ -155,12 +158,12 @@ class BallPlateEnv(gym.Env):
         self._n_rec = np.zeros(1, dtype=np.int64)
         self._history: list[np.ndarray] = []
         self._last_volts = (0.0, 0.0)
-        self._plant = None
+        self._plant: MultibodyPlant | None = None   # MuJoCo's plant, when cfg.plant is 'multibody'
         self._renderer = None
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / cfg.step_seconds))}
         if cfg.plant == "multibody":
             from ..plants import make_plant
-            self._plant = make_plant("multibody", cfg.params)
+            self._plant = cast("MultibodyPlant", make_plant("multibody", cfg.params))
 
     # --- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -176,7 +179,7 @@ class BallPlateEnv(gym.Env):
             self._crec = cfg.controller_records([p])
             if self._plant is not None:
                 from ..plants import make_plant
-                self._plant = make_plant("multibody", p)
+                self._plant = cast("MultibodyPlant", make_plant("multibody", p))
                 self._close_renderer()
         self._history = []
         if self._plant is None:
@@ -267,6 +270,7 @@ class BallPlateEnv(gym.Env):
 
     def _reset_multibody(self) -> None:
         plant = self._plant
+        assert plant is not None
         m = plant.reset({"x": float(self._x0[0]), "y": float(self._y0[0])})
         self._k[0] = 0
         self._est[0] = 0.0
@@ -282,6 +286,7 @@ class BallPlateEnv(gym.Env):
         """The kernel's step (``kernel.step_envs``) with MuJoCo's plant: the same compiled pieces
         (``drive``, ``new_reading``, ``status_of``, ``observe``, ``reward_of``), the plant in Python."""
         cfg, plant = self.cfg, self._plant
+        assert plant is not None
         c = self._crec[0]
         ts = cfg.sample_time
         lim = float(kn.action_limit(cfg.mode, c))

@@ -6,7 +6,7 @@
 - :class:`CascadePolicy`: the paper's cascade PID (Fig. 19, ``control.pid``) acting through the
   environment, the baseline.
 - :func:`evaluate_policy`: one episode of a scenario from its start, the metrics of
-  ``ballplate simulate --json`` (``sim.runner.run_metrics``) on the recorded samples.
+  ``ballplate simulate --json`` (``sim.verdict.run_metrics``) on the recorded samples.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ import numpy as np
 from ..control import CascadeGains, ControllerOptions, controller_record, law
 from ..design import Gains
 from ..errors import InputError
-from ..sim.runner import SimResult, run_metrics
+from ..sim.runner import SimResult
+from ..sim.verdict import run_metrics
 from .config import OBSERVATION
 from .env import BallPlateEnv
 
@@ -134,7 +135,7 @@ def evaluate_policy(policy: Callable[[np.ndarray], Any] | type, scenario: Any = 
                     params: Any = None, **env_kwargs) -> dict:
     """Run ``policy`` (obs -> action; a ``reset(obs)`` method is called first when it has one) for one
     episode of ``scenario`` from its start (ball at rest at the centre, its pushes, its duration) and
-    return the metrics ``ballplate simulate --json`` prints for it (``sim.runner.run_metrics``), plus
+    return the metrics ``ballplate simulate --json`` prints for it (``sim.verdict.run_metrics``), plus
     ``controller``, ``action``, ``frame_skip``, ``return`` (the episode's summed reward) and ``end``
     (the ball and its distance from the reference at the run's last sample, mm).
 

@@ -64,7 +64,7 @@ class BallPlateVectorEnv(VectorEnv):
                 raise InputError(f"max_episode_steps: must be a whole number >= 1, got {steps!r}")
             cfg.k_end = min(cfg.k_end, int(steps) * cfg.frame_skip)
         n = int(num_envs)
-        top = numba.config.NUMBA_NUM_THREADS
+        top = numba.config.NUMBA_NUM_THREADS   # type: ignore[attr-defined]  # set at numba's import
         if threads is None:
             threads = max(1, min(top, n // MIN_BLOCK))
         elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= max(top, 1):
@@ -99,7 +99,7 @@ class BallPlateVectorEnv(VectorEnv):
         self._rec = kn.empty_record(n)
         self._n_rec = np.zeros(n, dtype=np.int64)
         self._pending = np.zeros(n, dtype=np.bool_)     # ended on the last step: reset on this one
-        self._rngs = None
+        self._rngs: list[np.random.Generator] | None = None
         self._zeros = np.zeros((n, 2))
 
     # --- Gymnasium API ---------------------------------------------------------------------------
@@ -144,11 +144,12 @@ class BallPlateVectorEnv(VectorEnv):
 
     def _draw(self, mask: np.ndarray, init_range: float) -> None:
         """The reset draws of the environments in ``mask``, each from its own generator."""
-        cfg = self.cfg
+        cfg, rngs = self.cfg, self._rngs
+        assert rngs is not None        # made by reset, before any draw
         idx = np.flatnonzero(mask)
         changed = []
         for j in idx:
-            p, self._x0[j], self._y0[j] = draw_reset(self._rngs[j], cfg, init_range)
+            p, self._x0[j], self._y0[j] = draw_reset(rngs[j], cfg, init_range)
             if cfg.randomizer:
                 self._params[j] = p
                 changed.append(j)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import ControllerOptions, RecordController
+from ..control import ControllerOptions, LawStepper
 from ..design import Gains
 from ..errors import InputError
 from ..params import Params, default_params, limits
@@ -126,13 +126,14 @@ class LiveSim:
 
     def _ff_row(self, tp: float) -> int:
         p = self._path
+        assert p is not None and p.period is not None and self._ff is not None   # only a periodic path has rows
         if tp >= p.ramp + p.period:
             tp = p.ramp + (tp - p.ramp) % p.period
         return min(int(round(tp / STEP)), len(self._ff) - 1)
 
     def _make_controller(self) -> None:
         d = self._design.with_outer_gains(self._gains) if self._design.has_pid_gains else self._design
-        self.ctrl = RecordController(d.records(self._options, self.params))
+        self.ctrl = LawStepper(d.records(self._options, self.params))
 
     def _record(self) -> None:
         ax, ay = self.plant.platform_angles()

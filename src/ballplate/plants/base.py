@@ -38,7 +38,8 @@ class Plant(Protocol):
     @property
     def kind(self) -> str: ...
 
-    timestep: float | None
+    @property
+    def timestep(self) -> float | None: ...
 
     def reset(self, state: dict | None = None) -> Measurement:
         """Back to rest; ``state`` may set ``x``, ``y`` (m, plate axes), ``theta_x``, ``theta_y`` (rad)."""

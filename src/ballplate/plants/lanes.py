@@ -17,6 +17,7 @@ The parameters of each lane sit the same way in their own array (:func:`pack_par
 from __future__ import annotations
 
 from collections import namedtuple
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -32,21 +33,22 @@ ROWS = ("x", "vx", "y", "vy", "theta_x", "omega_x", "i_x", "theta_y", "omega_y",
         "volt_x", "volt_y", "push_x", "push_y", "meas_x", "meas_y", "normal")
 R_VOLT, R_PUSH, R_MEAS, R_NORMAL = 16, 18, 20, 22
 NROWS = len(ROWS)
-NPARAMS = len(PLANT_DTYPE.names)
+PLANT_NAMES: tuple[str, ...] = tuple(PLANT_DTYPE.names or ())
+NPARAMS = len(PLANT_NAMES)
 # No reassociation here: the reduction in trig.sincos relies on the order of its subtractions.
 LANE_FAST = {"contract", "nsz", "arcp"}
 
-LaneParams = namedtuple("LaneParams", PLANT_DTYPE.names)
+LaneParams = namedtuple("LaneParams", PLANT_NAMES)  # type: ignore[misc]  # the fields are the record's
 # lane l's parameters as a record the plant's functions read by name (p.ball_mass, ...); generated
 # from the field list so the two cannot disagree
 _src = ("def _lane_params(P, l):\n    return LaneParams("
         + ", ".join(f"P[{i} * LANES + l]" for i in range(NPARAMS)) + ")\n")
-_ns = {"LaneParams": LaneParams, "LANES": LANES}
+_ns: dict[str, Any] = {"LaneParams": LaneParams, "LANES": LANES}
 exec(compile(_src, f"<{__name__}._lane_params>", "exec"), _ns)
 lane_params = nb.njit(inline="always")(_ns["_lane_params"])
 
 
-_vals = "def _rec_values(p):\n    return (" + ", ".join(f"p.{name}" for name in PLANT_DTYPE.names) + ",)\n"
+_vals = "def _rec_values(p):\n    return (" + ", ".join(f"p.{name}" for name in PLANT_NAMES) + ",)\n"
 _ns2: dict = {}
 exec(compile(_vals, f"<{__name__}._rec_values>", "exec"), _ns2)
 rec_values = nb.njit(inline="always")(_ns2["_rec_values"])

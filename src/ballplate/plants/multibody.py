@@ -84,6 +84,7 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
     link_r, coup_r, hub = LINK_RADIUS, COUPLER_RADIUS, HUB_RADIUS
 
     def motor(axis: str) -> str:
+        shaft: tuple[float, float, float]
         if axis == "x":
             shaft, axis_vec, tip, name_j = (big_l - d, 0, -l), "0 -1 0", f"{d} 0 0", "motor_x"
         else:
@@ -507,6 +508,6 @@ def render_video(plant: MultibodyPlant, path, *, width: int = 640, height: int =
     with imageio.get_writer(path, fps=plant.capture_fps, codec="libx264", quality=7,
                             macro_block_size=8, ffmpeg_log_level="error") as w:
         for frame in render_frames(plant, width=width, height=height):
-            w.append_data(frame)
+            w.append_data(frame)   # type: ignore[attr-defined]  # imageio types the writer as its base class
             n += 1
     return n

@@ -114,7 +114,7 @@ def build_rows(ctx: Context) -> list[Row]:
                         abs_tol=True)]
 
     def test_rows(plant):
-        from ..sim.runner import SETTLE_MARGIN
+        from ..sim.verdict import SETTLE_MARGIN
 
         def rows_():
             t = ctx.tests[plant]

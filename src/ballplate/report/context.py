@@ -39,7 +39,7 @@ class Context:
     videos: list[Path] = field(default_factory=list)   # the videos written (none until that step)
     controllers: dict | None = None
     controller_limits: dict | None = None   # test 3 on the mechanism: what each controller reaches
-    paths: dict | None = None
+    paths: list[dict] | None = None
     analysis: dict | None = None
     learned: dict | None = None
     hmi: dict | None = None

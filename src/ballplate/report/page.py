@@ -26,7 +26,7 @@ def _fmt(v) -> str:
 
 def write_report(ctx: Context, rows: list[Row]) -> Path:
     out = ctx.out
-    counts = {}
+    counts: dict[str, int] = {}
     for r in rows:
         counts[r.status] = counts.get(r.status, 0) + 1
     colour = {"match": "#d8f5d8", "holds": "#d8f5d8", "differs": "#fde9c8", "fails": "#f9d0d0", "error": "#e0e0e0"}

@@ -29,10 +29,11 @@ def step_paths(ctx: Context) -> None:
             sc = replace(sc, duration=12.0)
         for c in CONTROLLERS:
             for ff in (True, False):
-                s = replace(sc, controller=replace(sc.controller, feedforward=ff))
+                s = replace(sc, options=replace(sc.options, feedforward=ff))
                 r = simulate(s, plant=plant, params=p, controller=c)
                 m = r.metrics()
                 tr = m["tracking"]
+                assert sc.path is not None   # a path scenario
                 rows.append({"path": name, "description": sc.path.describe(), "controller": c, "feedforward": ff,
                              "plant": plant, "stability": m["stability"], "rms_mm": tr["rms_mm"],
                              "max_mm": tr["max_mm"], "lag_s": tr["lag_s"], "window_s": tr["window_s"],

@@ -108,7 +108,7 @@ def discussion(ctx: Context) -> list[str]:
             st6 = max(a["settling_time_s"] or math.inf for a in mb["test6"]["axes"].values())
             rises = {n: mb[n]["axes"]["x"]["rise_time_s"] or math.inf for n in ("test1", "test4", "test6")}
             r6_fastest = rises["test6"] < min(rises["test1"], rises["test4"])
-            t4_real = bool(d) and all(abs(z[1]) < 1e-9 for z in d["tuned"]["test4"]["ideal_inner"]["poles"])
+            t4_real = bool(d and all(abs(z[1]) < 1e-9 for z in d["tuned"]["test4"]["ideal_inner"]["poles"]))
             out.append(
                 "<b>Tests 4-6.</b> Test 4 (K<sub>I</sub> = 0) is "
                 + ("overdamped" if t4_real else "underdamped") + " in the design's model (its ideal-inner-loop "

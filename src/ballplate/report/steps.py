@@ -231,7 +231,7 @@ def _render_video(args) -> str:
                                                     caption=f"{name}, multibody plant, {controller} controller")):
                 if poster is None and i == min(len(plant.frames) - 1, 2 * fps):
                     poster = frame
-                w.append_data(frame)
+                w.append_data(frame)   # type: ignore[attr-defined]  # imageio types the writer as its base class
     if poster is not None:
         imageio.imwrite(str(Path(path).with_suffix(".png")), poster)
     return path

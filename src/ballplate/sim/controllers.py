@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any, NoReturn
 
 import control as ct
 import numpy as np
@@ -70,6 +71,14 @@ class ControllerDesign:
         return self.gains is not None
 
     @property
+    def pid_gains(self) -> CascadeGains:
+        """The cascade's gains; a controller without them is refused in one line (callers that can meet
+        one ask :attr:`has_pid_gains` first)."""
+        if self.gains is None:
+            refuse_pid_gains(self.name, "controller")
+        return self.gains
+
+    @property
     def keeps_limits(self) -> bool:
         """A law made from ``[mpc]`` (it reads the record's ``mpc_lim``): its limits the HMI sets live,
         its weights ``tune`` searches, its loop ``analyze`` reads as unconstrained."""
@@ -96,7 +105,7 @@ class ControllerDesign:
     def with_outer_gains(self, g: Gains) -> "ControllerDesign":
         if not self.has_pid_gains:
             refuse_pid_gains(self.name, "gains")
-        return replace(self, gains=CascadeGains(g, self.gains.inner))
+        return replace(self, gains=CascadeGains(g, self.pid_gains.inner))
 
     def describe(self) -> dict:
         """JSON-ready: the law, gains or the closed-loop poles, the design notes."""
@@ -148,13 +157,13 @@ def _mpc(p: Params, options: ControllerOptions, noise: KalmanNoise = KalmanNoise
     m = p.mpc
     pen = np.full(mpc_law.NQ, m.soft_penalty)
     pen[mpc_design.Q_VOLT] *= mpc_design.VOLT_PENALTY
-    fields = {"mpc_ad": [d["ad"] for d in axes], "mpc_bd": [d["bd"] for d in axes], "mpc_cm": [d["cm"] for d in axes],
+    per_axis = {"mpc_ad": [d["ad"] for d in axes], "mpc_bd": [d["bd"] for d in axes], "mpc_cm": [d["cm"] for d in axes],
               "mpc_m": [d["m"] for d in axes], "mpc_kxi": [d["k_xi"] for d in axes],
               "mpc_xss": [d["xss"] for d in axes], "mpc_uss": [d["uss"] for d in axes],
               "mpc_phi": [d["phi_m"] for d in axes], "mpc_sc": [d["s_c"] for d in axes],
               "mpc_sr": [d["s_r"] for d in axes], "mpc_phi1": [d["phi"] for d in axes],
               "mpc_sc1": [d["b"] for d in axes], "mpc_sr1": [d["e_r"] for d in axes]}
-    fields = {k: np.stack([np.asarray(v, dtype=float) for v in vs]) for k, vs in fields.items()}
+    fields: dict[str, Any] = {k: np.stack([np.asarray(v, dtype=float) for v in vs]) for k, vs in per_axis.items()}
     fields.update({"mpc_lim": mpc_design.limit_field(lim),
                    "mpc_w1": pen, "mpc_w2": pen.copy(), "mpc_block": m.block, "mpc_every": m.solve_every, "mpc_nc": m.horizon,
                    "mpc_np": m.constraint_horizon, "mpc_iters": m.iterations})
@@ -214,7 +223,7 @@ def has_pid_gains(name: str) -> bool:
     return name in WITH_PID_GAINS
 
 
-def refuse_pid_gains(name: str, where: str, what: str = "no PID gains") -> None:
+def refuse_pid_gains(name: str, where: str, what: str = "no PID gains") -> NoReturn:
     """The one-line refusal of gains for a controller without them (``where``: the field or flag)."""
     raise InputError(f"{where}: the {name} controller has {what} (choose {' or '.join(WITH_PID_GAINS)})")
 

@@ -161,8 +161,8 @@ def _acc_init(acc):
 
 @nb.njit(cache=True, inline="always")
 def _window(ts, n_steps, band, t_window, ref_t, ref_x, ref_y):
-    """The step window's constants: final reference, band half-widths (as runner._band), the ripple
-    window (as runner.run_metrics')."""
+    """The step window's constants: final reference, band half-widths (as verdict.settling_band), the ripple
+    window (as verdict.run_metrics')."""
     xr_f, yr_f = reference_at(t_window, ref_t, ref_x, ref_y)
     bx, by = max(band * abs(xr_f), 1e-3), max(band * abs(yr_f), 1e-3)
     w_end = min(t_window, n_steps * ts + 1e-9)
@@ -252,7 +252,7 @@ def run_batch(kind, s0, p_batch, c_batch, ref_t, ref_x, ref_y, ref_ff, pushes, n
     step before ``t_window`` (m·s²); the largest distance from the reference from ``t_window`` on (the
     pushes, m; 0 without any); the largest |V| and |θ| of the whole run (V, rad); the ball's
     peak-to-peak x, y over the last ``RIPPLE_WINDOW`` s before ``t_window`` (m; NaN if the run is
-    shorter than that window or the ball fell), as ``sim.runner._ripple`` for one run.
+    shorter than that window or the ball fell), as ``sim.verdict.ripple`` for one run.
     """
     n = p_batch.shape[0]
     for j in nb.prange(n):

@@ -14,7 +14,7 @@ def step_info(t, y, y_final: float | None = None, y_initial: float = 0.0, *, set
     python-control's ``step_info`` computes the same fields on time series (a test holds the two
     equal on a clean response); this one is kept because the runs need three things it does not do:
     a step from a non-zero start (``y_initial``), "never settled before the end of the data" as None
-    rather than a time, and a band given in absolute terms (at least 1 mm, see ``runner._band``).
+    rather than a time, and a band given in absolute terms (at least 1 mm, see ``verdict.settling_band``).
 
     Parameters
     ----------

@@ -202,8 +202,9 @@ class Path:
 def _vec2(where: str, v, *, minimum=None, maximum=None, unit="m") -> tuple[float, float]:
     if not isinstance(v, list) or len(v) != 2:
         raise InputError(f"{where}: expected [x, y] ({unit})")
-    return tuple(check_number(f"{where}[{i}]", v[i], positive=minimum is not None and minimum > 0,
-                              minimum=minimum, maximum=maximum, unit=unit) for i in range(2))
+    x, y = (check_number(f"{where}[{i}]", v[i], positive=minimum is not None and minimum > 0,
+                         minimum=minimum, maximum=maximum, unit=unit) for i in range(2))
+    return x, y
 
 
 def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None = None) -> Path:
@@ -268,7 +269,7 @@ def path_from_dict(d: dict, where: str, reach: float, base_dir: FilePath | None 
             raise InputError(f"{where}.file: expected the path of a CSV file with columns t, x, y (s, m)")
         fp = FilePath(f) if base_dir is None or FilePath(f).is_absolute() else base_dir / f
         text = read_text_file(fp, f"{where}.file", kind="CSV")
-        rows = []
+        rows: list[list[float]] = []
         for n, line in enumerate(text.splitlines(), 1):
             if not line.strip():
                 continue
@@ -313,7 +314,8 @@ def _toml_value(v) -> str:
 def _check_reach(path: Path, where: str, reach: float) -> None:
     """Every point of the path on the plate: sampled finely over its ramp and a whole lap after it
     (the ramp alone would see a path that has not reached its size), or over its whole length."""
-    span = path.ramp + (path.period or (path.end() - path.start) or 1.0)
+    end = path.end()              # None only for a periodic path, whose period is then set
+    span = path.ramp + (path.period or (end - path.start if end is not None else 0.0) or 1.0)
     t = path.start + np.linspace(0.0, span, 8001)
     x, y, *_ = path.sample(t)
     far = max(float(np.max(np.abs(x))), float(np.max(np.abs(y))))

@@ -8,7 +8,6 @@ other object satisfying ``plants.Plant`` is stepped from Python (the generic loo
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,13 +19,11 @@ from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
 from ..models.constants import plant_records
-from ..models.linkage import LinkageGeometry
 from ..params import Params, default_params
-from ..plants import BATCH_PLANTS, check_plant_name, make_plant
+from ..plants import BATCH_PLANTS, Plant, check_plant_name, make_plant
 from ..plants import compiled as pc
 from . import loop
 from .controllers import ControllerDesign, design_controller, refuse_pid_gains
-from .metrics import hops, oscillation_verdict, push_response, step_info
 from .scenario import Scenario
 
 
@@ -55,6 +52,7 @@ class SimResult:
         return self.col("t")
 
     def metrics(self) -> dict:
+        from .verdict import run_metrics
         return run_metrics(self)
 
     def write_csv(self, path: Path, every: int = 1) -> None:
@@ -89,7 +87,7 @@ def _options_for(plant: str, opts: ControllerOptions) -> ControllerOptions:
     return replace(opts, saturate=False) if plant == "linear" else opts
 
 
-def simulate(scenario: Scenario, *, plant: str | object | None = None, params: Params | None = None,
+def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Params | None = None,
              gains: Gains | None = None, options: ControllerOptions | None = None,
              duration: float | None = None, disturbances: bool = True, record_every: int = 1,
              compiled: bool = True, initial_state: dict | None = None, progress=None,
@@ -113,9 +111,9 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
     if duration is not None:
         sc = replace(sc, duration=float(duration))
     plant = plant or sc.plant
-    plant_obj = make_plant(plant, p) if isinstance(plant, str) else plant
+    plant_obj: Plant = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
-    opts = _options_for(pname, options or sc.controller)
+    opts = _options_for(pname, options or sc.options)
     from .user import UserControl, check_user_controller, is_user_controller
     if is_user_controller(controller):   # a user's own object: the generic loop, sensors and driver around it
         check_user_controller(controller)
@@ -158,14 +156,14 @@ def simulate(scenario: Scenario, *, plant: str | object | None = None, params: P
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
                                                 record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
-    data, fell_at, fell_pos = closed_loop(sc, plant_obj, RecordControl(crec, ref_t, ref_ff), m0, ts, n_steps,
+    data, fell_at, fell_pos = closed_loop(sc, plant_obj, RigController(crec, ref_t, ref_ff), m0, ts, n_steps,
                                           record_every, progress)
     return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
 
 
-class RecordControl:
-    """The compiled law on a controller record, through the simulated sensors and driver
-    (``loop.control``): the controller of :func:`closed_loop` in ``simulate``; with the reference
+class RigController:
+    """The compiled law on a controller record as the rig runs it, through the simulated sensors and
+    driver (``loop.control``; the law alone is ``control.LawStepper``): the controller of :func:`closed_loop` in ``simulate``; with the reference
     table's feedforward rows (``ref_t``, ``ref_ff``: :func:`_feedforward`) when given."""
 
     def __init__(self, rec, ref_t=None, ref_ff=None):
@@ -240,175 +238,6 @@ def _controller(c, p: Params, opts: ControllerOptions, asked: Gains | None, scen
     return d.with_outer_gains(outer) if outer is not None else d
 
 
-#: s: a step counts as settled only when it entered its band at least this long before its window
-#: ended (the first push, or the run's end); one that enters later is "not settled": nothing was
-#: measured to show it stays there
-SETTLE_MARGIN = 1.0
-
-
-def settled_in_window(settling_time, window_end: float):
-    """Per run: settled (a finite settling time) with :data:`SETTLE_MARGIN` to spare before
-    ``window_end`` (s)."""
-    st = np.asarray(settling_time, dtype=float)
-    return np.isfinite(st) & (st <= window_end - SETTLE_MARGIN)
-
-
-def _band(step: float) -> float:
-    """Settling band: 2 % of the step (MATLAB's default), at least 1 mm."""
-    return max(0.02 * abs(step), 1e-3)
-
-
-def run_metrics(res: SimResult) -> dict:
-    """Step metrics on the reference step (before the first push), per-push figures, run figures."""
-    sc = res.scenario
-    t = res.t
-    win_end = min(sc.first_event_after_start, t[-1] + 1e-9)
-    sel = t < win_end - 1e-12
-    axes = {}
-    for axis in ("x", "y"):
-        pos, ref = res.col(axis), res.col(f"{axis}_ref")
-        r = float(ref[sel][-1]) if sel.any() else float(ref[0])
-        if sel.sum() >= 2:
-            info = step_info(t[sel], pos[sel], y_final=r, settling_threshold=_band(r) / abs(r) if r else 0.02)
-        else:   # a push (or a new reference) at the very start leaves no step to measure
-            info = {k: None for k in ("rise_time", "settling_time", "overshoot", "undershoot", "peak_time")}
-        final = float(pos[sel][-1]) if sel.any() else math.nan
-        entered = _nan_none(info["settling_time"])
-        # a step that entered its band too close to the window's end was not seen to stay there
-        settled = entered is not None and bool(settled_in_window(entered, win_end))
-        axes[axis] = {
-            "reference_mm": r * 1e3, "final_mm": final * 1e3,
-            "rise_time_s": _nan_none(info["rise_time"]),
-            "settling_time_s": entered if settled else None,
-            "settled": settled,
-            "last_entered_band_s": entered,
-            "overshoot_pct": _nan_none(info["overshoot"]),
-            "undershoot_pct": _nan_none(info["undershoot"]),
-            "peak_time_s": _nan_none(info["peak_time"]),
-            "steady_state_error_mm": (final - r) * 1e3,
-            **_ripple(res, axis, win_end),
-        }
-    ex, ey = res.col("x") - res.col("x_ref"), res.col("y") - res.col("y_ref")
-    radial = np.hypot(ex, ey)
-    starts = [p.t for p in sc.pushes]
-    band = max(_band(float(res.col("x_ref")[-1])), _band(float(res.col("y_ref")[-1])))
-    dist = []
-    for i, p in enumerate(sc.pushes):
-        if p.t > t[-1]:
-            break  # the run ended (or the ball fell) before this push
-        t_end = starts[i + 1] if i + 1 < len(starts) else t[-1] + 1e-9
-        pr = push_response(t, radial, p.t, t_end, band)
-        dist.append({"t_s": p.t, "duration_s": p.duration, "force_n": [p.fx, p.fy],
-                     "peak_deviation_mm": pr["peak_deviation"] * 1e3,
-                     "recovery_time_s": pr["recovery_time"]})
-    # judge stability after the last push the run saw (or over its second half, without one)
-    seen = [p for p in sc.pushes if p.t <= t[-1]]
-    t_from = (seen[-1].t + seen[-1].duration) if seen else min(win_end, t[-1]) / 2
-    verdicts = [oscillation_verdict(t, e, t_from, band) for e in (ex, ey)]
-    on_plate = res.fell_at is None
-    diverged = not on_plate and not all(map(math.isfinite, res.fell_position))
-    fa = fold_angle(res.params or default_params())
-    fold = folded(res, fa)
-    stable = on_plate and fold is None and all(v["stable"] for v in verdicts)
-    kinds = [v["kind"] for v in verdicts]
-    track = None
-    if sc.path is not None:   # a moving reference: judged by how it is followed, not as a step
-        from .tracking import tracking
-        track = tracking(t, res.col("x"), res.col("y"), sc.path)
-        stable = on_plate and fold is None and track["verdict"] == "tracking"
-    if not on_plate:
-        stability = "diverged" if diverged else "left the plate"
-    elif fold is not None:
-        stability = "linkage folded"
-    elif track is not None:
-        stability = track["verdict"]
-    else:
-        stability = "settled" if stable else next(k for k in kinds if k != "settled")
-    out = {
-        "scenario": sc.name, "plant": res.plant, "ball_on_plate": on_plate, "stable": stable,
-        "stability": stability,
-        "axes": axes, "disturbances": dist,
-        "max_tilt_deg": math.degrees(float(np.max(np.abs(res.cols("alpha_x", "alpha_y"))))) if len(t) else math.nan,
-        "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.cols("theta_x", "theta_y"))))),
-        "fold_angle_deg": math.degrees(fa),
-        "linkage_folded_at_s": fold["t_s"] if fold else None,
-        "max_voltage_v": float(np.max(np.abs(res.cols("volt_x", "volt_y")))),
-        "controller": res.controller,
-        "gains": ({"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())}
-                  if res.gains is not None else None),
-        "derivative": res.options.derivative,
-        "duration_s": float(t[-1]) if len(t) else 0.0,
-        "tracking": track,
-        "path": sc.path.describe() if sc.path is not None else None,
-        "feedforward": bool(res.options.feedforward) if sc.path is not None else None,   # only a path has one
-    }
-    fn = res.col("normal_force")
-    lost = np.flatnonzero(fn <= 0.0)
-    out["contact"] = {"min_normal_force_n": float(np.nanmin(fn)) if len(fn) and np.isfinite(fn).any() else None,
-                      "lost_at_s": float(t[lost[0]]) if len(lost) else None}
-    hop_list = hops(t, res.col("gap"))
-    out["hops"] = len(hop_list)
-    out["max_hop_height_mm"] = max((h["height_mm"] for h in hop_list), default=0.0)
-    out["airtime_s"] = sum(h["airtime_s"] for h in hop_list)
-    out["hop_list"] = hop_list
-    if diverged:
-        out["diverged"] = {"t_s": res.fell_at, "why": "the state is no longer a number: the linkage cannot "
-                           "close (a motor angle beyond the coupler's reach) or the integration blew up"}
-    elif not on_plate:
-        out["left_plate"] = {"t_s": res.fell_at, "x_mm": res.fell_position[0] * 1e3,
-                             "y_mm": res.fell_position[1] * 1e3}
-    if fold is not None:
-        out["linkage_folded"] = fold
-    return out
-
-
-@functools.lru_cache(maxsize=4096)
-def _toggle(g: LinkageGeometry) -> float:
-    return g.toggle_angle()
-
-
-def fold_angle(p: Params) -> float:
-    """The motor angle (rad) at which the linkage folds (its toggle point,
-    ``models.linkage.LinkageGeometry.toggle_angle``; 65.8° for Table I): past it the motor no longer
-    holds the plate's tilt. A physical limit, like the plate's edge: every path reports crossing it."""
-    return _toggle(LinkageGeometry.from_params(p))
-
-
-def folded(res: "SimResult", fa: float) -> dict | None:
-    """The first sample at which a motor reached the fold angle ``fa`` (rad, :func:`fold_angle`), or
-    None."""
-    th = np.abs(res.data[:, [loop.COLUMNS.index("theta_x"), loop.COLUMNS.index("theta_y")]])
-    past = np.flatnonzero(np.max(th, axis=1) >= fa) if len(th) else np.zeros(0, dtype=int)
-    if not len(past):
-        return None
-    i = int(past[0])
-    axis = "x" if th[i, 0] >= th[i, 1] else "y"
-    return {"t_s": float(res.t[i]), "motor": axis, "angle_deg": math.degrees(float(th[i].max())),
-            "fold_angle_deg": math.degrees(fa)}
-
-
-def folded_runs(summary: np.ndarray, params: list[Params]) -> np.ndarray:
-    """Per batch row: did a motor reach the fold angle (the summary's largest |θ| against each run's
-    :func:`fold_angle`)? ``params``: one per row, or one for all."""
-    th = summary[:, loop.SUMMARY.index("max_motor_angle")]
-    fa = np.array([fold_angle(p) for p in params]) if len(params) > 1 else fold_angle(params[0])
-    return th >= fa
-
-
-RIPPLE_WINDOW = loop.RIPPLE_WINDOW  # s
-
-
-def _ripple(res: SimResult, axis: str, win_end: float) -> dict:
-    """Peak-to-peak of the motor angle and the ball over the last ``RIPPLE_WINDOW`` s before the first
-    push (or the run's end): what is left moving once the step has settled (a limit cycle shows here)."""
-    t = res.t
-    sel = (t >= win_end - RIPPLE_WINDOW - 1e-12) & (t < win_end - 1e-12)
-    if not sel.any() or t[sel][0] > win_end - RIPPLE_WINDOW + 0.01:
-        return {"motor_ripple_deg": None, "ball_ripple_mm": None}
-    return {"motor_ripple_deg": math.degrees(float(np.ptp(res.col(f"theta_{axis}")[sel]))),
-            "ball_ripple_mm": float(np.ptp(res.col(axis)[sel])) * 1e3}
-
-
 def _own_controller_settings(crec, controller: str, ctrl: ControllerDesign, p: Params, param_sets: list,
                              opts: ControllerOptions) -> None:
     """Each run's own controller section (``[mpc]``: limits, horizon, weights) where a run's differs
@@ -417,7 +246,7 @@ def _own_controller_settings(crec, controller: str, ctrl: ControllerDesign, p: P
     own = {ps.mpc for ps in param_sets} - {p.mpc}
     if not own:
         return
-    designs = {}
+    designs: dict = {}
     for sec in own:
         d = design_controller(controller, replace(p, mpc=sec), opts)
         if not designs and all(np.array_equal(np.asarray(v), np.asarray(ctrl.fields.get(k))) for k, v in d.fields.items()):
@@ -427,10 +256,6 @@ def _own_controller_settings(crec, controller: str, ctrl: ControllerDesign, p: P
         if ps.mpc in designs:
             for k, v in designs[ps.mpc].fields.items():
                 crec[i][k] = v
-
-
-def _nan_none(v):
-    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
 
 
 _NO_TRAJ = np.zeros((0, 0, 2))
@@ -473,7 +298,7 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     p = params or default_params()
     plant = plant or scenario.plant
     check_plant_name(plant, "plant", BATCH_PLANTS)
-    opts = _options_for(plant, options or scenario.controller)
+    opts = _options_for(plant, options or scenario.options)
     controller = controller or scenario.controller_name
     if outer_gains is not None and not isinstance(controller, ControllerDesign):
         ctrl = design_controller(controller, p, opts)

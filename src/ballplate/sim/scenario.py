@@ -66,7 +66,7 @@ class Scenario:
     pushes: tuple[Push, ...] = ()
     gains: Gains | None = None  # outer; None = designed
     plant: str = "nonlinear"
-    controller: ControllerOptions = field(default_factory=ControllerOptions)
+    options: ControllerOptions = field(default_factory=ControllerOptions)   # the [controller] table but its name
     controller_name: str = "paper"   # sim.controllers.CONTROLLERS
     path: Path | None = None          # a moving reference (then ``references`` holds its start only)
 
@@ -74,7 +74,7 @@ class Scenario:
         """(ref_t, ref_x, ref_y): the steps, or a path sampled once per controller sample
         (``sample_time``, default the scenario's)."""
         if self.path is not None:
-            return self.path.table(self.duration, sample_time or self.controller.sample_time)
+            return self.path.table(self.duration, sample_time or self.options.sample_time)
         r = np.array(self.references, dtype=float).reshape(-1, 3)
         return r[:, 0].copy(), r[:, 1].copy(), r[:, 2].copy()
 

@@ -22,7 +22,8 @@ from ..errors import InputError
 from ..params import Params
 from ..sim import loop
 from ..sim.controllers import design_controller
-from ..sim.runner import batch_simulate, folded_runs, settled_in_window, simulate
+from ..sim.runner import batch_simulate, simulate
+from ..sim.verdict import folded_runs, settled_in_window
 from ..tune import batch_quantities, run_quantities
 from .spec import SweepSpec, draw, param_sets, validate_all
 
@@ -36,10 +37,10 @@ COL = {n: i for i, n in enumerate(loop.SUMMARY)}
 
 def default_gains(spec: SweepSpec) -> tuple[float, float, float] | None:
     """The outer gains every run starts from: the scenario's, else the controller's design (None: LQR)."""
-    d = design_controller(spec.controller, spec.base, spec.scenario.controller)
+    d = design_controller(spec.controller, spec.base, spec.scenario.options)
     if not d.has_pid_gains:
         return None
-    return spec.scenario.gains.as_tuple() if spec.scenario.gains is not None else d.gains.outer.as_tuple()
+    return spec.scenario.gains.as_tuple() if spec.scenario.gains is not None else d.pid_gains.outer.as_tuple()
 
 
 def run_gains(spec: SweepSpec, gains: list[dict]) -> np.ndarray | None:
@@ -87,8 +88,8 @@ def _window_end(spec: SweepSpec) -> float:
 
 
 def _multibody_quantities(spec: SweepSpec, ps: list[Params], g) -> dict:
-    q = {k: [] for k in RESULTS}
-    ctrl = design_controller(spec.controller, spec.base, spec.scenario.controller)
+    q: dict[str, list] = {k: [] for k in RESULTS}
+    ctrl = design_controller(spec.controller, spec.base, spec.scenario.options)
     for i, p in enumerate(ps):
         gains = Gains(*g[i]) if g is not None else None
         res = simulate(spec.scenario, plant="multibody", params=p, gains=gains, duration=spec.duration,
@@ -213,12 +214,13 @@ def estimate_seconds(spec: SweepSpec, samples: np.ndarray, runs: int) -> tuple[f
     run_chunk(replace(spec, duration=min(dur, 0.01)), samples[:1], 0)   # loads or compiles the kernels
     # enough work (~0.2 s on 2 cores) that a batch's fixed cost (designs, records: ~20 ms) is small in it
     m = min(len(samples), 256 if spec.plant != "multibody" else 1)
-    cal = replace(spec, duration=min(dur, 4.0 if spec.plant != "multibody" else 0.5))
+    cal_dur = min(dur, 4.0 if spec.plant != "multibody" else 0.5)
+    cal = replace(spec, duration=cal_dur)
     t0 = time.perf_counter()
     run_chunk(cal, samples[:m], 0)
     dt = time.perf_counter() - t0
-    rate = m * cal.duration / dt                         # simulated run-seconds per wall second
-    return runs * dur / rate, f"timed {m} runs x {cal.duration:g} s: {rate / dur:,.0f} runs/s"
+    rate = m * cal_dur / dt                              # simulated run-seconds per wall second
+    return runs * dur / rate, f"timed {m} runs x {cal_dur:g} s: {rate / dur:,.0f} runs/s"
 
 
 def _human(secs: float) -> str:
@@ -273,7 +275,7 @@ def columns(table) -> dict[str, np.ndarray]:
 
 def success(cols: dict) -> np.ndarray:
     """A run succeeds when the ball stays on the plate, no linkage folds, and the step settles with
-    ``sim.runner.SETTLE_MARGIN`` to spare before its window ends (a step that enters its band in the
+    ``sim.verdict.SETTLE_MARGIN`` to spare before its window ends (a step that enters its band in the
     window's last moments is not known to have settled); on a path, which has no step, when its
     tracking was measured (the ball on the plate over the whole window)."""
     tracked = np.isfinite(cols["tracking_rms_mm"]) if "tracking_rms_mm" in cols else False

@@ -17,7 +17,8 @@ import numpy as np  # noqa: E402
 from ..design import Gains  # noqa: E402
 from ..params import params_toml  # noqa: E402
 from ..report.figures import json_safe  # noqa: E402
-from ..sim.runner import SETTLE_MARGIN, simulate  # noqa: E402
+from ..sim.runner import simulate  # noqa: E402
+from ..sim.verdict import SETTLE_MARGIN  # noqa: E402
 from .core import BOOLEAN, columns, default_gains, run_gains, success, worst  # noqa: E402
 from .spec import SweepSpec, draw, param_field, param_sets  # noqa: E402
 

@@ -1,0 +1,92 @@
+"""The HMI's scopes: the history a page is sent (thinned to its span, only what it has not had), the
+charts that show it and the script that appends to them in the browser."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .live import HISTORY_DT, LiveSim
+
+SCOPE_S = 0.1        # s between scope redraws: 10 Hz moves a 5-30 s trace smoothly enough
+SCOPE_ACK_S = 5.0    # s to wait for a browser to draw a scope update before sending the next
+SPANS = (5.0, 10.0, 30.0)   # s the scopes can show (LiveSim keeps the longest)
+DEFAULT_SPAN = 10.0
+SCOPE_PIXELS = 600   # the widest the scope column gets (max-w-[600px]): no more samples than that per span
+
+
+def scope_stride(span: float) -> int:
+    """Keep every n-th history sample so that a span holds no more samples than SCOPE_PIXELS."""
+    return max(1, math.ceil(span / (SCOPE_PIXELS * HISTORY_DT)))
+
+
+def scope_payload(sim: LiveSim, scope: dict, span: float, ids: list) -> dict | None:
+    """The scope samples a page has not been sent yet (all of the span when it must start afresh:
+    first load, unfreeze, a new span, a reset), thinned to the span's stride; None if there are none."""
+    since = None if scope["full"] else scope["t"]
+    h = sim.scope(since=since)
+    reset = scope["full"] or (len(h) > 0 and since is not None and h[-1, 0] < since)
+    if reset and len(h):
+        h = h[h[:, 0] >= h[-1, 0] - span]
+    if not len(h):
+        return None
+    stride = scope_stride(span)
+    if stride > 1:   # on the history's own time grid, so that a stream and a full fetch pick the same samples
+        k = np.round(h[:, 0] / HISTORY_DT)
+        h = h[(k % stride == 0) | (np.abs(h[:, 0] - k * HISTORY_DT) > 1e-9)]   # off the grid: where it fell
+        if not len(h):
+            return None
+    scope.update(t=float(h[-1, 0]), full=False)
+    deg = 180 / math.pi
+    cols = [[h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3],
+            [h[:, 5] * deg, h[:, 6] * deg], [h[:, 7] * deg, h[:, 8] * deg], [h[:, 9], h[:, 10]]]
+    # 1 µm, 0.001°, 1 mV: the scopes scale their y axes to the data, so a coarser rounding shows as steps
+    return {"ids": ids, "t": h[:, 0].round(3).tolist(), "now": float(h[-1, 0]), "reset": bool(reset),
+            "span": span, "series": [[np.round(c, 3).tolist() for c in chart] for chart in cols]}
+
+
+# x blue, y green; a reference is its axis's colour, lighter and dashed (so it reads apart in the legend)
+COLOURS = {"x": "#1f77b4", "x ref": "#7fb3d9", "y": "#2ca02c", "y ref": "#8fd18f", "θx": "#1f77b4",
+           "θy": "#2ca02c", "Vx": "#1f77b4", "Vy": "#2ca02c", "αx": "#1f77b4", "αy": "#2ca02c"}
+
+
+def chart(ui, title: str, names: list[str]):
+    series: list[dict[str, Any]] = [{"name": n, "type": "line", "showSymbol": False, "data": [], "silent": True,
+               "lineStyle": {"type": "dashed" if "ref" in n else "solid", "width": 2.0 if "ref" in n else 1.5},
+               "itemStyle": {"color": COLOURS.get(n)}, "color": COLOURS.get(n)} for n in names]
+    chart = ui.echart({
+        "animation": False, "title": {"text": title, "left": 40, "textStyle": {"fontSize": 12}},
+        "legend": {"top": 0, "right": 0, "itemWidth": 14, "textStyle": {"fontSize": 10}},
+        "grid": {"left": 45, "right": 10, "top": 30, "bottom": 38},
+        # the axis is the span exactly; its ends are not whole seconds, so they get no label
+        "xAxis": {"type": "value", "min": -DEFAULT_SPAN, "max": 0, "name": "time [s]", "nameLocation": "middle",
+                  "nameGap": 22, "axisLabel": {"showMinLabel": False, "showMaxLabel": False}},
+        "yAxis": {"type": "value", "scale": True},
+        "series": series}).classes("w-full h-44")
+    return chart.props(f'aria-label="scope: {title}" role="img"')
+
+
+# appends the new samples to each scope in the browser and drops what is older than the span; the
+# samples live here, not in the chart (reading them back with getOption copies every one of them)
+APPEND_JS = """<script>
+window.ballplateScopes = {};
+function ballplateAppend(p) {
+  p.ids.forEach((id, i) => {
+    const el = getElement(id);
+    if (!el || !el.chart) return;
+    let st = ballplateScopes[id];
+    if (p.reset || !st) st = ballplateScopes[id] = p.series[i].map(() => []);
+    st.forEach((d, j) => {
+      const col = p.series[i][j];
+      for (let k = 0; k < p.t.length; k++) d.push([p.t[k], col[k]]);
+      let cut = 0;
+      while (cut < d.length && d[cut][0] < p.now - p.span) cut++;
+      if (cut) d.splice(0, cut);
+    });
+    el.chart.setOption({series: st.map(d => ({data: d})), xAxis: {min: p.now - p.span, max: p.now}});
+  });
+  return true;
+}
+</script>"""
