@@ -1,5 +1,7 @@
-"""The layering of DESIGN.md, enforced by import-linter (contracts in pyproject.toml): each layer
-imports only those below it, and no sibling modules import each other in a cycle."""
+"""The checks of the code itself: the layering, enforced by import-linter (contracts in
+pyproject.toml: each layer imports only those below it, and no sibling modules import each other in a
+cycle), ruff (pyflakes and the imports' order) and mypy (the hand-written code), each shown able to
+fail."""
 
 import subprocess
 import sys
@@ -42,3 +44,17 @@ def test_ruff_would_see_an_undefined_name(tmp_path):
     r = subprocess.run([sys.executable, "-m", "ruff", "check", "--config", str(ROOT / "pyproject.toml"), "bad.py"],
                        cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode == 1 and "F821" in r.stdout
+
+
+def test_mypy_finds_nothing():
+    # [tool.mypy] in pyproject.toml: the hand-written package (models/eom.py, generated, exempt)
+    r = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-1000:]
+
+
+def test_mypy_would_see_a_wrong_type(tmp_path):
+    # the configuration above, on a file that passes an optional where a number is required
+    (tmp_path / "bad.py").write_text("def f(x: float | None) -> float:\n    return x + 1.0\n")
+    r = subprocess.run([sys.executable, "-m", "mypy", "--config-file", str(ROOT / "pyproject.toml"), "bad.py"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 1 and "bad.py:2: error" in r.stdout, r.stdout
