@@ -17,6 +17,7 @@ P = default_params()
 G = CascadeGains.designed(P)
 
 
+@pytest.mark.slow
 def test_coupled_plant_reduces_to_eq4_at_low_frequency():
     # with the motor held (θ input through the states), the ball's DC behaviour is eq. (4): ẍ = -(5gd/7L) θ
     plant = coupled_axis_plant(P, sensor="platform")
@@ -41,6 +42,7 @@ def test_platform_sensor_destabilises_the_ideal_derivative():
     assert cascade_max_real_part(G.outer, G.inner, P, sensor="platform", outer_filter_n=8.0) < 0
 
 
+@pytest.mark.slow
 def test_analysis_predicts_the_multibody_plant():
     sc = load_scenario("test1").without_pushes()
     platform = replace(P, sensor=replace(P.sensor, frame="platform"))

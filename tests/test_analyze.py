@@ -153,6 +153,7 @@ def test_test5_sits_on_the_boundary_and_the_others_inside(maps):
             assert pt[f"boundary_distance_cells_{inner}"] > 1.0
 
 
+@pytest.mark.slow
 def test_the_nonlinear_batch_confirms_inside_and_outside():
     spec = loop_spec(P)
     inside, outside = GO, Gains(16.49, 35.0, 0.3)
@@ -162,6 +163,7 @@ def test_the_nonlinear_batch_confirms_inside_and_outside():
     assert rows[1]["outcome"] in ("oscillates", "falls")
 
 
+@pytest.mark.slow
 def test_pid_is_the_registrys_controller_and_the_runs_use_it():
     from ballplate.sim.controllers import PID_INNER_SPEC, design_controller
     from ballplate.sim.identify import loaded_motor_tf
@@ -199,6 +201,7 @@ def test_relay_describing_function_on_a_textbook_loop():
     assert c["stable"]
 
 
+@pytest.mark.slow
 def test_describing_function_predicts_the_simulated_hunting():
     # the paper's controller on the loaded motor with the datasheet's dry friction (test 1)
     spec = loop_spec(P)
@@ -213,6 +216,7 @@ def test_describing_function_predicts_the_simulated_hunting():
     assert friction_limit_cycle(spec, 0.0, m.resistance, m.torque_constant)["predicted"] is None
 
 
+@pytest.mark.slow
 def test_cli_json_and_out(tmp_path, capsys):
     out = tmp_path / "an"
     rc = main(["analyze", "--json", "--no-batch", "--out", str(out)])

@@ -47,6 +47,7 @@ def _drop(restitution, height=0.01, dt=1e-4, seconds=0.2, plant=None):
     return np.array(t), np.array(gap), np.array(rate), np.array(energy)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("e", [0.0, 0.5, 0.9])
 def test_a_dropped_ball_follows_the_closed_form(e):
     h = 0.01

@@ -109,6 +109,7 @@ def test_batch_runs_every_controller_as_simulate_does():
         batch_simulate(sc, [1.0, 0.0, 1.0], plant="nonlinear", controller="lqr")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", [None, "paper", "pid", "lqr"])
 def test_a_scenario_means_the_same_to_the_batch_and_to_simulate(controller):
     # its gains (test 4-6's tuned ones belong to the cascade), its controller and its plant, unless told;
@@ -268,6 +269,7 @@ def test_identify_refuses_data_without_a_step_in_one_line(tmp_path, capsys, rows
     assert words in err and len(err.splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_identify_reads_a_long_measured_log(tmp_path):
     # 200,000 samples at 10 µs (2 s of a 100 kHz logger): past the 1 MB of a params file, well within a CSV's
     k, pole, ts = 1796.0, 61.41, 1e-5

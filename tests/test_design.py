@@ -100,11 +100,13 @@ def test_impossible_spec_refused(args):
                                           (["--outer-ts", "0"], "--outer-ts"), (["--inner-ts", "-2"], "--inner-ts"),
                                           (["--pole-factor", "1"], "--pole-factor"),
                                           (["--pole-factor", "x"], "--pole-factor")])
+@pytest.mark.slow
 def test_impossible_spec_cli(run_cli, flags, field):
     rc, out, err = run_cli("design", *flags)
     assert rc == 2 and out == "" and field in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_design_json(run_cli):
     rc, out, err = run_cli("design", "--json")
     assert rc == 0, err
@@ -118,11 +120,13 @@ def test_design_json(run_cli):
     assert json.loads(out)["outer"]["wn"] == pytest.approx(natural_frequency(2.0, damping_ratio(5.0)))
 
 
+@pytest.mark.slow
 def test_version(run_cli):
     rc, out, _ = run_cli("--version")
     assert rc == 0 and out.startswith("ballplate ")
 
 
+@pytest.mark.slow
 def test_design_text(run_cli):
     # the "ballplate" column carries our computed gains, the "paper" column the paper's: parse both
     import re

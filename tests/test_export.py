@@ -22,7 +22,8 @@ from ballplate.sim.scenario import Push, load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 CC = toolchain.find_compiler()
 PRECISIONS = toolchain.PRECISIONS
-pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on this machine")
+# slow: every test compiles C (the exported controller, its SIL library or a host controller)
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on this machine")]
 TESTS = [f"test{i}" for i in range(1, 7)]
 SIL_S = 3.0
 

@@ -34,6 +34,7 @@ def _can_render() -> bool:
 RENDERS = _can_render()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["linear", "nonlinear", "multibody"])
 @pytest.mark.parametrize("action", ["voltage", "motor_angle"])
 def test_gymnasium_env_checker_passes(plant, action):

@@ -202,6 +202,7 @@ def test_the_3d_view_draws_the_multibody_mechanism():
         assert pts["pivot"] == pytest.approx(body("platform"), abs=1e-6)
 
 
+@pytest.mark.slow
 def test_history_holds_the_longest_span_and_stays_bounded():
     sim = LiveSim()
     sim.control({"x_ref": 0.03})
@@ -303,6 +304,7 @@ def test_server_refuses_what_it_does_not_expect(server):
     assert r.status_code == 200
 
 
+@pytest.mark.slow
 def test_a_token_guards_everything():
     secret = "s3cret-token-for-the-test"
     proc, url = _start_server("--token", secret, params={"token": secret})
@@ -378,6 +380,7 @@ def _wait(pred, timeout=15.0, every=0.25):
     return pred()
 
 
+@pytest.mark.slow
 def test_page_knob_moves_the_ball(server, browser):
     httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
@@ -419,6 +422,7 @@ def test_page_knob_moves_the_ball(server, browser):
     page.close()
 
 
+@pytest.mark.slow
 def test_two_tabs_see_the_same_simulation(server, browser):
     a, b = browser.new_page(), browser.new_page()
     a.goto(server + "/")
@@ -430,6 +434,7 @@ def test_two_tabs_see_the_same_simulation(server, browser):
     b.close()
 
 
+@pytest.mark.slow
 def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
@@ -443,6 +448,7 @@ def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
     page.close()
 
 
+@pytest.mark.slow
 def test_opening_the_page_changes_nothing(server, browser):
     # gains at the API's limit: the page's knobs span the same range, so loading it rewrites nothing
     from ballplate.params import limits
@@ -468,6 +474,7 @@ def test_opening_the_page_changes_nothing(server, browser):
     httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831, "pause": False})
 
 
+@pytest.mark.slow
 def test_another_origin_cannot_drive_it(server, browser):
     # a page served from another origin tries what a browser lets any page do without asking
     import http.server
@@ -505,6 +512,7 @@ def test_another_origin_cannot_drive_it(server, browser):
     assert after["x_ref"] == before["x_ref"] and after["kp"] == before["kp"]
 
 
+@pytest.mark.slow
 def test_step_metrics_only_for_an_axis_that_stepped():
     sim = LiveSim()
     sim.step(200)
@@ -523,6 +531,7 @@ def _state(server):
     return httpx.get(server + "/api/state", timeout=30).json()
 
 
+@pytest.mark.slow
 def test_a_typed_gain_arrives_with_three_pages_open(server, browser):
     # three tabs of one browser share its CPU; before the page paced itself they fell behind, lost
     # their sockets and reloaded, and what was typed into one of them never arrived
@@ -544,6 +553,7 @@ def test_a_typed_gain_arrives_with_three_pages_open(server, browser):
         page.close()
 
 
+@pytest.mark.slow
 def test_a_burst_of_keys_on_a_knob_loses_none(server, browser):
     httpx.post(server + "/api/control", json={"reset": True, "kp": 12.0, "x_ref": 0.0})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
@@ -572,6 +582,7 @@ SCOPE_JS = """() => {
 }"""
 
 
+@pytest.mark.slow
 def test_scopes_freeze_and_span_30_s(server, browser):
     httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.02})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
@@ -597,6 +608,7 @@ def test_scopes_freeze_and_span_30_s(server, browser):
     page.close()
 
 
+@pytest.mark.slow
 def test_every_control_is_named_and_fits_360_px(server, browser):
     from playwright.sync_api import expect
     page = browser.new_page(viewport={"width": 360, "height": 800})
@@ -625,6 +637,7 @@ def test_every_control_is_named_and_fits_360_px(server, browser):
     page.close()
 
 
+@pytest.mark.slow
 def test_the_page_follows_the_named_controller(server, browser):
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
@@ -651,6 +664,7 @@ def test_the_page_follows_the_named_controller(server, browser):
         page.close()
 
 
+@pytest.mark.slow
 def test_a_path_chosen_on_the_page_is_followed(server, browser):
     httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
@@ -676,6 +690,7 @@ def test_a_path_chosen_on_the_page_is_followed(server, browser):
         page.close()
 
 
+@pytest.mark.slow
 def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
     # what a page's socket can carry that no control of ours sends: a string for a knob, a list for a
     # field, an index past a toggle's options. Emitted through the controls' own Vue components.
@@ -723,6 +738,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
         _stop_server(proc)
 
 
+@pytest.mark.slow
 def test_page_loads_in_a_loop_are_capped_and_let_go():
     from ballplate.hmi.app import PAGE_CONNECT_S, PRUNE_EVERY_S
     from ballplate.hmi.guard import MAX_PAGES
@@ -739,6 +755,7 @@ def test_page_loads_in_a_loop_are_capped_and_let_go():
         _stop_server(proc)
 
 
+@pytest.mark.slow
 def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
     httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
     page = browser.new_page(viewport={"width": 1400, "height": 900})

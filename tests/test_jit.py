@@ -15,6 +15,8 @@ import pytest
 
 from ballplate import jit
 
+pytestmark = pytest.mark.slow   # cold compiles in fresh caches (half a minute each)
+
 PKG = Path(jit.__file__).resolve().parent
 
 

@@ -14,6 +14,9 @@ import pytest
 
 from ballplate.control import law
 
+# slow: a plug-in law changes the registry, so its subprocess recompiles the loops (about 40 s cold)
+pytestmark = pytest.mark.slow
+
 PLUGINS = Path(__file__).parent / "plugins"
 
 _SCRIPT = r"""

@@ -73,6 +73,7 @@ def test_predictions_are_the_sampled_closed_loop(rec):
     np.testing.assert_allclose(got, want, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_the_compiled_solver_agrees_with_osqp(rec):
     """The interior-point solver and OSQP (polished) on 1,000 random states: the first move within 1e-6 V."""
     qp = AxisQP(rec, 0)
@@ -108,6 +109,7 @@ def test_a_state_inside_every_limit_is_the_lqr_exactly(rec):
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_mpc_keeps_its_limits_on_the_multibody_plant_with_friction():
     """Test 3 on the multibody plant, datasheet friction (the defaults): |θ| ≤ 40° and tilt ≤ 10° at
     every sample, the ball kept, each push recovered; where the LQR folds the linkage."""
@@ -150,6 +152,7 @@ def test_bad_mpc_parameters_are_refused_by_name(over, words):
         design_controller("mpc", default_params().with_overrides({"mpc": over}))
 
 
+@pytest.mark.slow
 def test_bad_mpc_parameters_from_a_file_exit_2(tmp_path, run_cli):
     f = tmp_path / "p.toml"
     f.write_text("[mpc]\nmotor_angle_limit_deg = 80\n")
@@ -157,6 +160,7 @@ def test_bad_mpc_parameters_from_a_file_exit_2(tmp_path, run_cli):
     assert rc == 2 and err.count("\n") == 1 and "mpc.motor_angle_limit_deg" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_the_osqp_path_runs_the_same_controller():
     """The Python controller with OSQP through the generic loop and the compiled law through the fused
     loop: one trajectory (test 3, limits pressed at every push)."""
@@ -169,6 +173,7 @@ def test_the_osqp_path_runs_the_same_controller():
     assert np.degrees(np.max(np.abs(b.cols("theta_x")))) > 37.0      # the limit was pressed
 
 
+@pytest.mark.slow
 def test_the_unconstrained_mpc_loop_is_the_designs_and_has_margins(tmp_path, run_cli):
     """analyze --controller mpc: the loop at the plant input closes on exactly the design's poles (state
     feedback and Kalman filter: separation), and its margins are those of the LQR of [mpc]'s weights."""
@@ -195,6 +200,7 @@ def test_each_run_of_a_batch_gets_its_own_mpc_section():
     assert np.all(reached <= [25.0, 40.0, 30.0]) and reached[1] > 37.0 and reached[0] < 24.5
 
 
+@pytest.mark.slow
 def test_tune_finds_mpc_weights_that_simulate_replays(tmp_path, capsys):
     """``tune --controller mpc`` searches [mpc]'s weights (each run of a generation its own section);
     what it claims is what ``simulate --params tuned_params.toml`` measures."""
@@ -219,6 +225,7 @@ def test_tune_finds_mpc_weights_that_simulate_replays(tmp_path, capsys):
     assert m["axes"]["x"]["settling_time_s"] == pytest.approx(r["settling_time_s"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_the_gymnasium_policy_evaluation_runs_the_mpc_as_simulate_does():
     from ballplate.gym.policy import evaluate_policy
     sc = dataclasses.replace(load_scenario("test3"), duration=11.0)

@@ -99,6 +99,7 @@ def test_tests_1_to_3_multibody(name):
     assert all(3.0 < d["peak_deviation_mm"] < 40.0 for d in m["disturbances"])
 
 
+@pytest.mark.slow
 def test_tests_4_to_6_multibody():
     m4, m5, m6 = (simulate(load_scenario(f"test{i}"), plant="multibody").metrics() for i in (4, 5, 6))
     # test 4: overdamped; what overshoot there is stays inside the 1 mm band (motor stiction)
@@ -139,6 +140,7 @@ def test_motor_step_data_is_the_full_model():
     assert d["speed"][-1] == pytest.approx(w_ss, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_validate_cli(run_cli, tmp_path):
     rc, out, err = run_cli("validate", "plant", "--json", "--out", str(tmp_path))
     assert rc == 0, err
@@ -152,6 +154,7 @@ def test_validate_cli(run_cli, tmp_path):
     assert rc == 2 and "invalid choice" in err
 
 
+@pytest.mark.slow
 def test_video_renders(run_cli, tmp_path):
     import imageio.v2 as imageio
     f = tmp_path / "t1.mp4"

@@ -6,6 +6,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 import ballplate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,6 +28,7 @@ def _wheel(tmp_path) -> zipfile.ZipFile:
     return zipfile.ZipFile(whl)
 
 
+@pytest.mark.slow
 def test_the_wheel_holds_every_file_of_the_package(tmp_path):
     z = _wheel(tmp_path)
     names = set(z.namelist())

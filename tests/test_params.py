@@ -104,6 +104,7 @@ def test_bad_params_refused(tmp_path, body, field):
     assert field in str(e.value) and "\n" not in str(e.value)
 
 
+@pytest.mark.slow
 def test_bad_params_cli(tmp_path, run_cli):
     f = tmp_path / "bad.toml"
     f.write_text("[ball]\nmass = -1\n")
@@ -118,6 +119,7 @@ def test_bad_params_cli(tmp_path, run_cli):
     assert rc == 2 and "not valid TOML" in err
 
 
+@pytest.mark.slow
 def test_params_command_prints_loadable_file(run_cli, tmp_path):
     rc, out, _ = run_cli("params")
     assert rc == 0 and "[motor]" in out and "[m]" in out

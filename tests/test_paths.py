@@ -181,6 +181,7 @@ def test_tracking_figures_against_a_run_whose_error_is_known():
     assert run_metrics(grow)["stability"] == "diverging"
 
 
+@pytest.mark.slow
 def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
     sc = load_scenario("circle")
     sc = replace(sc, options=replace(sc.options, feedforward=False))
@@ -201,6 +202,7 @@ def test_a_circle_in_closed_loop_is_tracked_and_reported(run_cli):
     assert d["feedforward"] is True and "feedforward on" in run_cli("simulate", "circle", "--duration", "1")[1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["circle", "figure8"])
 def test_feedforward_from_the_plants_inverse_tracks_on_the_mechanism(name):
     # the mark: on the multibody plant (MuJoCo, not the model the feedforward inverts), with

@@ -182,6 +182,7 @@ def test_nonlinear_matches_multibody_open_loop(multibody_open_loop):
         assert _deviation(nl, mb) < 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ablate", ["ball_rotation", "planar_y", "decoupled_axes"])
 def test_ablated_models_fail_the_same_check(multibody_open_loop, ablate):
     wrong = lambdified(derive(ablate=ablate))
@@ -300,6 +301,7 @@ def test_a_linkage_past_its_reach_is_a_reported_divergence():
     assert m["stability"] == "diverged" and not m["ball_on_plate"]
 
 
+@pytest.mark.slow
 def test_the_compiled_equations_are_the_generators_output():
     # eom.py is generated: edited by hand or left stale after a derivation change, it is wrong physics
     from ballplate.models.codegen import GENERATED, generate_source

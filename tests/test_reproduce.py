@@ -8,6 +8,8 @@ import pytest
 from ballplate import paper
 from ballplate.report.reproduce import reproduce
 
+pytestmark = pytest.mark.slow   # every test reads one `reproduce --quick` run (about 60 s)
+
 STATUSES = {"match", "differs", "holds", "fails", "error", "input"}
 
 

@@ -82,6 +82,7 @@ def test_linear_plant_converges_to_continuous_closed_loop_tf(derivative):
     assert errs[1] < 0.02 * 0.05             # within 2 % of the step at 0.25 ms
 
 
+@pytest.mark.slow
 def test_compiled_and_python_paths_agree():
     sc = load_scenario("test2")
     for plant in ("linear", "nonlinear"):
@@ -243,6 +244,7 @@ def test_bad_scenarios_refused(bad, field):
     assert field in str(e.value)
 
 
+@pytest.mark.slow
 def test_simulate_cli_json_and_out(run_cli, tmp_path):
     rc, out, err = run_cli("simulate", "test1", "--json", "--out", str(tmp_path), "--duration", "12")
     assert rc == 0, err
@@ -267,11 +269,13 @@ def test_simulate_cli_json_and_out(run_cli, tmp_path):
     (["simulate", "test1", "--plant", "real"], "--plant"),
     (["simulate", "test1", "--sample-time", "nan"], "sample"),
 ])
+@pytest.mark.slow
 def test_simulate_cli_bad_input(run_cli, args, text):
     rc, out, err = run_cli(*args)
     assert rc == 2 and text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_bad_scenario_file(run_cli, tmp_path):
     f = tmp_path / "s.toml"
     f.write_text("duration = 'long'\n[[reference]]\nt=0\nx=0\ny=0\n")
@@ -339,6 +343,7 @@ def _mixed_sets(n):
             for i in range(n)]
 
 
+@pytest.mark.slow
 def test_lockstep_batch_equals_one_run_at_a_time():
     from ballplate.plants.lanes import LANES
     from ballplate.sim.runner import batch_simulate

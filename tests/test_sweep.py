@@ -90,6 +90,7 @@ def _same_rows(a, b, rtol: float = 0.0) -> bool:
     return a.schema == b.schema and all(same(n) for n in a.column_names)
 
 
+@pytest.mark.slow
 def test_local_and_dask_give_identical_rows(tmp_path):
     local = core.run_sweep(_spec(chunk=64), tmp_path / "local", progress=False)
     dask = core.run_sweep(_spec(chunk=16), tmp_path / "dask", executor="dask", workers=2, progress=False)
@@ -118,6 +119,7 @@ def test_resume_runs_only_missing_chunks(tmp_path, monkeypatch):
     assert calls == [4] and _same_rows(again, full)
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_results_and_replays_the_worst(tmp_path, run_cli):
     spec = tmp_path / "s.toml"
     spec.write_text('scenario = "test1"\nruns = 6\nseed = 2\nchunk = 3\nduration = 12.0\n[vary]\n'
@@ -204,6 +206,7 @@ def _sensed(p, ts, n):
 
 @pytest.mark.parametrize("rate, latency, ts", [(100.0, 0, 1e-3), (60.0, 2, 1e-3), (30.0, 3, 1e-3), (250.0, 1, 2e-3),
                                                (2000.0, 3, 1e-3)])
+@pytest.mark.slow
 def test_sensor_frames_arrive_at_their_rate_and_latency(rate, latency, ts):
     p0 = default_params()
     p = (p0.with_overrides({"sensor": {"touch_rate": rate}}) if latency == 0 else
@@ -219,6 +222,7 @@ def test_sensor_frames_arrive_at_their_rate_and_latency(rate, latency, ts):
     np.testing.assert_allclose(got[:, 1], -want, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_camera_pixels_and_a_panel_at_the_loop_rate():
     p0 = default_params()
     got = _sensed(p0.with_overrides({"camera": {"frame_rate": 1000.0, "pixel": 2.5e-3}}), 1e-3, 100)

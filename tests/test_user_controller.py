@@ -71,6 +71,7 @@ def user_module(tmp_path_factory):
     sys.modules.pop("mine", None)
 
 
+@pytest.mark.slow
 def test_a_users_class_runs_in_the_same_loop_as_the_named_laws(user_module):
     _, mine = user_module
     sc = replace(load_scenario("test1"), duration=11.0)      # the step and the first push
@@ -116,6 +117,7 @@ def _cli(cwd, *args):
     return r.returncode, r.stdout, r.stderr
 
 
+@pytest.mark.slow
 def test_the_cli_builds_a_users_class_with_its_parameters(user_module):
     d, mine = user_module
     (d / "half.toml").write_text("scale = 0.5\nname = 'paper'\n")
@@ -138,12 +140,14 @@ def test_the_cli_builds_a_users_class_with_its_parameters(user_module):
     (["--controller", "mine:Raises"], "controller: Raises.step raised ValueError at sample 6: boom"),
     (["--controller", "mine:"], "--controller: expected package.module:ClassName"),
 ])
+@pytest.mark.slow
 def test_a_users_class_that_cannot_run_is_one_line(user_module, args, says):
     d, _ = user_module
     rc, out, err = _cli(d, "simulate", "test1", "--duration", "0.5", *args)
     assert rc == 2 and err.startswith(f"ballplate: error: {says}") and err.count("\n") == 1, err
 
 
+@pytest.mark.slow
 def test_paths_that_need_a_compiled_law_say_so(user_module, tmp_path):
     d, mine = user_module
     for args in (["export", "c", "--controller", "mine:Wrapped", "--out", str(tmp_path / "x")],
@@ -156,6 +160,7 @@ def test_paths_that_need_a_compiled_law_say_so(user_module, tmp_path):
         simulate(load_scenario("test1"), controller=mine.Wrapped(), gains=Gains(1.0, 2.0, 3.0))
 
 
+@pytest.mark.slow
 def test_the_readmes_own_controller_does_what_the_readme_says(tmp_path):
     # the README's example class, run as the README says, with the numbers it states
     from pathlib import Path

@@ -65,6 +65,7 @@ def test_a_motor_past_the_fold_is_an_event_and_the_verdict_names_it():
     assert m["linkage_folded_at_s"] is None and "linkage_folded" not in m
 
 
+@pytest.mark.slow
 def test_lqr_on_the_mechanism_says_it_folded(run_cli):
     """The issue's case: lqr drives a motor to 66.2 deg on test 1 (multibody), past the 65.8 deg fold."""
     rc, out, err = run_cli("simulate", "test1", "--plant", "multibody", "--controller", "lqr", "--json", timeout=300)
@@ -154,6 +155,7 @@ def test_tune_names_every_part_of_its_cost():
 
 
 # --- holes -----------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_hil_with_no_controller_answers_in_json_and_says_so(run_cli):
     rc, out, err = run_cli("hil", "--udp", "127.0.0.1:9", "--duration", "0.3", "--json")
     assert rc == 1 and "Traceback" not in err and "no controller answered" in err
@@ -174,6 +176,7 @@ def test_sweep_specs_that_raised_are_refused_in_one_line():
     (("--hmi-seconds", "nan"), "--hmi-seconds"),
     (("--batch-runs", str(10**400)), "--batch-runs"),
 ])
+@pytest.mark.slow
 def test_bench_refuses_what_it_cannot_run(run_cli, args, field):
     rc, out, err = run_cli("bench", *args)
     assert rc == 2 and err.startswith(f"ballplate: error: {field}") and len(err.splitlines()) == 1, err
@@ -266,12 +269,14 @@ def test_a_repeated_checked_header_is_refused():
     assert status == 400 and not reached
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("token", ["é" * 20, "…" * 20, "short", "with space inside it!!"])
 def test_the_hmi_refuses_a_token_it_could_not_carry(run_cli, token):
     rc, out, err = run_cli("hmi", "--port", "8765", "--token", token)
     assert rc == 2 and err.startswith("ballplate: error: --token: 16 to 256 of the characters") and len(err.splitlines()) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["\x1b[2Jcleared", "nul\x00byte", ""])
 def test_a_scenario_name_with_control_characters_is_refused(tmp_path, run_cli, name):
     f = tmp_path / "s.toml"
@@ -280,6 +285,7 @@ def test_a_scenario_name_with_control_characters_is_refused(tmp_path, run_cli, n
     assert rc == 2 and "name: expected 1 to 200 printable characters" in err and "\x1b" not in out + err
 
 
+@pytest.mark.slow
 def test_a_fifo_as_params_is_refused_not_waited_on(tmp_path, run_cli):
     import os
     fifo = tmp_path / "params.toml"
@@ -295,6 +301,7 @@ def test_a_byte_order_mark_is_not_content(tmp_path):
     assert load_params(f).ball.mass == 0.05
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_the_cli_starts_ends_quietly():
     """SIGINT once the CLI is inside its parser (which imports the plants: numba's library is mapped),
     and 1.5 s later (the run's kernels load or compile): exit 130, one line, no traceback."""
@@ -359,6 +366,7 @@ def test_resume_reruns_a_damaged_part_instead_of_failing(tmp_path):
         np.testing.assert_array_equal(again.column(name).to_numpy(), whole.column(name).to_numpy())
 
 
+@pytest.mark.slow
 def test_an_inner_plant_file_without_the_identified_motor_is_refused(tmp_path, run_cli):
     empty = tmp_path / "empty.toml"
     empty.write_text("")
