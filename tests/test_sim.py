@@ -448,3 +448,12 @@ def test_lockstep_batch_flies_and_lands_as_one_run_at_a_time():
 def loop_col(name):
     from ballplate.sim import loop
     return loop.SUMMARY.index(name)
+
+
+def test_the_tuned_scenarios_hold_the_papers_printed_gains():
+    # the gains of tests 4-6 are data (scenarios/test4-6.toml, what a user edits) and an oracle
+    # (paper.TUNED_GAINS, §V as printed); the report and the HMI's presets read the oracle
+    from ballplate import paper
+    for name, gains in paper.TUNED_GAINS.items():
+        assert load_scenario(name).gains.as_tuple() == gains, name
+    assert all(load_scenario(n).gains is None for n in ("test1", "test2", "test3"))   # the §IV-E design

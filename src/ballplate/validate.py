@@ -136,9 +136,9 @@ def plant_agreement(p: Params | None = None, *, tests=None, duration: float | No
     """
     from .sim.metrics import hops
     from .sim.runner import simulate
-    from .sim.scenario import load_scenario
+    from .sim.scenario import BUILTIN, load_scenario
     p = p or default_params()
-    tests = tests or [f"test{i}" for i in range(1, 7)]
+    tests = tests or list(BUILTIN)
     runs = [load_scenario(name) for name in tests]
     runs += [scaled_pushes(load_scenario(name), k) for k in push_scales for name in pushed_tests]
     cases = {"no_friction": p.with_overrides({"motor": {"friction_torque": 0.0}}), "datasheet_friction": p}

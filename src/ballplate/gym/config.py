@@ -30,13 +30,14 @@ from ..errors import InputError
 from ..models.constants import ball_height, plant_records
 from ..models.linkage import LinkageGeometry
 from ..params import Params, check_number, default_params, limits, load_params, short_text
-from ..plants import check_plant_name
+from ..plants import BATCH_PLANTS, check_plant_name
+from ..plants import PLANTS as PLANT_REGISTRY
 from ..sim.scenario import Scenario, load_scenario
 from . import kernel as kn
 
 ACTIONS = {"voltage": kn.VOLTAGE, "motor_angle": kn.MOTOR_ANGLE}
-PLANTS = ("linear", "nonlinear", "multibody")
-VECTOR_PLANTS = ("linear", "nonlinear")
+PLANTS = tuple(PLANT_REGISTRY)      # every registered plant (plants.PLANTS)
+VECTOR_PLANTS = BATCH_PLANTS        # the compiled ones, stepped in lockstep
 #: (name, unit, meaning) of each observation component, in order
 OBSERVATION = (
     ("x", "m", "ball position as the sensor reports it (Params.sensor.frame)"),

@@ -23,14 +23,14 @@ import numpy as np
 from ..control import hardware, law, pid
 from ..jit import FAST
 from ..plants import compiled as pc
-from ..sim.loop import push_at, reference_at
+from ..sim.loop import COLUMNS, push_at, record_row, reference_at
 
 VOLTAGE, MOTOR_ANGLE = 0, 1
 N_OBS = 12
 #: status of an environment after a step
 RUNNING, OFF_PLATE, DIVERGED, TIME_LIMIT = 0, 1, 2, 3
-#: recorded columns: those of ``sim.loop.COLUMNS``
-N_REC = 15
+#: recorded columns: those of ``sim.loop.COLUMNS`` (written by ``sim.loop.record_row``)
+N_REC = len(COLUMNS)
 # indices of the threshold array ``th``: motor angle (rad), ball speed (m/s), motor speed (rad/s)
 TH_THETA, TH_SPEED, TH_OMEGA = 0, 1, 2
 # indices of the reward weights ``w``: effort weight, fall penalty, error scale (m), action scale
@@ -198,10 +198,7 @@ def env_step(j, kind, mode, state, p_batch, c_batch, actions, reset, x0, y0, sce
             xr, yr = reference_at(t, ref_t, ref_x, ref_y)
         fn = pc.plant_step(kind, sj, vx, vy, fx, fy, ts, n_sub, p)
         if recording:
-            row = rec[j, r]
-            row[0], row[1], row[2], row[3], row[4] = t, meas[j, 0], meas[j, 1], xr, yr
-            row[5], row[6], row[7], row[8] = thx, thy, al, be
-            row[9], row[10], row[11], row[12], row[13], row[14] = vx, vy, fx, fy, fn, gap
+            record_row(rec[j], r, t, meas[j, 0], meas[j, 1], xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn, gap)
         k[j] += 1
         ran += 1
         xm, ym = pc.measure(kind, sj, p)

@@ -450,7 +450,7 @@ def _presets(sim: LiveSim) -> dict:
     """One-click outer gains: the §IV-E design and the tuned gains of tests 4-6 (§V)."""
     from ..control import CascadeGains
     from ..paper import TUNED_GAINS
-    d = (sim._designed or CascadeGains.designed(sim.params)).outer   # the running cascade's design
+    d = (sim.designed_gains or CascadeGains.designed(sim.params)).outer   # the running cascade's design
     return {"design": (d.kp, d.ki, d.kd), **{f"test {n[-1]}": g for n, g in TUNED_GAINS.items()}}
 
 

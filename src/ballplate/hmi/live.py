@@ -30,6 +30,10 @@ STEP = 1e-3              # s, the control and plant step
 HISTORY_S = 30.0         # s of scope history kept: the longest span the page's scopes show
 HISTORY_EVERY = 20       # steps between history samples (50 Hz)
 HISTORY_DT = STEP * HISTORY_EVERY   # s between history samples
+#: a history row (SI): time, the ball as measured, the references, the motors' and the plate's angles,
+#: the voltages; :data:`H` gives a column's index by name
+HISTORY_COLUMNS = ("t", "x", "y", "x_ref", "y_ref", "theta_x", "theta_y", "alpha", "beta", "volt_x", "volt_y")
+H = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
 PUSH_FORCE = 0.1         # N, a finger push
 STEP_MIN = 1e-3          # m: a reference change smaller than the 1 mm settling band is no step
 PUSH_DURATION = 0.1      # s
@@ -395,6 +399,12 @@ class LiveSim:
         return path, {"kind": "drawn", "points": np.round(res, 5).tolist(), "period": period}
 
     # --- reading ----------------------------------------------------------------------------------
+    @property
+    def designed_gains(self):
+        """The running controller's designed cascade gains (``control.CascadeGains``; None for a law
+        without PID gains): what the page's "design" preset returns to."""
+        return self._designed
+
     def state(self) -> dict:
         with self._lock:
             ax, ay = self.plant.platform_angles()
@@ -412,45 +422,47 @@ class LiveSim:
                     "gap": max(0.0, float(self.plant.gap()))}
 
     def scope(self, since: float | None = None) -> np.ndarray:
-        """The history: rows (t, x, y, x_ref, y_ref, θx, θy, αx, αy, V_x, V_y), SI; with ``since``, only
+        """The history: rows of :data:`HISTORY_COLUMNS`; with ``since``, only
         the rows after that time (or all of them after a reset, when time went back), newest last."""
         with self._lock:
             if since is None or not self.history or self.history[-1][0] < since:
-                return np.array(self.history, dtype=float).reshape(-1, 11)
+                return np.array(self.history, dtype=float).reshape(-1, len(HISTORY_COLUMNS))
             rows = []
             for row in reversed(self.history):
                 if row[0] <= since:
                     break
                 rows.append(row)
-            return np.array(rows[::-1], dtype=float).reshape(-1, 11)
+            return np.array(rows[::-1], dtype=float).reshape(-1, len(HISTORY_COLUMNS))
 
     def step_metrics(self) -> dict:
         """Step metrics of the response since the last reference change, per axis (mm, s, %)."""
         with self._lock:
-            h = np.array(self.history, dtype=float).reshape(-1, 11)
+            h = np.array(self.history, dtype=float).reshape(-1, len(HISTORY_COLUMNS))
             t0, start, stepped = self._ref_changed_at, self._ref_start, self._stepped
             path, p0 = self._path, self._path_t0
-        sel = h[:, 0] >= t0
+        t = h[:, H["t"]]
+        sel = t >= t0
         out = {}
         if path is not None:   # following a path: how well, over the last lap of the history
             from ..sim.tracking import tracking
-            tt = h[sel, 0] - p0
+            tt = t[sel] - p0
             laps = (tt[-1] - tt[0]) / path.period if len(tt) else 0.0
             if laps >= 1.0:
-                tr = tracking(tt, h[sel, 1], h[sel, 2], path)
+                tr = tracking(tt, h[sel, H["x"]], h[sel, H["y"]], path)
                 out["path"] = {"rms_mm": tr["rms_mm"], "max_mm": tr["max_mm"], "lag_s": tr["lag_s"]}
             else:
                 out["path"] = {"laps": laps}
-        for i, axis in ((1, "x"), (2, "y")):
-            ref = h[-1, i + 2] if len(h) else 0.0
-            s0 = start[i - 1]
+        for j, axis in enumerate("xy"):
+            i = H[axis]
+            ref = h[-1, H[f"{axis}_ref"]] if len(h) else 0.0
+            s0 = start[j]
             # metrics only for an axis whose reference stepped by at least STEP_MIN
             # ... and only while the step's start is still in the history
-            if (sel.sum() < 3 or not stepped[i - 1] or abs(ref - s0) < STEP_MIN
-                    or h[sel][0, 0] > t0 + 0.1):
+            if (sel.sum() < 3 or not stepped[j] or abs(ref - s0) < STEP_MIN
+                    or t[sel][0] > t0 + 0.1):
                 out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3 if len(h) else 0.0}
                 continue
-            info = step_info(h[sel, 0] - t0, h[sel, i], y_final=ref, y_initial=s0)
+            info = step_info(t[sel] - t0, h[sel, i], y_final=ref, y_initial=s0)
             out[axis] = {"error_mm": float(h[-1, i] - ref) * 1e3, "rise_time_s": info["rise_time"],
                          "settling_time_s": info["settling_time"], "overshoot_pct": info["overshoot"]}
         return out

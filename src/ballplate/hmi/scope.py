@@ -8,7 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from .live import HISTORY_DT, LiveSim
+from .live import HISTORY_DT, H, LiveSim
+
+T = H["t"]   # the time column of a history row
 
 SCOPE_S = 0.1        # s between scope redraws: 10 Hz moves a 5-30 s trace smoothly enough
 SCOPE_ACK_S = 5.0    # s to wait for a browser to draw a scope update before sending the next
@@ -27,23 +29,24 @@ def scope_payload(sim: LiveSim, scope: dict, span: float, ids: list) -> dict | N
     first load, unfreeze, a new span, a reset), thinned to the span's stride; None if there are none."""
     since = None if scope["full"] else scope["t"]
     h = sim.scope(since=since)
-    reset = scope["full"] or (len(h) > 0 and since is not None and h[-1, 0] < since)
+    reset = scope["full"] or (len(h) > 0 and since is not None and h[-1, T] < since)
     if reset and len(h):
-        h = h[h[:, 0] >= h[-1, 0] - span]
+        h = h[h[:, T] >= h[-1, T] - span]
     if not len(h):
         return None
     stride = scope_stride(span)
     if stride > 1:   # on the history's own time grid, so that a stream and a full fetch pick the same samples
-        k = np.round(h[:, 0] / HISTORY_DT)
-        h = h[(k % stride == 0) | (np.abs(h[:, 0] - k * HISTORY_DT) > 1e-9)]   # off the grid: where it fell
+        k = np.round(h[:, T] / HISTORY_DT)
+        h = h[(k % stride == 0) | (np.abs(h[:, T] - k * HISTORY_DT) > 1e-9)]   # off the grid: where it fell
         if not len(h):
             return None
-    scope.update(t=float(h[-1, 0]), full=False)
+    scope.update(t=float(h[-1, T]), full=False)
     deg = 180 / math.pi
-    cols = [[h[:, 1] * 1e3, h[:, 3] * 1e3, h[:, 2] * 1e3, h[:, 4] * 1e3],
-            [h[:, 5] * deg, h[:, 6] * deg], [h[:, 7] * deg, h[:, 8] * deg], [h[:, 9], h[:, 10]]]
+    c = {name: h[:, i] for name, i in H.items()}
+    cols = [[c["x"] * 1e3, c["x_ref"] * 1e3, c["y"] * 1e3, c["y_ref"] * 1e3],       # the charts' series, in order
+            [c["theta_x"] * deg, c["theta_y"] * deg], [c["alpha"] * deg, c["beta"] * deg], [c["volt_x"], c["volt_y"]]]
     # 1 µm, 0.001°, 1 mV: the scopes scale their y axes to the data, so a coarser rounding shows as steps
-    return {"ids": ids, "t": h[:, 0].round(3).tolist(), "now": float(h[-1, 0]), "reset": bool(reset),
+    return {"ids": ids, "t": h[:, T].round(3).tolist(), "now": float(h[-1, T]), "reset": bool(reset),
             "span": span, "series": [[np.round(c, 3).tolist() for c in chart] for chart in cols]}
 
 

@@ -75,11 +75,6 @@ def motor_side_inertia(p: Params) -> float:
     return p.motor.rotor_inertia + lk.driving_link_mass * lk.driving_link**2 / 3.0
 
 
-def plant_record(p: Params) -> np.record:
-    """The named record of the plant's constants (see :data:`PLANT_FIELDS`)."""
-    return plant_records([p])[0]
-
-
 def plant_records(ps: list[Params]) -> np.ndarray:
     """One record per parameter set (the batch API's rows)."""
     rec = np.zeros(len(ps), dtype=PLANT_DTYPE)

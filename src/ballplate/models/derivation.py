@@ -44,8 +44,6 @@ import sympy.physics.mechanics as me
 from .constants import PLANT_FIELDS
 
 P_NAMES = tuple(name for name, _, _ in PLANT_FIELDS)
-Q_NAMES = ("th_x", "th_y", "x", "y")
-U_NAMES = ("w_x", "w_y", "v_x", "v_y")
 DEP_Q, DEP_U = ("al", "be"), ("u_al", "u_be")
 INPUT_NAMES = ("F_x", "F_y", "tau_x", "tau_y")
 

@@ -146,7 +146,7 @@ def _linear_substep(st, vx, vy, fx, fy, h, p):
 
 
 @nb.njit(cache=True, fastmath=FAST, inline=into_lockstep)
-def _substep(st, vx, vy, fx, fy, h, dry, p, poly):
+def rk4_substep(st, vx, vy, fx, fy, h, dry, p, poly):
     """One RK4 substep of the rolling mechanism (inputs held) and, with ``dry``, the dry friction's
     correction (``models.friction``). Returns (end state, the plate's normal force on the ball at the
     start, N).
@@ -200,7 +200,7 @@ def plant_step(kind, s, vx, vy, fx, fy, dt, n_sub, p):
         if s[S_AIR] == 0.0:
             # rolling (nearly always): the substep here, the phase changes only when the force says so
             st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
-            end, fn = _substep(st, vx, vy, fx, fy, h, dry, p, False)
+            end, fn = rk4_substep(st, vx, vy, fx, fy, h, dry, p, False)
             if not fn < 0.0:
                 for j in range(NR):
                     s[j] = end[j]
@@ -234,7 +234,7 @@ def _rolling_substep(s, vx, vy, fx, fy, h, dry, p, check):
     force at its start is negative (then ``s`` is left as it is). Returns that force. For the
     phase-change paths."""
     st = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9])
-    end, normal = _substep(st, vx, vy, fx, fy, h, dry, p, False)
+    end, normal = rk4_substep(st, vx, vy, fx, fy, h, dry, p, False)
     if check and normal < 0.0:
         return normal
     for i in range(NR):

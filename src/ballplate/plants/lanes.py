@@ -3,7 +3,7 @@
 The batch (``sim.loop.run_batch``) integrates many independent runs. One run's RK4 step is a long
 chain of dependent arithmetic that keeps a core's SIMD units idle; :data:`LANES` runs stepped in
 lockstep fill them, one run per lane. This module holds the lockstep forms of ``plants.compiled``'s
-step and measurement. They call the *same* functions (``compiled._substep``, ``compiled.measure``'s
+step and measurement. They call the *same* functions (``compiled.rk4_substep``, ``compiled.measure``'s
 formula): only the data layout differs, plus the sines and cosines of ``plants.trig`` (libm's are
 calls, which stop the vectoriser). A run's trajectory equals the one-run kernel's to rounding
 (``tests/test_sim.py`` checks 1e-9 m over 20 s runs).
@@ -101,7 +101,7 @@ def _phases(X, E, P, h, dry):
 
 @nb.njit(cache=True, fastmath=LANE_FAST, error_model="numpy")
 def _rolling(X, E, P, h, dry):
-    """Every lane's rolling RK4 substep (``compiled._substep``, the same function) into ``E``, with the
+    """Every lane's rolling RK4 substep (``compiled.rk4_substep``, the same function) into ``E``, with the
     normal force at its start in row ``normal``; ``X`` is left as it is."""
     L = LANES
     # the bound read from the array, not the constant: with a constant trip count LLVM's cost model
@@ -110,7 +110,7 @@ def _rolling(X, E, P, h, dry):
         p = lane_params(P, l)
         st = (X[0 * L + l], X[1 * L + l], X[2 * L + l], X[3 * L + l], X[4 * L + l],
               X[5 * L + l], X[6 * L + l], X[7 * L + l], X[8 * L + l], X[9 * L + l])
-        end, fn = pc._substep(st, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
+        end, fn = pc.rk4_substep(st, X[R_VOLT * L + l], X[(R_VOLT + 1) * L + l], X[R_PUSH * L + l],
                               X[(R_PUSH + 1) * L + l], h, dry, p, True)
         E[R_NORMAL * L + l] = fn
         E[0 * L + l] = end[0]

@@ -19,7 +19,6 @@ from . import compiled as pc
 
 # x, ẋ, θ, θ̇, i of each axis in plants.compiled's state vector
 AXIS_STATES = {"x": (0, 1, 4, 5, 6), "y": (2, 3, 7, 8, 9)}
-INPUTS = ("volt", "force", "torque")  # V on the motor, a push on the ball (N), a torque on the motor shaft (N·m)
 STEP = 1e-6
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..params import Params, default_params
+from ..sim.scenario import BUILTIN
 
 
 @dataclass
@@ -46,7 +47,7 @@ class Context:
     elapsed: float | None = None
 
 
-TESTS = tuple(f"test{i}" for i in range(1, 7))
+TESTS = BUILTIN   # the paper's tests 1-6 (sim.scenario)
 
 
 @dataclass

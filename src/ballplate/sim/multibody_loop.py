@@ -14,7 +14,7 @@ from .loop import COLUMNS, record_row, sample
 
 
 @nb.njit(cache=True)
-def _multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos, xmat, ctrl, xfrc,
+def multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos, xmat, ctrl, xfrc,
                       ref_t, ref_x, ref_y, ref_ff, pushes, rec, io):
     """Sample k on the MuJoCo plant: measure, ``sample``, record, plate check, then (if ``act``) the
     motor torques and the push for the coming MuJoCo steps. Returns True when the ball has left the
@@ -53,7 +53,7 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, r
     mb, idx, cur = plant.kernel_params, plant.kernel_index, plant.current
     capture = plant.capture_fps > 0
     for k in range(n_steps + 1):
-        fell = _multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
+        fell = multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
                                  xmat, ctrl, xfrc, ref_t, ref_x, ref_y, ref_ff, pushes, rec, io)
         if capture:
             plant.reference = (io[0], io[1])

@@ -152,7 +152,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     if compiled and kind == "multibody":
         from . import multibody_loop
         from .multibody_loop import run_multibody
-        announce_compile([multibody_loop._multibody_sample], "the multibody loop's kernels", "30 s")
+        announce_compile([multibody_loop.multibody_sample], "the multibody loop's kernels", "30 s")
         data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
                                                 record_every)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
