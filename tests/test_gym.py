@@ -2,6 +2,9 @@
 vector env against scalar envs, the Box under a PID, termination, truncation, rendering, bad options."""
 
 import math
+import os
+import subprocess
+import sys
 import warnings
 from dataclasses import replace
 
@@ -328,3 +331,15 @@ def test_any_named_controller_is_a_policy_and_one_without_an_outer_loop_says_so(
     assert m["controller"] == "lqr" and m["ball_on_plate"] and m["end"]["error_mm"] < 3.0
     with pytest.raises(InputError, match="action: the lqr controller gives no motor-angle reference"):
         evaluate_policy("lqr", "test1", plant="nonlinear", action="motor_angle", max_episode_seconds=1.0)
+
+
+def test_rgb_array_renders_with_no_display_and_no_mujoco_gl_set():
+    # what a notebook on a headless machine does: the compiled plant's env drawn, nothing chosen for
+    # OpenGL beforehand (the suite's conftest sets MUJOCO_GL; a user's process does not)
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
+    code = ("import gymnasium as gym, ballplate.gym\n"
+            "e = gym.make('BallPlate-v0', plant='nonlinear', render_mode='rgb_array', width=64, height=48)\n"
+            "e.reset(seed=0)\nf = e.render()\nprint(f.shape, f.dtype, int(f.std() > 0))\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["(48,", "64,", "3)", "uint8", "1"]

@@ -482,9 +482,7 @@ def bench_mpc(p: Params | None = None, scenario: str = "test3", duration: float 
 
 def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
     """Closed loop on the MuJoCo plant against raw ``mj_step`` on the same model, same process."""
-    import mujoco
-
-    from .plants.multibody import MultibodyPlant
+    from .plants.multibody import MultibodyPlant, mujoco  # mujoco after its GL is chosen
     p = p or default_params()
     sc = load_scenario("test1")
     simulate(sc, plant="multibody", params=p, duration=0.2)

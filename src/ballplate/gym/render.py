@@ -15,9 +15,9 @@ class Renderer:
     """Frames of one environment, (height, width, 3) uint8."""
 
     def __init__(self, params, width: int, height: int, plant=None):
-        import mujoco
-
-        from ..plants.multibody import MultibodyPlant, camera
+        # mujoco as plants.multibody imports it: after it chose the offscreen GL (MUJOCO_GL), which
+        # mujoco reads once, at its import (imported here first, it would look for a display)
+        from ..plants.multibody import MultibodyPlant, camera, mujoco
         self._own = plant is None
         self.plant = MultibodyPlant(params) if plant is None else plant
         self.plant.model.vis.quality.shadowsize = 0   # software OpenGL: twice as fast without shadows

@@ -32,7 +32,9 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen rendering on machines with no display
+# offscreen rendering on machines with no display. mujoco reads MUJOCO_GL once, at its import: every
+# module of ballplate that uses mujoco imports it from here (``from ..plants.multibody import mujoco``)
+os.environ.setdefault("MUJOCO_GL", "osmesa")
 import mujoco  # noqa: E402
 
 from .. import jit  # noqa: F401,E402  (the kernel cache: see ballplate.jit)

@@ -31,9 +31,7 @@ def step_models(ctx: Context):
 def table_i_in_the_models(p) -> dict:
     """Table I as the models actually hold it: read back from the compiled MuJoCo model (masses,
     geom sizes, joint and site positions), not from the parameters that built it."""
-    import mujoco
-
-    from ..plants.multibody import MultibodyPlant
+    from ..plants.multibody import MultibodyPlant, mujoco  # mujoco after its GL is chosen
     mj = MultibodyPlant(p).model
 
     def body(name):

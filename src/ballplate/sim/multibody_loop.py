@@ -3,13 +3,14 @@ compiled (``sim.loop.sample``, the same sample as every other path)."""
 
 from __future__ import annotations
 
-import mujoco
 import numba as nb
 import numpy as np
 
 from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
 from ..control import law
-from ..plants.multibody import actuate, gap_state, measure_state, normal_force_state
+
+# mujoco as plants.multibody imports it: after choosing the offscreen GL, which mujoco reads at its import
+from ..plants.multibody import actuate, gap_state, measure_state, mujoco, normal_force_state
 from .loop import COLUMNS, record_row, sample
 
 
