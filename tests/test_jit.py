@@ -126,7 +126,7 @@ def test_the_big_physics_is_called_outside_the_lockstep_kernels(module):
     inlined everywhere, the first ``simulate`` compiled for minutes."""
     import importlib
     mod = importlib.import_module("ballplate." + module[:-3].replace("/", "."))
-    name = "accelerations" if module.endswith("eom.py") else "_substep"
+    name = "accelerations" if module.endswith("eom.py") else "rk4_substep"
     assert getattr(mod, name).targetoptions["inline"] is jit.into_lockstep
 
 
