@@ -1,7 +1,12 @@
 """A reduced `ballplate reproduce` (shortened runs, small videos), its results.json checked row by row."""
 
 import json
+import os
 import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -10,6 +15,7 @@ from ballplate.report.reproduce import reproduce
 
 pytestmark = pytest.mark.slow   # every test reads one `reproduce --quick` run (about 60 s)
 
+ROOT = Path(__file__).resolve().parents[1]
 STATUSES = {"match", "differs", "holds", "fails", "error", "input"}
 
 
@@ -193,3 +199,53 @@ def test_the_report_follows_a_path_with_and_without_feedforward(run):
         assert on["stability"] == "tracking" and 3 * on["rms_mm"] <= off["rms_mm"]
     html = (out / "report.html").read_text()
     assert "Paths: following a circle" in html and "the error falls by" in html
+
+
+def test_results_list_every_figure_with_its_caption(run):
+    out, res, _ = run
+    figs = [f for fs in res["figures"].values() for f in fs]
+    assert len(figs) >= 20 and {"plant", "motor", "tests_multibody", "tests_nonlinear"} <= set(res["figures"])
+    for f in figs:
+        assert (out / f["file"]).is_file() and f["caption"] and f["caption"] != Path(f["file"]).stem.replace("_", " ")
+
+
+def _build_docs(root: Path, report: Path, site: Path):
+    env = dict(os.environ, BALLPLATE_DOCS_REPORT=str(report), NO_MKDOCS_2_WARNING="1")
+    return subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(site)], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_the_docs_build_without_a_warning_and_reference_everything(run, tmp_path):
+    out, res, _ = run
+    site = tmp_path / "site"
+    r = _build_docs(ROOT, out, site)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "WARNING" not in r.stderr, r.stderr[-3000:]
+    api = (site / "reference" / "api" / "index.html").read_text()
+    import ballplate
+    for name in set(ballplate.__all__) - {"__version__"}:
+        assert re.search(rf'id="ballplate(\.\w+)*\.{name}"', api), f"{name} is not in the API reference"
+    cli = (site / "reference" / "cli" / "index.html").read_text()
+    from ballplate.cli import build_parser
+    commands = next(a for a in build_parser()._actions if a.dest == "command").choices
+    for name in commands:
+        assert f"usage: ballplate {name}" in cli, f"ballplate {name} is not in the CLI reference"
+    gallery = (site / "gallery" / "index.html").read_text()
+    for f in (f for fs in res["figures"].values() for f in fs):
+        assert (site / "gallery" / f["file"]).is_file() and f'src="{f["file"]}"' in gallery
+    for page in ("index", "getting-started", "concepts/plants", "how-to/tune", "tutorials", "changelog"):
+        assert (site / page / "index.html").is_file() if page != "index" else (site / "index.html").is_file()
+    assert "fonts.googleapis" not in (site / "index.html").read_text()       # offline: no web fonts
+
+
+def test_a_broken_link_fails_the_docs_build(run, tmp_path):
+    # the same build on a copy whose home page links a page that does not exist
+    out, _, _ = run
+    copy = tmp_path / "repo"
+    for part in ("docs", "src"):
+        shutil.copytree(ROOT / part, copy / part, ignore=shutil.ignore_patterns("__pycache__"))
+    for f in ("mkdocs.yml", "README.md", "CHANGELOG.md"):
+        shutil.copy(ROOT / f, copy / f)
+    (copy / "docs" / "index.md").write_text((copy / "docs" / "index.md").read_text() + "\n[gone](no-such-page.md)\n")
+    r = _build_docs(copy, out, tmp_path / "site")
+    assert r.returncode != 0 and "no-such-page.md" in r.stdout + r.stderr

@@ -22,10 +22,12 @@ import traceback
 from dataclasses import asdict
 from pathlib import Path
 
+from .. import __version__
 from ..params import Params, default_params
 from .claims import build_rows
 from .context import TESTS, Context
 from .page import write_report
+from .sections import caption
 from .steps import STEPS, VIDEO_SIZES, step_tests_multibody, step_tests_nonlinear, step_videos
 
 
@@ -73,10 +75,21 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                        "analysis": (ctx.analysis or {}).get("json"),
                        "learned": ctx.learned,
                        "hmi": ctx.hmi,
-                       "elapsed_s": ctx.elapsed, "quick": quick, "controller": ctx.controller})
+                       # every figure of the report by section, its file (relative to out) and its caption
+                       "figures": {sec: [{"file": _relative(f, out), "caption": caption(f, ctx.captions)}
+                                         for f in fs]
+                                   for sec, fs in ctx.figures.items()},
+                       "elapsed_s": ctx.elapsed, "quick": quick, "controller": ctx.controller,
+                       "version": __version__})
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
     return results
+
+
+def _relative(f, out: Path) -> str:
+    """A figure's path relative to the report's folder (its name, were it written elsewhere)."""
+    f = Path(f).resolve()
+    return f.relative_to(Path(out).resolve()).as_posix() if f.is_relative_to(Path(out).resolve()) else f.name
 
 
 def _json_default(o):

@@ -18,12 +18,23 @@ CAPTIONS = {"fig24_plant_validation.png": "Fig. 24 - the x motor held at 1°: th
             "fig27_motor_validation.png": "Fig. 27 - the identified motor tf against the full motor model (speed, angle, and both errors over the run)",
             "fig28_inner_loop_step.png": "Fig. 28 - the inner loop's step response, design motor and loaded motor",
             "motor_loaded.png": "the motor driving the platform: identification of the loaded motor",
-            "plants_agreement.png": "the nonlinear plant against the multibody plant, tests 1-6"}
+            "plants_agreement.png": "the nonlinear plant against the multibody plant, tests 1-6",
+            "controllers_test1_multibody.png": "test 1 on the multibody plant with each named controller: the "
+                                               "ball's x, the x motor's angle and voltage, the pushes marked",
+            "controllers_test3_limits_multibody.png": "test 3 on the multibody plant: each controller's motor angle "
+                                                      "and plate tilt against the linkage's fold and the MPC's limit, "
+                                                      "and the ball's height above the plate (its hops)"}
+
+
+def caption(path: Path, captions: dict | None = None) -> str:
+    """A figure's caption: this run's (``captions``, by file name), else the standing one, else its name."""
+    path = Path(path)
+    return (captions or {}).get(path.name) or CAPTIONS.get(path.name) or path.stem.replace("_", " ")
 
 
 def img(path: Path, captions: dict | None = None) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode()
-    cap = (captions or {}).get(path.name) or CAPTIONS.get(path.name) or path.stem.replace("_", " ")
+    cap = caption(path, captions)
     return (f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(cap)}">'
             f'<figcaption>{html.escape(cap)}</figcaption></figure>')
 

@@ -285,15 +285,18 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
         (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
         tested against). The two agree to rounding.
 
-    Returns the summary (N x 19, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
-    at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
-    settled), peak x, peak y (m, towards the reference); the time the ball left the plate (s,
-    NaN if never); the step's ITAE (m·s²), the largest deviation from the first push on (m), and the
-    largest |V| (V) and |θ| (rad) of the run; the ball's peak-to-peak x, y over the last 2 s
-    before the first push (m, ``_ripple``'s ball ripple); the whole run's hops (count), the highest
-    (m) and the time in the air (s), as ``sim.metrics.hops``; how often the ball left the surface at all
-    (a sample with a gap above 0, hop or not); on a path, the distance from it over the tracking window
-    (``sim.tracking``): RMS and largest (m; NaN on a step or when the ball fell).
+    Returns
+    -------
+    numpy.ndarray
+        The summary (N x 19, columns ``loop.SUMMARY``), taken on the reference step before the first push: x, y
+        at the end of that window (m), settling time x, y (2 % band, at least 1 mm; s, NaN if not
+        settled), peak x, peak y (m, towards the reference); the time the ball left the plate (s,
+        NaN if never); the step's ITAE (m·s²), the largest deviation from the first push on (m), and the
+        largest |V| (V) and |θ| (rad) of the run; the ball's peak-to-peak x, y over the last 2 s
+        before the first push (m, ``sim.verdict.ripple``'s ball ripple); the whole run's hops (count), the highest
+        (m) and the time in the air (s), as ``sim.metrics.hops``; how often the ball left the surface at all
+        (a sample with a gap above 0, hop or not); on a path, the distance from it over the tracking window
+        (``sim.tracking``): RMS and largest (m; NaN on a step or when the ball fell).
     """
     p = params or default_params()
     plant = plant or scenario.plant
