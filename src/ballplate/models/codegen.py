@@ -222,13 +222,7 @@ def generate_source(dv: Derivation | None = None, fv: Derivation | None = None) 
     # mass matrix and forcing, then the solve
     mm, ff = dv.mass_matrix, dv.forcing
     n = mm.shape[0]
-    entries, names, nz = [], [], set()
-    for i in range(n):
-        for j in range(n):
-            if mm[i, j] != 0:
-                entries.append(prep(mm[i, j]))
-                names.append(f"m_{i}_{j}")
-                nz.add((i, j))
+    entries, names, nz = _nonzero_entries(mm, prep)
     fnames = [f"f_{i}" for i in range(n)]
     repl, red = sm.cse(entries + [prep(ff[i]) for i in range(n)], symbols=sm.numbered_symbols("k_"))
     repl, const = hoist.split(repl, "acc", pr)
@@ -286,9 +280,9 @@ def generate_source(dv: Derivation | None = None, fv: Derivation | None = None) 
     return "\n".join(out)
 
 
-def _solve(mm: sm.Matrix, rhs: dict[str, list], prep, hoist: _Hoist, pr, prefix: str) -> list[str]:
-    """Straight-line code solving M·u = rhs for each named right-hand side (lists of expressions;
-    a number is a constant entry), results in ``{name}_i``; CSE shared across M and every rhs."""
+def _nonzero_entries(mm: sm.Matrix, prep) -> tuple[list, list[str], set[tuple[int, int]]]:
+    """M's nonzero entries (each through ``prep``), their names ``m_i_j`` and their positions: the
+    elimination works on the sparsity they give."""
     n = mm.shape[0]
     entries, names, nz = [], [], set()
     for i in range(n):
@@ -297,6 +291,14 @@ def _solve(mm: sm.Matrix, rhs: dict[str, list], prep, hoist: _Hoist, pr, prefix:
                 entries.append(prep(mm[i, j]))
                 names.append(f"m_{i}_{j}")
                 nz.add((i, j))
+    return entries, names, nz
+
+
+def _solve(mm: sm.Matrix, rhs: dict[str, list], prep, hoist: _Hoist, pr, prefix: str) -> list[str]:
+    """Straight-line code solving M·u = rhs for each named right-hand side (lists of expressions;
+    a number is a constant entry), results in ``{name}_i``; CSE shared across M and every rhs."""
+    n = mm.shape[0]
+    entries, names, nz = _nonzero_entries(mm, prep)
     sym_rhs = [(f"{k}_{i}", prep(e)) for k, col in rhs.items() for i, e in enumerate(col) if not isinstance(e, float)]
     repl, red = sm.cse(entries + [e for _, e in sym_rhs], symbols=sm.numbered_symbols(f"{prefix}_"))
     repl, _ = hoist.split(repl, prefix, pr)
