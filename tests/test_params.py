@@ -3,18 +3,15 @@ import tomllib
 
 import pytest
 
-from ballplate.errors import InputError
-from ballplate.params import (
+from ballplate.datasheet import (
     MOTOR_PRESETS,
-    default_params,
     g_cm2_to_kg_m2,
-    load_params,
-    motor_preset,
     oz_in_per_krpm_to_nm_s_per_rad,
     oz_in_to_nm,
-    params_toml,
     v_per_krpm_to_v_s_per_rad,
 )
+from ballplate.errors import InputError
+from ballplate.params import default_params, load_params, motor_preset, params_toml
 
 
 def test_unit_conversions_by_hand():
