@@ -148,3 +148,14 @@ def test_a_cold_first_run_says_it_compiles_and_a_warm_one_does_not(tmp_path):
     a, b = json.loads(first.stdout)["axes"]["x"], json.loads(second.stdout)["axes"]["x"]
     assert a["final_mm"] == pytest.approx(b["final_mm"], rel=1e-12)
     assert any((tmp_path / "numba").rglob("*.nbi"))            # the index files numba wrote there
+    # the same sources installed elsewhere (a wheel beside a checkout): the kernels are found, not rebuilt
+    import shutil
+    copy = tmp_path / "elsewhere"
+    shutil.copytree(jit.PACKAGE, copy / "ballplate", ignore=shutil.ignore_patterns("__pycache__"))
+    where = subprocess.run([sys.executable, "-c", "import ballplate; print(ballplate.__file__)"], capture_output=True,
+                           text=True, env={**env, "PYTHONPATH": str(copy)}, cwd=tmp_path)
+    assert where.stdout.strip() == str(copy / "ballplate" / "__init__.py"), where.stdout   # the copy runs
+    third = subprocess.run(cmd, capture_output=True, text=True, timeout=600,
+                           env={**env, "PYTHONPATH": str(copy)}, cwd=tmp_path)
+    assert third.returncode == 0 and "compiling" not in third.stderr, third.stderr
+    assert json.loads(third.stdout)["axes"]["x"]["final_mm"] == pytest.approx(b["final_mm"], rel=1e-12)

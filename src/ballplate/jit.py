@@ -14,7 +14,9 @@ plants, the loops, the Gymnasium kernel), and not the controllers'.
 
 The cache lives in ``$NUMBA_CACHE_DIR`` when the user sets it, else ``$XDG_CACHE_HOME/ballplate/numba``
 (``~/.cache/ballplate/numba``); when neither can be written, in a fresh temporary folder (the kernels
-then compile in every process, and nothing fails).
+then compile in every process, and nothing fails). Inside it a module's kernels sit under the module's
+path in the package (``ballplate/plants/``), whatever folder the package was installed in: a wheel
+installed beside a checkout of the same sources loads the kernels the checkout compiled.
 """
 
 from __future__ import annotations
@@ -157,7 +159,11 @@ class SourceTreeLocator(caching._CacheLocator):
     def __init__(self, py_func, py_file: Path):
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
-        self._cache_path = os.path.join(cache_root(), self.get_suitable_cache_subpath(str(py_file)))
+        # the folder is named by the module's place in the package, not by where the package is installed:
+        # an editable checkout and an installed wheel of the same sources share their kernels (each
+        # entry is stamped by the sources' content, so a different version never runs stale code; it
+        # recompiles and takes the entry over)
+        self._cache_path = os.path.join(cache_root(), PACKAGE.name, *py_file.relative_to(PACKAGE).parent.parts)
 
     def get_cache_path(self) -> str:
         return self._cache_path
