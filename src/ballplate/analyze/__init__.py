@@ -2,7 +2,7 @@
 poles with the ideal and the actual inner loop, stability maps over the outer gains confirmed by
 nonlinear runs, and the friction limit cycle by a describing function.
 
-Layer: beside ``analysis`` and ``validate``, which it cannot import (independent siblings); it may
+Layer: beside ``coupling`` and ``validate``, which it cannot import (independent siblings); it may
 import ``sim`` and everything below."""
 
 from .core import TEST5_SLICES, analyze, friction_limit_cycles, public, summary_text

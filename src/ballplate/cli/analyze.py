@@ -14,8 +14,8 @@ def _cmd_analyze(args) -> int:
 
     import control as ct
 
-    from ..analysis import cascade_max_real_part
     from ..analyze import TEST5_SLICES, analyze, loop_spec, public, summary_text
+    from ..coupling import cascade_max_real_part
     from ..models.motor import identified_motor_tf
     from ..params import check_number, limits, load_params
     from ..report.figures import json_safe

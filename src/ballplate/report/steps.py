@@ -124,8 +124,8 @@ def step_motor(ctx: Context):
 
 
 def step_design(ctx: Context):
-    from ..analysis import cascade_max_real_part, tilt_zeros
     from ..control import CascadeGains
+    from ..coupling import cascade_max_real_part, tilt_zeros
     from ..design import Gains, analyse_outer_gains, design_cascade
     p = ctx.params
     d = design_cascade(p)
@@ -311,9 +311,9 @@ def step_analysis(ctx: Context):
     by nonlinear runs, the friction limit cycle predicted and simulated."""
     import control as ct
 
-    from ..analysis import cascade_max_real_part
     from ..analyze import TEST5_SLICES, analyze, loop_spec, public, summary_text
     from ..analyze.figures import write_figures
+    from ..coupling import cascade_max_real_part
     from ..sim.identify import loaded_motor_tf
     p = ctx.params
     k, pole, _ = loaded_motor_tf(p)

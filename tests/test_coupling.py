@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ballplate.analysis import cascade_max_real_part, coupled_axis_plant, tilt_zeros
 from ballplate.control import CascadeGains
+from ballplate.coupling import cascade_max_real_part, coupled_axis_plant, tilt_zeros
 from ballplate.design import Gains, design_cascade
 from ballplate.params import default_params
 from ballplate.sim.runner import simulate
