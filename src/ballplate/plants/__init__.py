@@ -9,7 +9,8 @@
 """
 
 from .base import Measurement, Plant
-from .compiled import MAX_SUBSTEP, LinearPlant, NonlinearPlant
+from .compiled import MAX_SUBSTEP
+from .compiled_plant import LinearPlant, NonlinearPlant
 from .registry import BATCH_PLANTS, PLANTS, check_plant_name, make_plant
 
 __all__ = ["BATCH_PLANTS", "PLANTS", "MAX_SUBSTEP", "Measurement", "Plant", "LinearPlant", "NonlinearPlant",

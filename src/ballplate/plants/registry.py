@@ -8,12 +8,12 @@ from .base import Plant
 
 
 def _linear(p):
-    from .compiled import LinearPlant
+    from .compiled_plant import LinearPlant
     return LinearPlant(p)
 
 
 def _nonlinear(p):
-    from .compiled import NonlinearPlant
+    from .compiled_plant import NonlinearPlant
     return NonlinearPlant(p)
 
 

@@ -22,6 +22,7 @@ from ..models.constants import plant_records
 from ..params import Params, default_params
 from ..plants import BATCH_PLANTS, Plant, check_plant_name, make_plant
 from ..plants import compiled as pc
+from ..plants.compiled_plant import CompiledPlant
 from . import loop
 from .controllers import ControllerDesign, design_controller, refuse_pid_gains
 from .scenario import Scenario
@@ -139,7 +140,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     crec = ctrl.records(opts, p)
     m0 = plant_obj.reset(initial_state)
     kind = getattr(plant_obj, "kind", None)
-    if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, pc.CompiledPlant):
+    if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, CompiledPlant):
         rec = np.zeros((n_steps // record_every + 1, len(loop.COLUMNS)))
         state = plant_obj.state.copy()
         announce_compile([loop.run_compiled], "the simulation kernels", "30 s")
