@@ -19,6 +19,9 @@ y = 0.0
 def _run(capsys, *argv):
     rc = main(list(argv))
     out, err = capsys.readouterr()
+    # the first run after an install or an edit notes that it compiles, before it runs: that line says
+    # what the cache held, not what the input was
+    err = "".join(line for line in err.splitlines(keepends=True) if not line.startswith("ballplate: compiling "))
     return rc, out, err
 
 

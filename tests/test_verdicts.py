@@ -388,7 +388,8 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsy
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "out" / "timeseries.csv"))
     monkeypatch.setattr(figures, "write_outputs", full)
     rc = cli.main(["simulate", "test1", "--duration", "0.2", "--out", str(tmp_path / "out")])
-    err = capsys.readouterr().err
+    # (a cold cache's note that the kernels compile comes first: it is about the cache, not the disk)
+    err = "".join(ln for ln in capsys.readouterr().err.splitlines(keepends=True) if not ln.startswith("ballplate: compiling "))
     assert rc == 1 and err.startswith("ballplate: error: cannot write") and "No space left" in err
     assert len(err.splitlines()) == 1 and not (tmp_path / "out").exists()
     assert not list(tmp_path.glob(".ballplate-*"))        # the staged folder went too
