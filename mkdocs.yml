@@ -1,4 +1,4 @@
-# ballplate's documentation: `make docs` (or the two commands in docs/index.md's "Building these pages")
+# ballplate's documentation: `make docs` (the two commands of docs/index.md's "Building these pages")
 site_name: ballplate
 site_description: Model, design, simulate, validate and operate a ball-balancing platform in Python
 repo_url: ""

@@ -17,7 +17,7 @@ from ballplate.errors import InputError
 from ballplate.models.linkage import LinkageGeometry
 from ballplate.sim import loop
 from ballplate.sim.runner import SimResult, simulate
-from ballplate.sim.scenario import load_scenario
+from ballplate.sim.scenario import load_scenario, scenario_from_dict
 from ballplate.sim.verdict import SETTLE_MARGIN, fold_angle, folded_runs, run_metrics, settled_in_window
 
 
@@ -420,3 +420,17 @@ def test_a_page_on_the_same_host_but_another_port_is_another_origin():
              "headers": [(b"host", b"127.0.0.1:8080"), (b"origin", b"http://127.0.0.1:3000"), auth]}
     asyncio.run(Guard(app, allowed_hosts={"127.0.0.1", "localhost"}, token=TOKEN)(scope, receive, send))
     assert not seen and sent and sent[0]["type"] == "websocket.close"
+
+
+def test_a_push_is_judged_until_the_next_reference_step():
+    # a push at 4 s, then the reference moves 100 mm at 7 s: the push's peak is its own deviation, not the
+    # step's (it was 116.5 mm, the step counted in; found following the scenario how-to)
+    sc = scenario_from_dict({"name": "corner", "duration": 12.0, "plant": "nonlinear",
+                             "reference": [{"t": 0.0, "x": 0.06, "y": 0.06}, {"t": 7.0, "x": -0.04, "y": 0.0}],
+                             "push": [{"t": 4.0, "duration": 0.1, "fx": -0.1, "fy": 0.0}],
+                             "controller": {"name": "pid"}})
+    r = simulate(sc)
+    (push,) = r.metrics()["disturbances"]
+    t, e = r.t, np.hypot(r.col("x") - r.col("x_ref"), r.col("y") - r.col("y_ref"))
+    own = e[(t >= 4.0) & (t < 7.0)].max() * 1e3
+    assert push["peak_deviation_mm"] == pytest.approx(own, rel=1e-9) and own < 20.0

@@ -99,7 +99,9 @@ def gallery(config, files) -> str:
         raise PluginError(f"{folder}/results.json lists no figures (made by an older ballplate?)")
     out = ["# Gallery\n", f"The figures of a `ballplate reproduce{' --quick' if res.get('quick') else ''}` report, "
            f"made by ballplate {res.get('version', '')} in {res['elapsed_s']:.0f} s, each with the report's caption. "
-           "The report itself (`report.html`) sets every number the paper prints beside ours.\n"]
+           "The report itself (`report.html`) sets every number the paper prints beside ours."
+           + (" A quick report shortens the runs (fewer pushes, shorter tests): the captions say what each ran."
+              if res.get("quick") else "") + "\n"]
     order = [k for k in SECTIONS if k in figs] + sorted(k for k in figs if k not in SECTIONS)
     for sec in order:
         out.append(f"## {SECTIONS.get(sec, sec.replace('_', ' ').capitalize())}\n")

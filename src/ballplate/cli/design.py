@@ -184,7 +184,7 @@ def _cmd_identify(args) -> int:
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("controllers", help="the named controllers (paper, pid, lqr) and their designs")
+    sp = sub.add_parser("controllers", help="the named controllers (paper, pid, lqr, mpc) and their designs")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_controllers)

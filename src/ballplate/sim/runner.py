@@ -100,7 +100,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     plant : a registered name (``plants.PLANTS``) or any object satisfying ``plants.Plant``;
         default the scenario's.
     gains : outer PID gains; default the scenario's, else the controller's design.
-    controller : a name of ``sim.controllers.CONTROLLERS`` ('paper', 'pid', 'lqr'), a
+    controller : a name of ``sim.controllers.CONTROLLERS`` ('paper', 'pid', 'lqr', 'mpc'), a
         :class:`ControllerDesign`, or your own object with ``reset(m)`` and ``step(k, m, ref)``
         (``sim.user``); default the scenario's (``paper`` for tests 1-6).
     options : controller options; default the scenario's.

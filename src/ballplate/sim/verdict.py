@@ -80,7 +80,10 @@ def run_metrics(res: SimResult) -> dict:
     for i, p in enumerate(sc.pushes):
         if p.t > t[-1]:
             break  # the run ended (or the ball fell) before this push
-        t_end = starts[i + 1] if i + 1 < len(starts) else t[-1] + 1e-9
+        # a push is judged until the next push or the next reference change, whichever comes first: a
+        # later step is the reference moving, not the push's deviation
+        later = [q for q in starts[i + 1:]] + [r[0] for r in sc.references if r[0] > p.t]
+        t_end = min(later) if later else t[-1] + 1e-9
         pr = push_response(t, radial, p.t, t_end, band)
         dist.append({"t_s": p.t, "duration_s": p.duration, "force_n": [p.fx, p.fy],
                      "peak_deviation_mm": pr["peak_deviation"] * 1e3,
