@@ -65,5 +65,6 @@ nav:
   - Gallery: gallery.md
   - Reference:
       - Command line: reference/cli.md
+      - Scenario files: reference/scenarios.md
       - Python API: reference/api.md
   - Changelog: changelog.md

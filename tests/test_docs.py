@@ -30,3 +30,13 @@ def test_a_how_to_runs_as_written(page, tmp_path):
     r = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=tmp_path, env=env, capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, f"{page.name}:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+
+
+def test_the_scenario_reference_names_every_key_the_parser_reads():
+    # docs/reference/scenarios.md renders sim.scenario's docstring: it must name each key KEYS accepts
+    from ballplate.sim import scenario
+    doc = scenario.__doc__
+    for table, keys in scenario.KEYS.items():
+        for k in keys:
+            assert re.search(rf"\b{k}\b", doc), f"[{table or 'top'}] {k} is not in sim.scenario's docstring"
+    assert "reference/scenarios.md" in (ROOT / "mkdocs.yml").read_text()

@@ -20,9 +20,14 @@ A scenario file is TOML, SI units::
     kp = 16.49
     ki = 0.0
     kd = 6.5
-    [controller]               # any of: name (paper | pid | lqr), derivative, filter_n, outer_filter_n,
-                               # sample_time, saturate, feedforward (on a path; default true)
+    [controller]               # any of: name (paper | pid | lqr | mpc | a plug-in law's), derivative
+                               # (measurement | error), filter_n, outer_filter_n (rad/s),
+                               # sample_time (s), saturate, feedforward (on a path; default true)
     derivative = "measurement"
+
+Only these keys are read; any other is refused in one line naming it and the allowed ones. Omitted:
+``plant`` nonlinear, ``duration`` 25 s, a push's ``duration`` 0.1 s, ``[gains]`` the design's,
+``[controller]`` the paper's cascade with its options' defaults.
 
 Built in: ``test1`` ... ``test6`` of §V, and the paths ``circle``, ``figure8``, ``square``
 (``ballplate scenarios`` lists them).
@@ -94,7 +99,12 @@ class Scenario:
         return min(times) if times else self.duration
 
 
-_TOP = {"name", "description", "duration", "plant", "reference", "push", "gains", "controller"}
+#: the keys a scenario file may hold, by table (what the module's docstring documents; a test checks
+#: that it names each)
+KEYS = {"": {"name", "description", "duration", "plant", "reference", "push", "gains", "controller"},
+        "reference": {"t", "x", "y"}, "push": {"t", "duration", "fx", "fy"}, "gains": {"kp", "ki", "kd"},
+        "controller": {"name", "derivative", "filter_n", "outer_filter_n", "sample_time", "saturate", "feedforward"}}
+_TOP = KEYS[""]
 
 
 def _table_keys(where: str, d: dict, allowed: set[str]) -> None:
@@ -135,7 +145,7 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
     references = []
     for i, r in enumerate(refs):
         w = f"{source}.reference[{i}]"
-        _table_keys(w, r, {"t", "x", "y"})
+        _table_keys(w, r, KEYS["reference"])
         t = check_number(f"{w}.t", r.get("t", 0.0), positive=False, minimum=0.0, maximum=lim.duration, unit="s")
         x = check_number(f"{w}.x", r.get("x", 0.0), positive=False, minimum=-lim.reference, maximum=lim.reference,
                          unit="m (on the plate)")
@@ -149,7 +159,7 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
         raise InputError(f"{source}.push: give [[push]] tables with t, duration, fx, fy (s, s, N, N)")
     for i, p in enumerate(raw_pushes):
         w = f"{source}.push[{i}]"
-        _table_keys(w, p, {"t", "duration", "fx", "fy"})
+        _table_keys(w, p, KEYS["push"])
         if "t" not in p:
             raise InputError(f"{w}.t: missing: the push's start time, s")
         pushes.append(Push(check_number(f"{w}.t", p.get("t"), positive=False, minimum=0.0, maximum=lim.duration,
@@ -163,12 +173,11 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
     gains = None
     if "gains" in d:
         g = d["gains"]
-        _table_keys(f"{source}.gains", g, {"kp", "ki", "kd"})
+        _table_keys(f"{source}.gains", g, KEYS["gains"])
         gains = Gains(*(check_number(f"{source}.gains.{k}", g.get(k, 0.0), positive=False, minimum=0.0,
                                      maximum=lim.max_gain) for k in ("kp", "ki", "kd")))
     copts = d.get("controller", {})
-    _table_keys(f"{source}.controller", copts, {"name", "derivative", "filter_n", "outer_filter_n", "sample_time",
-                                                "saturate", "feedforward"})
+    _table_keys(f"{source}.controller", copts, KEYS["controller"])
     copts = dict(copts)
     cname = check_controller_name(copts.pop("name", "paper"), f"{source}.controller.name")
     try:
