@@ -82,7 +82,7 @@ def run_metrics(res: SimResult) -> dict:
             break  # the run ended (or the ball fell) before this push
         # a push is judged until the next push or the next reference change, whichever comes first: a
         # later step is the reference moving, not the push's deviation
-        later = [q for q in starts[i + 1:]] + [r[0] for r in sc.references if r[0] > p.t]
+        later = starts[i + 1:] + [r[0] for r in sc.references if r[0] > p.t]
         t_end = min(later) if later else t[-1] + 1e-9
         pr = push_response(t, radial, p.t, t_end, band)
         dist.append({"t_s": p.t, "duration_s": p.duration, "force_n": [p.fx, p.fy],
