@@ -164,15 +164,18 @@ def test_sensor_and_driver_models_are_seeded_and_shared_by_every_loop():
     # lockstep lanes (a polynomial sine, SIMD) and the one-run kernel part by rounding, and the chatter
     # amplifies it (measured 1.426 against 1.465 mm; in another process whose kernels compiled in
     # another order, 2.05 against 1.46). So the comparison is made where the ball keeps touching: 10 µm
-    # (no lift-off; measured equal to 1e-13 relative), and the one-run batch kernel at 50 µm.
+    # (no lift-off; measured equal to 1e-13 relative), for both batch kernels. The one-run batch kernel
+    # at 50 µm agreed to 1e-9 in most processes but not all (CI: 2.05 against 1.43 mm, the same
+    # chatter), so there it is held only to the noise acting, as in the single runs.
     quiet = p0.with_overrides({"sensor": {"touch_noise": 1e-5, "seed": 3}})
     rq = simulate(sc, params=quiet, duration=10.0).metrics()["axes"]["x"]["ball_ripple_mm"]
     b = batch_simulate(sc, params=p0, param_sets=[p0, quiet], duration=10.0)
     assert b[1, loop.SUMMARY.index("lift_offs")] == 0 and rq != rip[0]
     assert b[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rq, rel=1e-9)
     assert b[0, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[0], rel=1e-9)
-    one = batch_simulate(sc, params=p0, param_sets=[p0, noisy], duration=10.0, lockstep=False)
-    assert one[1, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rip[1], rel=1e-9)
+    one = batch_simulate(sc, params=p0, param_sets=[quiet, noisy], duration=10.0, lockstep=False)
+    assert one[0, loop.SUMMARY.index("ripple_x")] * 1e3 == pytest.approx(rq, rel=1e-9)
+    assert one[1, loop.SUMMARY.index("ripple_x")] * 1e3 > 1.5 * rip[0]
     pwm = simulate(sc, params=p0.with_overrides({"driver": {"pwm_bits": 8, "dead_band": 0.2},
                                                  "sensor": {"encoder_counts": 1024}}), duration=3.0)
     v = pwm.col("volt_x")
