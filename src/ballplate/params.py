@@ -112,9 +112,19 @@ class Sensor:
                                  positive=False, minimum=0.0, maximum=1e9, default=0.0)
     seed: float = _num("-", "seed of the sensor noise (a run's noise is a function of it and the frame)",
                        positive=False, minimum=0.0, maximum=2.0**53, default=0.0)
+    touch_dropout: float = _num("-", "touch panel: probability that a reading is missing (the ball too light on the "
+                                "film; the raw loop holds the last reading)", positive=False, minimum=0.0,
+                                maximum=1.0, default=0.0)
+    touch_spike: float = _num("-", "touch panel: probability that a reading is a spike, a point anywhere on the "
+                              "plate", positive=False, minimum=0.0, maximum=1.0, default=0.0)
+    touch_bounce: float = _num("-", "touch panel: probability that a reading bounces, a point between the ball and "
+                               "the panel's centre (a contact that is making or breaking)", positive=False,
+                               minimum=0.0, maximum=1.0, default=0.0)
 
 
 CAMERA_MAX_LATENCY = 10   # frames: the controller's memory holds this many past frames
+CAMERA_MODES = ("model", "rendered")
+ESTIMATOR_KINDS = ("none", "kalman")
 
 
 @dataclass(frozen=True)
@@ -132,6 +142,106 @@ class Camera:
                                  maximum=float(CAMERA_MAX_LATENCY), default=0.0)
     pixel: float = _num("m", "the plate's length per pixel: the reported position is rounded to it (0: exact)",
                         positive=False, minimum=0.0, maximum=0.01, default=0.0)
+    # mode "rendered" (sense.camera): the frames are images of the MuJoCo scene, and a detector finds the ball
+    mode: str = field(default="model", metadata={"unit": "", "choices": CAMERA_MODES,
+                      "doc": "model: the position rounded to `pixel`; rendered: MuJoCo renders each frame and a "
+                             "colour detector finds the ball (multibody plant)"})
+    resolution: tuple = field(default=(256, 256), metadata={"unit": "px", "pair": True,
+                              "doc": "rendered frames' width and height, pixels (16 to 2048)"})
+    height: float = _num("m", "rendered: the camera's centre above the plate's top surface at level", minimum=0.05,
+                         maximum=5.0, default=0.45)
+    fovy_deg: float = _num("deg", "rendered: the lens's vertical field of view", minimum=1.0, maximum=150.0,
+                           default=30.0)
+    mount_x: float = _num("m", "rendered: where the camera really is, off the nominal (over the pivot) along x",
+                          positive=False, minimum=-0.5, maximum=0.5, default=0.0)
+    mount_y: float = _num("m", "rendered: the camera's mounting error along y", positive=False, minimum=-0.5,
+                          maximum=0.5, default=0.0)
+    mount_z: float = _num("m", "rendered: the camera's mounting error in height", positive=False, minimum=-0.5,
+                          maximum=0.5, default=0.0)
+    mount_roll_deg: float = _num("deg", "rendered: the camera's mounting error, a rotation about x", positive=False,
+                                 minimum=-20.0, maximum=20.0, default=0.0)
+    mount_pitch_deg: float = _num("deg", "rendered: the mounting error, a rotation about y", positive=False,
+                                  minimum=-20.0, maximum=20.0, default=0.0)
+    mount_yaw_deg: float = _num("deg", "rendered: the mounting error, a rotation about z", positive=False,
+                                minimum=-180.0, maximum=180.0, default=0.0)
+    k1: float = _num("-", "rendered: the lens's radial distortion, r^2 term (OpenCV's k1)", positive=False,
+                     minimum=-1.0, maximum=1.0, default=0.0)
+    k2: float = _num("-", "rendered: radial distortion, r^4 term (OpenCV's k2)", positive=False, minimum=-1.0,
+                     maximum=1.0, default=0.0)
+    exposure: float = _num("s", "rendered: exposure time; the frame is the mean of sub_frames renders over it "
+                           "(motion blur; 0: an instant)", positive=False, minimum=0.0, maximum=0.1, default=0.004)
+    sub_frames: float = _num("-", "rendered: renders averaged over the exposure", minimum=1.0, maximum=16.0,
+                             default=3.0)
+    noise: float = _num("DN", "rendered: sensor noise, standard deviation in 8-bit levels", positive=False,
+                        minimum=0.0, maximum=100.0, default=2.0)
+    light: float = _num("-", "rendered: lighting level (1: the scene's lights as built)", minimum=0.05,
+                        maximum=4.0, default=1.0)
+    cast_r: float = _num("-", "rendered: colour cast, the red channel's gain", minimum=0.0, maximum=4.0,
+                         default=1.0)
+    cast_g: float = _num("-", "rendered: colour cast, the green channel's gain", minimum=0.0, maximum=4.0,
+                         default=1.0)
+    cast_b: float = _num("-", "rendered: colour cast, the blue channel's gain", minimum=0.0, maximum=4.0,
+                         default=1.0)
+
+
+@dataclass(frozen=True)
+class Detector:
+    """The ball detector of rendered frames (``sense.detect``): an HSV colour threshold (OpenCV's scales:
+    hue 0-180, saturation and value 0-255), the largest blob of about the ball's size, its centroid.
+    ``ballplate calibrate colour`` picks the thresholds from frames."""
+    hue_min: float = _num("-", "lowest hue of the ball (OpenCV 0-180; the ball is orange, about 10)", positive=False,
+                          minimum=0.0, maximum=180.0, default=0.0)
+    hue_max: float = _num("-", "highest hue of the ball", positive=False, minimum=0.0, maximum=180.0, default=25.0)
+    sat_min: float = _num("-", "lowest saturation (0-255)", positive=False, minimum=0.0, maximum=255.0, default=120.0)
+    val_min: float = _num("-", "lowest value, brightness (0-255)", positive=False, minimum=0.0, maximum=255.0,
+                          default=60.0)
+    min_area: float = _num("-", "smallest blob accepted, as a fraction of the ball's expected area in pixels",
+                           minimum=0.01, maximum=1.0, default=0.3)
+    max_area: float = _num("-", "largest blob accepted, as a multiple of the ball's expected area", minimum=1.0,
+                           maximum=100.0, default=3.0)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The camera model the detector uses to turn pixels into plate coordinates (``ballplate calibrate
+    camera`` writes it). ``fx`` = 0: the nominal model (the camera as designed: over the pivot at
+    ``camera.height``, looking straight down, ``camera.fovy_deg``, no distortion)."""
+    fx: float = _num("px", "focal length along x (0: use the nominal camera)", positive=False, minimum=0.0,
+                     maximum=1e6, default=0.0)
+    fy: float = _num("px", "focal length along y", positive=False, minimum=0.0, maximum=1e6, default=0.0)
+    cx: float = _num("px", "principal point, x (OpenCV's: pixel centres at whole numbers)", positive=False,
+                     minimum=-1e5, maximum=1e5, default=0.0)
+    cy: float = _num("px", "principal point, y", positive=False, minimum=-1e5, maximum=1e5, default=0.0)
+    k1: float = _num("-", "radial distortion, r^2 term", positive=False, minimum=-10.0, maximum=10.0, default=0.0)
+    k2: float = _num("-", "radial distortion, r^4 term", positive=False, minimum=-100.0, maximum=100.0, default=0.0)
+    x: float = _num("m", "the camera's centre in world axes, x (the pivot at x = y = 0)", positive=False,
+                    minimum=-10.0, maximum=10.0, default=0.0)
+    y: float = _num("m", "the camera's centre, y", positive=False, minimum=-10.0, maximum=10.0, default=0.0)
+    z: float = _num("m", "the camera's centre, z (world: the floor at 0)", positive=False, minimum=-10.0,
+                    maximum=10.0, default=0.0)
+    rx: float = _num("rad", "the camera's orientation, world to camera (OpenCV's), a rotation vector, x",
+                     positive=False, minimum=-7.0, maximum=7.0, default=0.0)
+    ry: float = _num("rad", "rotation vector, y", positive=False, minimum=-7.0, maximum=7.0, default=0.0)
+    rz: float = _num("rad", "rotation vector, z", positive=False, minimum=-7.0, maximum=7.0, default=0.0)
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """The ball-position estimator between the position sensor and the law (``control.hardware``), off by
+    default. ``kind = "kalman"``: a Kalman filter per axis on a constant-acceleration ball (white jerk),
+    updated with each frame at the instant it was taken, its innovation gated (an outlier is skipped), and
+    predicted forward from that instant to the controller's sample (the latency compensated)."""
+    kind: str = field(default="none", metadata={"unit": "", "choices": ESTIMATOR_KINDS,
+                      "doc": "none: the law reads the sensor; kalman: the filtered, latency-compensated estimate"})
+    jerk: float = _num("m/s^3", "Kalman: the ball's jerk, as white noise of this spectral density^(1/2) "
+                       "(m/s^3 per sqrt(Hz)): how fast its acceleration may change", minimum=1e-6, maximum=1e6,
+                       default=3.0)
+    measurement: float = _num("m", "Kalman: the reading's noise, standard deviation", minimum=1e-7, maximum=0.1,
+                              default=5e-4)
+    gate: float = _num("-", "Kalman: a reading whose innovation exceeds this many standard deviations is skipped "
+                       "(0: none skipped)", positive=False, minimum=0.0, maximum=100.0, default=5.0)
+    gate_misses: float = _num("-", "Kalman: after this many readings skipped in a row the next one restarts the filter "
+                              "(a real jump is not an outlier)", minimum=1.0, maximum=1000.0, default=5.0)
 
 
 @dataclass(frozen=True)
@@ -223,6 +333,9 @@ class Params:
     camera: Camera = field(default_factory=Camera)
     contact: Contact = field(default_factory=Contact)
     mpc: Mpc = field(default_factory=Mpc)
+    detector: Detector = field(default_factory=Detector)
+    calibration: Calibration = field(default_factory=Calibration)
+    estimator: Estimator = field(default_factory=Estimator)
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
@@ -271,6 +384,9 @@ def default_params() -> Params:
         camera=Camera(),
         contact=Contact(),
         mpc=Mpc(),
+        detector=Detector(),
+        calibration=Calibration(),
+        estimator=Estimator(),
     )
 
 
@@ -332,9 +448,31 @@ def check_number(where: str, value: Any, *, positive: bool = True, minimum: floa
     return v
 
 
+def is_number_field(f) -> bool:
+    """Whether a Params field holds one number (the others: a name, a choice, a pair)."""
+    return f.type in ("float", float)
+
+
+def _check_special(where: str, f, value: Any) -> Any:
+    """A choice (a name from a list) or a pair of whole numbers, checked; returns the value to store."""
+    m = f.metadata
+    if "choices" in m:
+        if value not in m["choices"]:
+            raise InputError(f"{where}: must be one of {', '.join(m['choices'])}, got {short_text(value)}")
+        return value
+    if not (isinstance(value, (list, tuple)) and len(value) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 2048 for v in value)):
+        raise InputError(f"{where}: must be [width, height], two whole numbers of pixels from 16 to 2048, "
+                         f"got {short_text(value)}")
+    return (int(value[0]), int(value[1]))
+
+
 def _validate_section(name: str, obj: Any) -> None:
     for f in fields(obj):
         m = f.metadata
+        if "choices" in m or "pair" in m:
+            _check_special(f"{name}.{f.name}", f, getattr(obj, f.name))
+            continue
         if f.type == "str" or f.type is str:
             continue
         check_number(f"{name}.{f.name}", getattr(obj, f.name), positive=m["positive"],
@@ -358,9 +496,10 @@ def validate(p: Params) -> Params:
     if cam.frame_rate == 0.0 and (cam.latency_frames > 0.0 or cam.pixel > 0.0):
         raise InputError("camera.frame_rate: latency_frames and pixel describe a camera; give its frame_rate "
                          "(> 0 Hz) too, or leave them 0")
-    if cam.frame_rate > 0.0 and (sen.touch_noise > 0.0 or sen.touch_resolution > 0.0 or sen.touch_rate > 0.0):
+    if cam.frame_rate > 0.0 and (sen.touch_noise > 0.0 or sen.touch_resolution > 0.0 or sen.touch_rate > 0.0
+                                 or sen.touch_dropout > 0.0 or sen.touch_spike > 0.0 or sen.touch_bounce > 0.0):
         raise InputError("camera.frame_rate: a camera replaces the touch panel; set sensor.touch_noise, "
-                         "touch_resolution and touch_rate to 0 (or camera.frame_rate to 0)")
+                         "touch_resolution, touch_rate and the touch faults to 0 (or camera.frame_rate to 0)")
     lk, pl = p.linkage, p.platform
     # the four-bar must close: the coupler has to span the link tip and the platform arm
     if lk.driving_link >= pl.lever_arm:
@@ -373,6 +512,21 @@ def validate(p: Params) -> Params:
         raise InputError(f"platform.lever_arm: must lie on the plate (<= {pl.side / 2 * math.sqrt(2):g} m)")
     if p.ball.radius * 2 >= pl.side:
         raise InputError("ball.radius: the ball must be smaller than the plate")
+    if cam.sub_frames != math.floor(cam.sub_frames):
+        raise InputError(f"camera.sub_frames: must be a whole number, got {cam.sub_frames:g}")
+    if cam.mode == "rendered" and cam.frame_rate == 0.0:
+        raise InputError("camera.mode: a rendered camera needs its camera.frame_rate (> 0 Hz)")
+    if cam.mode == "rendered" and cam.pixel > 0.0:
+        raise InputError("camera.pixel: a rendered camera has real pixels (camera.resolution); leave pixel 0")
+    if cam.mode == "rendered" and cam.exposure > 1.0 / cam.frame_rate:
+        raise InputError(f"camera.exposure: must not exceed the frame period, {1.0 / cam.frame_rate:g} s")
+    det = p.detector
+    if det.hue_min > det.hue_max:
+        raise InputError(f"detector.hue_min: must be <= detector.hue_max ({det.hue_max:g}), got {det.hue_min:g}")
+    if 0.0 < p.calibration.fx and p.calibration.fy == 0.0:
+        raise InputError("calibration.fy: a calibration gives both focal lengths (fx > 0, so fy > 0)")
+    if sen.touch_dropout + sen.touch_spike + sen.touch_bounce > 1.0:
+        raise InputError("sensor.touch_dropout: touch_dropout + touch_spike + touch_bounce must not exceed 1")
     mpc = p.mpc
     for name in ("block", "solve_every", "horizon", "constraint_horizon", "iterations"):
         if getattr(mpc, name) != math.floor(getattr(mpc, name)):
@@ -411,6 +565,9 @@ def _apply(base: Params, data: dict[str, Any], source: str) -> Params:
             if key not in allowed:
                 extra = ", preset" if sname == "motor" else ""
                 raise InputError(f"{sname}.{short_text(key)}: unknown key; allowed: {', '.join(sorted(allowed))}{extra}")
+        special = {f.name: f for f in fields(current) if "choices" in f.metadata or "pair" in f.metadata}
+        for key in [k for k in svalue if k in special]:
+            current = replace(current, **{key: _check_special(f"{sname}.{key}", special[key], svalue.pop(key))})
         for key, value in svalue.items():
             f = next(f for f in fields(current) if f.name == key)
             m = f.metadata
@@ -475,8 +632,11 @@ def params_toml(p: Params | None = None) -> str:
             out.append(f"# preset = \"{PAPER_MOTOR}\"  # load a datasheet winding first; allowed: "
                        + ", ".join(MOTOR_PRESETS))
         for f in fields(sec):
-            if f.name == "frame":
+            if f.name == "frame" or "choices" in f.metadata:
                 out.append(f'{f.name} = "{getattr(sec, f.name)}"  # {f.metadata["doc"]}')
+                continue
+            if "pair" in f.metadata:
+                out.append(f"{f.name} = {list(getattr(sec, f.name))}  # [{f.metadata['unit']}] {f.metadata['doc']}")
                 continue
             if f.name == "name":
                 out.append(f"# this motor: {sec.name}")

@@ -44,6 +44,15 @@ HARDWARE_FIELDS = (
     ("hw_pwm_step", "V", "PWM voltage step (0: ideal)"),
     ("hw_dead_band", "V", "driver dead band"),
     ("hw_seed", "-", "noise seed"),
+    ("hw_dropout", "-", "touch panel: probability of a missing reading"),
+    ("hw_spike", "-", "touch panel: probability of a spike"),
+    ("hw_bounce", "-", "touch panel: probability of a bounce"),
+    ("hw_half", "m", "the plate's half-side (where a spike may land)"),
+    ("hw_est", "-", "estimator: 0 none, 1 Kalman"),
+    ("hw_est_jerk", "m/s^3", "Kalman: white jerk's spectral density^(1/2)"),
+    ("hw_est_r", "m", "Kalman: reading noise σ"),
+    ("hw_est_gate", "-", "Kalman: innovation gate, standard deviations (0: none)"),
+    ("hw_est_misses", "-", "Kalman: readings skipped in a row before a restart"),
 )
 
 MAX_LATENCY = CAMERA_MAX_LATENCY  # one limit: the Params validation refuses more
@@ -51,7 +60,13 @@ MAX_LATENCY = CAMERA_MAX_LATENCY  # one limit: the Params validation refuses mor
 #: until the first frame arrives, and x and y of the last MAX_LATENCY + 1 frames by frame number
 #: modulo (latency + 1)
 STATE = np.dtype([("newest", np.float64), ("start", np.float64, (2,)),
-                  ("ring", np.float64, (2, MAX_LATENCY + 1))])
+                  ("ring", np.float64, (2, MAX_LATENCY + 1)),
+                  # the last reading the controller was shown (held through a missing one), the frame it was
+                  ("last", np.float64, (2,)), ("shown", np.float64),
+                  # the Kalman filter (:func:`kalman_predict`, :func:`kalman_update`): (p, v, a) per axis,
+                  # their covariance, the instant of the last reading folded in, started?, skipped in a row
+                  ("kf", np.float64, (2, 3)), ("kp", np.float64, (2, 3, 3)), ("kf_t", np.float64),
+                  ("kf_on", np.float64), ("kf_miss", np.float64)])
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -87,7 +102,19 @@ def _quantise(v, step):
 
 @nb.njit(cache=True, inline="always")
 def _capture(c, f, x, y):
-    """Frame ``f`` of the position sensor for the ball at (x, y): noise, then quantisation."""
+    """Frame ``f`` of the position sensor for the ball at (x, y): the touch panel's faults (a missing
+    reading is NaN), noise, then quantisation."""
+    if c.hw_dropout > 0.0 or c.hw_spike > 0.0 or c.hw_bounce > 0.0:
+        seed = int(c.hw_seed)
+        u = _unit(seed, f, 8)
+        if u <= c.hw_dropout:
+            return math.nan, math.nan
+        if u <= c.hw_dropout + c.hw_spike:                 # anywhere on the plate
+            x = c.hw_half * (2.0 * _unit(seed, f, 9) - 1.0)
+            y = c.hw_half * (2.0 * _unit(seed, f, 10) - 1.0)
+        elif u <= c.hw_dropout + c.hw_spike + c.hw_bounce:  # between the ball and the panel's centre
+            w = _unit(seed, f, 9)
+            x, y = w * x, w * y
     if c.hw_pos_noise > 0.0:
         seed = int(c.hw_seed)
         x += c.hw_pos_noise * gauss(seed, f, 0)
@@ -110,18 +137,103 @@ def _framed(k, c, ss, x, y):
         ss.newest = newest
     shown = newest - (n - 1)
     if shown < 0:
+        return ss.start[0], ss.start[1], shown
+    return ss.ring[0, shown % n], ss.ring[1, shown % n], shown
+
+
+@nb.njit(cache=True)
+def kalman_predict(xs, ps, dt, q):
+    """One axis of the constant-acceleration filter moved on by ``dt``: x <- F x, P <- F P F' + Q, with
+    F = [[1, dt, dt²/2], [0, 1, dt], [0, 0, 1]] and Q the white jerk's of spectral density ``q``
+    (Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Tracking*, §6.2.3)."""
+    h = 0.5 * dt * dt
+    xs[0] += dt * xs[1] + h * xs[2]
+    xs[1] += dt * xs[2]
+    f = np.array([[1.0, dt, h], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    d2, d3 = dt * dt, dt * dt * dt
+    qm = q * np.array([[d3 * d2 / 20.0, d2 * d2 / 8.0, d3 / 6.0], [d2 * d2 / 8.0, d3 / 3.0, d2 / 2.0],
+                       [d3 / 6.0, d2 / 2.0, dt]])
+    ps[:, :] = f @ ps @ f.T + qm
+
+
+@nb.njit(cache=True)
+def kalman_update(xs, ps, z, r2):
+    """One axis: fold in the reading z of the position (variance ``r2``): K = P H' / (H P H' + r²)."""
+    s = ps[0, 0] + r2
+    nu = z - xs[0]
+    g0, g1, g2 = ps[0, 0] / s, ps[1, 0] / s, ps[2, 0] / s
+    xs[0] += g0 * nu
+    xs[1] += g1 * nu
+    xs[2] += g2 * nu
+    row = ps[0, :].copy()
+    ps[0, :] -= g0 * row
+    ps[1, :] -= g1 * row
+    ps[2, :] -= g2 * row
+
+
+@nb.njit(cache=True)
+def _kalman_start(ss, c, x, y, tf):
+    for a, z in ((0, x), (1, y)):
+        ss.kf[a, 0], ss.kf[a, 1], ss.kf[a, 2] = z, 0.0, 0.0
+        ss.kp[a, :, :] = 0.0
+        ss.kp[a, 0, 0] = c.hw_est_r * c.hw_est_r
+        ss.kp[a, 1, 1] = 0.25          # (0.5 m/s)²: a ball set down, or one already rolling
+        ss.kp[a, 2, 2] = 100.0         # (10 m/s²)²: more than g·sin(the linkage's reach)
+    ss.kf_t, ss.kf_on, ss.kf_miss = tf, 1.0, 0.0
+
+
+@nb.njit(cache=True)
+def _estimate(k, c, ss, x, y, fresh, tf):
+    """The Kalman estimate at sample k: a fresh reading (x, y), taken at ``tf`` (NaN: none came), is
+    folded in at that instant unless its innovation fails the gate; then the state is predicted from the
+    last reading's instant to now (the latency compensated). Before a first reading: the start position."""
+    if fresh and x == x:
+        if ss.kf_on == 0.0:
+            _kalman_start(ss, c, x, y, tf)
+        else:
+            q, r2 = c.hw_est_jerk * c.hw_est_jerk, c.hw_est_r * c.hw_est_r
+            for a in range(2):
+                kalman_predict(ss.kf[a], ss.kp[a], tf - ss.kf_t, q)
+            ss.kf_t = tf
+            g2 = c.hw_est_gate * c.hw_est_gate
+            nx, ny = x - ss.kf[0, 0], y - ss.kf[1, 0]
+            if g2 > 0.0 and (nx * nx > g2 * (ss.kp[0, 0, 0] + r2) or ny * ny > g2 * (ss.kp[1, 0, 0] + r2)):
+                ss.kf_miss += 1.0
+                if ss.kf_miss >= c.hw_est_misses:     # not an outlier: the ball moved (a push); start again
+                    _kalman_start(ss, c, x, y, tf)
+            else:
+                ss.kf_miss = 0.0
+                kalman_update(ss.kf[0], ss.kp[0], x, r2)
+                kalman_update(ss.kf[1], ss.kp[1], y, r2)
+    if ss.kf_on == 0.0:
         return ss.start[0], ss.start[1]
-    return ss.ring[0, shown % n], ss.ring[1, shown % n]
+    dt = k * c.sample_time - ss.kf_t
+    h = 0.5 * dt * dt
+    return (ss.kf[0, 0] + dt * ss.kf[0, 1] + h * ss.kf[0, 2],
+            ss.kf[1, 0] + dt * ss.kf[1, 1] + h * ss.kf[1, 2])
 
 
 @nb.njit(cache=True, inline="always")
 def sense(k, c, cs, x, y, thx, thy):
     """What the controller reads at sample k: ball position (x, y) and encoders (θx, θy). ``cs``: the
-    controller memory (``control.law.STATE_DTYPE``), whose ``sensor`` holds the position sensor's frames."""
+    controller memory (``control.law.STATE_DTYPE``), whose ``sensor`` holds the position sensor's frames.
+    A missing reading (NaN: a touch panel's dropout, a frame without a ball) shows the last one again;
+    with the estimator on, the law reads its estimate instead."""
+    ss = cs.sensor
     if c.hw_pos_rate > 0.0 or c.hw_pos_latency > 0.0:
-        x, y = _framed(k, c, cs.sensor, x, y)
+        x, y, f = _framed(k, c, ss, x, y)
+        fresh = f > ss.shown
+        tf = (f / c.hw_pos_rate) if c.hw_pos_rate > 0.0 else f * c.sample_time
     else:
         x, y = _capture(c, k, x, y)
+        f, fresh, tf = k, True, k * c.sample_time
+    if c.hw_est > 0.0:
+        x, y = _estimate(k, c, ss, x, y, fresh and f >= 0, tf)
+    elif x != x:
+        x, y = ss.last[0], ss.last[1]
+    else:
+        ss.last[0], ss.last[1] = x, y
+    ss.shown = max(ss.shown, float(f))
     thx = _quantise(thx, c.hw_encoder_step)
     thy = _quantise(thy, c.hw_encoder_step)
     return x, y, thx, thy
@@ -137,6 +249,12 @@ def sensor_reset(ss, x, y):
     ss.newest = -1.0
     ss.start[0] = x
     ss.start[1] = y
+    ss.last[0] = x
+    ss.last[1] = y
+    ss.shown = -1.0
+    ss.kf[:, :] = 0.0
+    ss.kp[:, :, :] = 0.0
+    ss.kf_t, ss.kf_on, ss.kf_miss = 0.0, 0.0, 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -159,13 +277,19 @@ def _position_sensor(p) -> tuple[float, float, float, float]:
     return p.sensor.touch_noise, p.sensor.touch_resolution, p.sensor.touch_rate, 0.0
 
 
+def _faults_and_estimator(p) -> tuple[float, ...]:
+    s, e = p.sensor, p.estimator
+    return (s.touch_dropout, s.touch_spike, s.touch_bounce, p.platform.side / 2,
+            1.0 if e.kind == "kalman" else 0.0, e.jerk, e.measurement, e.gate, e.gate_misses)
+
+
 def fill(rec: np.ndarray, ps) -> None:
     """The hardware fields of controller records ``rec`` from one Params, or one per record."""
     ps = list(ps) if isinstance(ps, (list, tuple)) else [ps]
     vals = np.array([_position_sensor(p) + (
                       2.0 * math.pi / p.sensor.encoder_counts if p.sensor.encoder_counts > 0 else 0.0,
                       p.motor.supply_voltage / (2.0**p.driver.pwm_bits - 1.0) if p.driver.pwm_bits >= 1 else 0.0,
-                      p.driver.dead_band, p.sensor.seed) for p in ps])
+                      p.driver.dead_band, p.sensor.seed) + _faults_and_estimator(p) for p in ps])
     vals = np.broadcast_to(vals, (len(rec), len(HARDWARE_FIELDS)))
     for j, (name, _, _) in enumerate(HARDWARE_FIELDS):
         rec[name] = vals[:, j]

@@ -29,7 +29,7 @@ from ..control import CascadeGains, ControllerOptions, controller_records, hardw
 from ..errors import InputError
 from ..models.constants import ball_height, plant_records
 from ..models.linkage import LinkageGeometry
-from ..params import Params, check_number, default_params, limits, load_params, short_text
+from ..params import Params, check_number, default_params, is_number_field, limits, load_params, short_text
 from ..plants import BATCH_PLANTS, check_plant_name
 from ..plants import PLANTS as PLANT_REGISTRY
 from ..sim.scenario import Scenario, load_scenario
@@ -69,7 +69,7 @@ def _section_fields(p: Params) -> dict[str, dict[str, Any]]:
     out = {}
     for sec in fields(p):
         obj = getattr(p, sec.name)
-        out[sec.name] = {f.name: f for f in fields(obj) if f.name != "name" and f.type not in ("str", str)}
+        out[sec.name] = {f.name: f for f in fields(obj) if f.name != "name" and is_number_field(f)}
     return out
 
 

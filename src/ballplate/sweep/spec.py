@@ -38,7 +38,16 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..params import SECTIONS, Params, check_number, default_params, load_params, read_text_file, short_text
+from ..params import (
+    SECTIONS,
+    Params,
+    check_number,
+    default_params,
+    is_number_field,
+    load_params,
+    read_text_file,
+    short_text,
+)
 from ..plants import PLANTS
 from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
 from ..sim.scenario import Scenario, load_scenario
@@ -100,7 +109,7 @@ def param_field(name: str):
         raise InputError(f"vary.{short_text(name)}: unknown parameter; give section.field of `ballplate params` "
                          f"({', '.join(SECTIONS)}) or gains.kp/ki/kd")
     sec_obj = getattr(default_params(), sec)
-    numeric = [f.name for f in fields(sec_obj) if f.type not in ("str", str)]
+    numeric = [f.name for f in fields(sec_obj) if is_number_field(f)]
     if key not in numeric:
         raise InputError(f"vary.{short_text(name)}: unknown or non-numeric parameter; allowed in [{sec}]: {', '.join(numeric)}")
     return next(f for f in fields(sec_obj) if f.name == key)
