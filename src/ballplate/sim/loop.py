@@ -116,10 +116,16 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_
     ``s`` is overwritten with the final state. Returns (rows written, index of the sample where the
     ball left the plate or the state diverged, or -1).
     """
-    cs = np.zeros(1, law.STATE_DTYPE)[0]   # the controller's memory
+    # the controller's memory. The array is named and used at the end: a record taken from an array does
+    # not hold it, and numba frees an array at its last use, so ``np.zeros(1, ...)[0]`` was a record in
+    # freed memory that the MPC's workspace, allocated later, then overwrote (results that changed with
+    # the heap's layout: a run's MPC left the plate or settled by the sizes of other records)
+    memory = np.zeros(1, law.STATE_DTYPE)
+    cs = memory[0]
     xm, ym = pc.measure(kind, s, p)
     law.controller_reset(cs, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y])
     row = 0
+    fell = -1
     for k in range(n_steps + 1):
         xm, ym = pc.measure(kind, s, p)
         t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y], ref_t, ref_x, ref_y, ref_ff, pushes)
@@ -129,14 +135,16 @@ def run_compiled(kind, s, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_
             record_row(rec, row, t, xm, ym, xr, yr, s[pc.S_THETA_X], s[pc.S_THETA_Y], al, be, vx, vy, fx, fy, math.nan, s[pc.S_GAP])
             row += 1
         if not pc.on_plate(s, p):
-            return row, k
+            fell = k
+            break
         if k < n_steps:
             fn = pc.plant_step(kind, s, vx, vy, fx, fy, c.sample_time, n_sub, p)
         else:
             fn = pc.normal_force(kind, s, vx, vy, fx, fy, c.sample_time, n_sub, p)
         if recording:
             rec[row - 1, 13] = fn     # the step reports the force at its start: this row's
-    return row, -1
+    memory[0].sensor.newest += 0.0    # the memory's last use: alive through the loop
+    return row, fell
 
 
 # --- the batch's per-run summary, shared by the one-run and the lockstep kernels ----------------------
@@ -270,7 +278,8 @@ def _batch_one(kind, s0, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_s
     """One run of :func:`run_batch`, its summary into ``out``."""
     ts = c.sample_time
     s = s0.copy()
-    cs = np.zeros(1, law.STATE_DTYPE)[0]
+    memory = np.zeros(1, law.STATE_DTYPE)   # the controller's, alive to the end (see run_compiled)
+    cs = memory[0]
     acc = np.empty(NACC)
     _acc_init(acc)
     xm, ym = pc.measure(kind, s, p)
@@ -287,6 +296,7 @@ def _batch_one(kind, s0, p, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps, n_s
         if k < n_steps:
             pc.plant_step(kind, s, vx, vy, fx, fy, ts, n_sub, p)
     _acc_finish(acc, out, ts, n_steps, t_window, w_start)
+    memory[0].sensor.newest += 0.0    # the memory's last use: alive through the loop
 
 
 @nb.njit(cache=True, parallel=True, fastmath=FAST)
