@@ -94,3 +94,121 @@ def test_without_faults_or_estimator_the_sensor_is_unchanged():
     k = simulate(sc, params=p.with_overrides({"estimator": {"kind": "kalman", "measurement": 1e-6}}), duration=3.0)
     assert not np.array_equal(a.data, k.data)
     assert np.max(np.abs(k.col("x") - a.col("x"))) < 5e-4      # an exact reading, barely filtered: the same run
+
+
+# --- the rendered camera, the detector, the projection -------------------------------------------
+def _camera_params(**camera):
+    base = {"mode": "rendered", "frame_rate": 30.0, "noise": 0.0}
+    return default_params().with_overrides({"camera": {**base, **camera}})
+
+
+def test_the_detector_finds_drawn_discs_to_a_fifth_of_a_pixel():
+    """Discs drawn anti-aliased at known sub-pixel centres (OpenCV's fixed-point drawing, 1/256 px) on a
+    grey plate beside a grey blob (the mechanism) and a speck of the ball's colour too small to be it:
+    the centroid of the thresholded blob is the centre to within 0.2 px, 0.06 px on average (what a
+    binary mask of an 11 px disc allows: measured 0.16 px at most over these 200)."""
+    import cv2
+
+    from ballplate.control import vision
+    p = _camera_params()
+    rng = np.random.default_rng(1)
+    err = []
+    for u0, v0 in rng.uniform(30.0, 220.0, (200, 2)):
+        img = np.full((256, 256, 3), (180, 200, 215), np.uint8)
+        cv2.circle(img, (20, 240), 15, (60, 60, 70), -1)                  # the mechanism, grey
+        cv2.circle(img, (240, 12), 3, (255, 115, 13), -1)                 # a speck of orange: too small
+        cv2.circle(img, (round(u0 * 256), round(v0 * 256)), 11 * 256, (255, 115, 13), -1, lineType=cv2.LINE_AA,
+                   shift=8)
+        d = vision.detect(img, p, 11.0)
+        assert d.found
+        err.append(math.hypot(d.u - u0, d.v - v0))
+    assert max(err) < 0.2 and np.mean(err) < 0.08, (max(err), np.mean(err))
+    assert not vision.detect(np.full_like(img, 128), p, 11.0).found
+
+
+def test_the_projection_through_a_known_pose_inverts_and_matches_the_renderer():
+    """The true camera (mounted off by mm and degrees, a distorting lens): a point on the ball's plane
+    of a tilted plate projects to a pixel whose ray comes back to it (1e-9 m); and the renderer draws
+    the ball where the model projects its centre (the conventions of OpenCV and MuJoCo agree)."""
+    from ballplate.control import vision
+    from ballplate.plants.camera import RenderedCamera, plate_pose
+    p = _camera_params(mount_x=0.004, mount_y=-0.003, mount_z=0.01, mount_roll_deg=1.5, mount_pitch_deg=-1.0,
+                       mount_yaw_deg=3.0, k1=-0.08, k2=0.02)
+    rc = RenderedCamera(p)
+    try:
+        cam = rc.cam
+        h = p.platform.pivot_depth + p.ball.radius
+        for tilt, ball in (((0.0, 0.0), (0.0, 0.0)), ((0.05, -0.03), (0.06, 0.04)), ((-0.08, 0.02), (-0.07, -0.05))):
+            q = rc.pose_plate(tilt, ball)
+            img = rc.frame([q], 0)
+            r, o = plate_pose(rc.model, rc.data)
+            centre = o + r @ np.array([ball[0], ball[1], h])
+            uv = cam.project(centre[None])[0]
+            back = vision.plate_point(cam, uv[0], uv[1], r, o, h)
+            assert np.allclose(back, centre, atol=1e-9)
+            d = vision.detect(img, p, vision.expected_radius_px(p, cam))
+            assert d.found and math.hypot(d.u - uv[0], d.v - uv[1]) < 0.5, (d, uv)
+    finally:
+        rc.close()
+
+
+@pytest.mark.slow
+def test_calibration_recovers_a_misplaced_camera_within_a_millimetre_and_a_tenth_of_a_degree():
+    """The true camera 4, -3, 12 mm off and turned 1.2, -0.8, 2.5 deg, through a lens with k1 = -0.06:
+    calibrated from rendered board views, its centre within 1 mm and its axes within 0.1 deg; the
+    nominal camera (what the detector has without it) is 13 mm and 2.9 deg off."""
+    from ballplate.calibrate import calibrate_camera
+    from ballplate.control import vision
+    from ballplate.params import Calibration
+    p = _camera_params(mount_x=0.004, mount_y=-0.003, mount_z=0.012, mount_roll_deg=1.2, mount_pitch_deg=-0.8,
+                       mount_yaw_deg=2.5, k1=-0.06, k2=0.02)
+    r = calibrate_camera(p)
+    assert r["position_error_mm"] < 1.0 and r["angle_error_deg"] < 0.1 and r["reprojection_error_px"] < 0.3
+    assert r["views"] >= 15 and r["free_views"] >= 15
+    nominal, true = vision.detector_camera(p), vision.true_camera(p)
+    assert np.linalg.norm(nominal.c - true.c) * 1e3 > 10.0
+    # the detector now uses it: a point projected by the true camera comes back within a millimetre
+    q = p.with_overrides({"calibration": {k: getattr(r["calibration"], k) for k in Calibration.__dataclass_fields__}})
+    cam = vision.detector_camera(q)
+    rot, org = np.eye(3), np.array([0.0, 0.0, 0.08])
+    h = p.platform.pivot_depth + p.ball.radius
+    for x, y in ((0.0, 0.0), (0.07, 0.05), (-0.08, 0.06)):
+        pt = org + np.array([x, y, h])
+        u, v = true.project(pt[None])[0]
+        assert np.linalg.norm(vision.plate_point(cam, u, v, rot, org, h) - pt) < 1e-3
+        assert np.linalg.norm(vision.plate_point(nominal, u, v, rot, org, h) - pt) > 5e-3
+
+
+@pytest.mark.slow
+def test_a_rendered_camera_in_the_loop_detects_to_half_a_millimetre_and_the_estimator_keeps_the_ball():
+    """Multibody plant, datasheet friction, 256 x 256 at 30 Hz, two frames late, through test 1's first
+    push (12 s): the detection error RMS <= 0.5 mm and max <= 2 mm; pid with the Kalman filter settles
+    and keeps the ball; without it the ball leaves the plate within a second."""
+    sc = load_scenario("test1")
+    p = _camera_params(latency_frames=2.0, noise=2.0).with_overrides({"estimator": {"kind": "kalman"}})
+    r = simulate(sc, plant="multibody", params=p, controller="pid", duration=12.0)
+    m = r.metrics()
+    d = m["detection"]
+    assert d["frames"] == 361 and d["missed"] == 0
+    assert d["rms_mm"] <= 0.5 and d["max_mm"] <= 2.0, d
+    assert m["ball_on_plate"] and m["axes"]["x"]["settled"] and m["axes"]["y"]["settled"]
+    log = np.array(r.frames)
+    true_x = np.interp(log[:, 0], r.t, r.col("x"))       # the frames' truth is the ball's, as recorded
+    assert np.max(np.abs(log[:, 1] - true_x)) < 2e-3
+    raw = simulate(sc, plant="multibody", params=p.with_overrides({"estimator": {"kind": "none"}}), controller="pid",
+                   duration=12.0)
+    assert raw.fell_at is not None and raw.fell_at < 1.5
+
+
+def test_a_rendered_camera_is_refused_where_there_is_no_scene(run_cli, tmp_path):
+    f = tmp_path / "cam.toml"
+    f.write_text('[camera]\nmode = "rendered"\nframe_rate = 30\n')
+    for cmd in (["simulate", "test1", "--params", str(f), "--duration", "1"],
+                ["calibrate", "camera", "--params", str(f), "--tilt", "2"]):
+        rc, out, err = run_cli(*cmd)
+        assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    rc, out, err = run_cli("simulate", "test1", "--params", str(f), "--duration", "1")
+    assert "multibody" in err and "camera.mode" in err
+    f.write_text('[camera]\nmode = "rendered"\n')
+    rc, out, err = run_cli("simulate", "test1", "--params", str(f), "--plant", "multibody")
+    assert rc == 2 and "camera.mode" in err and "frame_rate" in err

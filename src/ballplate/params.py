@@ -122,9 +122,11 @@ class Sensor:
                                minimum=0.0, maximum=1.0, default=0.0)
 
 
+PIVOT_HEIGHT = 0.08   # m, the scene's floor to the universal joint's centre (not in Table I; it changes nothing
+                      # dynamic: where the MJCF puts the mechanism and the camera sees it)
 CAMERA_MAX_LATENCY = 10   # frames: the controller's memory holds this many past frames
 CAMERA_MODES = ("model", "rendered")
-ESTIMATOR_KINDS = ("none", "kalman")
+ESTIMATOR_KINDS = ("none", "kalman", "kalman-ca")
 
 
 @dataclass(frozen=True)
@@ -228,16 +230,24 @@ class Calibration:
 @dataclass(frozen=True)
 class Estimator:
     """The ball-position estimator between the position sensor and the law (``control.hardware``), off by
-    default. ``kind = "kalman"``: a Kalman filter per axis on a constant-acceleration ball (white jerk),
-    updated with each frame at the instant it was taken, its innovation gated (an outlier is skipped), and
-    predicted forward from that instant to the controller's sample (the latency compensated)."""
+    default. A Kalman filter per axis, updated with each reading at the sample it was taken, its innovation
+    gated (an outlier is skipped), and moved on from that sample to the controller's (the latency
+    compensated). ``kind = "kalman"``: on the plant's linear model, the ball accelerated by the plate
+    (eq. 4, the motor angle from the encoders as its input, known at every sample); ``"kalman-ca"``: on a
+    constant-acceleration ball (white jerk), no model of the rig."""
     kind: str = field(default="none", metadata={"unit": "", "choices": ESTIMATOR_KINDS,
-                      "doc": "none: the law reads the sensor; kalman: the filtered, latency-compensated estimate"})
-    jerk: float = _num("m/s^3", "Kalman: the ball's jerk, as white noise of this spectral density^(1/2) "
+                      "doc": "none: the law reads the sensor; kalman: the plate-model filter's latency-compensated "
+                             "estimate; kalman-ca: a constant-acceleration filter's"})
+    accel: float = _num("m/s^2", "kalman: what the linear model misses (the linkage's nonlinearity, rolling "
+                        "friction, a push), as white acceleration of this spectral density^(1/2) (m/s^2 per "
+                        "sqrt(Hz))", minimum=1e-6, maximum=1e6, default=0.1)
+    jerk: float = _num("m/s^3", "kalman-ca: the ball's jerk, as white noise of this spectral density^(1/2) "
                        "(m/s^3 per sqrt(Hz)): how fast its acceleration may change", minimum=1e-6, maximum=1e6,
                        default=3.0)
-    measurement: float = _num("m", "Kalman: the reading's noise, standard deviation", minimum=1e-7, maximum=0.1,
-                              default=5e-4)
+    measurement: float = _num("m", "Kalman: the standard deviation a reading is given: its noise, and how far it is "
+                              "trusted against the model (a 30 Hz camera 2 frames late: 4 mm, though it detects to "
+                              "0.3 mm, keeps pid's loop from kicking the plate at every frame's correction)",
+                              minimum=1e-7, maximum=0.1, default=0.004)
     gate: float = _num("-", "Kalman: a reading whose innovation exceeds this many standard deviations is skipped "
                        "(0: none skipped)", positive=False, minimum=0.0, maximum=100.0, default=5.0)
     gate_misses: float = _num("-", "Kalman: after this many readings skipped in a row the next one restarts the filter "
@@ -537,6 +547,13 @@ def validate(p: Params) -> Params:
     if mpc.plate_margin >= pl.side / 2 - p.ball.radius:
         raise InputError(f"mpc.plate_margin: must be < the usable half-side, {pl.side / 2 - p.ball.radius:g} m")
     return p
+
+
+def refuse_rendered(p: Params, where: str) -> None:
+    """A one-line refusal where a path cannot render frames (only the multibody plant has a scene)."""
+    if p.camera.mode == "rendered":
+        raise InputError(f"camera.mode: a rendered camera needs the multibody plant's scene; {where} cannot render "
+                         "frames (use --plant multibody, or camera.mode = \"model\")")
 
 
 def _apply(base: Params, data: dict[str, Any], source: str) -> Params:

@@ -1,5 +1,5 @@
 """The ``ballplate`` command line: a thin layer over the Python API, one module per command group
-(``cli.design``, ``cli.simulate``, ``cli.sweep``, ``cli.tune``, ``cli.analyze``, ``cli.check``,
+(``cli.design``, ``cli.simulate``, ``cli.sweep``, ``cli.tune``, ``cli.analyze``, ``cli.calibrate``, ``cli.check``,
 ``cli.hmi``, ``cli.export``), each with its ``register(sub)`` (the arguments) and its commands (the
 work and what they print; ``cli.show`` holds what several print, ``cli.args`` the shared argument
 types).
@@ -16,13 +16,13 @@ import sys
 
 from .. import __version__
 from ..errors import InputError
-from . import analyze, check, design, export, hmi, simulate, sweep, tune
+from . import analyze, calibrate, check, design, export, hmi, simulate, sweep, tune
 from .args import Parser
 
 __all__ = ["build_parser", "main"]
 
 #: the command groups, in the order the help lists them
-GROUPS = (simulate, sweep, design, tune, analyze, check, hmi, export)
+GROUPS = (simulate, sweep, design, tune, analyze, calibrate, check, hmi, export)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -32,6 +32,7 @@ import numba as nb
 import numpy as np
 
 from .. import jit  # noqa: F401  (the kernel cache: see ballplate.jit)
+from ..models.ball import ball_plant_gain
 from ..params import CAMERA_MAX_LATENCY
 
 #: (name, unit, meaning) of the controller record's hardware fields
@@ -48,14 +49,18 @@ HARDWARE_FIELDS = (
     ("hw_spike", "-", "touch panel: probability of a spike"),
     ("hw_bounce", "-", "touch panel: probability of a bounce"),
     ("hw_half", "m", "the plate's half-side (where a spike may land)"),
-    ("hw_est", "-", "estimator: 0 none, 1 Kalman"),
-    ("hw_est_jerk", "m/s^3", "Kalman: white jerk's spectral density^(1/2)"),
+    ("hw_est", "-", "estimator: 0 none, 1 Kalman on the plate model, 2 Kalman on a constant acceleration"),
+    ("hw_est_jerk", "m/s^2 or m/s^3", "Kalman: the model's white noise, spectral density^(1/2)"),
     ("hw_est_r", "m", "Kalman: reading noise σ"),
     ("hw_est_gate", "-", "Kalman: innovation gate, standard deviations (0: none)"),
     ("hw_est_misses", "-", "Kalman: readings skipped in a row before a restart"),
+    ("hw_est_b", "m/(s^2 rad)", "plate model: the ball's acceleration per rad of motor angle (eq. 4)"),
 )
 
 MAX_LATENCY = CAMERA_MAX_LATENCY  # one limit: the Params validation refuses more
+#: samples of motor angles the plate-model filter keeps: its prediction over a frame's latency reads them
+#: (511 samples: 11 frames of a 30 Hz camera at 1 kHz; a longer latency reuses the newest angle)
+RING = 512
 #: the position sensor's memory: the newest frame taken (-1: none yet), the start position (x, y) shown
 #: until the first frame arrives, and x and y of the last MAX_LATENCY + 1 frames by frame number
 #: modulo (latency + 1)
@@ -66,7 +71,11 @@ STATE = np.dtype([("newest", np.float64), ("start", np.float64, (2,)),
                   # the Kalman filter (:func:`kalman_predict`, :func:`kalman_update`): (p, v, a) per axis,
                   # their covariance, the instant of the last reading folded in, started?, skipped in a row
                   ("kf", np.float64, (2, 3)), ("kp", np.float64, (2, 3, 3)), ("kf_t", np.float64),
-                  ("kf_on", np.float64), ("kf_miss", np.float64)])
+                  ("kf_on", np.float64), ("kf_miss", np.float64),
+                  # the plate-model filter (:func:`_estimate_model`): the motor angles of the last RING
+                  # samples, the estimate now (p, v per axis) and the samples the two states are at
+                  ("th_ring", np.float64, (2, RING)), ("kn", np.float64, (2, 2)), ("kn_k", np.float64),
+                  ("kl_k", np.float64)])
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -183,10 +192,26 @@ def _kalman_start(ss, c, x, y, tf):
 
 
 @nb.njit(cache=True)
-def _estimate(k, c, ss, x, y, fresh, tf):
-    """The Kalman estimate at sample k: a fresh reading (x, y), taken at ``tf`` (NaN: none came), is
-    folded in at that instant unless its innovation fails the gate; then the state is predicted from the
-    last reading's instant to now (the latency compensated). Before a first reading: the start position."""
+def _estimate(k, c, ss, x, y, fresh, f, thx, thy):
+    """The estimator's reading at sample k from frame ``f``'s (x, y) (``fresh``: first shown now; NaN:
+    none came) and the encoders' angles: the frame's instant and sample, then the filter of the kind."""
+    if c.hw_pos_rate > 0.0:          # frame f measured the first sample at or after f/rate (_framed)
+        tf = f / c.hw_pos_rate
+        kk = int(math.ceil((f - 1e-9) / (c.hw_pos_rate * c.sample_time)))
+    else:
+        tf, kk = f * c.sample_time, int(f)
+    if c.hw_est == 1.0:
+        return _estimate_model(k, c, ss, x, y, fresh, kk, _quantise(thx, c.hw_encoder_step),
+                               _quantise(thy, c.hw_encoder_step))
+    return _estimate_ca(k, c, ss, x, y, fresh, tf)
+
+
+@nb.njit(cache=True)
+def _estimate_ca(k, c, ss, x, y, fresh, tf):
+    """The constant-acceleration Kalman estimate at sample k: a fresh reading (x, y), taken at ``tf``
+    (NaN: none came), is folded in at that instant unless its innovation fails the gate; then the state
+    is predicted from the last reading's instant to now (the latency compensated). Before a first
+    reading: the start position."""
     if fresh and x == x:
         if ss.kf_on == 0.0:
             _kalman_start(ss, c, x, y, tf)
@@ -213,6 +238,95 @@ def _estimate(k, c, ss, x, y, fresh, tf):
             ss.kf[1, 0] + dt * ss.kf[1, 1] + h * ss.kf[1, 2])
 
 
+@nb.njit(cache=True)
+def model_predict(xs, ps, accel, dt, q):
+    """One axis of the plate-model filter over one sample: the ball's (p, v) under the acceleration
+    ``accel`` held over ``dt`` (eq. 4 linearised: a = -b·θ, ``models.ball.ball_plant_gain``), P <- F P F' + Q
+    with F = [[1, dt], [0, 1]] and Q a white acceleration of spectral density ``q`` (the model's error)."""
+    xs[0] += dt * xs[1] + 0.5 * dt * dt * accel
+    xs[1] += dt * accel
+    p00, p01, p11 = ps[0, 0], ps[0, 1], ps[1, 1]
+    ps[0, 0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt * dt * dt / 3.0
+    ps[0, 1] = p01 + dt * p11 + q * dt * dt / 2.0
+    ps[1, 0] = ps[0, 1]
+    ps[1, 1] = p11 + q * dt
+
+
+@nb.njit(cache=True)
+def model_update(xs, ps, z, r2):
+    """One axis of the plate-model filter: fold in a reading z of the position (variance ``r2``)."""
+    s = ps[0, 0] + r2
+    g0, g1 = ps[0, 0] / s, ps[1, 0] / s
+    nu = z - xs[0]
+    xs[0] += g0 * nu
+    xs[1] += g1 * nu
+    p00, p01, p11 = ps[0, 0], ps[0, 1], ps[1, 1]
+    ps[0, 0] = p00 - g0 * p00
+    ps[0, 1] = p01 - g0 * p01
+    ps[1, 0] = ps[0, 1]
+    ps[1, 1] = p11 - g1 * p01
+
+
+@nb.njit(cache=True)
+def _model_start(ss, c, x, y, kk):
+    for a, z in ((0, x), (1, y)):
+        ss.kf[a, 0], ss.kf[a, 1], ss.kf[a, 2] = z, 0.0, 0.0
+        ss.kp[a, :, :] = 0.0
+        ss.kp[a, 0, 0] = c.hw_est_r * c.hw_est_r
+        ss.kp[a, 1, 1] = 0.25          # (0.5 m/s)²
+    ss.kl_k, ss.kf_on, ss.kf_miss = float(kk), 1.0, 0.0
+
+
+@nb.njit(cache=True)
+def _model_advance(ss, c, xs, ps, frm, to, with_cov):
+    """Move (p, v) per axis (and P, if ``with_cov``) from sample ``frm`` to ``to`` with the motor angles
+    the ring holds (each held over its sample)."""
+    q = c.hw_est_jerk * c.hw_est_jerk
+    for j in range(frm, to):
+        i = j if to - j < RING else to - 1   # beyond the ring: the newest angle
+        for a in range(2):
+            acc = -c.hw_est_b * ss.th_ring[a, i % RING]
+            if with_cov:
+                model_predict(xs[a], ps[a], acc, c.sample_time, q)
+            else:
+                xs[a, 0] += c.sample_time * xs[a, 1] + 0.5 * c.sample_time * c.sample_time * acc
+                xs[a, 1] += c.sample_time * acc
+
+
+@nb.njit(cache=True)
+def _estimate_model(k, c, ss, x, y, fresh, kk, thx, thy):
+    """The plate-model Kalman estimate at sample k (``estimator.kind = "kalman"``): the motor angles are
+    known every sample (the encoders), the position only at frames. A fresh reading (x, y) of sample
+    ``kk`` (NaN: none) is folded in at that sample, the filter having been moved there with the angles of
+    the samples between; then the estimate is moved on to sample k the same way (the latency
+    compensated). Between frames the estimate moves on one sample at a time."""
+    ss.th_ring[0, k % RING], ss.th_ring[1, k % RING] = thx, thy
+    if fresh and x == x:
+        if ss.kf_on == 0.0:
+            _model_start(ss, c, x, y, kk)
+        else:
+            lag = ss.kf[:, :2]
+            _model_advance(ss, c, lag, ss.kp[:, :2, :2], int(ss.kl_k), kk, True)
+            ss.kl_k = float(kk)
+            r2, g2 = c.hw_est_r * c.hw_est_r, c.hw_est_gate * c.hw_est_gate
+            nx, ny = x - ss.kf[0, 0], y - ss.kf[1, 0]
+            if g2 > 0.0 and (nx * nx > g2 * (ss.kp[0, 0, 0] + r2) or ny * ny > g2 * (ss.kp[1, 0, 0] + r2)):
+                ss.kf_miss += 1.0
+                if ss.kf_miss >= c.hw_est_misses:
+                    _model_start(ss, c, x, y, kk)
+            else:
+                ss.kf_miss = 0.0
+                model_update(ss.kf[0, :2], ss.kp[0, :2, :2], x, r2)
+                model_update(ss.kf[1, :2], ss.kp[1, :2, :2], y, r2)
+        ss.kn[:, :] = ss.kf[:, :2]
+        ss.kn_k = ss.kl_k
+    if ss.kf_on == 0.0:
+        return ss.start[0], ss.start[1]
+    _model_advance(ss, c, ss.kn, ss.kp[:, :2, :2], int(ss.kn_k), k, False)
+    ss.kn_k = float(k)
+    return ss.kn[0, 0], ss.kn[1, 0]
+
+
 @nb.njit(cache=True, inline="always")
 def sense(k, c, cs, x, y, thx, thy):
     """What the controller reads at sample k: ball position (x, y) and encoders (θx, θy). ``cs``: the
@@ -223,12 +337,11 @@ def sense(k, c, cs, x, y, thx, thy):
     if c.hw_pos_rate > 0.0 or c.hw_pos_latency > 0.0:
         x, y, f = _framed(k, c, ss, x, y)
         fresh = f > ss.shown
-        tf = (f / c.hw_pos_rate) if c.hw_pos_rate > 0.0 else f * c.sample_time
     else:
         x, y = _capture(c, k, x, y)
-        f, fresh, tf = k, True, k * c.sample_time
+        f, fresh = k, True
     if c.hw_est > 0.0:
-        x, y = _estimate(k, c, ss, x, y, fresh and f >= 0, tf)
+        x, y = _estimate(k, c, ss, x, y, fresh and f >= 0, f, thx, thy)
     elif x != x:
         x, y = ss.last[0], ss.last[1]
     else:
@@ -252,9 +365,19 @@ def sensor_reset(ss, x, y):
     ss.last[0] = x
     ss.last[1] = y
     ss.shown = -1.0
-    ss.kf[:, :] = 0.0
-    ss.kp[:, :, :] = 0.0
+    # element by element: numba's slice stores into a record's nested arrays are not to be trusted
+    # (see sim.loop on the parfor pass), and these run once per run
+    for a in range(2):
+        for i in range(3):
+            ss.kf[a, i] = 0.0
+            for j in range(3):
+                ss.kp[a, i, j] = 0.0
+        for i in range(2):
+            ss.kn[a, i] = 0.0
+        for i in range(RING):
+            ss.th_ring[a, i] = 0.0
     ss.kf_t, ss.kf_on, ss.kf_miss = 0.0, 0.0, 0.0
+    ss.kn_k, ss.kl_k = 0.0, 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -279,8 +402,10 @@ def _position_sensor(p) -> tuple[float, float, float, float]:
 
 def _faults_and_estimator(p) -> tuple[float, ...]:
     s, e = p.sensor, p.estimator
+    kind = {"none": 0.0, "kalman": 1.0, "kalman-ca": 2.0}[e.kind]
+    noise = e.accel if e.kind == "kalman" else e.jerk
     return (s.touch_dropout, s.touch_spike, s.touch_bounce, p.platform.side / 2,
-            1.0 if e.kind == "kalman" else 0.0, e.jerk, e.measurement, e.gate, e.gate_misses)
+            kind, noise, e.measurement, e.gate, e.gate_misses, ball_plant_gain(p))
 
 
 def fill(rec: np.ndarray, ps) -> None:

@@ -29,7 +29,16 @@ from ..control import CascadeGains, ControllerOptions, controller_records, hardw
 from ..errors import InputError
 from ..models.constants import ball_height, plant_records
 from ..models.linkage import LinkageGeometry
-from ..params import Params, check_number, default_params, is_number_field, limits, load_params, short_text
+from ..params import (
+    Params,
+    check_number,
+    default_params,
+    is_number_field,
+    limits,
+    load_params,
+    refuse_rendered,
+    short_text,
+)
 from ..plants import BATCH_PLANTS, check_plant_name
 from ..plants import PLANTS as PLANT_REGISTRY
 from ..sim.scenario import Scenario, load_scenario
@@ -90,6 +99,13 @@ def _field(p: Params, dotted: Any, where: str):
 
 
 def params_option(value: Any) -> Params:
+    """``params=``, checked (:func:`_params_option`); a rendered camera is refused (no scene here)."""
+    p = _params_option(value)
+    refuse_rendered(p, "the Gymnasium environment")
+    return p
+
+
+def _params_option(value: Any) -> Params:
     """``params=``: None (the paper's), a :class:`Params`, a TOML file's path, or a dict of overrides,
     nested like the TOML file (``{"motor": {"friction_torque": 0.0}}``) or dotted
     (``{"motor.friction_torque": 0.0}``); validated as ``ballplate params`` files are."""

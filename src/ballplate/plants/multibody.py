@@ -40,10 +40,9 @@ import mujoco  # noqa: E402
 from .. import jit  # noqa: F401,E402  (the kernel cache: see ballplate.jit)
 from ..errors import InputError  # noqa: E402
 from ..models.contact import mujoco_solref  # noqa: E402
-from ..params import Params, default_params  # noqa: E402
+from ..params import PIVOT_HEIGHT, Params, default_params  # noqa: E402
 from .base import Measurement  # noqa: E402
 
-PIVOT_HEIGHT = 0.08   # m, base to universal-joint centre (not in Table I; it changes nothing dynamic)
 # what is drawn but not in Table I (massless or cosmetic), named so the HMI's 3-D view draws the same
 BASE_HALF_SIDE, BASE_THICKNESS = 0.13, 0.01   # m, the base plate
 PEG_RADIUS, PEG_GAP = 0.006, 0.008             # m, the universal joint's post, ending this far below the pivot

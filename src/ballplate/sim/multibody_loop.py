@@ -19,10 +19,12 @@ def multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc
                       ref_t, ref_x, ref_y, ref_ff, pushes, rec, io):
     """Sample k on the MuJoCo plant: measure, ``sample``, record, plate check, then (if ``act``) the
     motor torques and the push for the coming MuJoCo steps. Returns True when the ball has left the
-    plate or the state diverged; ``io`` gets the reference and the plate position."""
+    plate or the state diverged; ``io`` gets the reference and the plate position. ``io[8]`` > 0: the
+    position sensor reads ``io[9]``, ``io[10]`` (a rendered camera's reading) instead of the ball's."""
     xm, ym, px, py = measure_state(mb, idx, xpos, xmat)
     thx, thy = qpos[idx[2]], qpos[idx[3]]
-    t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xm, ym, thx, thy, ref_t, ref_x, ref_y, ref_ff, pushes)
+    xs, ys = (io[9], io[10]) if io[8] > 0.0 else (xm, ym)
+    t, xr, yr, fx, fy, vx, vy = sample(k, cs, c, xs, ys, thx, thy, ref_t, ref_x, ref_y, ref_ff, pushes)
     if k % record_every == 0:
         record_row(rec, k // record_every, t, xm, ym, xr, yr, thx, thy, qpos[idx[4]], qpos[idx[5]], vx, vy, fx, fy,
                 normal_force_state(mb, idx, qacc, xmat), gap_state(mb, idx, xpos, xmat))
@@ -35,10 +37,12 @@ def multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc
     return False
 
 
-def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, record_every: int = 1):
+def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, record_every: int = 1,
+                  camera=None):
     """The cascade on ``plants.multibody.MultibodyPlant``; the controller samples every
     ``c.sample_time`` (a whole number of MuJoCo steps), the motors' armature current is integrated at
-    every MuJoCo step with the voltage held.
+    every MuJoCo step with the voltage held. ``camera``: a ``sim.camera.CameraSensor`` whose frames the
+    position sensor reads.
 
     Returns (rows of COLUMNS, fell_at or None, plate position when it fell or None).
     """
@@ -48,12 +52,18 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, r
     m0 = plant.measure()
     law.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
     rec = np.zeros((n_steps // record_every + 1, len(COLUMNS)))
-    io = np.zeros(8)
+    io = np.zeros(11)
+    if camera is not None:
+        io[8], io[9], io[10] = 1.0, m0.x, m0.y
     step1, step2 = mujoco.mj_step1, mujoco.mj_step2
     qpos, qvel, qacc, xpos, xmat, ctrl, xfrc = d.qpos, d.qvel, d.qacc, d.xpos, d.xmat, d.ctrl, d.xfrc_applied
     mb, idx, cur = plant.kernel_params, plant.kernel_index, plant.current
     capture = plant.capture_fps > 0
     for k in range(n_steps + 1):
+        if camera is not None:
+            taken, cx, cy = camera.observe(k, qpos)
+            if taken:
+                io[9], io[10] = cx, cy
         fell = multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
                                  xmat, ctrl, xfrc, ref_t, ref_x, ref_y, ref_ff, pushes, rec, io)
         if capture:

@@ -19,7 +19,7 @@ from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
 from ..models.constants import plant_records
-from ..params import Params, default_params
+from ..params import Params, default_params, refuse_rendered
 from ..plants import BATCH_PLANTS, Plant, check_plant_name, make_plant
 from ..plants import compiled as pc
 from ..plants.compiled_plant import CompiledPlant
@@ -39,6 +39,8 @@ class SimResult:
     options: ControllerOptions
     controller: str = "paper"
     params: Params | None = None  # the run's parameters (None: the defaults), for its physical limits
+    detection: dict | None = None  # a rendered camera's detection summary (sim.camera.CameraSensor.summary)
+    frames: list | None = None    # and its per-frame log: t, true x, y, read x, y (NaN: none), pixel u, v
 
     def col(self, name: str) -> np.ndarray:
         """One column of the record (``sim.loop.COLUMNS``), SI."""
@@ -54,7 +56,10 @@ class SimResult:
 
     def metrics(self) -> dict:
         from .verdict import run_metrics
-        return run_metrics(self)
+        m = run_metrics(self)
+        if self.detection is not None:
+            m["detection"] = self.detection
+        return m
 
     def write_csv(self, path: Path, every: int = 1) -> None:
         """The time series, one column per ``loop.COLUMNS`` with its SI unit in the header (``x_m``);
@@ -114,6 +119,8 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     plant = plant or sc.plant
     plant_obj: Plant = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
+    if getattr(plant_obj, "kind", None) != "multibody":
+        refuse_rendered(p, f"the {pname} plant")
     opts = _options_for(pname, options or sc.options)
     from .user import UserControl, check_user_controller, is_user_controller
     if is_user_controller(controller):   # a user's own object: the generic loop, sensors and driver around it
@@ -154,9 +161,18 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
         from . import multibody_loop
         from .multibody_loop import run_multibody
         announce_compile([multibody_loop.multibody_sample], "the multibody loop's kernels", "30 s")
-        data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
-                                                record_every)
-        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
+        cam = None
+        if p.camera.mode == "rendered":
+            from .camera import CameraSensor
+            cam = CameraSensor(p, ts)
+        try:
+            data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
+                                                    record_every, camera=cam)
+        finally:
+            if cam is not None:
+                cam.close()
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p,
+                         None if cam is None else cam.summary(), None if cam is None else cam.log)
     data, fell_at, fell_pos = closed_loop(sc, plant_obj, RigController(crec, ref_t, ref_ff), m0, ts, n_steps,
                                           record_every, progress)
     return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
@@ -302,6 +318,8 @@ def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = 
     p = params or default_params()
     plant = plant or scenario.plant
     check_plant_name(plant, "plant", BATCH_PLANTS)
+    for q in [p, *(param_sets or [])]:
+        refuse_rendered(q, "the batch")
     opts = _options_for(plant, options or scenario.options)
     controller = controller or scenario.controller_name
     if outer_gains is not None and not isinstance(controller, ControllerDesign):

@@ -1,0 +1,78 @@
+"""The rendered camera in the loop (``[camera] mode = "rendered"``): at each frame the scene is rendered
+(``plants.camera``), the ball detected and put on the plate (``control.vision``), and that reading goes
+into the one position sensor every loop shares (``control.hardware``: its frame timing, latency, the
+hold of a missing reading, the estimator). Only the multibody plant has a scene to render."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..control import vision
+from ..params import Params
+from ..plants.camera import RenderedCamera, plate_pose
+
+
+class CameraSensor:
+    """Frames of a multibody plant's scene as the camera of ``p`` takes them, every 1/frame_rate s of the
+    controller's samples (``ts``), each exposed over ``camera.exposure`` (its sub-frames at the samples
+    nearest to evenly spread instants: the exposure's resolution is one sample)."""
+
+    def __init__(self, p: Params, ts: float):
+        self.p, self.ts = p, ts
+        self.rc = RenderedCamera(p)
+        self.model_cam = vision.detector_camera(p)
+        self.radius_px = vision.expected_radius_px(p, self.model_cam)
+        n = int(p.camera.sub_frames)
+        span = p.camera.exposure / ts
+        self.offsets = sorted({int(round(span * j / (n - 1))) for j in range(n)} if n > 1 else {0})
+        self.history: deque = deque(maxlen=self.offsets[-1] + 1)
+        self.last_frame = -1
+        self.height = p.platform.pivot_depth + p.ball.radius
+        self.frame_axes = p.sensor.frame
+        # per frame: t, true x, true y (the mean over the exposure), read x, y (NaN: no ball found), u, v
+        self.log: list[tuple[float, ...]] = []
+        self.last_image: np.ndarray | None = None
+
+    def close(self) -> None:
+        self.rc.close()
+
+    def observe(self, k: int, qpos: np.ndarray) -> tuple[bool, float, float]:
+        """Sample k with the plant at joint positions ``qpos``: (a frame was taken, its x, y)."""
+        self.history.append(qpos.copy())
+        f = int(math.floor(k * self.ts * self.p.camera.frame_rate + 1e-9))   # as control.hardware counts
+        if f <= self.last_frame:
+            return False, math.nan, math.nan
+        self.last_frame = f
+        subs = [self.history[-1 - o] for o in reversed(self.offsets) if o < len(self.history)]
+        truth, renders = [], []
+        for q in subs:              # the current sample last: the plate's pose below is the frame's own
+            renders.append(self.rc.render_pinhole(q))
+            r, o = plate_pose(self.rc.model, self.rc.data)
+            b = self.rc.data.xpos[self.rc.model.body("ball").id]
+            truth.append(vision.reading(b, r, o, self.frame_axes))
+        image = self.rc.finish(np.mean(renders, axis=0), f)
+        self.last_image = image
+        det = vision.detect(image, self.p, self.radius_px)
+        x = y = math.nan
+        if det.found:
+            x, y = vision.reading(vision.plate_point(self.model_cam, det.u, det.v, r, o, self.height), r, o,
+                                  self.frame_axes)
+        tx, ty = np.mean(truth, axis=0)
+        self.log.append((k * self.ts, float(tx), float(ty), x, y, det.u, det.v))
+        return True, x, y
+
+    def summary(self) -> dict:
+        """``detection``: the error of the readings against the true position (the mean over each
+        frame's exposure), RMS and max of the distance in mm, over the frames with a ball found; the
+        frames taken and those without a ball."""
+        a = np.array(self.log, dtype=float).reshape(-1, 7)
+        found = np.isfinite(a[:, 3])
+        err = np.hypot(a[found, 3] - a[found, 1], a[found, 4] - a[found, 2]) * 1e3
+        return {"frames": int(len(a)), "missed": int((~found).sum()),
+                "rms_mm": float(np.sqrt(np.mean(err**2))) if err.size else None,
+                "max_mm": float(err.max()) if err.size else None,
+                "resolution_px": list(self.p.camera.resolution), "frame_rate_hz": self.p.camera.frame_rate,
+                "calibrated": self.p.calibration.fx > 0.0}
