@@ -404,6 +404,8 @@ def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibod
     if multibody:
         say("multibody: closed loop against raw mj_step")
         res.update(bench_multibody(p))
+        say("rendered camera: one frame rendered, exposed and detected; the multibody loop with it")
+        res.update(bench_camera(p))
     if hil_seconds > 0:
         say(f"HIL over loopback UDP for {hil_seconds:g} s")
         res.update(bench_hil(p, hil_seconds))
@@ -501,3 +503,41 @@ def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
             "multibody_step_rate_ratio_vs_mj_step": t_raw / t_closed,
             "multibody_closed_loop_step_us": t_closed / n * 1e6, "mj_step_us": t_raw / n * 1e6,
             "multibody_timestep_s": plant.timestep}
+
+
+def bench_camera(p: Params | None = None, frames: int = 60, duration: float = 3.0) -> dict:
+    """The rendered camera (256 x 256, 30 Hz, 3 sub-frames; software OpenGL here): one render, one
+    whole frame (its sub-frames, the cast, noise, the detector and the pixel put on the plate), and
+    the multibody loop's real-time factor with the camera against without it (``duration`` s of test 1)."""
+    from .sim.camera import CameraSensor
+    base = p or default_params()
+    q = base.with_overrides({"camera": {"mode": "rendered", "frame_rate": 30.0, "latency_frames": 2.0},
+                             "estimator": {"kind": "kalman"}})
+    sc = load_scenario("test1")
+    ts = sc.options.sample_time
+    cam = CameraSensor(q, ts)
+    try:
+        qpos = cam.rc.pose_plate((0.02, -0.01), (0.03, 0.02))
+        cam.rc.render_pinhole(qpos)
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            cam.rc.render_pinhole(qpos)
+        t_render = (time.perf_counter() - t0) / frames
+        per = int(round(1.0 / (q.camera.frame_rate * ts)))
+        t0 = time.perf_counter()
+        for i in range(frames * per):     # every sample, as the loop calls it: a frame every `per`
+            cam.observe(i, qpos)
+        t_frame = (time.perf_counter() - t0) / frames
+    finally:
+        cam.close()
+    t0 = time.perf_counter()
+    simulate(sc, plant="multibody", params=q, controller="pid", duration=duration)
+    t_cam = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    simulate(sc, plant="multibody", params=base, controller="pid", duration=duration)
+    t_plain = time.perf_counter() - t0
+    return {"camera_resolution_px": list(q.camera.resolution), "camera_render_ms": t_render * 1e3,
+            "camera_frame_ms": t_frame * 1e3, "camera_sub_frames": int(q.camera.sub_frames),
+            "camera_multibody_realtime_factor": duration / t_cam,
+            "multibody_pid_realtime_factor": duration / t_plain}
+

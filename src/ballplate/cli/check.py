@@ -96,6 +96,12 @@ def _cmd_bench(args) -> int:
     if "multibody_realtime_factor" in res:
         print(f"multibody closed loop: {res['multibody_realtime_factor']:.1f}x real time; "
               f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate")
+    if "camera_frame_ms" in res:
+        w, h = res["camera_resolution_px"]
+        print(f"rendered camera {w} x {h}: one render {res['camera_render_ms']:.1f} ms, one frame "
+              f"({res['camera_sub_frames']} sub-frames, detected) {res['camera_frame_ms']:.1f} ms; the multibody loop "
+              f"with it {res['camera_multibody_realtime_factor']:.2f}x real time (without: "
+              f"{res['multibody_pid_realtime_factor']:.1f}x)")
     return 0
 
 

@@ -89,13 +89,23 @@ def _cmd_simulate(args) -> int:
     name = controller or sc.controller_name
     if gains is not None and isinstance(name, str) and not has_pid_gains(name):
         refuse_pid_gains(name, "--gains")
-    res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
-                   disturbances=not args.no_disturbances, controller=controller)
+    rendered = p.camera.mode == "rendered"
+    if args.video and rendered:       # the frames the controller saw, beside the run's own video
+        with staged(Path(args.video).parent, "--video") as tmp:
+            cam_video = Path(args.video).with_name(Path(args.video).stem + "_camera.mp4")
+            res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
+                           disturbances=not args.no_disturbances, controller=controller,
+                           camera_video=tmp / cam_video.name)
+            from ..plants.multibody import render_video
+            render_video(video_plant, tmp / Path(args.video).name)
+    else:
+        res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
+                       disturbances=not args.no_disturbances, controller=controller)
     m = res.metrics()
     if args.out:
         with staged(args.out, "--out") as tmp:
             write_outputs(res, tmp, m, record_every=args.record_every)
-    if args.video:
+    if args.video and not rendered:
         from ..plants.multibody import render_video
         with staged(Path(args.video).parent, "--video") as tmp:
             render_video(video_plant, tmp / Path(args.video).name)
@@ -106,9 +116,11 @@ def _cmd_simulate(args) -> int:
     else:
         print_metrics(m)
         if args.out:
-            print(f"  wrote {args.out}/timeseries.csv, metrics.json, position.png, motor.png, voltage.png, path.png")
+            extra = ", frames.csv, detection.png" if res.frames else ""
+            print(f"  wrote {args.out}/timeseries.csv, metrics.json, position.png, motor.png, voltage.png, path.png{extra}")
         if args.video:
-            print(f"  wrote {args.video}")
+            also = f" and {Path(args.video).with_name(Path(args.video).stem + '_camera.mp4')}" if rendered else ""
+            print(f"  wrote {args.video}{also}")
     return 0
 
 

@@ -314,13 +314,51 @@ def json_safe(o):
     return o
 
 
+def detection_figure(res, path: Path) -> Path:
+    """A rendered camera's frames: (a) the ball's true x, y and what the detector read of it, (b) the
+    reading's error per axis and its distance, per frame (the truth: the ball's mean over the exposure);
+    the frames without a ball marked."""
+    a = np.asarray(res.frames, dtype=float).reshape(-1, 7)
+    t = a[:, 0]
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5.6), sharex=True)
+    for j, (name, c) in enumerate((("x", "tab:blue"), ("y", "tab:green"))):
+        axs[0].plot(t, a[:, 1 + j] * 1e3, lw=1.2, color=c, label=f"{name} true")
+        axs[0].plot(t, a[:, 3 + j] * 1e3, ".", ms=2.5, color=c, alpha=0.6, label=f"{name} read")
+        axs[1].plot(t, (a[:, 3 + j] - a[:, 1 + j]) * 1e3, lw=0.9, color=c, label=f"{name} error")
+    err = np.hypot(a[:, 3] - a[:, 1], a[:, 4] - a[:, 2]) * 1e3
+    axs[1].plot(t, err, lw=0.9, color="k", label="distance")
+    missed = ~np.isfinite(a[:, 3])
+    if missed.any():
+        axs[1].plot(t[missed], np.zeros(missed.sum()), "rx", ms=4, label="no ball found")
+    for ax in axs:
+        _mark_pushes(ax, res)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=5)
+    axs[0].set_ylabel("position [mm]")
+    axs[1].set_ylabel("reading - true [mm]")
+    axs[1].set_xlabel("time [s]")
+    d = res.detection or {}
+    rms, mx = d.get("rms_mm"), d.get("max_mm")
+    w, h = d.get("resolution_px", ("?", "?"))
+    fig.suptitle(f"rendered camera {w} x {h} at {d.get('frame_rate_hz', 0):g} Hz: {d.get('frames', 0)} frames, "
+                 f"error RMS {rms:.3f} mm, max {mx:.3f} mm" if rms is not None else "rendered camera: no ball found",
+                 fontsize=11)
+    return _save(fig, path)
+
+
 def write_outputs(res: SimResult, out: Path, metrics: dict | None = None, record_every: int = 1) -> list[Path]:
-    """timeseries.csv, metrics.json and the figures into ``out``."""
+    """timeseries.csv, metrics.json and the figures into ``out`` (and, with a rendered camera, its
+    frames' readings: frames.csv, detection.png)."""
     out.mkdir(parents=True, exist_ok=True)
     res.write_csv(out / "timeseries.csv", every=record_every)
     metrics = metrics or res.metrics()
     (out / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
-    return [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]
+    files = [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]
+    if res.frames:
+        np.savetxt(out / "frames.csv", np.asarray(res.frames, dtype=float), delimiter=",", fmt="%.7g", comments="",
+                   header="t_s,true_x_m,true_y_m,read_x_m,read_y_m,u_px,v_px")
+        files += [out / "frames.csv", detection_figure(res, out / "detection.png")]
+    return files
 
 
 def identification_figure(res: dict, path: Path) -> Path:

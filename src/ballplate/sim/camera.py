@@ -20,8 +20,14 @@ class CameraSensor:
     controller's samples (``ts``), each exposed over ``camera.exposure`` (its sub-frames at the samples
     nearest to evenly spread instants: the exposure's resolution is one sample)."""
 
-    def __init__(self, p: Params, ts: float):
+    def __init__(self, p: Params, ts: float, video=None):
         self.p, self.ts = p, ts
+        # the frames the controller saw, with the detector's view drawn on them (``overlay``), to an MP4
+        self.writer = None
+        if video is not None:
+            import imageio.v2 as imageio
+            self.writer = imageio.get_writer(video, fps=p.camera.frame_rate, codec="libx264", quality=7,
+                                             macro_block_size=8, ffmpeg_log_level="error")
         self.rc = RenderedCamera(p)
         self.model_cam = vision.detector_camera(p)
         self.radius_px = vision.expected_radius_px(p, self.model_cam)
@@ -38,6 +44,35 @@ class CameraSensor:
 
     def close(self) -> None:
         self.rc.close()
+        if self.writer is not None:
+            self.writer.close()
+
+    def overlay(self, image: np.ndarray, det, r: np.ndarray, o: np.ndarray, t: float, err_mm: float) -> np.ndarray:
+        """The frame twice its size with what the detector made of it: the plate's outline and a 20 mm
+        grid through the camera model it uses (where that model is wrong, the grid is off the plate), the
+        blob accepted (green outline) and its centroid (red cross); the time and the reading's error."""
+        import cv2
+        z = 2
+        big = cv2.resize(image, None, fx=z, fy=z, interpolation=cv2.INTER_NEAREST)
+        half = self.p.platform.side / 2
+        top = self.p.platform.pivot_depth
+        for v in np.arange(-half, half + 1e-9, 0.02):
+            for line in (np.array([[v, -half, top], [v, half, top]]), np.array([[-half, v, top], [half, v, top]])):
+                pts = self.model_cam.project(o + line @ r.T) * z + (z - 1) / 2
+                edge = abs(abs(v) - half) < 1e-9
+                cv2.line(big, tuple(int(round(c)) for c in pts[0]), tuple(int(round(c)) for c in pts[1]),
+                         (255, 255, 255) if edge else (150, 150, 150), 1, cv2.LINE_AA)
+        if det.found:
+            mask = vision.ball_mask(image, self.p)
+            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            near = [c for c in contours if cv2.pointPolygonTest(c, (det.u, det.v), False) >= 0]
+            if near:
+                cv2.drawContours(big, [(near[0] * z + (z - 1) // 2)], -1, (0, 220, 0), 1)
+            cu, cv_ = int(round(det.u * z + (z - 1) / 2)), int(round(det.v * z + (z - 1) / 2))
+            cv2.drawMarker(big, (cu, cv_), (255, 0, 0), cv2.MARKER_CROSS, 10, 1)
+        text = f"t = {t:5.2f} s  " + (f"error {err_mm:.2f} mm" if det.found else "no ball found")
+        cv2.putText(big, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        return big
 
     def observe(self, k: int, qpos: np.ndarray) -> tuple[bool, float, float]:
         """Sample k with the plant at joint positions ``qpos``: (a frame was taken, its x, y)."""
@@ -62,6 +97,9 @@ class CameraSensor:
                                   self.frame_axes)
         tx, ty = np.mean(truth, axis=0)
         self.log.append((k * self.ts, float(tx), float(ty), x, y, det.u, det.v))
+        if self.writer is not None:
+            err = math.hypot(x - tx, y - ty) * 1e3
+            self.writer.append_data(self.overlay(image, det, r, o, k * self.ts, err))
         return True, x, y
 
     def summary(self) -> dict:

@@ -97,7 +97,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
              gains: Gains | None = None, options: ControllerOptions | None = None,
              duration: float | None = None, disturbances: bool = True, record_every: int = 1,
              compiled: bool = True, initial_state: dict | None = None, progress=None,
-             controller: str | ControllerDesign | None = None) -> SimResult:
+             controller: str | ControllerDesign | None = None, camera_video: Path | None = None) -> SimResult:
     """Run ``scenario`` in closed loop.
 
     Parameters
@@ -111,6 +111,8 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     options : controller options; default the scenario's.
     compiled : use the fused compiled loop where the plant allows it (same result, faster).
     progress : optional callable(fraction) for long runs on the Python path.
+    camera_video : with a rendered camera (``[camera] mode = "rendered"``), an MP4 of the frames the
+        controller saw, the detector's view drawn on them.
     """
     p = params or default_params()
     sc = scenario if disturbances else scenario.without_pushes()
@@ -121,6 +123,8 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
     if getattr(plant_obj, "kind", None) != "multibody":
         refuse_rendered(p, f"the {pname} plant")
+    if camera_video is not None and p.camera.mode != "rendered":
+        raise InputError('camera_video: needs a rendered camera ([camera] mode = "rendered")')
     opts = _options_for(pname, options or sc.options)
     from .user import UserControl, check_user_controller, is_user_controller
     if is_user_controller(controller):   # a user's own object: the generic loop, sensors and driver around it
@@ -164,7 +168,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
         cam = None
         if p.camera.mode == "rendered":
             from .camera import CameraSensor
-            cam = CameraSensor(p, ts)
+            cam = CameraSensor(p, ts, video=camera_video)
         try:
             data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
                                                     record_every, camera=cam)
