@@ -61,6 +61,7 @@ nav:
       - A robustness sweep on Dask: how-to/sweep.md
       - Export to a board and run HIL: how-to/export-hil.md
       - Train a policy: how-to/train.md
+      - A camera rig, calibration, an estimator: how-to/camera.md
   - Tutorials (notebooks): tutorials.md
   - Gallery: gallery.md
   - Reference:

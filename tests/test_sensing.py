@@ -43,6 +43,30 @@ def test_the_kalman_filter_reaches_the_riccati_steady_state():
     assert xs == pytest.approx([(299 * dt) ** 2, 2.0 * 299 * dt, 2.0], rel=1e-6)
 
 
+def test_the_plate_model_filter_reaches_its_riccati_steady_state_and_follows_the_plate():
+    """The plate-model filter per sample (1 ms), a reading every 33 samples: its covariance before a
+    reading is the discrete Riccati solution of the 33-sample model (scipy); and a ball accelerated by
+    a known motor angle (x'' = -b·θ) is followed without lag (the angle is the model's input)."""
+    ts, every, accel, r = 1e-3, 33, 0.1, 4e-3
+    f1 = np.array([[1.0, ts], [0.0, 1.0]])
+    q1 = accel**2 * np.array([[ts**3 / 3, ts**2 / 2], [ts**2 / 2, ts]])
+    f, q = np.eye(2), np.zeros((2, 2))
+    for _ in range(every):                 # the 33-sample model: F = F1^33, Q summed through it
+        f, q = f1 @ f, f1 @ q @ f1.T + q1
+    h = np.array([[1.0, 0.0]])
+    p_prior = scipy.linalg.solve_discrete_are(f.T, h.T, q, np.array([[r * r]]))
+    xs, ps = np.zeros(2), np.diag([r * r, 0.25])
+    b, theta = 1.75, 0.01
+    for k in range(1, 40 * every + 1):
+        hardware.model_predict(xs, ps, -b * theta, ts, accel**2)
+        if k % every == 0:
+            prior = ps.copy()
+            t = k * ts
+            hardware.model_update(xs, ps, -0.5 * b * theta * t * t, r * r)
+    assert prior == pytest.approx(p_prior, rel=1e-6)
+    assert xs == pytest.approx([-0.5 * b * theta * t * t, -b * theta * t], rel=1e-9, abs=1e-12)
+
+
 def _record(p):
     rec = np.zeros(1, law.CONTROLLER_DTYPE)     # the sensor reads only its own fields of the record
     hardware.fill(rec, p)
@@ -201,14 +225,35 @@ def test_a_rendered_camera_in_the_loop_detects_to_half_a_millimetre_and_the_esti
 
 
 def test_a_rendered_camera_is_refused_where_there_is_no_scene(run_cli, tmp_path):
+    """The batch, the HMI and the Gymnasium environment cannot render frames: one line each, exit 2."""
+    from ballplate.errors import InputError
+    from ballplate.gym.config import params_option
+    from ballplate.sim.runner import batch_simulate
     f = tmp_path / "cam.toml"
     f.write_text('[camera]\nmode = "rendered"\nframe_rate = 30\n')
-    for cmd in (["simulate", "test1", "--params", str(f), "--duration", "1"],
-                ["calibrate", "camera", "--params", str(f), "--tilt", "2"]):
+    for cmd in (["hmi", "--params", str(f)], ["calibrate", "camera", "--params", str(f), "--tilt", "2"]):
         rc, out, err = run_cli(*cmd)
         assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
-    rc, out, err = run_cli("simulate", "test1", "--params", str(f), "--duration", "1")
-    assert "multibody" in err and "camera.mode" in err
+    rc, out, err = run_cli("hmi", "--params", str(f))
+    assert "camera.mode" in err and "HMI" in err
+    p = _camera_params()
+    with pytest.raises(InputError, match="camera.mode"):
+        batch_simulate(load_scenario("test1"), params=p, duration=0.1)
+    with pytest.raises(InputError, match="camera.mode"):
+        params_option(p)
     f.write_text('[camera]\nmode = "rendered"\n')
     rc, out, err = run_cli("simulate", "test1", "--params", str(f), "--plant", "multibody")
     assert rc == 2 and "camera.mode" in err and "frame_rate" in err
+
+
+@pytest.mark.slow
+def test_the_compiled_plant_seen_through_the_same_renderer_reads_as_the_multibody_does():
+    """The nonlinear plant's state posed in the render model (the generic loop): the readings are as
+    good as on the multibody plant (RMS <= 0.5 mm), and the two runs agree to a millimetre."""
+    sc = load_scenario("test1")
+    p = _camera_params(latency_frames=2.0).with_overrides({"estimator": {"kind": "kalman"}})
+    a = simulate(sc, plant="nonlinear", params=p, controller="pid", duration=4.0)
+    b = simulate(sc, plant="multibody", params=p, controller="pid", duration=4.0)
+    assert a.detection["frames"] == b.detection["frames"] == 121
+    assert a.detection["rms_mm"] <= 0.5 and a.detection["max_mm"] <= 2.0, a.detection
+    assert np.max(np.abs(a.cols("x", "y") - b.cols("x", "y"))) < 1e-3

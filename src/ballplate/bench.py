@@ -526,7 +526,7 @@ def bench_camera(p: Params | None = None, frames: int = 60, duration: float = 3.
         per = int(round(1.0 / (q.camera.frame_rate * ts)))
         t0 = time.perf_counter()
         for i in range(frames * per):     # every sample, as the loop calls it: a frame every `per`
-            cam.observe(i, qpos)
+            cam.observe(i, qpos, (0.0, 0.0))
         t_frame = (time.perf_counter() - t0) / frames
     finally:
         cam.close()

@@ -172,8 +172,10 @@ def calibrate_camera(p: Params, *, tilt_deg: float = 25.0, free_views: int = 30,
 
 def calibrate_colour(p: Params, *, margin: float = 10.0) -> dict:
     """``[detector]`` thresholds from frames of the ball at 13 known places on the level plate under the
-    parameters' lighting: the 1st and 99th percentiles of the hue, the 1st of saturation and value of the
-    pixels well inside its projected disc, widened by ``margin`` (levels). Returns ``detector`` and the
+    parameters' lighting: the 0.5th and 99.5th percentiles of the hue, the 0.5th of saturation and value of
+    the pixels inside 0.9 of its projected radius (its shaded rim included: a threshold that cuts it off
+    pulls the centroid to the lit side), widened by ``margin`` levels (four times that for saturation and
+    value). Returns ``detector`` and the
     detection error with it on those frames (mm, max) and the share of background pixels it accepts."""
     rc = RenderedCamera(p)
     cam = rc.cam
@@ -193,16 +195,16 @@ def calibrate_colour(p: Params, *, margin: float = 10.0) -> dict:
             vv, uu = np.mgrid[0:frame.shape[0], 0:frame.shape[1]]
             d2 = (uu - u) ** 2 + (vv - v) ** 2
             hsv = cv2.cvtColor(frame, cv2.COLOR_RGB2HSV)
-            inside.append(hsv[d2 < (0.7 * rad) ** 2])
+            inside.append(hsv[d2 < (0.9 * rad) ** 2])   # to its shaded rim: a threshold that cuts it off biases
             outside.append(hsv[d2 > (1.5 * rad) ** 2])
             frames.append((frame, r, o, centre))
     finally:
         rc.close()
     ins = np.concatenate(inside).astype(float)
-    det = Detector(hue_min=float(max(0.0, np.percentile(ins[:, 0], 1) - margin)),
-                   hue_max=float(min(180.0, np.percentile(ins[:, 0], 99) + margin)),
-                   sat_min=float(max(0.0, np.percentile(ins[:, 1], 1) - 4 * margin)),
-                   val_min=float(max(0.0, np.percentile(ins[:, 2], 1) - 4 * margin)),
+    det = Detector(hue_min=float(max(0.0, np.percentile(ins[:, 0], 0.5) - margin)),
+                   hue_max=float(min(180.0, np.percentile(ins[:, 0], 99.5) + margin)),
+                   sat_min=float(max(0.0, np.percentile(ins[:, 1], 0.5) - 4 * margin)),
+                   val_min=float(max(0.0, np.percentile(ins[:, 2], 0.5) - 4 * margin)),
                    min_area=p.detector.min_area, max_area=p.detector.max_area)
     q = replace(p, detector=det)
     out = np.concatenate(outside)

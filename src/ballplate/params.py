@@ -195,8 +195,9 @@ class Detector:
                           minimum=0.0, maximum=180.0, default=0.0)
     hue_max: float = _num("-", "highest hue of the ball", positive=False, minimum=0.0, maximum=180.0, default=25.0)
     sat_min: float = _num("-", "lowest saturation (0-255)", positive=False, minimum=0.0, maximum=255.0, default=120.0)
-    val_min: float = _num("-", "lowest value, brightness (0-255)", positive=False, minimum=0.0, maximum=255.0,
-                          default=60.0)
+    val_min: float = _num("-", "lowest value, brightness (0-255; low enough for the ball's shaded rim: cut off, it "
+                          "pulls the centroid to the lit side)", positive=False, minimum=0.0, maximum=255.0,
+                          default=30.0)
     min_area: float = _num("-", "smallest blob accepted, as a fraction of the ball's expected area in pixels",
                            minimum=0.01, maximum=1.0, default=0.3)
     max_area: float = _num("-", "largest blob accepted, as a multiple of the ball's expected area", minimum=1.0,

@@ -7,6 +7,14 @@
     position rounded to ``camera.pixel``, delivered ``camera.latency_frames`` frames late;
   both are one model, a position sensor with noise, quantisation, its own rate and a latency in
   frames, and the controller reads the newest frame it has received (held between frames);
+  the touch panel's faults (``sensor.touch_dropout``, ``touch_spike``, ``touch_bounce``: probabilities
+  per reading) make a reading missing, a point anywhere on the plate, or a point between the ball and
+  the panel's centre; a missing reading (and a rendered camera's frame without a ball,
+  ``sim.camera``) shows the last one again;
+- the estimator (``estimator.kind``, off by default) between the position sensor and the law: a Kalman
+  filter per axis on the plant's model with the encoders' angles as input (``kalman``) or on a
+  constant-acceleration ball (``kalman-ca``), each reading folded in at the sample it was taken and the
+  estimate carried forward over the latency;
 - motor-angle encoder: the angle rounded to 2π / ``sensor.encoder_counts``;
 - PWM driver: a command below ``driver.dead_band`` gives 0 V, the rest is rounded to the duty
   resolution supply / (2^``driver.pwm_bits`` - 1).

@@ -142,6 +142,13 @@ def detect(image: np.ndarray, p: Params, radius_px: float) -> Detection:
     return Detection(True, x0 + m["m10"] / m["m00"], y0 + m["m01"] / m["m00"], float(best_area))
 
 
+def plate_pose_from_tilt(alpha: float, beta: float) -> tuple[np.ndarray, np.ndarray]:
+    """(axes, origin) of the plate at tilt (α, β), as the mechanism's joints compose them
+    (``plants.multibody``'s MJCF: the gimbal turns α about -y, the platform β about its x), the origin at
+    the pivot."""
+    return _rot(1, -math.degrees(alpha)) @ _rot(0, math.degrees(beta)), np.array([0.0, 0.0, PIVOT_HEIGHT])
+
+
 def plate_point(cam: CameraModel, u: float, v: float, plate_r: np.ndarray, plate_origin: np.ndarray,
                 height: float) -> np.ndarray:
     """The world point where the ray through pixel (u, v) meets the plane ``height`` above the plate's

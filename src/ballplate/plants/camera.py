@@ -121,13 +121,18 @@ class RenderedCamera:
             img = img + rng.normal(0.0, self.params.camera.noise, img.shape)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
-    def pose_plate(self, tilt: tuple[float, float], ball: tuple[float, float] | None = None) -> np.ndarray:
+    def pose_plate(self, tilt: tuple[float, float], ball: tuple[float, float] | None = None, *, lift: float = 0.0,
+                   theta: tuple[float, float] | None = None) -> np.ndarray:
         """Joint positions with the plate at tilt (α, β) (rad) and the ball at (x, y) on it (plate axes;
-        None: far off the scene), for views without a simulation (calibration)."""
+        None: far off the scene), ``lift`` m above touching; ``theta``: the motor angles (the links'
+        pose; the couplers are left as they are, a camera over the plate does not see them). For views
+        without a simulation (calibration) and for a compiled plant's state."""
         m, d = self.model, self.data
         d.qpos[:] = m.qpos0
         jid = lambda n: int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)])  # noqa: E731
         d.qpos[jid("tilt_x")], d.qpos[jid("tilt_y")] = tilt
+        if theta is not None:
+            d.qpos[jid("motor_x")], d.qpos[jid("motor_y")] = theta
         mujoco.mj_kinematics(m, d)
         pl = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "platform")
         rot, org = d.xmat[pl].reshape(3, 3), d.xpos[pl]
@@ -135,7 +140,7 @@ class RenderedCamera:
         if ball is None:
             d.qpos[b:b + 3] = (5.0, 5.0, -5.0)
         else:
-            h = self.params.platform.pivot_depth + self.params.ball.radius
+            h = self.params.platform.pivot_depth + self.params.ball.radius + lift
             d.qpos[b:b + 3] = org + rot @ np.array([ball[0], ball[1], h])
         return d.qpos.copy()
 

@@ -11,6 +11,7 @@ from collections import deque
 import numpy as np
 
 from ..control import vision
+from ..models.linkage import LinkageGeometry
 from ..params import Params
 from ..plants.camera import RenderedCamera, plate_pose
 
@@ -37,6 +38,7 @@ class CameraSensor:
         self.history: deque = deque(maxlen=self.offsets[-1] + 1)
         self.last_frame = -1
         self.height = p.platform.pivot_depth + p.ball.radius
+        self.linkage = LinkageGeometry.from_params(p)
         self.frame_axes = p.sensor.frame
         # per frame: t, true x, true y (the mean over the exposure), read x, y (NaN: no ball found), u, v
         self.log: list[tuple[float, ...]] = []
@@ -74,8 +76,10 @@ class CameraSensor:
         cv2.putText(big, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         return big
 
-    def observe(self, k: int, qpos: np.ndarray) -> tuple[bool, float, float]:
-        """Sample k with the plant at joint positions ``qpos``: (a frame was taken, its x, y)."""
+    def observe(self, k: int, qpos: np.ndarray, theta: tuple[float, float]) -> tuple[bool, float, float]:
+        """Sample k with the scene at joint positions ``qpos`` and the encoders at ``theta`` (the motor
+        angles, rad): (a frame was taken, its x, y). The plate's pose that puts the pixel on it is the
+        measured one: the linkage's kinematics of the encoders' angles (``models.linkage``)."""
         self.history.append(qpos.copy())
         f = int(math.floor(k * self.ts * self.p.camera.frame_rate + 1e-9))   # as control.hardware counts
         if f <= self.last_frame:
@@ -93,7 +97,9 @@ class CameraSensor:
         det = vision.detect(image, self.p, self.radius_px)
         x = y = math.nan
         if det.found:
-            x, y = vision.reading(vision.plate_point(self.model_cam, det.u, det.v, r, o, self.height), r, o,
+            mr, mo = vision.plate_pose_from_tilt(float(self.linkage.platform_angle(theta[0])),
+                                                 float(self.linkage.platform_angle(theta[1])))
+            x, y = vision.reading(vision.plate_point(self.model_cam, det.u, det.v, mr, mo, self.height), mr, mo,
                                   self.frame_axes)
         tx, ty = np.mean(truth, axis=0)
         self.log.append((k * self.ts, float(tx), float(ty), x, y, det.u, det.v))
@@ -114,3 +120,28 @@ class CameraSensor:
                 "max_mm": float(err.max()) if err.size else None,
                 "resolution_px": list(self.p.camera.resolution), "frame_rate_hz": self.p.camera.frame_rate,
                 "calibrated": self.p.calibration.fx > 0.0}
+
+
+class CameraRig:
+    """A rig controller (``sim.runner.RigController``'s interface) with a rendered camera before its
+    position sensor, for the compiled plants on the generic loop: at each sample the render model is
+    posed at the plant's state (plate tilt, the ball on it and its height above, the motor angles) and
+    the camera's reading replaces the ball's position."""
+
+    def __init__(self, rig, camera: CameraSensor, plant):
+        self.rig, self.camera, self.plant = rig, camera, plant
+        self.seen = (0.0, 0.0)
+
+    def reset(self, x, y, thx, thy) -> None:
+        self.seen = (x, y)
+        self.rig.reset(x, y, thx, thy)
+
+    def control(self, k, x, y, thx, thy, xr, yr):
+        tilt = self.plant.platform_angles()
+        q = self.camera.rc.pose_plate(tilt, self.plant.plate_position(), lift=max(0.0, self.plant.gap()),
+                                      theta=(thx, thy))
+        taken, cx, cy = self.camera.observe(k, q, (thx, thy))
+        if taken:
+            self.seen = (cx, cy)
+        return self.rig.control(k, self.seen[0], self.seen[1], thx, thy, xr, yr)
+

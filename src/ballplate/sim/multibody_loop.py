@@ -61,7 +61,7 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, r
     capture = plant.capture_fps > 0
     for k in range(n_steps + 1):
         if camera is not None:
-            taken, cx, cy = camera.observe(k, qpos)
+            taken, cx, cy = camera.observe(k, qpos, (qpos[idx[2]], qpos[idx[3]]))
             if taken:
                 io[9], io[10] = cx, cy
         fell = multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,

@@ -121,13 +121,14 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     plant = plant or sc.plant
     plant_obj: Plant = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
-    if getattr(plant_obj, "kind", None) != "multibody":
+    if not (getattr(plant_obj, "kind", None) == "multibody" or isinstance(plant_obj, CompiledPlant)):
         refuse_rendered(p, f"the {pname} plant")
     if camera_video is not None and p.camera.mode != "rendered":
         raise InputError('camera_video: needs a rendered camera ([camera] mode = "rendered")')
     opts = _options_for(pname, options or sc.options)
     from .user import UserControl, check_user_controller, is_user_controller
     if is_user_controller(controller):   # a user's own object: the generic loop, sensors and driver around it
+        refuse_rendered(p, "a controller of your own")
         check_user_controller(controller)
         if gains is not None:
             raise InputError("gains: a controller of your own takes no PID gains from the run")
@@ -151,7 +152,8 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     crec = ctrl.records(opts, p)
     m0 = plant_obj.reset(initial_state)
     kind = getattr(plant_obj, "kind", None)
-    if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, CompiledPlant):
+    rendered = p.camera.mode == "rendered"
+    if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, CompiledPlant) and not rendered:
         rec = np.zeros((n_steps // record_every + 1, len(loop.COLUMNS)))
         state = plant_obj.state.copy()
         announce_compile([loop.run_compiled], "the simulation kernels", "30 s")
@@ -177,9 +179,19 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
                 cam.close()
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p,
                          None if cam is None else cam.summary(), None if cam is None else cam.log)
-    data, fell_at, fell_pos = closed_loop(sc, plant_obj, RigController(crec, ref_t, ref_ff), m0, ts, n_steps,
-                                          record_every, progress)
-    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
+    rig = RigController(crec, ref_t, ref_ff)
+    if not rendered:
+        data, fell_at, fell_pos = closed_loop(sc, plant_obj, rig, m0, ts, n_steps, record_every, progress)
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
+    # a compiled plant seen by the rendered camera: the generic loop, the render model posed at its state
+    from .camera import CameraRig, CameraSensor
+    cam = CameraSensor(p, ts, video=camera_video)
+    try:
+        data, fell_at, fell_pos = closed_loop(sc, plant_obj, CameraRig(rig, cam, plant_obj), m0, ts, n_steps,
+                                              record_every, progress)
+    finally:
+        cam.close()
+    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p, cam.summary(), cam.log)
 
 
 class RigController:
