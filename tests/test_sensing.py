@@ -94,17 +94,19 @@ def test_touch_faults_are_drawn_at_their_rates_per_seed():
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["pid", "mpc"])
 def test_the_filtered_loop_keeps_the_ball_on_a_faulty_panel(controller):
-    """5 % dropouts, 1 % spikes, 0.1 mm noise: with the Kalman filter the law keeps the ball on tests 1-3
-    and settles test 1 (within the report's band). The raw loop's outcome is stated in the note (pid:
-    a sustained oscillation; mpc: off the plate in test 3). The lqr is left out: it folds the linkage on
-    test 1's push with an ideal sensor too."""
+    """5 % dropouts, 1 % spikes, 10 µm noise: with the Kalman filter the law settles tests 1-3 and the
+    ball stays down (hops: pid 11, 11, 28; mpc 3, 0, 3; an ideal sensor's pid 15, 10, 7). The raw loop
+    (stated in the note): pid ~1000 micro-hops per test, mpc a sustained oscillation and off the plate
+    in test 3. The lqr is left out: it folds the linkage on test 1's push with an ideal sensor too."""
     base = default_params().with_overrides({"sensor": {"touch_dropout": 0.05, "touch_spike": 0.01,
-                                                       "touch_noise": 1e-4, "seed": 1}})
+                                                       "touch_noise": 1e-5, "seed": 1}})
     kal = base.with_overrides({"estimator": {"kind": "kalman"}})
     for name in ("test1", "test2", "test3"):
         m = simulate(load_scenario(name), params=kal, controller=controller).metrics()
         assert m["ball_on_plate"] and m["stability"] == "settled", (name, m["stability"])
-        assert m["linkage_folded_at_s"] is None
+        assert m["linkage_folded_at_s"] is None and m["hops"] < 50, m["hops"]
+    raw = simulate(load_scenario("test1"), params=base, controller=controller).metrics()
+    assert raw["hops"] > 200 or raw["stability"] != "settled"        # what the filter is for
 
 
 def test_without_faults_or_estimator_the_sensor_is_unchanged():

@@ -39,6 +39,17 @@ def _views(tilt_deg: float) -> list[tuple[float, float]]:
     return out
 
 
+def board_in(frame: np.ndarray, grid: tuple[int, int]) -> np.ndarray | None:
+    """The board's inner corners in an RGB frame (n x 2, sub-pixel), or None where it is not whole."""
+    gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+    ok, corners = cv2.findChessboardCorners(gray, grid, flags=cv2.CALIB_CB_ADAPTIVE_THRESH)
+    if not ok:
+        return None
+    corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1),
+                               (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
+    return corners.reshape(-1, 2)
+
+
 def _order(found: np.ndarray, predicted: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
     """The detected corners in the object points' order: of the four orderings of the grid OpenCV may
     return (a board's 180° symmetry, its rows' direction), the one nearest the nominal camera's view."""
@@ -84,14 +95,10 @@ def _free_views(p: Params, rc_params: Params, local: np.ndarray, grid, *, n: int
             uv = true.project(pts)
             if not (np.all(uv > 6) and np.all(uv[:, 0] < w - 7) and np.all(uv[:, 1] < h - 7)):
                 continue
-            frame = rc.frame([pose_free_board(rc, centre, rot)], 0)
-            gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
-            ok, corners = cv2.findChessboardCorners(gray, grid, flags=cv2.CALIB_CB_ADAPTIVE_THRESH)
-            if not ok:
+            corners = board_in(rc.frame([pose_free_board(rc, centre, rot)], 0), grid)
+            if corners is None:
                 continue
-            corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1),
-                                       (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
-            c = _order(corners.reshape(-1, 2), uv, grid)
+            c = _order(corners, uv, grid)
             if np.max(np.hypot(*(c - uv).T)) > 3.0:     # a corner matched to the wrong one: not this view
                 continue
             obj.append(flat.astype(np.float32))
@@ -123,13 +130,10 @@ def calibrate_camera(p: Params, *, tilt_deg: float = 25.0, free_views: int = 30,
             frame = rc.frame([q], 0)
             r, o = plate_pose(rc.model, rc.data)
             pts_w = o + local @ r.T
-            gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
-            ok, corners = cv2.findChessboardCorners(gray, grid, flags=cv2.CALIB_CB_ADAPTIVE_THRESH)
-            if not ok:
+            corners = board_in(frame, grid)
+            if corners is None:
                 continue
-            corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1),
-                                       (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
-            c = _order(corners.reshape(-1, 2), nominal.project(pts_w), grid)
+            c = _order(corners, nominal.project(pts_w), grid)
             flat = local.copy()
             flat[:, 2] = 0.0                # the board's own frame for calibrateCamera: a plane at z = 0
             obj.append(flat.astype(np.float32))
@@ -219,5 +223,10 @@ def calibrate_colour(p: Params, *, margin: float = 10.0) -> dict:
             continue
         pt = vision.plate_point(model_cam, d.u, d.v, r, o, h)
         errs.append(float(np.linalg.norm(pt - centre) * 1e3))
-    return {"detector": det, "frames": len(frames), "found": int(np.isfinite(errs).sum()),
+    found = int(np.isfinite(errs).sum())
+    if found < len(frames) or accepted.mean() > 1e-3:
+        raise InputError(f"camera.light: under this lighting the ball cannot be told from the plate (found in {found} "
+                         f"of {len(frames)} frames, {100 * accepted.mean():.1f} % of the background taken for it); "
+                         "light the scene better (camera.light, cast_*)")
+    return {"detector": det, "frames": len(frames), "found": found,
             "max_error_mm": float(max(errs)), "background_accepted": float(accepted.mean())}

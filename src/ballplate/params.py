@@ -112,14 +112,14 @@ class Sensor:
                                  positive=False, minimum=0.0, maximum=1e9, default=0.0)
     seed: float = _num("-", "seed of the sensor noise (a run's noise is a function of it and the frame)",
                        positive=False, minimum=0.0, maximum=2.0**53, default=0.0)
-    touch_dropout: float = _num("-", "touch panel: probability that a reading is missing (the ball too light on the "
-                                "film; the raw loop holds the last reading)", positive=False, minimum=0.0,
-                                maximum=1.0, default=0.0)
+    touch_dropout: float = _num("-", "touch panel: probability that a reading is missing, per reading (one every "
+                                "controller sample when touch_rate is 0: 0.05 at 1 kHz is 50 a second; the raw loop "
+                                "holds the last reading)", positive=False, minimum=0.0, maximum=1.0, default=0.0)
     touch_spike: float = _num("-", "touch panel: probability that a reading is a spike, a point anywhere on the "
-                              "plate", positive=False, minimum=0.0, maximum=1.0, default=0.0)
-    touch_bounce: float = _num("-", "touch panel: probability that a reading bounces, a point between the ball and "
-                               "the panel's centre (a contact that is making or breaking)", positive=False,
-                               minimum=0.0, maximum=1.0, default=0.0)
+                              "plate (uniform)", positive=False, minimum=0.0, maximum=1.0, default=0.0)
+    touch_bounce: float = _num("-", "touch panel: probability that a reading bounces, a point on the way from the "
+                               "ball to the panel's centre (uniform along it: a contact making or breaking)",
+                               positive=False, minimum=0.0, maximum=1.0, default=0.0)
 
 
 PIVOT_HEIGHT = 0.08   # m, the scene's floor to the universal joint's centre (not in Table I; it changes nothing
@@ -147,7 +147,8 @@ class Camera:
     # mode "rendered" (sense.camera): the frames are images of the MuJoCo scene, and a detector finds the ball
     mode: str = field(default="model", metadata={"unit": "", "choices": CAMERA_MODES,
                       "doc": "model: the position rounded to `pixel`; rendered: MuJoCo renders each frame and a "
-                             "colour detector finds the ball (multibody plant)"})
+                             "colour detector finds the ball (simulate: the multibody plant's scene, or a compiled "
+                             "plant's state posed in it)"})
     resolution: tuple = field(default=(256, 256), metadata={"unit": "px", "pair": True,
                               "doc": "rendered frames' width and height, pixels (16 to 2048)"})
     height: float = _num("m", "rendered: the camera's centre above the plate's top surface at level", minimum=0.05,
@@ -220,8 +221,8 @@ class Calibration:
     x: float = _num("m", "the camera's centre in world axes, x (the pivot at x = y = 0)", positive=False,
                     minimum=-10.0, maximum=10.0, default=0.0)
     y: float = _num("m", "the camera's centre, y", positive=False, minimum=-10.0, maximum=10.0, default=0.0)
-    z: float = _num("m", "the camera's centre, z (world: the floor at 0)", positive=False, minimum=-10.0,
-                    maximum=10.0, default=0.0)
+    z: float = _num("m", "the camera's centre, z (world: the floor at 0; the level plate's top is at 0.08 m + "
+                    "platform.pivot_depth)", positive=False, minimum=-10.0, maximum=10.0, default=0.0)
     rx: float = _num("rad", "the camera's orientation, world to camera (OpenCV's), a rotation vector, x",
                      positive=False, minimum=-7.0, maximum=7.0, default=0.0)
     ry: float = _num("rad", "rotation vector, y", positive=False, minimum=-7.0, maximum=7.0, default=0.0)
@@ -239,10 +240,10 @@ class Estimator:
     kind: str = field(default="none", metadata={"unit": "", "choices": ESTIMATOR_KINDS,
                       "doc": "none: the law reads the sensor; kalman: the plate-model filter's latency-compensated "
                              "estimate; kalman-ca: a constant-acceleration filter's"})
-    accel: float = _num("m/s^2", "kalman: what the linear model misses (the linkage's nonlinearity, rolling "
+    accel: float = _num("m/s^2/sqrt(Hz)", "kalman: what the linear model misses (the linkage's nonlinearity, rolling "
                         "friction, a push), as white acceleration of this spectral density^(1/2) (m/s^2 per "
                         "sqrt(Hz))", minimum=1e-6, maximum=1e6, default=0.1)
-    jerk: float = _num("m/s^3", "kalman-ca: the ball's jerk, as white noise of this spectral density^(1/2) "
+    jerk: float = _num("m/s^3/sqrt(Hz)", "kalman-ca: the ball's jerk, as white noise of this spectral density^(1/2) "
                        "(m/s^3 per sqrt(Hz)): how fast its acceleration may change", minimum=1e-6, maximum=1e6,
                        default=3.0)
     measurement: float = _num("m", "Kalman: the standard deviation a reading is given: its noise, and how far it is "
@@ -530,12 +531,18 @@ def validate(p: Params) -> Params:
     if cam.mode == "rendered" and cam.pixel > 0.0:
         raise InputError("camera.pixel: a rendered camera has real pixels (camera.resolution); leave pixel 0")
     if cam.mode == "rendered" and cam.exposure > 1.0 / cam.frame_rate:
-        raise InputError(f"camera.exposure: must not exceed the frame period, {1.0 / cam.frame_rate:g} s")
+        raise InputError(f"camera.exposure: must not exceed the frame period, {1.0 / cam.frame_rate:g} s, "
+                         f"got {cam.exposure:g} s")
+    est = p.estimator
+    if est.gate_misses != math.floor(est.gate_misses):
+        raise InputError(f"estimator.gate_misses: must be a whole number of readings, got {est.gate_misses:g}")
     det = p.detector
     if det.hue_min > det.hue_max:
         raise InputError(f"detector.hue_min: must be <= detector.hue_max ({det.hue_max:g}), got {det.hue_min:g}")
-    if 0.0 < p.calibration.fx and p.calibration.fy == 0.0:
-        raise InputError("calibration.fy: a calibration gives both focal lengths (fx > 0, so fy > 0)")
+    cal = p.calibration
+    if 0.0 < cal.fx and (cal.fy == 0.0 or cal.cx <= 0.0 or cal.cy <= 0.0 or cal.z <= PIVOT_HEIGHT):
+        raise InputError("calibration.fx: a calibration is whole: fy, cx, cy > 0 and the camera above the plate "
+                         f"(z > {PIVOT_HEIGHT:g} m); write it with `ballplate calibrate camera --out`")
     if sen.touch_dropout + sen.touch_spike + sen.touch_bounce > 1.0:
         raise InputError("sensor.touch_dropout: touch_dropout + touch_spike + touch_bounce must not exceed 1")
     mpc = p.mpc
@@ -551,10 +558,11 @@ def validate(p: Params) -> Params:
 
 
 def refuse_rendered(p: Params, where: str) -> None:
-    """A one-line refusal where a path cannot render frames (only the multibody plant has a scene)."""
+    """A one-line refusal where a path cannot render frames (``simulate`` can: the multibody plant's
+    scene, or a compiled plant's state posed in it)."""
     if p.camera.mode == "rendered":
-        raise InputError(f"camera.mode: a rendered camera needs the multibody plant's scene; {where} cannot render "
-                         "frames (use --plant multibody, or camera.mode = \"model\")")
+        raise InputError(f"camera.mode: {where} cannot render a camera's frames (simulate can); set camera.mode = "
+                         "\"model\" here")
 
 
 def _apply(base: Params, data: dict[str, Any], source: str) -> Params:

@@ -15,6 +15,15 @@ def print_metrics(m: dict) -> None:
         lf = m["linkage_folded"]
         print(f"  the {lf['motor']} linkage folded at t = {lf['t_s']:.3f} s: motor angle {lf['angle_deg']:.1f} deg, "
               f"past the toggle at {lf['fold_angle_deg']:.1f} deg (the motor no longer holds the plate's tilt)")
+    d = m.get("detection")
+    if d is not None:
+        w, h = d["resolution_px"]
+        err = (f"reading error RMS {d['rms_mm']:.2f} mm, max {d['max_mm']:.2f} mm" if d["rms_mm"] is not None
+               else "no reading at all")
+        missed = f"; {d['missed']} without a ball found (the last reading held)" if d["missed"] else ""
+        print(f"  camera {w} x {h} at {d['frame_rate_hz']:g} Hz ({'calibrated' if d['calibrated'] else 'nominal model'}): "
+              f"{d['frames']} frames, {err}{missed}")
+
     def fmt(v, f):
         width = int(f.split(".")[0] or 0)
         return "-".rjust(width) if v is None else format(v, f)

@@ -189,14 +189,24 @@ def kalman_update(xs, ps, z, r2):
 
 
 @nb.njit(cache=True)
-def _kalman_start(ss, c, x, y, tf):
+def _filter_start(ss, c, x, y):
+    """Either filter started at the reading (x, y), at rest, its spread (p, v, a): the reading's, 0.5 m/s
+    (a ball set down, or one already rolling), 10 m/s² (more than g·sin of the linkage's reach)."""
     for a, z in ((0, x), (1, y)):
         ss.kf[a, 0], ss.kf[a, 1], ss.kf[a, 2] = z, 0.0, 0.0
-        ss.kp[a, :, :] = 0.0
+        for i in range(3):
+            for j in range(3):
+                ss.kp[a, i, j] = 0.0
         ss.kp[a, 0, 0] = c.hw_est_r * c.hw_est_r
-        ss.kp[a, 1, 1] = 0.25          # (0.5 m/s)²: a ball set down, or one already rolling
-        ss.kp[a, 2, 2] = 100.0         # (10 m/s²)²: more than g·sin(the linkage's reach)
-    ss.kf_t, ss.kf_on, ss.kf_miss = tf, 1.0, 0.0
+        ss.kp[a, 1, 1] = 0.25
+        ss.kp[a, 2, 2] = 100.0
+    ss.kf_on, ss.kf_miss = 1.0, 0.0
+
+
+@nb.njit(cache=True)
+def _kalman_start(ss, c, x, y, tf):
+    _filter_start(ss, c, x, y)
+    ss.kf_t = tf
 
 
 @nb.njit(cache=True)
@@ -277,12 +287,8 @@ def model_update(xs, ps, z, r2):
 
 @nb.njit(cache=True)
 def _model_start(ss, c, x, y, kk):
-    for a, z in ((0, x), (1, y)):
-        ss.kf[a, 0], ss.kf[a, 1], ss.kf[a, 2] = z, 0.0, 0.0
-        ss.kp[a, :, :] = 0.0
-        ss.kp[a, 0, 0] = c.hw_est_r * c.hw_est_r
-        ss.kp[a, 1, 1] = 0.25          # (0.5 m/s)²
-    ss.kl_k, ss.kf_on, ss.kf_miss = float(kk), 1.0, 0.0
+    _filter_start(ss, c, x, y)        # (its state and covariance are the first two of the three)
+    ss.kl_k = float(kk)
 
 
 @nb.njit(cache=True)

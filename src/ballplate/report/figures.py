@@ -321,28 +321,29 @@ def detection_figure(res, path: Path) -> Path:
     a = np.asarray(res.frames, dtype=float).reshape(-1, 7)
     t = a[:, 0]
     fig, axs = plt.subplots(2, 1, figsize=(9, 5.6), sharex=True)
-    for j, (name, c) in enumerate((("x", "tab:blue"), ("y", "tab:green"))):
-        axs[0].plot(t, a[:, 1 + j] * 1e3, lw=1.2, color=c, label=f"{name} true")
-        axs[0].plot(t, a[:, 3 + j] * 1e3, ".", ms=2.5, color=c, alpha=0.6, label=f"{name} read")
-        axs[1].plot(t, (a[:, 3 + j] - a[:, 1 + j]) * 1e3, lw=0.9, color=c, label=f"{name} error")
+    for j, (name, c, ls) in enumerate((("x", "tab:blue", "-"), ("y", "tab:green", "--"))):
+        axs[0].plot(t, a[:, 1 + j] * 1e3, ls, lw=1.3, color=c, label=f"{name} true")
+        axs[0].plot(t, a[:, 3 + j] * 1e3, "o", ms=2.8, mfc="none", mew=0.7, color=c, alpha=0.7, label=f"{name} read")
+        axs[1].plot(t, (a[:, 3 + j] - a[:, 1 + j]) * 1e3, ls, marker=".", ms=3, lw=0.8, color=c, label=f"{name} error")
     err = np.hypot(a[:, 3] - a[:, 1], a[:, 4] - a[:, 2]) * 1e3
-    axs[1].plot(t, err, lw=0.9, color="k", label="distance")
+    axs[1].plot(t, err, "-", marker=".", ms=3, lw=0.9, color="k", label="distance")
     missed = ~np.isfinite(a[:, 3])
     if missed.any():
         axs[1].plot(t[missed], np.zeros(missed.sum()), "rx", ms=4, label="no ball found")
     for ax in axs:
         _mark_pushes(ax, res)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8, ncol=5)
+        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, ncol=6, frameon=False)
     axs[0].set_ylabel("position [mm]")
     axs[1].set_ylabel("reading - true [mm]")
     axs[1].set_xlabel("time [s]")
     d = res.detection or {}
     rms, mx = d.get("rms_mm"), d.get("max_mm")
     w, h = d.get("resolution_px", ("?", "?"))
-    fig.suptitle(f"rendered camera {w} x {h} at {d.get('frame_rate_hz', 0):g} Hz: {d.get('frames', 0)} frames, "
-                 f"error RMS {rms:.3f} mm, max {mx:.3f} mm" if rms is not None else "rendered camera: no ball found",
-                 fontsize=11)
+    fig.suptitle(f"rendered camera {w} x {h} at {d.get('frame_rate_hz', 0):g} Hz: {d.get('frames', 0)} frames "
+                 f"({d.get('missed', 0)} without a ball), error RMS {rms:.3f} mm, max {mx:.3f} mm" if rms is not None
+                 else "rendered camera: no ball found in any frame", fontsize=11)
+    fig.tight_layout()
     return _save(fig, path)
 
 

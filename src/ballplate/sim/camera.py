@@ -11,6 +11,7 @@ from collections import deque
 import numpy as np
 
 from ..control import vision
+from ..errors import InputError
 from ..models.linkage import LinkageGeometry
 from ..params import Params
 from ..plants.camera import RenderedCamera, plate_pose
@@ -22,6 +23,9 @@ class CameraSensor:
     nearest to evenly spread instants: the exposure's resolution is one sample)."""
 
     def __init__(self, p: Params, ts: float, video=None):
+        if p.camera.frame_rate * ts > 1.0 + 1e-9:
+            raise InputError(f"camera.frame_rate: a rendered camera takes at most one frame per controller sample "
+                             f"(<= {1.0 / ts:g} Hz at this sample time), got {p.camera.frame_rate:g} Hz")
         self.p, self.ts = p, ts
         # the frames the controller saw, with the detector's view drawn on them (``overlay``), to an MP4
         self.writer = None
@@ -73,7 +77,9 @@ class CameraSensor:
             cu, cv_ = int(round(det.u * z + (z - 1) / 2)), int(round(det.v * z + (z - 1) / 2))
             cv2.drawMarker(big, (cu, cv_), (255, 0, 0), cv2.MARKER_CROSS, 10, 1)
         text = f"t = {t:5.2f} s  " + (f"error {err_mm:.2f} mm" if det.found else "no ball found")
-        cv2.putText(big, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.rectangle(big, (0, 0), (big.shape[1] - 1, 22), (20, 20, 20), -1)      # a dark band: legible on glass
+        cv2.putText(big, text + "   (+x right, +y up)", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                    cv2.LINE_AA)
         return big
 
     def observe(self, k: int, qpos: np.ndarray, theta: tuple[float, float]) -> tuple[bool, float, float]:
