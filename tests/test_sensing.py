@@ -28,19 +28,19 @@ def test_the_kalman_filter_reaches_the_riccati_steady_state():
     h = np.array([[1.0, 0.0, 0.0]])
     p_prior = scipy.linalg.solve_discrete_are(f.T, h.T, qm, np.array([[r * r]]))   # the predicted covariance
     gain = p_prior @ h.T / (h @ p_prior @ h.T + r * r)
-    xs, ps = np.zeros(3), np.diag([r * r, 0.25, 100.0])
+    xs, ps = np.zeros((1, 3)), np.diag([r * r, 0.25, 100.0])[None]     # one axis
     for _ in range(400):
-        hardware.kalman_predict(xs, ps, dt, jerk**2)
-        prior = ps.copy()
-        hardware.kalman_update(xs, ps, 0.0, r * r)
+        hardware.kalman_predict(xs, ps, 0, dt, jerk**2)
+        prior = ps[0].copy()
+        hardware.kalman_update(xs, ps, 0, 0.0, r * r)
     assert prior == pytest.approx(p_prior, rel=1e-6)
-    assert ps == pytest.approx(p_prior - gain @ h @ p_prior, rel=1e-6)
+    assert ps[0] == pytest.approx(p_prior - gain @ h @ p_prior, rel=1e-6)
     # and it follows a constant acceleration exactly (the model's own motion: no lag once converged)
-    xs, ps = np.zeros(3), np.diag([r * r, 0.25, 100.0])
+    xs, ps = np.zeros((1, 3)), np.diag([r * r, 0.25, 100.0])[None]
     for i in range(1, 300):
-        hardware.kalman_predict(xs, ps, dt, jerk**2)
-        hardware.kalman_update(xs, ps, 0.5 * 2.0 * (i * dt) ** 2, r * r)
-    assert xs == pytest.approx([(299 * dt) ** 2, 2.0 * 299 * dt, 2.0], rel=1e-6)
+        hardware.kalman_predict(xs, ps, 0, dt, jerk**2)
+        hardware.kalman_update(xs, ps, 0, 0.5 * 2.0 * (i * dt) ** 2, r * r)
+    assert xs[0] == pytest.approx([(299 * dt) ** 2, 2.0 * 299 * dt, 2.0], rel=1e-6)
 
 
 def test_the_plate_model_filter_reaches_its_riccati_steady_state_and_follows_the_plate():
@@ -55,16 +55,16 @@ def test_the_plate_model_filter_reaches_its_riccati_steady_state_and_follows_the
         f, q = f1 @ f, f1 @ q @ f1.T + q1
     h = np.array([[1.0, 0.0]])
     p_prior = scipy.linalg.solve_discrete_are(f.T, h.T, q, np.array([[r * r]]))
-    xs, ps = np.zeros(2), np.diag([r * r, 0.25])
+    st = (0.0, 0.0, r * r, 0.0, 0.25)                  # p, v, P00, P01, P11
     b, theta = 1.75, 0.01
     for k in range(1, 40 * every + 1):
-        hardware.model_predict(xs, ps, -b * theta, ts, accel**2)
+        st = hardware.model_predict(*st, -b * theta, ts, accel**2)
         if k % every == 0:
-            prior = ps.copy()
+            prior = np.array([[st[2], st[3]], [st[3], st[4]]])
             t = k * ts
-            hardware.model_update(xs, ps, -0.5 * b * theta * t * t, r * r)
+            st = hardware.model_update(*st, -0.5 * b * theta * t * t, r * r)
     assert prior == pytest.approx(p_prior, rel=1e-6)
-    assert xs == pytest.approx([-0.5 * b * theta * t * t, -b * theta * t], rel=1e-9, abs=1e-12)
+    assert st[:2] == pytest.approx((-0.5 * b * theta * t * t, -b * theta * t), rel=1e-9, abs=1e-12)
 
 
 def _record(p):

@@ -159,33 +159,54 @@ def _framed(k, c, ss, x, y):
 
 
 @nb.njit(cache=True)
-def kalman_predict(xs, ps, dt, q):
-    """One axis of the constant-acceleration filter moved on by ``dt``: x <- F x, P <- F P F' + Q, with
+def kalman_predict(kf, kp, a, dt, q):
+    """Axis ``a`` of the constant-acceleration filter (``kf[a]``: p, v, acc; ``kp[a]``: their
+    covariance) moved on by ``dt``: x <- F x, P <- F P F' + Q, with
     F = [[1, dt, dt²/2], [0, 1, dt], [0, 0, 1]] and Q the white jerk's of spectral density ``q``
-    (Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Tracking*, §6.2.3)."""
+    (Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Tracking*, §6.2.3). Element by
+    element: a matrix product here would compile numba's general one into every loop that reads a
+    sensor."""
     h = 0.5 * dt * dt
-    xs[0] += dt * xs[1] + h * xs[2]
-    xs[1] += dt * xs[2]
-    f = np.array([[1.0, dt, h], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    kf[a, 0] += dt * kf[a, 1] + h * kf[a, 2]
+    kf[a, 1] += dt * kf[a, 2]
     d2, d3 = dt * dt, dt * dt * dt
-    qm = q * np.array([[d3 * d2 / 20.0, d2 * d2 / 8.0, d3 / 6.0], [d2 * d2 / 8.0, d3 / 3.0, d2 / 2.0],
-                       [d3 / 6.0, d2 / 2.0, dt]])
-    ps[:, :] = f @ ps @ f.T + qm
+    f = np.empty((3, 3))
+    f[0, 0], f[0, 1], f[0, 2] = 1.0, dt, h
+    f[1, 0], f[1, 1], f[1, 2] = 0.0, 1.0, dt
+    f[2, 0], f[2, 1], f[2, 2] = 0.0, 0.0, 1.0
+    qm = np.empty((3, 3))
+    qm[0, 0], qm[0, 1], qm[0, 2] = d3 * d2 / 20.0, d2 * d2 / 8.0, d3 / 6.0
+    qm[1, 0], qm[1, 1], qm[1, 2] = d2 * d2 / 8.0, d3 / 3.0, d2 / 2.0
+    qm[2, 0], qm[2, 1], qm[2, 2] = d3 / 6.0, d2 / 2.0, dt
+    fp = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += f[i, k] * kp[a, k, j]
+            fp[i, j] = acc
+    for i in range(3):
+        for j in range(3):
+            acc = q * qm[i, j]
+            for k in range(3):
+                acc += fp[i, k] * f[j, k]
+            kp[a, i, j] = acc
 
 
 @nb.njit(cache=True)
-def kalman_update(xs, ps, z, r2):
-    """One axis: fold in the reading z of the position (variance ``r2``): K = P H' / (H P H' + r²)."""
-    s = ps[0, 0] + r2
-    nu = z - xs[0]
-    g0, g1, g2 = ps[0, 0] / s, ps[1, 0] / s, ps[2, 0] / s
-    xs[0] += g0 * nu
-    xs[1] += g1 * nu
-    xs[2] += g2 * nu
-    row = ps[0, :].copy()
-    ps[0, :] -= g0 * row
-    ps[1, :] -= g1 * row
-    ps[2, :] -= g2 * row
+def kalman_update(kf, kp, a, z, r2):
+    """Axis ``a``: fold in the reading z of the position (variance ``r2``): K = P H' / (H P H' + r²)."""
+    s = kp[a, 0, 0] + r2
+    nu = z - kf[a, 0]
+    g0, g1, g2 = kp[a, 0, 0] / s, kp[a, 1, 0] / s, kp[a, 2, 0] / s
+    kf[a, 0] += g0 * nu
+    kf[a, 1] += g1 * nu
+    kf[a, 2] += g2 * nu
+    r0, r1, r2_ = kp[a, 0, 0], kp[a, 0, 1], kp[a, 0, 2]
+    for i, g in ((0, g0), (1, g1), (2, g2)):
+        kp[a, i, 0] -= g * r0
+        kp[a, i, 1] -= g * r1
+        kp[a, i, 2] -= g * r2_
 
 
 @nb.njit(cache=True)
@@ -236,7 +257,7 @@ def _estimate_ca(k, c, ss, x, y, fresh, tf):
         else:
             q, r2 = c.hw_est_jerk * c.hw_est_jerk, c.hw_est_r * c.hw_est_r
             for a in range(2):
-                kalman_predict(ss.kf[a], ss.kp[a], tf - ss.kf_t, q)
+                kalman_predict(ss.kf, ss.kp, a, tf - ss.kf_t, q)
             ss.kf_t = tf
             g2 = c.hw_est_gate * c.hw_est_gate
             nx, ny = x - ss.kf[0, 0], y - ss.kf[1, 0]
@@ -246,8 +267,8 @@ def _estimate_ca(k, c, ss, x, y, fresh, tf):
                     _kalman_start(ss, c, x, y, tf)
             else:
                 ss.kf_miss = 0.0
-                kalman_update(ss.kf[0], ss.kp[0], x, r2)
-                kalman_update(ss.kf[1], ss.kp[1], y, r2)
+                kalman_update(ss.kf, ss.kp, 0, x, r2)
+                kalman_update(ss.kf, ss.kp, 1, y, r2)
     if ss.kf_on == 0.0:
         return ss.start[0], ss.start[1]
     dt = k * c.sample_time - ss.kf_t
@@ -256,33 +277,27 @@ def _estimate_ca(k, c, ss, x, y, fresh, tf):
             ss.kf[1, 0] + dt * ss.kf[1, 1] + h * ss.kf[1, 2])
 
 
-@nb.njit(cache=True)
-def model_predict(xs, ps, accel, dt, q):
+@nb.njit(cache=True, inline="always")
+def model_predict(p, v, p00, p01, p11, accel, dt, q):
     """One axis of the plate-model filter over one sample: the ball's (p, v) under the acceleration
-    ``accel`` held over ``dt`` (eq. 4 linearised: a = -b·θ, ``models.ball.ball_plant_gain``), P <- F P F' + Q
-    with F = [[1, dt], [0, 1]] and Q a white acceleration of spectral density ``q`` (the model's error)."""
-    xs[0] += dt * xs[1] + 0.5 * dt * dt * accel
-    xs[1] += dt * accel
-    p00, p01, p11 = ps[0, 0], ps[0, 1], ps[1, 1]
-    ps[0, 0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt * dt * dt / 3.0
-    ps[0, 1] = p01 + dt * p11 + q * dt * dt / 2.0
-    ps[1, 0] = ps[0, 1]
-    ps[1, 1] = p11 + q * dt
+    ``accel`` held over ``dt`` (eq. 4 linearised: a = -b·θ, ``models.ball.ball_plant_gain``), and its
+    covariance [[p00, p01], [p01, p11]] <- F P F' + Q with F = [[1, dt], [0, 1]] and Q a white
+    acceleration of spectral density ``q`` (the model's error). Scalars in, scalars out: compiled into
+    every loop that reads a sensor, it must stay small."""
+    p += dt * v + 0.5 * dt * dt * accel
+    v += dt * accel
+    n00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt * dt * dt / 3.0
+    n01 = p01 + dt * p11 + q * dt * dt / 2.0
+    return p, v, n00, n01, p11 + q * dt
 
 
-@nb.njit(cache=True)
-def model_update(xs, ps, z, r2):
+@nb.njit(cache=True, inline="always")
+def model_update(p, v, p00, p01, p11, z, r2):
     """One axis of the plate-model filter: fold in a reading z of the position (variance ``r2``)."""
-    s = ps[0, 0] + r2
-    g0, g1 = ps[0, 0] / s, ps[1, 0] / s
-    nu = z - xs[0]
-    xs[0] += g0 * nu
-    xs[1] += g1 * nu
-    p00, p01, p11 = ps[0, 0], ps[0, 1], ps[1, 1]
-    ps[0, 0] = p00 - g0 * p00
-    ps[0, 1] = p01 - g0 * p01
-    ps[1, 0] = ps[0, 1]
-    ps[1, 1] = p11 - g1 * p01
+    s = p00 + r2
+    g0, g1 = p00 / s, p01 / s
+    nu = z - p
+    return p + g0 * nu, v + g1 * nu, p00 - g0 * p00, p01 - g0 * p01, p11 - g1 * p01
 
 
 @nb.njit(cache=True)
@@ -292,19 +307,32 @@ def _model_start(ss, c, x, y, kk):
 
 
 @nb.njit(cache=True)
-def _model_advance(ss, c, xs, ps, frm, to, with_cov):
-    """Move (p, v) per axis (and P, if ``with_cov``) from sample ``frm`` to ``to`` with the motor angles
-    the ring holds (each held over its sample)."""
+def _model_lag(ss, c, frm, to):
+    """The filter's state and covariance (``kf``, ``kp``) moved from sample ``frm`` to ``to`` with the
+    motor angles the ring holds (each held over its sample; beyond the ring, the newest)."""
     q = c.hw_est_jerk * c.hw_est_jerk
-    for j in range(frm, to):
-        i = j if to - j < RING else to - 1   # beyond the ring: the newest angle
-        for a in range(2):
+    for a in range(2):
+        p, v, p00, p01, p11 = ss.kf[a, 0], ss.kf[a, 1], ss.kp[a, 0, 0], ss.kp[a, 0, 1], ss.kp[a, 1, 1]
+        for j in range(frm, to):
+            i = j if to - j < RING else to - 1
+            p, v, p00, p01, p11 = model_predict(p, v, p00, p01, p11, -c.hw_est_b * ss.th_ring[a, i % RING],
+                                                c.sample_time, q)
+        ss.kf[a, 0], ss.kf[a, 1] = p, v
+        ss.kp[a, 0, 0], ss.kp[a, 0, 1], ss.kp[a, 1, 0], ss.kp[a, 1, 1] = p00, p01, p01, p11
+
+
+@nb.njit(cache=True)
+def _model_now(ss, c, frm, to):
+    """The estimate now (``kn``) moved from sample ``frm`` to ``to`` the same way (no covariance)."""
+    dt = c.sample_time
+    for a in range(2):
+        p, v = ss.kn[a, 0], ss.kn[a, 1]
+        for j in range(frm, to):
+            i = j if to - j < RING else to - 1
             acc = -c.hw_est_b * ss.th_ring[a, i % RING]
-            if with_cov:
-                model_predict(xs[a], ps[a], acc, c.sample_time, q)
-            else:
-                xs[a, 0] += c.sample_time * xs[a, 1] + 0.5 * c.sample_time * c.sample_time * acc
-                xs[a, 1] += c.sample_time * acc
+            p += dt * v + 0.5 * dt * dt * acc
+            v += dt * acc
+        ss.kn[a, 0], ss.kn[a, 1] = p, v
 
 
 @nb.njit(cache=True)
@@ -319,8 +347,7 @@ def _estimate_model(k, c, ss, x, y, fresh, kk, thx, thy):
         if ss.kf_on == 0.0:
             _model_start(ss, c, x, y, kk)
         else:
-            lag = ss.kf[:, :2]
-            _model_advance(ss, c, lag, ss.kp[:, :2, :2], int(ss.kl_k), kk, True)
+            _model_lag(ss, c, int(ss.kl_k), kk)
             ss.kl_k = float(kk)
             r2, g2 = c.hw_est_r * c.hw_est_r, c.hw_est_gate * c.hw_est_gate
             nx, ny = x - ss.kf[0, 0], y - ss.kf[1, 0]
@@ -330,13 +357,17 @@ def _estimate_model(k, c, ss, x, y, fresh, kk, thx, thy):
                     _model_start(ss, c, x, y, kk)
             else:
                 ss.kf_miss = 0.0
-                model_update(ss.kf[0, :2], ss.kp[0, :2, :2], x, r2)
-                model_update(ss.kf[1, :2], ss.kp[1, :2, :2], y, r2)
-        ss.kn[:, :] = ss.kf[:, :2]
+                for a, z in ((0, x), (1, y)):
+                    p, v, p00, p01, p11 = model_update(ss.kf[a, 0], ss.kf[a, 1], ss.kp[a, 0, 0], ss.kp[a, 0, 1],
+                                                       ss.kp[a, 1, 1], z, r2)
+                    ss.kf[a, 0], ss.kf[a, 1] = p, v
+                    ss.kp[a, 0, 0], ss.kp[a, 0, 1], ss.kp[a, 1, 0], ss.kp[a, 1, 1] = p00, p01, p01, p11
+        for a in range(2):
+            ss.kn[a, 0], ss.kn[a, 1] = ss.kf[a, 0], ss.kf[a, 1]
         ss.kn_k = ss.kl_k
     if ss.kf_on == 0.0:
         return ss.start[0], ss.start[1]
-    _model_advance(ss, c, ss.kn, ss.kp[:, :2, :2], int(ss.kn_k), k, False)
+    _model_now(ss, c, int(ss.kn_k), k)
     ss.kn_k = float(k)
     return ss.kn[0, 0], ss.kn[1, 0]
 
