@@ -114,18 +114,11 @@ class CameraSensor:
             self.writer.append_data(self.overlay(image, det, r, o, k * self.ts, err))
         return True, x, y
 
-    def summary(self) -> dict:
-        """``detection``: the error of the readings against the true position (the mean over each
-        frame's exposure), RMS and max of the distance in mm, over the frames with a ball found; the
-        frames taken and those without a ball."""
-        a = np.array(self.log, dtype=float).reshape(-1, 7)
-        found = np.isfinite(a[:, 3])
-        err = np.hypot(a[found, 3] - a[found, 1], a[found, 4] - a[found, 2]) * 1e3
-        return {"frames": int(len(a)), "missed": int((~found).sum()),
-                "rms_mm": float(np.sqrt(np.mean(err**2))) if err.size else None,
-                "max_mm": float(err.max()) if err.size else None,
-                "resolution_px": list(self.p.camera.resolution), "frame_rate_hz": self.p.camera.frame_rate,
-                "calibrated": self.p.calibration.fx > 0.0}
+    def __enter__(self) -> "CameraSensor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class CameraRig:

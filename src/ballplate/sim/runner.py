@@ -8,6 +8,7 @@ other object satisfying ``plants.Plant`` is stepped from Python (the generic loo
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -39,8 +40,7 @@ class SimResult:
     options: ControllerOptions
     controller: str = "paper"
     params: Params | None = None  # the run's parameters (None: the defaults), for its physical limits
-    detection: dict | None = None  # a rendered camera's detection summary (sim.camera.CameraSensor.summary)
-    frames: list | None = None    # and its per-frame log: t, true x, y, read x, y (NaN: none), pixel u, v
+    frames: list | None = None    # a rendered camera's frames: t, true x, y, read x, y (NaN: none), pixel u, v
 
     def col(self, name: str) -> np.ndarray:
         """One column of the record (``sim.loop.COLUMNS``), SI."""
@@ -51,13 +51,19 @@ class SimResult:
         return self.data[:, [loop.COLUMNS.index(n) for n in names]]
 
     @property
+    def detection(self) -> dict | None:
+        """A rendered camera's detection summary (``sim.verdict.detection_summary``), or None."""
+        from .verdict import detection_summary
+        return None if self.frames is None else detection_summary(self.frames, self.params or default_params())
+
+    @property
     def t(self) -> np.ndarray:
         return self.col("t")
 
     def metrics(self) -> dict:
         from .verdict import run_metrics
         m = run_metrics(self)
-        if self.detection is not None:
+        if self.frames is not None:
             m["detection"] = self.detection
         return m
 
@@ -156,7 +162,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     if compiled and kind in pc.KIND_NAMES and isinstance(plant_obj, CompiledPlant) and not rendered:
         rec = np.zeros((n_steps // record_every + 1, len(loop.COLUMNS)))
         state = plant_obj.state.copy()
-        announce_compile([loop.run_compiled], "the simulation kernels", "30 s")
+        announce_compile([loop.run_compiled], "the simulation kernels", "45 s")
         rows, fell = loop.run_compiled(plant_obj.kind_code, state, plant_obj.record, crec[0], ref_t, ref_x,
                                        ref_y, ref_ff, pushes, n_steps, plant_obj.n_sub(ts), record_every, rec)
         data = rec[:rows]
@@ -168,30 +174,23 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
         from .multibody_loop import run_multibody
         announce_compile([multibody_loop.multibody_sample], "the multibody loop's kernels", "30 s")
         cam = None
-        if p.camera.mode == "rendered":
-            from .camera import CameraSensor
-            cam = CameraSensor(p, ts, video=camera_video)
-        try:
+        with contextlib.ExitStack() as stack:
+            if rendered:
+                from .camera import CameraSensor
+                cam = stack.enter_context(CameraSensor(p, ts, video=camera_video))
             data, fell_at, fell_pos = run_multibody(plant_obj, crec[0], ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
                                                     record_every, camera=cam)
-        finally:
-            if cam is not None:
-                cam.close()
-        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p,
-                         None if cam is None else cam.summary(), None if cam is None else cam.log)
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p, None if cam is None else cam.log)
     rig = RigController(crec, ref_t, ref_ff)
     if not rendered:
         data, fell_at, fell_pos = closed_loop(sc, plant_obj, rig, m0, ts, n_steps, record_every, progress)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
     # a compiled plant seen by the rendered camera: the generic loop, the render model posed at its state
     from .camera import CameraRig, CameraSensor
-    cam = CameraSensor(p, ts, video=camera_video)
-    try:
+    with CameraSensor(p, ts, video=camera_video) as cam:
         data, fell_at, fell_pos = closed_loop(sc, plant_obj, CameraRig(rig, cam, plant_obj), m0, ts, n_steps,
                                               record_every, progress)
-    finally:
-        cam.close()
-    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p, cam.summary(), cam.log)
+    return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p, cam.log)
 
 
 class RigController:

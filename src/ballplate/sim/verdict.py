@@ -194,3 +194,19 @@ def ripple(res: SimResult, axis: str, win_end: float) -> dict:
         return {"motor_ripple_deg": None, "ball_ripple_mm": None}
     return {"motor_ripple_deg": math.degrees(float(np.ptp(res.col(f"theta_{axis}")[sel]))),
             "ball_ripple_mm": float(np.ptp(res.col(axis)[sel])) * 1e3}
+
+
+def detection_summary(frames, p) -> dict:
+    """A rendered camera's ``detection`` (``sim.camera.CameraSensor``'s per-frame log ``frames``: t,
+    true x, y, read x, y, u, v): the readings' error against the true position (the mean over each
+    frame's exposure), RMS and max of the distance in mm over the frames with a ball found; the frames
+    taken and those without a ball; the camera of Params ``p``."""
+    a = np.array(frames, dtype=float).reshape(-1, 7)
+    found = np.isfinite(a[:, 3])
+    err = np.hypot(a[found, 3] - a[found, 1], a[found, 4] - a[found, 2]) * 1e3
+    return {"frames": int(len(a)), "missed": int((~found).sum()),
+            "rms_mm": float(np.sqrt(np.mean(err**2))) if err.size else None,
+            "max_mm": float(err.max()) if err.size else None,
+            "resolution_px": list(p.camera.resolution), "frame_rate_hz": p.camera.frame_rate,
+            "calibrated": p.calibration.fx > 0.0}
+
