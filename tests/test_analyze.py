@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ballplate.analyze.limit_cycle import friction_limit_cycle, relay_limit_cycles, simulated_limit_cycle
-from ballplate.analyze.loops import analyse_loops, critical_gains, loop_spec, margins, outer_loop_tf, root_locus
+from ballplate.analyze.loops import analyze_loops, critical_gains, loop_spec, margins, outer_loop_tf, root_locus
 from ballplate.analyze.maps import (
     batch_outcomes,
     boundary_crossing,
@@ -50,7 +50,7 @@ def test_margins_agree_with_python_control_on_loops_built_by_hand(motor):
     k, a = (1796.0, 61.41) if motor == "paper" else (312.07, 38.83)
     m = ct.tf([k], [1.0, a, 0.0])
     spec = loop_spec(P, inner_plant=m)
-    res = analyse_loops(spec)
+    res = analyze_loops(spec)
     c_in = ct.tf([GI.kd, GI.kp, GI.ki], [1.0, 0.0])
     c_out = ct.tf([GO.kd, GO.kp, GO.ki], [1.0, 0.0])
     ball = ct.tf([B], [1.0, 0.0, 0.0])
@@ -71,7 +71,7 @@ def test_pd_on_a_double_integrator_by_formula():
     w2 = (B**2 * kd**2 + math.sqrt(B**4 * kd**4 + 4 * B**2 * kp**2)) / 2
     wc = math.sqrt(w2)
     pm = math.degrees(math.atan(kd * wc / kp))
-    res = analyse_loops(loop_spec(P, gains=TEST4))["outer_ideal_inner"]["margins"]
+    res = analyze_loops(loop_spec(P, gains=TEST4))["outer_ideal_inner"]["margins"]
     assert res["crossover_rad_s"] == pytest.approx(wc, rel=1e-9)
     assert res["phase_margin_deg"] == pytest.approx(pm, rel=1e-9)
     assert res["delay_margin_s"] == pytest.approx(math.radians(pm) / wc, rel=1e-9)
@@ -80,20 +80,20 @@ def test_pd_on_a_double_integrator_by_formula():
 
 def test_the_ideal_outer_loop_is_conditionally_stable_by_the_routh_ratio():
     # s³ + k b K_D s² + k b K_P s + k b K_I is stable for k > K_I/(b K_P K_D): a gain-reduction margin
-    res = analyse_loops(loop_spec(P))["outer_ideal_inner"]["margins"]
+    res = analyze_loops(loop_spec(P))["outer_ideal_inner"]["margins"]
     assert res["gain_margin_db"] == pytest.approx(20 * math.log10(GO.ki / (B * GO.kp * GO.kd)), abs=1e-6)
     assert res["gain_margin_db"] < 0
 
 
 def test_closed_loop_poles_ideal_and_actual_inner_loop():
-    res = analyse_loops(loop_spec(P))
+    res = analyze_loops(loop_spec(P))
     # ideal: the desired polynomial of eq. (32)-(33): ζω_n = 4/3.5, the third pole at 10ζω_n
     poles = np.array([complex(*z) for z in res["outer_ideal_inner"]["poles"]])
     assert np.sort(poles.real) == pytest.approx([-40 / 3.5, -4 / 3.5, -4 / 3.5], rel=1e-6)
     actual = design_cascade(P)["outer_with_actual_inner"]
     assert res["outer_actual_inner"]["max_real_part"] == pytest.approx(actual["max_real_part"], rel=1e-6)
     assert len(res["outer_actual_inner"]["poles"]) == 6
-    loaded = analyse_loops(loop_spec(P, inner_plant=LOADED))["outer_actual_inner"]
+    loaded = analyze_loops(loop_spec(P, inner_plant=LOADED))["outer_actual_inner"]
     t = outer_closed_loop(GO, B, inner_closed_loop(GI, LOADED))
     assert loaded["max_real_part"] == pytest.approx(max(ct.poles(t).real), rel=1e-6)
 

@@ -9,7 +9,7 @@ from ballplate import paper
 from ballplate.design import (
     Gains,
     Spec,
-    analyse_outer_gains,
+    analyze_outer_gains,
     damping_ratio,
     design_cascade,
     design_pid_pole_placement,
@@ -69,12 +69,12 @@ def test_inner_loop_step_meets_spec():
 
 
 def test_test5_gains_at_the_verge():
-    a = analyse_outer_gains(Gains(16.49, 17.6, 0.6))
+    a = analyze_outer_gains(Gains(16.49, 17.6, 0.6))
     assert a["ideal_inner"]["verdict"] == "unstable"
     assert 0 < a["ideal_inner"]["max_real_part"] < 0.05  # barely: the verge
     assert a["critical_ki_ideal_inner"] == pytest.approx(16.49 * 0.6 * 1.7511875, rel=1e-9)
     assert 17.6 / a["critical_ki_ideal_inner"] - 1 < 0.03
-    assert analyse_outer_gains(Gains(16.49, 0.0, 6.5))["actual_inner"]["verdict"] == "stable"
+    assert analyze_outer_gains(Gains(16.49, 0.0, 6.5))["actual_inner"]["verdict"] == "stable"
 
 
 def test_actual_inner_loop_costs_little_with_design_gains():

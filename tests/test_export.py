@@ -155,8 +155,8 @@ def test_c_step_matches_the_python_step_on_recorded_measurements(exports):
         man = sil.read_manifest(d)
         rec = sil.record_from_manifest(man)
         res = simulate(_with_push(load_scenario("test1")), plant="nonlinear", controller=name)
-        meas = res.data[:, [1, 2, 5, 6]]
-        refs = res.data[:, [3, 4]]
+        meas = res.cols("x", "y", "theta_x", "theta_y")
+        refs = res.cols("x_ref", "y_ref")
         worst = sil.step_deviation(sil.CController(lib, False), rec, meas, refs)
         # the MPC solves its QP to a tolerance (complementarity < 1e-12): C and numba (fast-math) round
         # differently inside the solver, so their moves agree to ~1e-8 V rather than to the last bits

@@ -7,6 +7,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from images import assert_png
 
 from ballplate.models.linkage import LinkageGeometry
 from ballplate.params import default_params
@@ -146,7 +147,7 @@ def test_validate_cli(run_cli, tmp_path):
     assert rc == 0, err
     v = json.loads(out)
     assert {"max_error_mm", "tf_final_mm", "multibody_final_mm"} <= set(v)
-    assert (tmp_path / "plant_validation.png").stat().st_size > 1000
+    assert_png(tmp_path / "plant_validation.png")
     rc, out, err = run_cli("validate", "motor", "--json")
     assert rc == 0, err
     assert {"gain", "pole", "fit_percent"} <= set(json.loads(out))

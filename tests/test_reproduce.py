@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from images import assert_png, assert_video
 
 from ballplate import paper
 from ballplate.report.reproduce import reproduce
@@ -84,7 +85,7 @@ def test_report_is_self_contained(run):
     assert json.loads((out / "results.json").read_text())["comparisons"]
     for f in ("fig24_plant_validation.png", "fig25_motor_identification.png", "fig29_test1_multibody.png",
               "video_tests_1-3.mp4", "video_tests_4-6.mp4"):
-        assert (out / f).stat().st_size > 1000
+        (assert_video if f.endswith(".mp4") else assert_png)(out / f)
 
 
 def test_the_hmi_is_photographed(run):
@@ -159,11 +160,11 @@ def test_table_i_is_read_back_from_the_model():
 
 def test_discussion_follows_the_numbers():
     # the prose is built from the run: change a result and the sentence changes with it
-    from ballplate.design import Gains, analyse_outer_gains, design_cascade
+    from ballplate.design import Gains, analyze_outer_gains, design_cascade
     from ballplate.report.context import Context
     from ballplate.report.sections import discussion
     d = design_cascade()
-    d["tuned"] = {n: analyse_outer_gains(Gains(*g)) for n, g in paper.TUNED_GAINS.items()}
+    d["tuned"] = {n: analyze_outer_gains(Gains(*g)) for n, g in paper.TUNED_GAINS.items()}
     text = " ".join(discussion(Context(design=d)))
     assert "agree with the paper within 0.038 %" in text
     d["outer"]["kp"] *= 1.05

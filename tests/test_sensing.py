@@ -78,7 +78,7 @@ def test_touch_faults_are_drawn_at_their_rates_per_seed():
                                                     "seed": 7}})
     c = _record(p)
     n = 40000
-    xy = np.array([hardware._capture(c, f, 0.03, -0.02) for f in range(n)])
+    xy = np.array([hardware.capture(c, f, 0.03, -0.02) for f in range(n)])
     missing = np.isnan(xy[:, 0])
     exact = ~missing & (xy[:, 0] == 0.03) & (xy[:, 1] == -0.02)
     on_the_way = ~missing & ~exact & (np.abs(xy[:, 1] + xy[:, 0] * 2 / 3) < 1e-15) & (np.abs(xy[:, 0]) <= 0.03)
@@ -86,7 +86,7 @@ def test_touch_faults_are_drawn_at_their_rates_per_seed():
     for got, rate in ((missing, 0.05), (spike, 0.01), (on_the_way, 0.02)):
         assert abs(got.mean() - rate) < 4 * math.sqrt(rate / n), (got.mean(), rate)    # binomial, four sigma
     assert np.all(np.abs(xy[spike]) <= 0.1) and np.std(xy[spike, 0]) > 0.05          # anywhere on the plate
-    other = np.array([hardware._capture(_record(p.with_overrides({"sensor": {"seed": 8}})), f, 0.03, -0.02)
+    other = np.array([hardware.capture(_record(p.with_overrides({"sensor": {"seed": 8}})), f, 0.03, -0.02)
                       for f in range(200)])
     assert not np.array_equal(np.isnan(other[:, 0]), missing[:200])
 

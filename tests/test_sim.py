@@ -8,6 +8,7 @@ from dataclasses import replace
 import control as ct
 import numpy as np
 import pytest
+from images import assert_png
 
 from ballplate.control import CascadeGains, ControllerOptions
 from ballplate.design import Gains, inner_closed_loop, outer_closed_loop
@@ -185,12 +186,12 @@ def _growth_and_frequency(t, e):
 def test_test5_at_the_verge():
     # the verge, measured: the oscillation grows at the rate python-control's poles of the same loop
     # give (max Re = +0.017 1/s), at their frequency; a loop past the verge or inside it fails this
-    from ballplate.design import analyse_outer_gains
+    from ballplate.design import analyze_outer_gains
     sc = load_scenario("test5").without_pushes()
     res = simulate(sc, plant="linear", duration=40.0)
     sel = res.t > 5.0
     rate, w = _growth_and_frequency(res.t[sel], (res.col("x") - res.col("x_ref"))[sel])
-    poles = analyse_outer_gains(sc.gains)["actual_inner"]["poles"]
+    poles = analyze_outer_gains(sc.gains)["actual_inner"]["poles"]
     crit = max(poles, key=lambda z: z[0])
     assert rate == pytest.approx(crit[0], abs=0.004)
     assert w == pytest.approx(abs(crit[1]), rel=0.03)
@@ -258,7 +259,7 @@ def test_simulate_cli_json_and_out(run_cli, tmp_path):
     assert header == ("t_s,x_m,y_m,x_ref_m,y_ref_m,theta_x_rad,theta_y_rad,alpha_x_rad,alpha_y_rad,volt_x_V,volt_y_V,"
                       "force_x_N,force_y_N,normal_force_N,gap_m")
     for f in ("metrics.json", "position.png", "motor.png", "voltage.png", "path.png"):
-        assert (tmp_path / f).stat().st_size > 1000
+        assert_png(tmp_path / f)
 
 
 @pytest.mark.parametrize("args, text", [

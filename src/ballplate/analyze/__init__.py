@@ -15,7 +15,7 @@ from .limit_cycle import (
 )
 from .loops import (
                           LoopSpec,
-                          analyse_loops,
+                          analyze_loops,
                           critical_gains,
                           gain_locus_tf,
                           inner_loop_tf,
@@ -27,7 +27,7 @@ from .loops import (
 )
 from .maps import batch_outcomes, boundary_crossing, confirm_map, max_real_part, stability_map
 
-__all__ = ["TEST5_SLICES", "analyse_loops", "analyze", "batch_outcomes", "boundary_crossing", "confirm_map", "critical_gains",
+__all__ = ["TEST5_SLICES", "analyze_loops", "analyze", "batch_outcomes", "boundary_crossing", "confirm_map", "critical_gains",
            "friction_limit_cycle", "friction_limit_cycles", "friction_path", "gain_locus_tf", "inner_loop_tf",
            "loop_spec", "LoopSpec", "margins", "max_real_part", "outer_loop_tf", "outer_plant_tf", "public",
            "relay_describing_function", "relay_limit_cycles", "root_locus", "simulated_limit_cycle",

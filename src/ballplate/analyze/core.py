@@ -12,7 +12,7 @@ from .. import paper
 from ..design import Gains
 from ..params import Params
 from . import limit_cycle as lcm
-from .loops import LoopSpec, analyse_loops, tf_text
+from .loops import LoopSpec, analyze_loops, tf_text
 from .maps import boundary_crossing, confirm_map, labelled_points, stability_map
 
 TEST5 = paper.TUNED_GAINS["test5"]
@@ -45,7 +45,7 @@ def analyze(p: Params, spec: LoopSpec, *, loaded_motor: ct.TransferFunction | No
     mechanism linearised (``analysis.cascade_max_real_part``, a sibling layer this one cannot import),
     added to each labelled point.
     """
-    res = analyse_loops(spec)
+    res = analyze_loops(spec)
     map_ki = spec.outer.ki if map_ki is None else map_ki
     map_kp = spec.outer.kp if map_kp is None else map_kp
     pts = labelled_points(p, spec, label)
@@ -96,7 +96,7 @@ def friction_limit_cycles(p: Params, spec: LoopSpec, loaded_motor: ct.TransferFu
     ref = "loaded_motor" if "loaded_motor" in pred else "analysed_inner_plant"
     # a describing function speaks of a loop that is stable without the friction; otherwise what the
     # run shows is the loop's own instability (held by the saturations), not a friction cycle
-    stable = bool(analyse_loops(specs[ref])["outer_actual_inner"]["stable"])
+    stable = bool(analyze_loops(specs[ref])["outer_actual_inner"]["stable"])
     return {"predicted": pred, "simulated": sim, "compared": ref, "linear_loop_stable": stable,
             "comparison": lcm.compare(pred[ref], sim)}
 

@@ -208,7 +208,7 @@ def root_locus(spec: LoopSpec, gain: str, inner: str = "actual", gains=None):
 
 
 # --- everything about one cascade -----------------------------------------------------------------
-def analyse_loops(spec: LoopSpec) -> dict:
+def analyze_loops(spec: LoopSpec) -> dict:
     """Margins of the inner loop and of the outer loop (ideal and actual inner loop), the closed-loop
     poles of the outer loop both ways, and the critical value of each outer gain."""
     l_in = inner_loop_tf(spec)

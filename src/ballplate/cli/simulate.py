@@ -96,7 +96,7 @@ def _cmd_simulate(args) -> int:
             res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
                            disturbances=not args.no_disturbances, controller=controller,
                            camera_video=tmp / cam_video.name)
-            from ..plants.multibody import render_video
+            from ..plants.video import render_video
             render_video(video_plant, tmp / Path(args.video).name)
     else:
         res = simulate(sc, plant=plant, params=p, gains=gains, options=opts, duration=args.duration,
@@ -106,7 +106,7 @@ def _cmd_simulate(args) -> int:
         with staged(args.out, "--out") as tmp:
             write_outputs(res, tmp, m, record_every=args.record_every)
     if args.video and not rendered:
-        from ..plants.multibody import render_video
+        from ..plants.video import render_video
         with staged(Path(args.video).parent, "--video") as tmp:
             render_video(video_plant, tmp / Path(args.video).name)
     if args.json:

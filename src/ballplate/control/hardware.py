@@ -118,7 +118,7 @@ def _quantise(v, step):
 
 
 @nb.njit(cache=True, inline="always")
-def _capture(c, f, x, y):
+def capture(c, f, x, y):
     """Frame ``f`` of the position sensor for the ball at (x, y): the touch panel's faults (a missing
     reading is NaN), noise, then quantisation."""
     if c.hw_dropout > 0.0 or c.hw_spike > 0.0 or c.hw_bounce > 0.0:
@@ -148,7 +148,7 @@ def _framed(k, c, ss, x, y):
     last = int(ss.newest)
     if newest > last:                                  # frames taken since the last sample: this one's view
         for f in range(max(last + 1, newest - n + 1), newest + 1):
-            xs, ys = _capture(c, f, x, y)
+            xs, ys = capture(c, f, x, y)
             ss.ring[0, f % n] = xs
             ss.ring[1, f % n] = ys
         ss.newest = newest
@@ -383,7 +383,7 @@ def sense(k, c, cs, x, y, thx, thy):
         x, y, f = _framed(k, c, ss, x, y)
         fresh = f > ss.shown
     else:
-        x, y = _capture(c, k, x, y)
+        x, y = capture(c, k, x, y)
         f, fresh = k, True
     if c.hw_est > 0.0:
         x, y = _estimate(k, c, ss, x, y, fresh and f >= 0, f, thx, thy)

@@ -201,7 +201,7 @@ def design_cascade(p: Params | None = None, inner: Spec = Spec(5.0, 0.2, 10.0),
             "outer_with_actual_inner": {"poles": _poles_list(actual), **stability(actual)}}
 
 
-def analyse_outer_gains(gains: Gains, p: Params | None = None, *, inner_gains: Gains | None = None,
+def analyze_outer_gains(gains: Gains, p: Params | None = None, *, inner_gains: Gains | None = None,
                         derivative: str = "measurement") -> dict:
     """Stability of the outer loop with any gain set, ideal and actual inner loop, and the K_I margin."""
     p = p or default_params()

@@ -17,7 +17,8 @@ class Renderer:
     def __init__(self, params, width: int, height: int, plant=None):
         # mujoco as plants.multibody imports it: after it chose the offscreen GL (MUJOCO_GL), which
         # mujoco reads once, at its import (imported here first, it would look for a display)
-        from ..plants.multibody import MultibodyPlant, camera, mujoco
+        from ..plants.multibody import MultibodyPlant, mujoco
+        from ..plants.video import camera
         self._own = plant is None
         self.plant = MultibodyPlant(params) if plant is None else plant
         self.plant.model.vis.quality.shadowsize = 0   # software OpenGL: twice as fast without shadows
@@ -27,7 +28,7 @@ class Renderer:
 
     def frame(self, ref: tuple[float, float], pose=None) -> np.ndarray:
         """Draw the MuJoCo plant as it is, or (``pose``: θ, (α, β), ball plate position) the pose."""
-        from ..plants.multibody import mark_reference
+        from ..plants.video import mark_reference
         if pose is not None:
             self.plant.pose(*pose)
         mark_reference(self.plant.model, *ref)

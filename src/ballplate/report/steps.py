@@ -126,12 +126,12 @@ def step_motor(ctx: Context):
 def step_design(ctx: Context):
     from ..control import CascadeGains
     from ..coupling import cascade_max_real_part, tilt_zeros
-    from ..design import Gains, analyse_outer_gains, design_cascade
+    from ..design import Gains, analyze_outer_gains, design_cascade
     p = ctx.params
     d = design_cascade(p)
     d["inner_error"] = design_cascade(p, derivative="error")["outer_with_actual_inner"]
     cg = CascadeGains.designed(p)
-    d["tuned"] = {name: analyse_outer_gains(Gains(*g), p) for name, g in paper.TUNED_GAINS.items()}
+    d["tuned"] = {name: analyze_outer_gains(Gains(*g), p) for name, g in paper.TUNED_GAINS.items()}
     d["coupled"] = {
         sensor: {name: cascade_max_real_part(Gains(*g), cg.inner, p, sensor=sensor)
                  for name, g in {"design": cg.outer.as_tuple(), **paper.TUNED_GAINS}.items()}
@@ -215,7 +215,8 @@ def _render_video(args) -> str:
     names, path, quick, fps, size, controller = args
     import imageio.v2 as imageio
 
-    from ..plants.multibody import MultibodyPlant, render_frames
+    from ..plants.multibody import MultibodyPlant
+    from ..plants.video import render_frames
     from ..sim.runner import simulate
     from ..sim.scenario import load_scenario
     poster = None

@@ -164,7 +164,7 @@ def fold_angle(p: Params) -> float:
 def folded(res: SimResult, fa: float) -> dict | None:
     """The first sample at which a motor reached the fold angle ``fa`` (rad, :func:`fold_angle`), or
     None."""
-    th = np.abs(res.data[:, [loop.COLUMNS.index("theta_x"), loop.COLUMNS.index("theta_y")]])
+    th = np.abs(res.cols("theta_x", "theta_y"))
     past = np.flatnonzero(np.max(th, axis=1) >= fa) if len(th) else np.zeros(0, dtype=int)
     if not len(past):
         return None

@@ -26,17 +26,17 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 
-from .control import CascadeGains, controller_record, law
-from .params import Params, default_params
-from .plants import NonlinearPlant, lanes
-from .plants import compiled as pc
-from .sim import loop
-from .sim.runner import batch_simulate, simulate
-from .sim.scenario import load_scenario
+from ..control import CascadeGains, controller_record, law
+from ..params import Params, default_params
+from ..plants import NonlinearPlant, lanes
+from ..plants import compiled as pc
+from ..sim import loop
+from ..sim.runner import batch_simulate, simulate
+from ..sim.scenario import load_scenario
+from .hmi import hmi_in_browsers, hmi_realtime
 
 
 def _best(fn, repeat: int) -> float:
@@ -102,120 +102,12 @@ def _python_control_pure(duration: float) -> tuple[float, np.ndarray]:
         return float(r.stdout.strip().splitlines()[-1]), np.load(out)
 
 
-def hmi_realtime(p: Params, seconds: float) -> dict:
-    """The HMI's simulation thread left to run for ``seconds``: simulated over wall time."""
-    from .hmi.live import LiveSim
-    sim = LiveSim(p, x_ref=0.05, y_ref=-0.03)
-    sim.start()
-    try:
-        time.sleep(0.5)
-        t0, w0 = sim.state()["t"], time.perf_counter()
-        time.sleep(seconds)
-        t1, w1 = sim.state()["t"], time.perf_counter()
-    finally:
-        sim.stop()
-    return {"hmi_seconds": w1 - w0, "hmi_realtime_ratio": (t1 - t0) / (w1 - w0)}
-
-
-def _frame_counter(box: list[int]) -> Callable[[Any], None]:
-    """A page's websocket handler adding the bytes of every frame it receives to ``box[0]``."""
-    def on_socket(ws) -> None:
-        ws.on("framereceived", lambda f: box.__setitem__(0, box[0] + len(f)))
-    return on_socket
-
-
-def hmi_in_browsers(seconds: float = 10.0, tabs: int = 3, knob_trials: int = 10,
-                    chromium: str = "/usr/bin/chromium") -> dict:
-    """The HMI as its users see it: a real server, pages in Debian's chromium (Playwright).
-
-    With one tab and then with ``tabs`` tabs open, over ``seconds`` each: the websocket bytes per
-    second each tab receives and the simulation's real-time factor (simulated over wall time, from
-    ``/api/state``). With ``tabs`` tabs: the bytes per tab again with every scope at its 30 s span,
-    and the latency from typing a gain into a page (Enter) until the simulation has it (polled every
-    10 ms), median over ``knob_trials``.
-    """
-    import socket
-    import subprocess
-    import sys
-
-    import httpx
-    from playwright.sync_api import sync_playwright
-    with socket.socket() as sk:
-        sk.bind(("127.0.0.1", 0))
-        port = sk.getsockname()[1]
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
-    proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    url = f"http://127.0.0.1:{port}"
-
-    def sim_t() -> float:
-        return httpx.get(url + "/api/state", timeout=30).json()["t"]
-
-    def measure(pages, received) -> tuple[list[float], float]:
-        start = [r[0] for r in received]
-        s0, w0 = sim_t(), time.perf_counter()
-        pages[0].wait_for_timeout(seconds * 1000)
-        s1, w1 = sim_t(), time.perf_counter()
-        return [(r[0] - a) / (w1 - w0) for r, a in zip(received, start)], (s1 - s0) / (w1 - w0)
-
-    res: dict = {"hmi_tabs": tabs, "hmi_measured_s": seconds}
-    try:
-        for _ in range(200):
-            try:
-                httpx.get(url + "/api/state", timeout=1)
-                break
-            except httpx.HTTPError:
-                time.sleep(0.3)
-        # a ball in motion (a step, then the motors' stick-slip cycle): every part of the page updates
-        httpx.post(url + "/api/control", json={"x_ref": 0.05, "y_ref": -0.03})
-        with sync_playwright() as pw:
-            b = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
-            pages: list[Any] = []
-            received: list[list[int]] = []
-            for n in sorted({1, tabs}):
-                while len(pages) < n:
-                    page = b.new_page(viewport={"width": 1400, "height": 900})
-                    box = [0]
-                    received.append(box)
-                    page.on("websocket", _frame_counter(box))
-                    page.goto(url + "/")
-                    pages.append(page)
-                pages[0].wait_for_timeout(3000)
-                rates, rt = measure(pages, received)
-                res[f"hmi_bytes_per_s_per_tab_{n}_tabs"] = rates
-                res[f"hmi_realtime_factor_{n}_tabs"] = rt
-            for page in pages:
-                page.get_by_test_id("scope-span").get_by_text("30 s").click()
-            pages[0].wait_for_timeout(3000)
-            res["hmi_bytes_per_s_per_tab_span_30_s"], _ = measure(pages, received)
-            lat = []
-            field = pages[0].get_by_test_id("kd-value")
-            with httpx.Client(base_url=url) as poll:   # one connection: the latency is the page's, not TCP's
-                for k in range(knob_trials):
-                    value = round(6.0 + 0.1 * (k + 1), 2)
-                    field.click()
-                    field.fill(str(value))
-                    t0 = time.perf_counter()
-                    field.press("Enter")
-                    while poll.get("/api/state").json()["kd"] != value and time.perf_counter() - t0 < 5:
-                        time.sleep(0.01)
-                    lat.append(time.perf_counter() - t0)
-            b.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-    res.update({"hmi_bytes_per_s_per_tab": res[f"hmi_bytes_per_s_per_tab_{tabs}_tabs"],
-                "hmi_realtime_factor_with_tabs": res[f"hmi_realtime_factor_{tabs}_tabs"],
-                "hmi_knob_latency_median_ms": float(np.median(lat)) * 1e3, "hmi_knob_latency_max_ms": max(lat) * 1e3})
-    return res
-
-
 def bench_vector_env(p: Params | None = None, n_envs: int = 4096, seconds: float = 3.0, threads: int | None = None,
                      plant: str = "nonlinear") -> dict:
     """Steps per second of ``BallPlateVectorEnv`` (``n_envs`` platforms, test 1, ``action="motor_angle"``,
     one 1 ms controller sample per step): uniformly random actions (the balls fall, so the autoresets
     are in the count), timed over about ``seconds`` s after a warm-up; ``threads`` as the env's default."""
-    from .gym.vector import BallPlateVectorEnv
+    from ..gym.vector import BallPlateVectorEnv
     env = BallPlateVectorEnv(num_envs=n_envs, plant=plant, action="motor_angle", params=p, threads=threads)
     env.reset(seed=0)
     lim = env.single_action_space.high   # type: ignore[attr-defined]  # a Box
@@ -243,8 +135,8 @@ def bench_hil(p: Params | None = None, seconds: float = 60.0, controller: str = 
     percentiles and jitter, and whether the ball stayed on and reached its reference."""
     import tempfile
 
-    from .export import ccode, hil, hil_c
-    from .plants import make_plant
+    from ..export import ccode, hil, hil_c
+    from ..plants import make_plant
     p = p or default_params()
     sc = load_scenario("test1")
     with tempfile.TemporaryDirectory(prefix="ballplate-hil-") as d:
@@ -416,8 +308,8 @@ def _mpc_states(rec):
     """The compiled MPC as a Python controller (``sim.mpc_osqp.OsqpMpc`` with the compiled solve) that
     keeps each solve's inputs (ξ, r per axis), so that the solves can be timed one by one afterwards on
     the states a run visits."""
-    from .control import mpc
-    from .sim.mpc_osqp import OsqpMpc
+    from ..control import mpc
+    from ..sim.mpc_osqp import OsqpMpc
 
     class Probe(OsqpMpc):
         def __init__(self):
@@ -439,8 +331,8 @@ def bench_mpc(p: Params | None = None, scenario: str = "test3", duration: float 
     """The MPC's solve per sample (both axes), compiled against OSQP, on the states of ``scenario``
     (nonlinear plant): p50/p99/max in µs, the iterations, and the period the solver runs at. The
     compiled time includes two Python-to-numba calls (~1 µs each); OSQP's its Python calls."""
-    from .control import mpc
-    from .sim.mpc_osqp import AxisQP, record
+    from ..control import mpc
+    from ..sim.mpc_osqp import AxisQP, record
     p = p or default_params()
     rec = record(p)
     probe = _mpc_states(rec)
@@ -484,7 +376,7 @@ def bench_mpc(p: Params | None = None, scenario: str = "test3", duration: float 
 
 def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
     """Closed loop on the MuJoCo plant against raw ``mj_step`` on the same model, same process."""
-    from .plants.multibody import MultibodyPlant, mujoco  # mujoco after its GL is chosen
+    from ..plants.multibody import MultibodyPlant, mujoco  # mujoco after its GL is chosen
     p = p or default_params()
     sc = load_scenario("test1")
     simulate(sc, plant="multibody", params=p, duration=0.2)
@@ -509,7 +401,7 @@ def bench_camera(p: Params | None = None, frames: int = 60, duration: float = 3.
     """The rendered camera (256 x 256, 30 Hz, 3 sub-frames; software OpenGL here): one render, one
     whole frame (its sub-frames, the cast, noise, the detector and the pixel put on the plate), and
     the multibody loop's real-time factor with the camera against without it (``duration`` s of test 1)."""
-    from .sim.camera import CameraSensor
+    from ..sim.camera import CameraSensor
     base = p or default_params()
     q = base.with_overrides({"camera": {"mode": "rendered", "frame_rate": 30.0, "latency_frames": 2.0},
                              "estimator": {"kind": "kalman"}})

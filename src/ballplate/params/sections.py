@@ -1,0 +1,178 @@
+"""The sections of the parameters for the mechanism (Table I), the motor (Table II, the C23 datasheet),
+the identified motor (eq. 23), the driver, the contact and the MPC (the whole set:
+:mod:`ballplate.params.core`). SI units. Datasheet presets are kept in the
+datasheet's own units and converted by ``ballplate.datasheet`` (code that is tested, not numbers
+typed twice).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..datasheet import (
+    DATASHEET,
+    MOTOR_PRESETS,
+    g_cm2_to_kg_m2,
+    oz_in_per_amp_to_nm_per_amp,
+    oz_in_per_krpm_to_nm_s_per_rad,
+    oz_in_to_nm,
+    v_per_krpm_to_v_s_per_rad,
+)
+from ..errors import InputError
+from .numbers import number_field as _num
+
+
+@dataclass(frozen=True)
+class Ball:
+    """The steel ball (Table I)."""
+    radius: float = _num("m", "ball radius (Table I: r = 10 mm)", minimum=0.001, maximum=0.1)
+    mass: float = _num("kg", "ball mass (Table I: 32.882 g, steel)", minimum=0.0001, maximum=10.0)
+    inertia_factor: float = _num("-", "I_b / (m r^2); 2/5 for a solid sphere, which gives 5/7 in eq. (4)",
+                                 maximum=1.0)
+
+
+@dataclass(frozen=True)
+class Platform:
+    """The glass platform on its universal joint (Table I, §IV-A)."""
+    side: float = _num("m", "edge of the square plate (§IV-A: 200 x 200 mm)", minimum=0.02, maximum=2.0)
+    mass: float = _num("kg", "platform mass (Table I: 501.93 g, glass)", minimum=0.001, maximum=100.0)
+    lever_arm: float = _num("m", "L: pivot to coupler joint (Table I: L = 100 mm)", minimum=0.005, maximum=1.5)
+    thickness: float = _num("m", "plate thickness (501.93 g of glass at 2500 kg/m^3 over 200x200 mm)", minimum=0.0001, maximum=0.1)
+    pivot_depth: float = _num("m", "tilt axes below the plate's top surface (the ball centre sits radius + this above them)",
+                              positive=False, minimum=0.0, maximum=0.2)
+
+
+@dataclass(frozen=True)
+class Linkage:
+    """Driving link and coupler of each axis (Table I, Fig. 3)."""
+    driving_link: float = _num("m", "d: motor shaft to coupler joint (Table I: d = 25 mm)", minimum=0.001, maximum=1.0)
+    coupler: float = _num("m", "l: coupler length (Table I: l = 31 mm)", minimum=0.001, maximum=1.0)
+    driving_link_mass: float = _num("kg", "driving link mass (Table I: 1.136 g)", minimum=1e-06, maximum=10.0)
+    coupler_mass: float = _num("kg", "coupler mass (Table I: 0.733 g)", minimum=1e-06, maximum=10.0)
+    max_motor_angle: float = _num("rad", "limit on the outer loop's output theta_ref; 30 deg keeps the loaded "
+                                  "inner loop's overshoot clear of the linkage's toggle at 65.8 deg",
+                                  maximum=math.pi / 2)
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A permanent-magnet DC motor (Table II, datasheet), SI units."""
+    name: str = field(metadata={"unit": "", "doc": "datasheet preset this motor came from"})
+    resistance: float = _num("ohm", "armature resistance R", minimum=0.001, maximum=1000.0)
+    inductance: float = _num("H", "armature inductance L_a", minimum=1e-06, maximum=1.0)
+    torque_constant: float = _num("N*m/A", "torque sensitivity K_t", minimum=0.0001, maximum=10.0)
+    back_emf_constant: float = _num("V*s/rad", "back-EMF constant K_b", minimum=0.0001, maximum=10.0)
+    rotor_inertia: float = _num("kg*m^2", "rotor inertia J", minimum=1e-09, maximum=1.0)
+    viscous_damping: float = _num("N*m*s/rad", "viscous damping b", positive=False, minimum=0.0, maximum=10.0)
+    friction_torque: float = _num("N*m", "dry friction torque: Coulomb while turning, stiction (breakaway) at rest",
+                                  positive=False, minimum=0.0, maximum=10.0)
+    supply_voltage: float = _num("V", "supply voltage (the saturation of the inner loop's output)", minimum=0.1, maximum=1000.0)
+    rated_current: float = _num("A", "rated current (datasheet)", minimum=0.001, maximum=1000.0)
+
+
+@dataclass(frozen=True)
+class IdentifiedMotor:
+    """The paper's identified first-order motor model K/(s + p), eq. (23)/(24)."""
+    gain: float = _num("rad/s^2/V", "numerator K of theta/V = K / (s (s + p)) (eq. 23: 1796)", minimum=1.0, maximum=1000000.0)
+    pole: float = _num("1/s", "pole p (eq. 23: 61.41)", minimum=0.01, maximum=100000.0)
+
+
+@dataclass(frozen=True)
+class Driver:
+    """The motor driver between the controller's voltage and the motor (off by default: ideal)."""
+    pwm_bits: float = _num("bit", "PWM duty resolution: the voltage is rounded to supply/(2^bits - 1) (0: ideal)",
+                           positive=False, minimum=0.0, maximum=32.0, default=0.0)
+    dead_band: float = _num("V", "driver dead band: a command below it gives 0 V (0: none)",
+                            positive=False, minimum=0.0, maximum=100.0, default=0.0)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The ball's contact with the plate, one law for both plants (``models.contact``): rolling without
+    slip while the plate pushes on the ball, flight when it would have to pull, a landing that
+    re-establishes rolling with a normal restitution."""
+    restitution: float = _num("-", "normal coefficient of restitution of a landing (0: the ball stays on the plate "
+                              "when it lands, as the Simscape Spatial Contact Force's defaults give for this ball "
+                              "(1e6 N/m, 1e3 N*s/m: damping ratio 2.8); 1: elastic)",
+                              positive=False, minimum=0.0, maximum=1.0, default=0.0)
+
+
+MPC_MAX_HORIZON = 16            # blocks of the MPC's decisions (the solver's size, control.mpc)
+MPC_MAX_CONSTRAINT_HORIZON = 40  # blocks over which its constraints are checked
+
+
+@dataclass(frozen=True)
+class Mpc:
+    """The constrained MPC (``--controller mpc``, ``control.mpc``): its limits, horizon and weights.
+
+    Limits are in degrees here (a file's edge) and converted once, by ``design.mpc``. The weights are
+    Bryson's: the deviation of each quantity that costs as much as the others (the LQR's defaults,
+    ``design.LqrWeights``); the MPC is that LQR wherever no limit binds.
+    """
+    motor_angle_limit_deg: float = _num("deg", "limit of |theta|, the motor angle, at every sample (below the "
+                                        "linkage's fold, 65.8 deg for Table I)", maximum=89.0, default=40.0)
+    tilt_limit_deg: float = _num("deg", "limit of the plate's tilt |alpha| about each axis", maximum=45.0, default=10.0)
+    tilt_rate_limit_deg_s: float = _num("deg/s", "limit of the tilt's rate (Project Moab's plate: 300 deg/s)",
+                                        maximum=1e5, default=300.0)
+    back_off_deg: float = _num("deg", "the predictions keep the motor angle this far inside its limit: the margin for "
+                               "what the linear model does not foresee (an unmeasured push, the linkage's "
+                               "nonlinearity; without it test 3's pushes overrun the limit by 0.1 deg on the "
+                               "multibody plant)", positive=False, minimum=0.0, maximum=30.0, default=1.0)
+    plate_margin: float = _num("m", "the ball's centre is kept this far inside the usable plate (a soft limit)",
+                               positive=False, minimum=0.0, maximum=1.0, default=0.0)
+    block: float = _num("samples", "controller samples per decision block of the horizon", minimum=1.0,
+                        maximum=1000.0, default=5.0)
+    solve_every: float = _num("samples", "controller samples from one solve to the next (1: every sample; more "
+                              "holds the first block's move between solves: cheaper, but the fast LQR under a held "
+                              "move chatters against a limit)", minimum=1.0, maximum=1000.0, default=1.0)
+    horizon: float = _num("blocks", f"blocks of free decisions (1 to {MPC_MAX_HORIZON}); after them the LQR alone",
+                          minimum=1.0, maximum=float(MPC_MAX_HORIZON), default=16.0)
+    constraint_horizon: float = _num("blocks", f"blocks over which the limits are checked, >= horizon (to "
+                                     f"{MPC_MAX_CONSTRAINT_HORIZON}); beyond the horizon they check the LQR's free "
+                                     "tail, which a hard push can make infeasible whatever the moves: its soft "
+                                     "penalty then bends them (test 3 with a 25 deg limit ran to 40 deg at 30 "
+                                     "blocks, kept 24 at 16)", minimum=1.0,
+                                     maximum=float(MPC_MAX_CONSTRAINT_HORIZON), default=16.0)
+    iterations: float = _num("-", "most interior-point iterations per solve (the solver's bounded cost)",
+                             minimum=5.0, maximum=200.0, default=40.0)
+    soft_penalty: float = _num("-", "weight of a limit's violation against the cost of one block's move at full "
+                               "voltage (linear and quadratic; the voltage's x10)", minimum=1e-3, maximum=1e6,
+                               default=100.0)
+    position: float = _num("m", "Bryson weight: ball error", minimum=1e-9, maximum=1e6, default=0.01)
+    speed: float = _num("m/s", "Bryson weight: ball speed", minimum=1e-9, maximum=1e6, default=0.05)
+    motor_angle: float = _num("rad", "Bryson weight: motor angle", minimum=1e-9, maximum=1e6, default=0.35)
+    motor_speed: float = _num("rad/s", "Bryson weight: motor speed", minimum=1e-9, maximum=1e6, default=10.0)
+    integral: float = _num("m*s", "Bryson weight: integral of the ball error", minimum=1e-9, maximum=1e6,
+                           default=0.005)
+    voltage: float = _num("V", "Bryson weight: voltage", minimum=1e-9, maximum=1e6, default=12.0)
+
+
+@dataclass(frozen=True)
+class Environment:
+    gravity: float = _num("m/s^2", "gravitational acceleration (standard gravity reproduces eq. 34's 1.75119)", minimum=0.1, maximum=100.0)
+
+
+def motor_preset(name: str, supply_voltage: float | None = None) -> Motor:
+    """A datasheet winding as a :class:`Motor`, converted to SI.
+
+    Parameters
+    ----------
+    name : one of :data:`MOTOR_PRESETS`, e.g. ``"C23-L40-10"`` (the paper's motor).
+    supply_voltage : defaults to the datasheet's terminal voltage of that winding.
+    """
+    if name not in DATASHEET:
+        raise InputError(f"motor.preset: unknown motor {name!r}; allowed: {', '.join(MOTOR_PRESETS)}")
+    v, kt, kb, r, l_mh, j, fric, damp, i_rated = DATASHEET[name]
+    return Motor(
+        name=name,
+        resistance=r,
+        inductance=l_mh * 1e-3,
+        torque_constant=oz_in_per_amp_to_nm_per_amp(kt),
+        back_emf_constant=v_per_krpm_to_v_s_per_rad(kb),
+        rotor_inertia=g_cm2_to_kg_m2(j),
+        viscous_damping=oz_in_per_krpm_to_nm_s_per_rad(damp),
+        friction_torque=oz_in_to_nm(fric),
+        supply_voltage=float(v if supply_voltage is None else supply_voltage),
+        rated_current=i_rated,
+    )
