@@ -1,7 +1,10 @@
 """Property-based: whatever a user writes into a params file, a scenario file or an API body, the
-answer is a valid result or an InputError (422 on the API), never another exception."""
+answer is a valid result or an InputError (422 on the API), never another exception; an accepted
+override holds what was asked, and the file ``ballplate params`` writes reads back as the same set."""
 
+import re
 import tomllib
+from dataclasses import fields
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -9,7 +12,7 @@ from hypothesis import strategies as st
 
 from ballplate.errors import InputError
 from ballplate.hmi.live import CONTROL_FIELDS, LiveSim
-from ballplate.params import default_params, load_params, params_toml
+from ballplate.params import SECTIONS, default_params, is_number_field, load_params, params_toml
 from ballplate.sim.scenario import scenario_from_dict
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -54,6 +57,42 @@ def test_params_overrides_never_crash(doc):
         return
     if p is not None:
         assert p.ball.mass > 0
+
+
+NUMBER_FIELDS = {(s, f.name): f.metadata for s in SECTIONS for f in fields(getattr(default_params(), s))
+                 if is_number_field(f)}
+
+
+@st.composite
+def in_range_docs(draw):
+    """Overrides inside each field's declared range, so that most are accepted (a few break a rule
+    between fields: the geometry, a whole number, the camera and the panel)."""
+    doc: dict = {}
+    for s, k in draw(st.lists(st.sampled_from(sorted(NUMBER_FIELDS)), min_size=1, max_size=4, unique=True)):
+        m = NUMBER_FIELDS[s, k]
+        lo = m["min"] if m["min"] is not None else (1e-9 if m["positive"] else 0.0)
+        hi = m["max"] if m["max"] is not None else 1e6
+        doc.setdefault(s, {})[k] = draw(st.one_of(st.floats(lo, hi, exclude_min=m["positive"] and lo == 0.0),
+                                                  st.sampled_from([lo, hi])))
+    return doc
+
+
+@SETTINGS
+@given(in_range_docs())
+def test_an_accepted_override_holds_what_was_asked_and_reads_back_from_its_file(tmp_path, doc):
+    try:
+        p = default_params().with_overrides(doc)
+    except InputError as exc:
+        field_name = re.match(r"^([a-z_]+)\.([a-z_0-9]+): ", str(exc))
+        assert field_name and (field_name[1], field_name[2]) in NUMBER_FIELDS, str(exc)   # names a real field
+        assert "\n" not in str(exc)
+        return
+    for s, kv in doc.items():
+        for k, v in kv.items():
+            assert getattr(getattr(p, s), k) == float(v), (s, k)
+    f = tmp_path / "p.toml"
+    f.write_text(params_toml(p))
+    assert load_params(f) == p
 
 
 @SETTINGS

@@ -17,6 +17,7 @@ from .models.ball import ball_plant_gain
 from .params import Params, default_params
 from .sim.identify import fit_percent, identify_first_order, loaded_motor_data, motor_step_data, simulate_first_order  # noqa: F401
 from .sim.metrics import step_info
+from .sim.scenario import PUSHED, SETTLING
 
 
 # --- the motor ------------------------------------------------------------------------------------
@@ -124,7 +125,7 @@ def scaled_pushes(sc, factor: float):
 
 
 def plant_agreement(p: Params | None = None, *, tests=None, duration: float | None = None,
-                    push_scales=PUSH_SCALES, pushed_tests=("test1", "test2", "test3")) -> dict:
+                    push_scales=PUSH_SCALES, pushed_tests=PUSHED) -> dict:
     """The nonlinear plant (``models.derivation``) against the multibody plant (MuJoCo) on the paper's
     tests, closed loop, over the whole run, hops included: without motor friction (the trajectories
     must coincide) and with the datasheet's friction (settling times and the friction limit cycle
@@ -169,7 +170,7 @@ def plant_agreement(p: Params | None = None, *, tests=None, duration: float | No
     return out
 
 
-def friction_sensitivity(p: Params | None = None, *, tests=("test1", "test2", "test3", "test4", "test6"),
+def friction_sensitivity(p: Params | None = None, *, tests=SETTLING,
                          finer: int = 10) -> dict:
     """The dry friction's only numerical parameter is the integration step: the nonlinear plant's
     settling times and ripple at its step and at a ``finer`` times smaller one."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 from .. import paper
+from ..sim.scenario import PUSHED
 from .context import Context, Row, claim_row, input_row, num_row
 
 #: Fig. 27's "almost non-existent difference", in numbers: the identified tf's largest errors over the
@@ -119,7 +120,7 @@ def build_rows(ctx: Context) -> list[Row]:
         def rows_():
             t = ctx.tests[plant]
             out = []
-            for name in ("test1", "test2", "test3"):
+            for name in PUSHED:
                 m = t[name]
                 ts_ = [a["settling_time_s"] for a in m["axes"].values()]
                 worst = None if None in ts_ else max(ts_)

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 from .. import paper
+from ..sim.scenario import PUSHED
 from .context import TESTS, Context
 
 # --- the report -----------------------------------------------------------------------------------
@@ -104,7 +105,7 @@ def discussion(ctx: Context) -> list[str]:
         t = ctx.tests
         mb = t.get("multibody", {})
         if mb:
-            st = [max(a["settling_time_s"] or math.inf for a in mb[n]["axes"].values()) for n in ("test1", "test2", "test3")]
+            st = [max(a["settling_time_s"] or math.inf for a in mb[n]["axes"].values()) for n in PUSHED]
             os1 = mb["test1"]["axes"]["x"]["overshoot_pct"]
             pz = d["pi_zero"] if d else float("nan")
             out.append(

@@ -11,6 +11,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 from .. import paper
+from ..sim.scenario import BUILTIN, PUSHED, SETTLING
 from .context import TESTS, Context
 from .paths import step_paths
 
@@ -206,7 +207,7 @@ def step_agreement(ctx: Context):
     ctx.figures["agreement"] = [agreement_figure(agree, ctx.out / "plants_agreement.png")]
     ctx.agreement = {case: {n: strip_series(r) for n, r in rows.items()} for case, rows in agree.items()}
     ctx.friction_sensitivity = friction_sensitivity(p, tests=("test1", "test4") if ctx.quick else
-                                                       ("test1", "test2", "test3", "test4", "test6"))
+                                                       SETTLING)
 
 
 def _render_video(args) -> str:
@@ -240,8 +241,8 @@ VIDEO_SIZES = {"normal": (640, 480), "high": (1280, 720)}
 
 
 def step_videos(ctx: Context):
-    jobs = [(("test1", "test2", "test3"), str(ctx.out / "video_tests_1-3.mp4")),
-            (("test4", "test5", "test6"), str(ctx.out / "video_tests_4-6.mp4"))]
+    jobs = [(PUSHED, str(ctx.out / "video_tests_1-3.mp4")),
+            (BUILTIN[3:], str(ctx.out / "video_tests_4-6.mp4"))]
     fps = 10 if ctx.quick else 15
     size = (320, 240) if ctx.quick else VIDEO_SIZES[ctx.video_quality]
     import multiprocessing
@@ -352,7 +353,7 @@ def step_learned(ctx: Context):
     policy, info = train(iterations=5 if quick else 60, directions=16, top=8, step=0.05, noise=0.05, seconds=12.0,
                          frame_skip=10, seed=0, log=lambda *_: None)
     rows = {}
-    for test in ("test1",) if quick else ("test1", "test2", "test3"):
+    for test in PUSHED[:1] if quick else PUSHED:
         def row(m):
             ax = m["axes"]
             err = max(abs(m_) for m_ in (ax["x"]["steady_state_error_mm"], ax["y"]["steady_state_error_mm"]))

@@ -51,6 +51,8 @@ from .controllers import check_controller_name
 from .paths import Path, path_from_dict
 
 BUILTIN = tuple(f"test{i}" for i in range(1, 7))   # the paper's tests (§V)
+PUSHED = BUILTIN[:3]                # tests 1-3: the design gains, with finger pushes (§V)
+SETTLING = tuple(n for n in BUILTIN if n != "test5")   # all but test 5, which its gains leave at the verge (Fig. 33)
 PATHS = ("circle", "figure8", "square")              # built-in paths to follow (sim.paths)
 
 

@@ -48,7 +48,7 @@ from ..params import (
     read_text_file,
     short_text,
 )
-from ..plants import PLANTS
+from ..plants import BATCH_PLANTS, PLANTS
 from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
 from ..sim.scenario import Scenario, load_scenario
 
@@ -56,7 +56,7 @@ TOP_KEYS = {"scenario", "plant", "controller", "runs", "seed", "chunk", "duratio
 DISTS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "grid": ("values",)}
 GAINS = ("kp", "ki", "kd")
 MAX_RUNS = 1_000_000
-SWEEP_PLANTS = ("nonlinear", "linear", "multibody")
+SWEEP_PLANTS = (*BATCH_PLANTS, "multibody")   # the batch kernel's plants, and MuJoCo run by run
 
 
 @dataclass(frozen=True)
