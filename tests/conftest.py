@@ -1,10 +1,12 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 # offscreen rendering, decided before anything imports mujoco (a test module may import it first)
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 
+import hmi_web  # noqa: E402  (tests/: the HMI tests' helpers)
 import pytest
 
 
@@ -28,3 +30,25 @@ def pytest_sessionfinish(session, exitstatus):
     if skipped and session.exitstatus == 0:
         reporter.write_line(f"BALLPLATE_NO_SKIPS: {len(skipped)} test(s) skipped; none may be in CI", red=True)
         session.exitstatus = 1
+
+
+# the HMI's real server and Debian's chromium, one of each per test module that asks (tests/hmi_web.py)
+@pytest.fixture(scope="module")
+def server():
+    proc, url = hmi_web.start_server()
+    yield url
+    assert proc.poll() is None, "the HMI server died: " + Path(proc.log_path).read_text()[-2000:]
+    hmi_web.stop_server(proc)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not os.path.exists(hmi_web.CHROMIUM):
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium)")
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=hmi_web.CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--no-first-run"])
+        yield b
+        b.close()

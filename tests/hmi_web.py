@@ -1,0 +1,66 @@
+"""What the HMI's server and page tests share: a real server in a subprocess (its log kept only when
+something went wrong), Debian's chromium driven by Playwright, and waiting for a condition."""
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(*extra, params=None):
+    port = free_port()
+    # a plain environment: NiceGUI switches to its own test mode when it sees pytest's variables
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
+    # its output to a file: a pipe nobody reads fills up and then stops the server mid-test
+    ARTIFACTS.mkdir(exist_ok=True)
+    log = open(ARTIFACTS / f"hmi-server-{port}.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "ballplate.cli", "hmi", "--port", str(port), *extra],
+                            stdout=log, stderr=subprocess.STDOUT, text=True, env=env)
+    proc.log_path = log.name
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            httpx.get(url + "/api/state", timeout=1, params=params)
+            break
+        except httpx.HTTPError:
+            time.sleep(0.3)
+    else:
+        proc.kill()
+        pytest.fail("the HMI server did not come up: " + Path(proc.log_path).read_text())
+    return proc, url
+
+
+def stop_server(proc):
+    proc.terminate()
+    proc.wait(timeout=10)
+    Path(proc.log_path).unlink()   # kept only when something went wrong
+
+
+def wait_for(pred, timeout=15.0, every=0.25):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(every)
+    return pred()
+
+
+def state_of(server):
+    return httpx.get(server + "/api/state", timeout=30).json()
