@@ -258,7 +258,8 @@ def test_simulate_cli_json_and_out(run_cli, tmp_path):
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0]
     assert header == ("t_s,x_m,y_m,x_ref_m,y_ref_m,theta_x_rad,theta_y_rad,alpha_x_rad,alpha_y_rad,volt_x_V,volt_y_V,"
                       "force_x_N,force_y_N,normal_force_N,gap_m")
-    for f in ("metrics.json", "position.png", "motor.png", "voltage.png", "path.png"):
+    assert json.loads((tmp_path / "metrics.json").read_text())["scenario"] == m["scenario"]
+    for f in ("position.png", "motor.png", "voltage.png", "path.png"):
         assert_png(tmp_path / f)
 
 
