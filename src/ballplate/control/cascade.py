@@ -106,7 +106,8 @@ class LawStepper:
     rec: np.ndarray
 
     def __post_init__(self):
-        self.cs = law.new_state()
+        self.memory = law.new_memory()
+        self.cs = self.memory[0]   # the same memory, as a record
 
     @property
     def record(self):
@@ -128,8 +129,8 @@ class LawStepper:
     def step(self, m, x_ref: float, y_ref: float, ff: np.ndarray | None = None) -> np.ndarray:
         """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m); ``ff`` a feedforward
         row (``sim.feedforward``; None: none)."""
-        return np.array(law.controller_step(self.cs, self.rec[0], m.x, m.y, m.theta_x, m.theta_y, x_ref, y_ref,
-                                            law.NO_FEEDFORWARD if ff is None else ff))
+        return np.array(law.controller_step_held(self.memory, law.as_plain(self.rec), m.x, m.y, m.theta_x,
+                                                 m.theta_y, x_ref, y_ref, law.NO_FEEDFORWARD if ff is None else ff))
 
 
 class CascadeController(LawStepper):

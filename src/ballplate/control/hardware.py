@@ -398,6 +398,13 @@ def sense(k, c, cs, x, y, thx, thy):
 
 
 @nb.njit(cache=True)
+def sense_held(k, crec, memory, x, y, thx, thy):
+    """:func:`sense` on ``crec[0]`` and ``memory[0]``, given as arrays of one: the call for Python callers
+    that step sample by sample (numba takes an array of one in 0.3 µs, a record in 4-8 µs)."""
+    return sense(k, crec[0], memory[0], x, y, thx, thy)
+
+
+@nb.njit(cache=True)
 def sensor_reset(ss, x, y):
     """No frame taken yet (the first is taken at t = 0); until one arrives the start position shows
     (``ss``: the sensor's memory, :data:`STATE`)."""

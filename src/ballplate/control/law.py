@@ -111,6 +111,20 @@ def new_state():
     return np.zeros(1, STATE_DTYPE)[0]
 
 
+def new_memory() -> np.ndarray:
+    """The controller's memory as an array of one (zeros): what a caller in Python that steps a law
+    sample by sample passes (:func:`controller_step_held`); its ``[0]`` is :func:`new_state`'s record."""
+    return np.zeros(1, STATE_DTYPE)
+
+
+def as_plain(rec: np.ndarray) -> np.ndarray:
+    """Controller records (a recarray or not) as a plain array of :data:`CONTROLLER_DTYPE` sharing their
+    memory. From Python, numba takes a plain array of records in 0.3 µs, a recarray in 1.9 µs and one
+    record in 8 µs (it types a scalar record's 600 fields at every call): for a call per sample, the
+    difference is most of the time the loop spends outside the physics."""
+    return rec.view(dtype=CONTROLLER_DTYPE, type=np.ndarray)
+
+
 def _generated(name: str, src: list[str], scope: dict):
     """A numba function from generated source (its text kept as the function's ``__doc__``)."""
     text = "\n".join(src) + "\n"
@@ -167,3 +181,10 @@ def controller_step(cs, c, x, y, thx, thy, xr, yr, ff):
     """One sample of the record's law: (V_x, V_y, θref_x, θref_y) from the measurement and the
     references (SI); ``ff`` a feedforward row (``lawspec.FF_WIDTH``; :data:`NO_FEEDFORWARD`: none)."""
     return _step(cs, c, x, y, thx, thy, xr, yr, ff)
+
+
+@nb.njit(cache=True)
+def controller_step_held(memory, crec, x, y, thx, thy, xr, yr, ff):
+    """:func:`controller_step` on ``memory[0]`` and ``crec[0]``, given as arrays of one
+    (:func:`new_memory`, :func:`as_plain`): the call for Python callers that step sample by sample."""
+    return controller_step(memory[0], crec[0], x, y, thx, thy, xr, yr, ff)

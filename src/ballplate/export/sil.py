@@ -138,7 +138,8 @@ class PyController(RigController):
 
     def step(self, x, y, thx, thy, xr, yr):
         """(V_x, V_y, θref_x, θref_y): one sample of the law itself."""
-        return law.controller_step(self.cs, self.rec[0], x, y, thx, thy, xr, yr, law.NO_FEEDFORWARD)   # the C has none
+        return law.controller_step_held(self.memory, law.as_plain(self.rec), x, y, thx, thy, xr, yr,
+                                        law.NO_FEEDFORWARD)   # the C has none
 
 
 def closed_loop(sc: Scenario, plant, ctrl, sample_time: float, n_steps: int):

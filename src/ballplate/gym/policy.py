@@ -86,7 +86,9 @@ class _RecordPolicy:
         self._rec = rec
         self._voltage = cfg.action == "voltage"
         self._per_unit = 1.0 if cfg.action_units else 1.0 / cfg.action_limit   # the env's action scale
-        self.cs = law.new_state()
+        self.memory = law.new_memory()
+        self.cs = self.memory[0]   # the same memory, as a record
+        self._plain = law.as_plain(rec)
         self.name = name     # the named controller it is (sim.controllers)
 
     def reset(self, obs) -> None:
@@ -95,8 +97,9 @@ class _RecordPolicy:
 
     def __call__(self, obs) -> np.ndarray:
         o = np.asarray(obs, dtype=float)
-        vx, vy, rx, ry = law.controller_step(self.cs, self._rec[0], o[_OBS["x"]], o[_OBS["y"]], o[_OBS["theta_x"]],
-                                             o[_OBS["theta_y"]], o[_OBS["x_ref"]], o[_OBS["y_ref"]], law.NO_FEEDFORWARD)
+        vx, vy, rx, ry = law.controller_step_held(self.memory, self._plain, o[_OBS["x"]], o[_OBS["y"]],
+                                                  o[_OBS["theta_x"]], o[_OBS["theta_y"]], o[_OBS["x_ref"]],
+                                                  o[_OBS["y_ref"]], law.NO_FEEDFORWARD)
         return np.array([vx, vy] if self._voltage else [rx, ry]) * self._per_unit
 
 

@@ -90,6 +90,13 @@ def control(k, cs, c, xm, ym, thx, thy, xr, yr, ff):
     return hardware.drive(c, vx, vy)
 
 
+@nb.njit(cache=True, fastmath=FAST)
+def control_held(k, memory, crec, xm, ym, thx, thy, xr, yr, ff):
+    """:func:`control` on ``memory[0]`` and ``crec[0]``, given as arrays of one (``control.law.new_memory``,
+    ``law.as_plain``): the call for Python callers that step sample by sample (``runner.RigController``)."""
+    return control(k, memory[0], crec[0], xm, ym, thx, thy, xr, yr, ff)
+
+
 @nb.njit(cache=True, fastmath=FAST, inline="always")
 def record_row(rec, row, t, xm, ym, xr, yr, thx, thy, al, be, vx, vy, fx, fy, fn, gap):
     rec[row, 0] = t

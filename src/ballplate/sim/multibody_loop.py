@@ -15,12 +15,15 @@ from .loop import COLUMNS, record_row, sample
 
 
 @nb.njit(cache=True)
-def multibody_sample(k, act, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos, xmat, ctrl, xfrc,
+def multibody_sample(k, act, record_every, memory, crec, mb, idx, cur, qpos, qvel, qacc, xpos, xmat, ctrl, xfrc,
                       ref_t, ref_x, ref_y, ref_ff, pushes, rec, io):
     """Sample k on the MuJoCo plant: measure, ``sample``, record, plate check, then (if ``act``) the
     motor torques and the push for the coming MuJoCo steps. Returns True when the ball has left the
     plate or the state diverged; ``io`` gets the reference and the plate position. ``io[8]`` > 0: the
-    position sensor reads ``io[9]``, ``io[10]`` (a rendered camera's reading) instead of the ball's."""
+    position sensor reads ``io[9]``, ``io[10]`` (a rendered camera's reading) instead of the ball's.
+    ``memory``, ``crec``: the controller's memory and record, each as an array of one (numba unboxes a
+    record scalar from Python in 4-8 µs, an array of one in 0.3 µs: this is called 1,000 times a second)."""
+    cs, c = memory[0], crec[0]
     xm, ym, px, py = measure_state(mb, idx, xpos, xmat)
     thx, thy = qpos[idx[2]], qpos[idx[3]]
     xs, ys = (io[9], io[10]) if io[8] > 0.0 else (xm, ym)
@@ -47,10 +50,12 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, r
     Returns (rows of COLUMNS, fell_at or None, plate position when it fell or None).
     """
     d, mj = plant.data, plant.model
+    crec = np.zeros(1, law.CONTROLLER_DTYPE)   # the record and the memory as arrays of one (multibody_sample)
+    crec[0] = c
     per = plant.steps_per_sample(float(c["sample_time"]))
-    cs = law.new_state()
+    memory = np.zeros(1, law.STATE_DTYPE)
     m0 = plant.measure()
-    law.controller_reset(cs, m0.x, m0.y, m0.theta_x, m0.theta_y)
+    law.controller_reset(memory[0], m0.x, m0.y, m0.theta_x, m0.theta_y)
     rec = np.zeros((n_steps // record_every + 1, len(COLUMNS)))
     io = np.zeros(11)
     if camera is not None:
@@ -64,7 +69,7 @@ def run_multibody(plant, c, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps: int, r
             taken, cx, cy = camera.observe(k, qpos, (qpos[idx[2]], qpos[idx[3]]))
             if taken:
                 io[9], io[10] = cx, cy
-        fell = multibody_sample(k, k < n_steps, record_every, cs, c, mb, idx, cur, qpos, qvel, qacc, xpos,
+        fell = multibody_sample(k, k < n_steps, record_every, memory, crec, mb, idx, cur, qpos, qvel, qacc, xpos,
                                  xmat, ctrl, xfrc, ref_t, ref_x, ref_y, ref_ff, pushes, rec, io)
         if capture:
             plant.reference = (io[0], io[1])

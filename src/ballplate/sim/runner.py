@@ -200,7 +200,8 @@ class RigController:
 
     def __init__(self, rec, ref_t=None, ref_ff=None):
         self.rec = rec
-        self.cs = law.new_state()
+        self.memory = law.new_memory()
+        self.cs = self.memory[0]   # the same memory, as a record
         self.ts = float(rec[0]["sample_time"])
         self.ref_t = ref_t
         self.ref_ff = ref_ff
@@ -213,7 +214,7 @@ class RigController:
         ff = law.NO_FEEDFORWARD
         if self.ref_ff is not None:
             ff = self.ref_ff[max(int(loop.ref_index(k * self.ts, self.ref_t)), 0)]
-        return loop.control(k, self.cs, self.rec[0], x, y, thx, thy, xr, yr, ff)
+        return loop.control_held(k, self.memory, law.as_plain(self.rec), x, y, thx, thy, xr, yr, ff)
 
 
 def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, record_every: int = 1,

@@ -107,7 +107,9 @@ class UserControl:
         # the sensor and driver fields of a record of p (the law's own fields are not read)
         self.rec = design_controller("paper", p, options).records(options, p)
         self.c = self.rec[0]
-        self.cs = law.new_state()
+        self.memory = law.new_memory()
+        self.cs = self.memory[0]   # the same memory, as a record
+        self._plain = law.as_plain(self.rec)
         ts = options.sample_time
         t = np.arange(n_steps + 1) * ts
         if scenario.path is not None:
@@ -128,7 +130,7 @@ class UserControl:
             raise InputError(f"controller: {self.name}.reset raised {type(exc).__name__}: {short_text(str(exc), 80)}") from None
 
     def control(self, k, x, y, thx, thy, xr, yr):
-        xs, ys, tx, ty = hardware.sense(k, self.c, self.cs, x, y, thx, thy)
+        xs, ys, tx, ty = hardware.sense_held(k, self._plain, self.memory, x, y, thx, thy)
         r = self.ref[min(k, len(self.ref) - 1)]
         try:
             out = self.user.step(k, Measurement(float(xs), float(ys), float(tx), float(ty)), Reference(*map(float, r)))
