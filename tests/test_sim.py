@@ -312,6 +312,15 @@ def test_python_control_comparison_is_the_same_model():
     assert np.max(np.abs(res.col("x") - y[0])) < 1e-10
 
 
+def test_python_control_comparison_runs_as_plain_python():
+    """The bench times python-control on the model as plain Python (numba off, in a subprocess): the
+    same trajectory as the compiled one (it failed, the law's memory read as attributes of a np.void)."""
+    from ballplate.bench import _python_control_pure, python_control_run
+    _, y_pure = _python_control_pure(0.3)
+    _, y = python_control_run(load_scenario("test1"), P, 0.3)
+    assert y_pure.shape == y.shape and np.max(np.abs(y_pure - y)) < 1e-9
+
+
 def test_stability_is_judged_after_the_pushes_the_run_saw():
     # cut before its second push, test 5 must still be judged: it oscillates, so not stable
     m = simulate(load_scenario("test5"), duration=12.0).metrics()

@@ -61,7 +61,9 @@ def python_control_run(sc, p: Params, duration: float):
 
     def update(t, x, u, params):
         s, flat = x[:pc.NS].copy(), x[pc.NS:].copy()
-        cs = flat.view(law.STATE_DTYPE)[0]
+        # a np.record (attribute access), not the np.void of a plain array: without numba the law's code
+        # reads its memory's fields as attributes in Python
+        cs = flat.view(law.STATE_DTYPE).view(np.recarray)[0]
         xm, ym = pc.measure(pc.NONLINEAR, s, rec)
         vx, vy, _, _ = law.controller_step(cs, c, xm, ym, s[pc.S_THETA_X], s[pc.S_THETA_Y], u[0], u[1], law.NO_FEEDFORWARD)
         pc.plant_step(pc.NONLINEAR, s, vx, vy, u[2], u[3], ts, n_sub, rec)
@@ -77,7 +79,7 @@ def python_control_run(sc, p: Params, duration: float):
     pushes = sc.push_array()
     u = np.array([[*loop.reference_at(tk, ref_t, ref_x, ref_y), *loop.push_at(tk, pushes)] for tk in t]).T
     cs0 = np.zeros(1, law.STATE_DTYPE)
-    law.controller_reset(cs0[0], 0.0, 0.0, 0.0, 0.0)
+    law.controller_reset(cs0.view(np.recarray)[0], 0.0, 0.0, 0.0, 0.0)
     x0 = np.concatenate([np.zeros(pc.NS), cs0.view(np.float64)])
     return t, ct.input_output_response(sys, t, u, x0).outputs
 
