@@ -12,7 +12,7 @@ from ..control import hardware, law
 from ..errors import InputError
 from ..models.constants import plant_records
 from ..plants import compiled as pc
-from ..sim.loop import push_at, reference_at
+from ..sim.loop import push_at, record_row, reference_at
 from . import kernel as kn
 from .config import EnvConfig, build_config, draw_reset, reset_options
 
@@ -305,8 +305,8 @@ class BallPlateEnv(gym.Env):
             if recording:
                 al, be = plant.platform_angles()
                 xr, yr = reference_at(t, cfg.ref_t, cfg.ref_x, cfg.ref_y)
-                self._rec[0, r] = (t, meas[0], meas[1], xr, yr, meas[2], meas[3], al, be, vx, vy, fx, fy,
-                                   plant.normal_force(), plant.gap())
+                record_row(self._rec[0], r, t, meas[0], meas[1], xr, yr, meas[2], meas[3], al, be, vx, vy, fx, fy,
+                           plant.normal_force(), plant.gap())   # the one writer of a row of sim.loop.COLUMNS
             m = plant.step((vx, vy), (fx, fy), ts)
             self._k[0] = k + 1
             ran += 1
