@@ -7,7 +7,9 @@ objects after import), and numba's own cache machinery (which locator a kernel g
 from __future__ import annotations
 
 import ast
+import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -118,6 +120,11 @@ def test_an_unwritable_cache_folder_falls_back_to_a_temporary_one(tmp_path, monk
         assert Path(root).is_dir() and not root.startswith(str(blocked))
     finally:
         jit.cache_root.cache_clear()
+    # the scratch folder is the process's: gone when it exits (they piled up in /tmp, one per process)
+    r = subprocess.run([sys.executable, "-c", "from ballplate import jit; print(jit.cache_root())"],
+                       env=dict(os.environ, NUMBA_CACHE_DIR=str(blocked / "numba")), capture_output=True, text=True)
+    scratch = Path(r.stdout.strip())
+    assert r.returncode == 0 and scratch.name.startswith("ballplate-numba-") and not scratch.exists()
 
 
 @pytest.mark.parametrize("module", ["models/eom.py", "plants/compiled.py"])

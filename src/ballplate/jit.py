@@ -22,9 +22,11 @@ installed beside a checkout of the same sources loads the kernels the checkout c
 from __future__ import annotations
 
 import ast
+import atexit
 import functools
 import hashlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -150,7 +152,10 @@ def cache_root() -> str:
         chosen = os.path.join(base, "ballplate", "numba")
     if _writable(chosen):
         return chosen
-    return tempfile.mkdtemp(prefix="ballplate-numba-")
+    # the process's own, removed when it exits (it helps no later process: they would compile anyway)
+    scratch = tempfile.mkdtemp(prefix="ballplate-numba-")
+    atexit.register(shutil.rmtree, scratch, ignore_errors=True)
+    return scratch
 
 
 class SourceTreeLocator(caching._CacheLocator):

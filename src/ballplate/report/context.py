@@ -24,6 +24,7 @@ class Context:
     controller: str = "paper"            # the named controller tests 1-6 and the videos run with
     video_quality: str = "normal"        # report.steps.VIDEO_SIZES
     tick: Callable[[], Any] = lambda: None   # one tick of the progress bar
+    started: dict[str, Any] = field(default_factory=dict)   # a step begun in the background -> its process
     figures: dict[str, list] = field(default_factory=dict)   # section -> its figures' paths
     captions: dict[str, str] = field(default_factory=dict)   # a figure's file name -> its caption
     whatif: dict[str, Any] = field(default_factory=dict)     # side runs the discussion quotes

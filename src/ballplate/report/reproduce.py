@@ -28,7 +28,20 @@ from .claims import build_rows
 from .context import TESTS, Context
 from .page import write_report
 from .sections import caption
-from .steps import STEPS, VIDEO_SIZES, step_tests_multibody, step_tests_nonlinear, step_videos
+from .steps import (
+    DETACHED,
+    STEPS,
+    VIDEO_SIZES,
+    merge_into,
+    run_detached,
+    start_hmi,
+    step_hmi,
+    step_tests_multibody,
+    step_tests_nonlinear,
+    step_videos,
+    stop_started,
+    workers,
+)
 
 
 def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = None, quick: bool = False,
@@ -54,13 +67,16 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                   controller=check_controller_name(controller, "--controller"), video_quality=video_quality,
                   tick=lambda: bar.update(1))
     t0 = time.perf_counter()
-    for name, fn in steps:
-        bar.set_postfix_str(name[:40])
-        try:
-            fn(ctx)
-        except Exception as exc:  # report it, go on with the rest
-            ctx.failures.append((name, "".join(traceback.format_exception_only(type(exc), exc)).strip()))
-        bar.update(1)
+    if any(fn is step_hmi for _, fn in steps):
+        start_hmi(ctx)   # its photograph takes the page's own real time: it runs beside the other steps
+    settings = {"out": ctx.out, "params": ctx.params, "quick": quick, "controller": ctx.controller,
+                "video_quality": video_quality}
+    try:
+        with workers(1) as pool:
+            detached = {fn: pool.submit(run_detached, fn.__name__, settings) for _, fn in steps if fn in DETACHED}
+            _run_steps(ctx, steps, bar, detached)
+    finally:
+        stop_started(ctx)   # a step begun but not reached (interrupted): not left running
     bar.close()
     rows = build_rows(ctx)
     ctx.elapsed = time.perf_counter() - t0
@@ -84,6 +100,21 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default, allow_nan=False))
     write_report(ctx, rows)
     return results
+
+
+def _run_steps(ctx: Context, steps, bar, detached: dict) -> None:
+    """Each step in order, guarded: a failing step is recorded and the rest go on. A detached step
+    (``steps.DETACHED``, running in a worker since the start) is waited for at its place."""
+    for name, fn in steps:
+        bar.set_postfix_str(name[:40])
+        try:
+            if fn in detached:
+                merge_into(ctx, detached[fn].result())
+            else:
+                fn(ctx)
+        except Exception as exc:  # report it, go on with the rest
+            ctx.failures.append((name, "".join(traceback.format_exception_only(type(exc), exc)).strip()))
+        bar.update(1)
 
 
 def _relative(f, out: Path) -> str:

@@ -4,10 +4,12 @@ its part of the paper needs and sets its field of the ``report.context.Context``
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, replace
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 
 from .. import paper
@@ -245,17 +247,40 @@ def step_videos(ctx: Context):
             (BUILTIN[3:], str(ctx.out / "video_tests_4-6.mp4"))]
     fps = 10 if ctx.quick else 15
     size = (320, 240) if ctx.quick else VIDEO_SIZES[ctx.video_quality]
-    import multiprocessing
     from concurrent.futures import as_completed
     done = []
-    # fresh interpreters: a forked child would inherit this process's OpenGL and thread state
-    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
+    with workers(2) as ex:
         futures = [ex.submit(_render_video, (n, p, ctx.quick, fps, size, ctx.controller))
                    for n, p in jobs]
         for fut in as_completed(futures):
             done.append(fut.result())
             ctx.tick()          # one tick per finished video
     ctx.videos = sorted(Path(p) for p in done)
+
+
+@contextlib.contextmanager
+def workers(n: int):
+    """A pool of ``n`` worker processes, fresh interpreters (a forked child would inherit this process's
+    OpenGL and thread state) that leave a Ctrl-C to this one (:func:`ignore_interrupt`); interrupted,
+    they are stopped rather than waited for (the executor has no public way to kill them)."""
+    import signal
+    import threading
+    # the CLI lets SIGPIPE kill the process (for `| head`); a pool whose worker was stopped writes into
+    # that worker's pipe while it shuts down, so here a broken pipe is an error the pool handles
+    pipe = hasattr(signal, "SIGPIPE") and threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGPIPE, signal.SIG_IGN) if pipe else None
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=ignore_interrupt)
+    try:
+        yield pool
+    except BaseException:
+        for worker in list((getattr(pool, "_processes", None) or {}).values()):
+            worker.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        if pipe:
+            signal.signal(signal.SIGPIPE, before)
 
 
 def step_controllers(ctx: Context):
@@ -370,23 +395,65 @@ def step_learned(ctx: Context):
 HMI_UNAVAILABLE = 3   # hmi.screenshot's exit status when there is no browser to take the picture with
 
 
-def step_hmi(ctx: Context):
-    """Fig. 23: the running HMI, photographed. ``hmi.screenshot`` runs as a program: report and hmi
-    are one layer (import-linter forbids imports between them), and the HMI serves from its own
-    process. Without chromium or Playwright the report says so instead (exit status 3)."""
+def start_hmi(ctx: Context) -> None:
+    """Begin :func:`step_hmi`'s photograph in the background (``reproduce`` does, before the first
+    step): most of its 10 s is the page's own real time (a second before the step, three after it),
+    which the other steps fill instead of waiting for."""
     import os
     import subprocess
     import sys
-    path = ctx.out / "fig23_hmi.png"
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
-    r = subprocess.run([sys.executable, "-m", "ballplate.hmi.screenshot", str(path)], capture_output=True,
-                       text=True, env=env, timeout=300)
-    if r.returncode == HMI_UNAVAILABLE:
-        ctx.hmi = {"screenshot": None, "note": r.stderr.strip().removeprefix("no screenshot: ") or "no browser"}
+    # a session of its own: a Ctrl-C at the terminal reaches reproduce alone, which then stops this
+    # process with its server and browser (stop_started), instead of leaving them running
+    ctx.started["hmi"] = subprocess.Popen([sys.executable, "-m", "ballplate.hmi.screenshot",
+                                           str(ctx.out / "fig23_hmi.png")], stdout=subprocess.PIPE,
+                                          stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+
+
+def stop_started(ctx: Context) -> None:
+    """Stop what :func:`start_hmi` began and no step collected (the run was interrupted): the process
+    and its session (the HMI server and the browser it started)."""
+    import os
+    import signal
+    for proc in ctx.started.values():
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        proc.communicate()
+    ctx.started.clear()
+
+
+def ignore_interrupt() -> None:
+    """A worker's initializer: a Ctrl-C at the terminal is for ``reproduce``, which stops the worker
+    (a worker that died of it mid-step broke the pool's pipes, and the run ended without a word)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def step_hmi(ctx: Context):
+    """Fig. 23: the running HMI, photographed. ``hmi.screenshot`` runs as a program: report and hmi
+    are one layer (import-linter forbids imports between them), and the HMI serves from its own
+    process (begun by :func:`start_hmi`, or here). Without chromium or Playwright the report says so
+    instead (exit status 3)."""
+    import subprocess
+    path = ctx.out / "fig23_hmi.png"
+    if "hmi" not in ctx.started:
+        start_hmi(ctx)
+    proc = ctx.started["hmi"]
+    try:
+        stdout, stderr = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        stop_started(ctx)
+        raise RuntimeError("the HMI's photograph took over 300 s") from None
+    del ctx.started["hmi"]
+    if proc.returncode == HMI_UNAVAILABLE:
+        ctx.hmi = {"screenshot": None, "note": stderr.strip().removeprefix("no screenshot: ") or "no browser"}
         return
-    if r.returncode != 0:
-        raise RuntimeError((r.stderr.strip() or f"exit status {r.returncode}").splitlines()[-1])
-    info = json.loads(r.stdout.strip().splitlines()[-1])
+    if proc.returncode != 0:
+        raise RuntimeError((stderr.strip() or f"exit status {proc.returncode}").splitlines()[-1])
+    info = json.loads(stdout.strip().splitlines()[-1])
     ctx.hmi = {"screenshot": path.name, **{k: v for k, v in info.items() if k != "path"}}
     ctx.figures["hmi"] = [path]
     ctx.captions[path.name] = (
@@ -395,6 +462,39 @@ def step_hmi(ctx: Context):
         f"({info['x_ref_m'] * 1e3:.0f}, {info['y_ref_m'] * 1e3:.0f}) mm at t = {info['step_at_s']:.1f} s (the ball is at "
         f"({info['x_m'] * 1e3:.1f}, {info['y_m'] * 1e3:.1f}) mm): knobs and typed fields for the reference and the "
         "outer gains, the mechanism in 3-D as the multibody model builds it, and four scopes of the last 10 s")
+
+
+#: steps that read only the settings (no other step's result) and whose own results no later step reads:
+#: ``reproduce`` runs them in a worker process from the start, beside the others (the plants'
+#: agreement is a quarter of a quick run)
+DETACHED = (step_agreement,)
+
+
+def run_detached(name: str, settings: dict) -> dict:
+    """Worker: step ``name`` on a context of ``settings``; returns what it set (``merge_into``)."""
+    ctx = Context(**settings)
+    globals()[name](ctx)
+    return {f: getattr(ctx, f) for f in RESULT_FIELDS}
+
+
+#: the context's fields a step sets (the rest are the settings and the run's own)
+RESULT_FIELDS = tuple(f.name for f in fields(Context)
+                      if f.name not in ("out", "params", "quick", "controller", "video_quality", "tick", "started",
+                                        "failures", "elapsed"))
+
+
+def merge_into(ctx: Context, found: dict) -> None:
+    """A detached step's results into ``ctx``: its figures, captions and side runs added, its fields set."""
+    for f, v in found.items():
+        if v is None or v == {} or v == []:   # a field this step did not set
+            continue
+        cur = getattr(ctx, f)
+        if isinstance(cur, dict) and isinstance(v, dict):
+            cur.update(v)
+        elif isinstance(cur, list) and isinstance(v, list):
+            cur.extend(v)
+        else:
+            setattr(ctx, f, v)
 
 
 STEPS = [
