@@ -18,6 +18,7 @@ from .checks import (
     apply_overrides,
     check_number,
     is_number_field,
+    parse_toml,
     read_text_file,
     refuse_rendered,
     section_names,
@@ -58,6 +59,6 @@ __all__ = [
     "MPC_MAX_HORIZON", "PIVOT_HEIGHT", "SECTIONS", "SENSOR_FRAMES", "Ball", "Calibration", "Camera", "Contact",
     "Detector", "Driver", "Environment", "Estimator", "IdentifiedMotor", "Limits", "Linkage", "Motor", "Mpc",
     "Params", "Platform", "Sensor", "apply_overrides", "check_number", "default_params", "is_number_field",
-    "limits", "load_params", "motor_preset", "number_field", "params_toml", "read_text_file", "refuse_rendered",
+    "limits", "load_params", "motor_preset", "number_field", "params_toml", "parse_toml", "read_text_file", "refuse_rendered",
     "section_names", "short_text", "validate",
 ]

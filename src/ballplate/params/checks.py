@@ -4,6 +4,7 @@ sections' consistency checked, TOML read (small, UTF-8, valid) and written back 
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -221,3 +222,14 @@ def read_text_file(path: str | Path, flag: str, *, max_bytes: int = MAX_INPUT_BY
         return raw.decode("utf-8-sig")      # a byte-order mark (spreadsheets write one) is not content
     except UnicodeDecodeError:
         raise InputError(f"{flag}: {short_text(path.name)} is not a UTF-8 text ({kind}) file") from None
+
+
+def parse_toml(text: str, flag: str, name: str) -> dict:
+    """The table a TOML text holds, or an InputError naming ``flag`` and the file ``name`` (a syntax
+    error with its line, or a number too long to read): params, scenarios and sweep specs alike."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{flag}: {name} is not valid TOML: {exc}") from None
+    except ValueError:   # e.g. an integer of more digits than Python converts
+        raise InputError(f"{flag}: {name} holds a number too long to read") from None

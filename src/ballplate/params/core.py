@@ -5,14 +5,12 @@ place), and the file: read (``load_params``) and written back commented (``param
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from ..datasheet import MOTOR_PRESETS, PAPER_MOTOR
-from ..errors import InputError
-from .checks import apply_overrides, read_text_file
+from .checks import apply_overrides, parse_toml, read_text_file
 from .sections import Ball, Contact, Driver, Environment, IdentifiedMotor, Linkage, Motor, Mpc, Platform, motor_preset
 from .sensing import Calibration, Camera, Detector, Estimator, Sensor
 
@@ -99,13 +97,7 @@ def load_params(path: str | Path | None = None) -> Params:
         return p
     path = Path(path)
     text = read_text_file(path, "--params")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"--params: {path.name} is not valid TOML: {exc}") from None
-    except ValueError:   # e.g. an integer of more digits than Python converts
-        raise InputError(f"--params: {path.name} holds a number too long to read") from None
-    return apply_overrides(p, data, source=path.name)
+    return apply_overrides(p, parse_toml(text, "--params", path.name), source=path.name)
 
 
 def params_toml(p: Params | None = None) -> str:

@@ -35,7 +35,6 @@ Built in: ``test1`` ... ``test6`` of §V, and the paths ``circle``, ``figure8``,
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path as FilePath
@@ -45,7 +44,7 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import check_number, limits, read_text_file, short_text
+from ..params import check_number, limits, parse_toml, read_text_file, short_text
 from ..plants import check_plant_name
 from .controllers import check_controller_name
 from .paths import Path, path_from_dict
@@ -203,13 +202,7 @@ def load_scenario(name_or_path: str, params=None) -> Scenario:
         text = read_text_file(path, "scenario")
         source = path.stem
         base = path.parent
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"scenario: {source} is not valid TOML: {exc}") from None
-    except ValueError:   # e.g. an integer of more digits than Python converts
-        raise InputError(f"scenario: {source} holds a number too long to read") from None
-    return scenario_from_dict(data, source, params, base)
+    return scenario_from_dict(parse_toml(text, "scenario", source), source, params, base)
 
 
 def list_scenarios() -> list[Scenario]:

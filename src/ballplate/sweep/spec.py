@@ -31,7 +31,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -45,6 +44,7 @@ from ..params import (
     default_params,
     is_number_field,
     load_params,
+    parse_toml,
     read_text_file,
     short_text,
 )
@@ -196,13 +196,7 @@ def spec_from_dict(d: dict, base_dir: Path = Path("."), source: str = "spec") ->
 def load_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
     text = read_text_file(path, "spec")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"spec: {path.name} is not valid TOML: {exc}") from None
-    except ValueError:
-        raise InputError(f"spec: {path.name} holds a number too long to read") from None
-    return spec_from_dict(data, path.parent, path.name)
+    return spec_from_dict(parse_toml(text, "spec", path.name), path.parent, path.name)
 
 
 def draw(spec: SweepSpec) -> np.ndarray:
