@@ -60,3 +60,27 @@ def test_the_public_api_is_the_package_root_and_loads_on_use():
     code = "import sys, ballplate; print(sorted(m for m in ('numba', 'mujoco', 'control', 'nicegui') if m in sys.modules))"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_every_function_of_the_public_api_is_typed():
+    """Each function of ``ballplate.__all__`` and each public method of its classes annotates every
+    parameter and its return (mypy checks the bodies; this keeps the signatures a user reads typed)."""
+    import inspect
+
+    import ballplate
+    untyped = []
+    for name in ballplate.__all__:
+        obj = getattr(ballplate, name)
+        if inspect.isfunction(obj):
+            fns = [(name, obj)]
+        elif inspect.isclass(obj):
+            fns = [(f"{name}.{m}", f) for m, f in vars(obj).items() if inspect.isfunction(f) and not m.startswith("_")]
+        else:
+            continue
+        for qual, f in fns:
+            sig = inspect.signature(f)
+            bare = [p.name for p in sig.parameters.values() if p.name not in ("self", "cls")
+                    and p.annotation is inspect.Parameter.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+            if bare or sig.return_annotation is inspect.Signature.empty:
+                untyped.append(f"{qual}({', '.join(bare)})")
+    assert not untyped, untyped

@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -190,7 +191,8 @@ def cold_start(scenario: str = "test1") -> dict:
 
 
 def run_bench(params: Params | None = None, *, batch_runs: int = 10000, multibody: bool = True,
-              hmi_seconds: float = 0.0, hmi_browsers: bool = False, vector_envs: int = 4096, progress=None,
+              hmi_seconds: float = 0.0, hmi_browsers: bool = False, vector_envs: int = 4096,
+              progress: Callable[[str], Any] | None = None,
               hil_seconds: float = 0.0, hil_only: bool = False, cold: bool = True, mpc: bool = True) -> dict:
     """``ballplate bench``: one run, the batch, the multibody plant (and, when asked, the HMI and the
     HIL link) timed, each beside what a user would otherwise use (python-control, raw MuJoCo) in the

@@ -168,8 +168,8 @@ def max_deviation_mm(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a[:n, 1:3] - b[:n, 1:3]))) * 1e3
 
 
-def run_sil(export_dir, scenario: Scenario, plant: str = "nonlinear", *, params: Params | None = None,
-            duration: float | None = None, lib_path=None) -> dict:
+def run_sil(export_dir: str | Path, scenario: Scenario, plant: str = "nonlinear", *, params: Params | None = None,
+            duration: float | None = None, lib_path: str | Path | None = None) -> dict:
     """The exported controller against ``plant`` on ``scenario``: ``simulate``'s metrics plus
     ``max_deviation_vs_python_mm`` (the same loop with the Python controller on the same record)."""
     man = read_manifest(export_dir)

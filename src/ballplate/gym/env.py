@@ -159,14 +159,14 @@ class BallPlateEnv(gym.Env):
         self._history: list[np.ndarray] = []
         self._last_volts = (0.0, 0.0)
         self._plant: MultibodyPlant | None = None   # MuJoCo's plant, when cfg.plant is 'multibody'
-        self._renderer = None
+        self._renderer: Any = None   # a gym.render.Renderer once render() is first called
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / cfg.step_seconds))}
         if cfg.plant == "multibody":
             from ..plants import make_plant
             self._plant = cast("MultibodyPlant", make_plant("multibody", cfg.params))
 
     # --- Gymnasium API ---------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         cfg = self.cfg
         x, y, init = reset_options(options, cfg)
@@ -188,7 +188,7 @@ class BallPlateEnv(gym.Env):
             self._reset_multibody()
         return self._obs[0].copy(), self._info()
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = self.cfg.to_units(check_actions(action, None).reshape(1, 2))
         if self._plant is None:
             self._kernel(reset=False, action=a)
@@ -198,7 +198,7 @@ class BallPlateEnv(gym.Env):
             self._record_rows()
         return (self._obs[0].copy(), float(self._rew[0]), bool(self._term[0]), bool(self._trunc[0]), self._info())
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         from .render import Renderer
@@ -213,7 +213,7 @@ class BallPlateEnv(gym.Env):
         return self._renderer.frame(ref, ((float(s[pc.S_THETA_X]), float(s[pc.S_THETA_Y])), (float(al), float(be)),
                                           (float(s[0]), float(s[2]))))
 
-    def close(self):
+    def close(self) -> None:
         self._close_renderer()
 
     # --- beyond the API ----------------------------------------------------------------------------

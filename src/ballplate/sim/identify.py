@@ -212,7 +212,8 @@ def read_step_csv(path: str | Path) -> dict:
     return {"t": t - t[0], "u": data["voltage"], "speed": speed}
 
 
-def identify_motor(*, p: Params, loaded: bool = False, plant: str = "nonlinear", csv_path=None) -> dict:
+def identify_motor(*, p: Params, loaded: bool = False, plant: str = "nonlinear",
+                   csv_path: str | Path | None = None) -> dict:
     """The motor's first- and second-order models, from the unloaded motor model (a 12 V step, eq.
     8-11), the motor driving the platform on ``plant``, or a measured CSV. Returns ``first``
     {gain, pole, fit_percent}, ``second`` {gain, poles, fit_percent}, ``source``, ``data``."""

@@ -12,8 +12,10 @@ import contextlib
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..control import CascadeGains, ControllerOptions, hardware, law, lawspec
 from ..design import Gains
@@ -102,7 +104,8 @@ def _options_for(plant: str, opts: ControllerOptions) -> ControllerOptions:
 def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Params | None = None,
              gains: Gains | None = None, options: ControllerOptions | None = None,
              duration: float | None = None, disturbances: bool = True, record_every: int = 1,
-             compiled: bool = True, initial_state: dict | None = None, progress=None,
+             compiled: bool = True, initial_state: dict | None = None,
+             progress: Callable[[float], Any] | None = None,
              controller: str | ControllerDesign | None = None, camera_video: Path | None = None) -> SimResult:
     """Run ``scenario`` in closed loop.
 
@@ -294,7 +297,7 @@ def _own_controller_settings(crec, controller: str, ctrl: ControllerDesign, p: P
 _NO_TRAJ = np.zeros((0, 0, 2))
 
 
-def batch_simulate(scenario: Scenario, outer_gains=None, *, plant: str | None = None,
+def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, plant: str | None = None,
                    params: Params | None = None, param_sets: list[Params] | None = None,
                    options: ControllerOptions | None = None, duration: float | None = None,
                    progress: bool = False, controller: "str | ControllerDesign | None" = None,

@@ -44,7 +44,7 @@ import numpy as np
 from ..control import ControllerOptions
 from ..design import Gains
 from ..errors import InputError
-from ..params import check_number, limits, parse_toml, read_text_file, short_text
+from ..params import Params, check_number, limits, parse_toml, read_text_file, short_text
 from ..plants import check_plant_name
 from .controllers import check_controller_name
 from .paths import Path, path_from_dict
@@ -76,7 +76,7 @@ class Scenario:
     controller_name: str = "paper"   # sim.controllers.CONTROLLERS
     path: Path | None = None          # a moving reference (then ``references`` holds its start only)
 
-    def ref_arrays(self, sample_time: float | None = None):
+    def ref_arrays(self, sample_time: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ref_t, ref_x, ref_y): the steps, or a path sampled once per controller sample
         (``sample_time``, default the scenario's)."""
         if self.path is not None:
@@ -188,7 +188,7 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
     return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts, cname, path)
 
 
-def load_scenario(name_or_path: str, params=None) -> Scenario:
+def load_scenario(name_or_path: str, params: Params | None = None) -> Scenario:
     """A built-in scenario by name (``test1``...``test6``) or a TOML file by path."""
     if name_or_path in BUILTIN + PATHS:
         text = resources.files("ballplate.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")

@@ -14,6 +14,7 @@ import math
 import os
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from ..sim.runner import batch_simulate, simulate
 from ..sim.verdict import folded_runs, settled_in_window
 from ..tune import batch_quantities, run_quantities
 from .spec import SweepSpec, draw, param_sets, validate_all
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 RESULTS = ("settling_time_s", "settled", "overshoot_pct", "push_peak_mm", "ball_ripple_mm", "fell", "fell_at_s",
            "linkage_folded", "max_motor_angle_deg", "hops", "max_hop_height_mm", "airtime_s", "tracking_rms_mm",
@@ -169,7 +173,7 @@ def _intact_part(path: Path, spec: SweepSpec) -> int | None:
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, executor: str = "local", workers: int = 2,
-              scheduler: str | None = None, resume: bool = False, progress: bool = True):
+              scheduler: str | None = None, resume: bool = False, progress: bool = True) -> pa.Table:
     """Run every chunk not yet in ``out/parts`` and return the merged table (pyarrow), in run order."""
     import pyarrow as pa
     import pyarrow.parquet as pq
