@@ -32,16 +32,13 @@ from .steps import (
     DETACHED,
     STEPS,
     VIDEO_SIZES,
-    merge_into,
-    run_detached,
     start_hmi,
     step_hmi,
     step_tests_multibody,
     step_tests_nonlinear,
     step_videos,
-    stop_started,
-    workers,
 )
+from .workers import merge_into, run_detached, stop_started, workers
 
 
 def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = None, quick: bool = False,
@@ -73,7 +70,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                 "video_quality": video_quality}
     try:
         with workers(1) as pool:
-            detached = {fn: pool.submit(run_detached, fn.__name__, settings) for _, fn in steps if fn in DETACHED}
+            detached = {fn: pool.submit(run_detached, fn, settings) for _, fn in steps if fn in DETACHED}
             _run_steps(ctx, steps, bar, detached)
     finally:
         stop_started(ctx)   # a step begun but not reached (interrupted): not left running

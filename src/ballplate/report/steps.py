@@ -4,18 +4,16 @@ its part of the paper needs and sets its field of the ``report.context.Context``
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, fields, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from .. import paper
 from ..sim.scenario import BUILTIN, PUSHED, SETTLING
 from .context import TESTS, Context
 from .paths import step_paths
+from .workers import stop_started, workers
 
 
 # --- the steps ------------------------------------------------------------------------------------
@@ -258,31 +256,6 @@ def step_videos(ctx: Context):
     ctx.videos = sorted(Path(p) for p in done)
 
 
-@contextlib.contextmanager
-def workers(n: int):
-    """A pool of ``n`` worker processes, fresh interpreters (a forked child would inherit this process's
-    OpenGL and thread state) that leave a Ctrl-C to this one (:func:`ignore_interrupt`); interrupted,
-    they are stopped rather than waited for (the executor has no public way to kill them)."""
-    import signal
-    import threading
-    # the CLI lets SIGPIPE kill the process (for `| head`); a pool whose worker was stopped writes into
-    # that worker's pipe while it shuts down, so here a broken pipe is an error the pool handles
-    pipe = hasattr(signal, "SIGPIPE") and threading.current_thread() is threading.main_thread()
-    before = signal.signal(signal.SIGPIPE, signal.SIG_IGN) if pipe else None
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=ignore_interrupt)
-    try:
-        yield pool
-    except BaseException:
-        for worker in list((getattr(pool, "_processes", None) or {}).values()):
-            worker.terminate()
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-        if pipe:
-            signal.signal(signal.SIGPIPE, before)
-
-
 def step_controllers(ctx: Context):
     """The named controllers (paper, pid, lqr, mpc) on test 1 and on test 3 on the multibody plant with
     the datasheet friction: the tables and figures of the report's controller section."""
@@ -410,28 +383,6 @@ def start_hmi(ctx: Context) -> None:
                                           stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
 
 
-def stop_started(ctx: Context) -> None:
-    """Stop what :func:`start_hmi` began and no step collected (the run was interrupted): the process
-    and its session (the HMI server and the browser it started)."""
-    import os
-    import signal
-    for proc in ctx.started.values():
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        proc.communicate()
-    ctx.started.clear()
-
-
-def ignore_interrupt() -> None:
-    """A worker's initializer: a Ctrl-C at the terminal is for ``reproduce``, which stops the worker
-    (a worker that died of it mid-step broke the pool's pipes, and the run ended without a word)."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def step_hmi(ctx: Context):
     """Fig. 23: the running HMI, photographed. ``hmi.screenshot`` runs as a program: report and hmi
     are one layer (import-linter forbids imports between them), and the HMI serves from its own
@@ -468,33 +419,6 @@ def step_hmi(ctx: Context):
 #: ``reproduce`` runs them in a worker process from the start, beside the others (the plants'
 #: agreement is a quarter of a quick run)
 DETACHED = (step_agreement,)
-
-
-def run_detached(name: str, settings: dict) -> dict:
-    """Worker: step ``name`` on a context of ``settings``; returns what it set (``merge_into``)."""
-    ctx = Context(**settings)
-    globals()[name](ctx)
-    return {f: getattr(ctx, f) for f in RESULT_FIELDS}
-
-
-#: the context's fields a step sets (the rest are the settings and the run's own)
-RESULT_FIELDS = tuple(f.name for f in fields(Context)
-                      if f.name not in ("out", "params", "quick", "controller", "video_quality", "tick", "started",
-                                        "failures", "elapsed"))
-
-
-def merge_into(ctx: Context, found: dict) -> None:
-    """A detached step's results into ``ctx``: its figures, captions and side runs added, its fields set."""
-    for f, v in found.items():
-        if v is None or v == {} or v == []:   # a field this step did not set
-            continue
-        cur = getattr(ctx, f)
-        if isinstance(cur, dict) and isinstance(v, dict):
-            cur.update(v)
-        elif isinstance(cur, list) and isinstance(v, list):
-            cur.extend(v)
-        else:
-            setattr(ctx, f, v)
 
 
 STEPS = [
