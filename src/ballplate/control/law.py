@@ -117,11 +117,15 @@ def new_memory() -> np.ndarray:
     return np.zeros(1, STATE_DTYPE)
 
 
-def as_plain(rec: np.ndarray) -> np.ndarray:
+def as_plain(rec: np.ndarray, held: np.ndarray | None = None) -> np.ndarray:
     """Controller records (a recarray or not) as a plain array of :data:`CONTROLLER_DTYPE` sharing their
     memory. From Python, numba takes a plain array of records in 0.3 µs, a recarray in 1.9 µs and one
     record in 8 µs (it types a scalar record's 600 fields at every call): for a call per sample, the
-    difference is most of the time the loop spends outside the physics."""
+    difference is most of the time the loop spends outside the physics. Making the view costs 7 µs
+    (numpy checks the 600 fields), so a caller per sample keeps it: ``held``, the view it made before,
+    is returned as it is while it is still a view of ``rec``."""
+    if held is not None and held.base is (rec if rec.base is None else rec.base):   # views share one owner
+        return held
     return rec.view(dtype=CONTROLLER_DTYPE, type=np.ndarray)
 
 

@@ -145,6 +145,7 @@ class BallPlateEnv(gym.Env):
         # the kernel's arrays for one environment
         self._s = np.zeros((1, pc.NS))
         self._cs = np.zeros(1, law.STATE_DTYPE)
+        self._plain_crec: np.ndarray | None = None   # _crec for the MuJoCo path's calls (law.as_plain)
         self._meas = np.zeros((1, 4))
         self._est = np.zeros((1, 4))
         self._k = np.zeros(1, dtype=np.int64)
@@ -287,11 +288,11 @@ class BallPlateEnv(gym.Env):
         (``drive``, ``new_reading``, ``status_of``, ``observe``, ``reward_of``), the plant in Python."""
         cfg, plant = self.cfg, self._plant
         assert plant is not None
-        c = self._crec[0]
+        crec = self._plain_crec = law.as_plain(self._crec, self._plain_crec)   # as numba takes it fastest
         ts = cfg.sample_time
-        lim = float(kn.action_limit(cfg.mode, c))
+        lim = float(kn.action_limit_held(cfg.mode, crec))
         a0, a1 = float(np.clip(action[0], -lim, lim)), float(np.clip(action[1], -lim, lim))
-        meas, est, cs = self._meas[0], self._est[0], self._cs[0]
+        meas, est = self._meas[0], self._est[0]
         half = self._params.platform.side / 2
         st, ran = kn.RUNNING, 0
         recording = self._rec.shape[1] > 0
@@ -301,7 +302,7 @@ class BallPlateEnv(gym.Env):
                 break
             t = k * ts
             fx, fy = push_at(t, cfg.pushes)
-            vx, vy = hardware.drive(c, *kn.drive(cfg.mode, cs, c, a0, a1, meas[2], meas[3]))
+            vx, vy = kn.drive_held(cfg.mode, self._cs, crec, a0, a1, meas[2], meas[3])
             if recording:
                 al, be = plant.platform_angles()
                 xr, yr = reference_at(t, cfg.ref_t, cfg.ref_x, cfg.ref_y)
@@ -310,7 +311,7 @@ class BallPlateEnv(gym.Env):
             m = plant.step((vx, vy), (fx, fy), ts)
             self._k[0] = k + 1
             ran += 1
-            kn.sensed_reading(k + 1, c, cs, meas, est, m.x, m.y, m.theta_x, m.theta_y, ts)
+            kn.sensed_reading_held(k + 1, crec, self._cs, meas, est, m.x, m.y, m.theta_x, m.theta_y, ts)
             xp, yp = plant.plate_position()
             st = kn.status_of(xp, yp, half, meas, est, self._th)
             if st != kn.RUNNING:

@@ -93,6 +93,28 @@ def sensed_reading(k, c, cs, meas, est, xm, ym, thx, thy, ts):
     new_reading(meas, est, xs, ys, tx, ty, ts)
 
 
+# For the environment's MuJoCo path, which steps from Python: the controller's record and memory as
+# arrays of one (numba takes a record scalar of the 600-field record in 8 us a call, an array in 0.3 us)
+@nb.njit(cache=True)
+def action_limit_held(mode, crec):
+    """:func:`action_limit` of ``crec[0]``."""
+    return action_limit(mode, crec[0])
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def drive_held(mode, memory, crec, a0, a1, thx, thy):
+    """:func:`drive` then the driver (``hardware.drive``): the voltages put on the motors (V)."""
+    c = crec[0]
+    vx, vy = drive(mode, memory[0], c, a0, a1, thx, thy)
+    return hardware.drive(c, vx, vy)
+
+
+@nb.njit(cache=True, fastmath=FAST)
+def sensed_reading_held(k, crec, memory, meas, est, xm, ym, thx, thy, ts):
+    """:func:`sensed_reading` on ``crec[0]`` and ``memory[0]``."""
+    sensed_reading(k, crec[0], memory[0], meas, est, xm, ym, thx, thy, ts)
+
+
 @nb.njit(cache=True, fastmath=FAST)
 def new_reading(meas, est, xm, ym, thx, thy, ts):
     """Store a sample's measurement and its backward difference over ``ts``."""
