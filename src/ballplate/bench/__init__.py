@@ -8,7 +8,8 @@
   python-control the compiled step, so only its simulation loop is charged.
 - The batch API: many 20 s nonlinear runs with different outer gains, in parallel: the lockstep
   (SIMD) kernel, and the one-run-at-a-time kernel on 2,000 of the same runs (speed and agreement).
-- The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``.
+- The multibody plant (when MuJoCo is importable): closed loop at a 1 ms step against raw ``mj_step``;
+  the Gymnasium environment on it, one platform, steps per second.
 - The Gymnasium vector env (``ballplate.gym``): environment steps per second, N platforms at once,
   random motor-angle actions, the autoresets included.
 - The cold start: the first ``ballplate simulate test1 --json`` in a fresh process with an empty
@@ -395,10 +396,23 @@ def bench_multibody(p: Params | None = None, duration: float = 10.0) -> dict:
     for _ in range(n):
         mujoco.mj_step(mj, d)
     t_raw = time.perf_counter() - t0
+    # the Gymnasium environment on the same plant, one platform, stepped from Python as an agent does
+    from ..gym.env import BallPlateEnv
+    env = BallPlateEnv(plant="multibody", params=p, action="motor_angle")
+    env.reset(seed=0)
+    zero = np.zeros(2)
+    for _ in range(50):
+        env.step(zero)
+    n_env, t0 = 2000, time.perf_counter()
+    for _ in range(n_env):
+        if any(env.step(zero)[2:4]):
+            env.reset()
+    t_env = time.perf_counter() - t0
+    env.close()
     return {"multibody_realtime_factor": duration / t_closed,
             "multibody_step_rate_ratio_vs_mj_step": t_raw / t_closed,
             "multibody_closed_loop_step_us": t_closed / n * 1e6, "mj_step_us": t_raw / n * 1e6,
-            "multibody_timestep_s": plant.timestep}
+            "multibody_timestep_s": plant.timestep, "env_multibody_steps_per_s": n_env / t_env}
 
 
 def bench_camera(p: Params | None = None, frames: int = 60, duration: float = 3.0) -> dict:

@@ -95,7 +95,8 @@ def _cmd_bench(args) -> int:
               f"{res['mpc_max_first_move_difference_vs_osqp_v']:.1e} V")
     if "multibody_realtime_factor" in res:
         print(f"multibody closed loop: {res['multibody_realtime_factor']:.1f}x real time; "
-              f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate")
+              f"{res['multibody_step_rate_ratio_vs_mj_step']:.2f} of raw mj_step's rate; the Gymnasium environment on "
+              f"it {res['env_multibody_steps_per_s']:,.0f} steps/s (one platform)")
     if "camera_frame_ms" in res:
         w, h = res["camera_resolution_px"]
         print(f"rendered camera {w} x {h}: one render {res['camera_render_ms']:.1f} ms, one frame "
