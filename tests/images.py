@@ -8,7 +8,8 @@ import numpy as np
 
 def assert_png(path: Path, *, min_ink: float = 0.01, max_ink: float = 0.7, size: tuple[int, int] | None = None):
     import matplotlib.image as mpimg
-    img = mpimg.imread(path)                       # raises on anything that is not a PNG
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name}: not a PNG"
+    img = mpimg.imread(path)
     h, w = img.shape[:2]
     assert h >= 150 and w >= 150, f"{path.name}: {w} x {h} px"
     if size is not None:

@@ -73,8 +73,9 @@ def test_every_function_of_the_public_api_is_typed():
         obj = getattr(ballplate, name)
         if inspect.isfunction(obj):
             fns = [(name, obj)]
-        elif inspect.isclass(obj):
-            fns = [(f"{name}.{m}", f) for m, f in vars(obj).items() if inspect.isfunction(f) and not m.startswith("_")]
+        elif inspect.isclass(obj):   # its methods, and its properties' getters
+            fns = [(f"{name}.{m}", f.fget if isinstance(f, property) else f) for m, f in vars(obj).items()
+                   if not m.startswith("_") and (inspect.isfunction(f) or isinstance(f, property))]
         else:
             continue
         for qual, f in fns:

@@ -312,6 +312,7 @@ def test_python_control_comparison_is_the_same_model():
     assert np.max(np.abs(res.col("x") - y[0])) < 1e-10
 
 
+@pytest.mark.slow
 def test_python_control_comparison_runs_as_plain_python():
     """The bench times python-control on the model as plain Python (numba off, in a subprocess): the
     same trajectory as the compiled one (it failed, the law's memory read as attributes of a np.void)."""

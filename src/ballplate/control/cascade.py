@@ -105,10 +105,10 @@ class LawStepper:
     of ``law.CONTROLLER_DTYPE``."""
     rec: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.memory = law.new_memory()
         self.cs = self.memory[0]   # the same memory, as a record
-        self._plain: np.ndarray | None = None   # rec as numba takes it fastest (law.as_plain)
+        self._plain = law.PlainOf()   # rec as numba takes it fastest
 
     @property
     def record(self):
@@ -127,14 +127,10 @@ class LawStepper:
     def reset(self, m) -> None:
         law.controller_reset(self.cs, m.x, m.y, m.theta_x, m.theta_y)
 
-    def _plain_rec(self) -> np.ndarray:
-        self._plain = law.as_plain(self.rec, self._plain)
-        return self._plain
-
     def step(self, m, x_ref: float, y_ref: float, ff: np.ndarray | None = None) -> np.ndarray:
         """[V_x, V_y, θref_x, θref_y] for measurement ``m`` and the references (m); ``ff`` a feedforward
         row (``sim.feedforward``; None: none)."""
-        return np.array(law.controller_step_held(self.memory, self._plain_rec(), m.x, m.y, m.theta_x,
+        return np.array(law.controller_step_held(self.memory, self._plain(self.rec), m.x, m.y, m.theta_x,
                                                  m.theta_y, x_ref, y_ref, law.NO_FEEDFORWARD if ff is None else ff))
 
 

@@ -398,6 +398,12 @@ def sense(k, c, cs, x, y, thx, thy):
 
 
 @nb.njit(cache=True)
+def drive_held(crec, vx, vy):
+    """:func:`drive` on ``crec[0]``, given as an array of one (for Python callers, per sample)."""
+    return drive(crec[0], vx, vy)
+
+
+@nb.njit(cache=True)
 def sense_held(k, crec, memory, x, y, thx, thy):
     """:func:`sense` on ``crec[0]`` and ``memory[0]``, given as arrays of one: the call for Python callers
     that step sample by sample (numba takes an array of one in 0.3 µs, a record in 4-8 µs)."""

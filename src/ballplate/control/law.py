@@ -117,16 +117,27 @@ def new_memory() -> np.ndarray:
     return np.zeros(1, STATE_DTYPE)
 
 
-def as_plain(rec: np.ndarray, held: np.ndarray | None = None) -> np.ndarray:
+def as_plain(rec: np.ndarray) -> np.ndarray:
     """Controller records (a recarray or not) as a plain array of :data:`CONTROLLER_DTYPE` sharing their
     memory. From Python, numba takes a plain array of records in 0.3 µs, a recarray in 1.9 µs and one
     record in 8 µs (it types a scalar record's 600 fields at every call): for a call per sample, the
     difference is most of the time the loop spends outside the physics. Making the view costs 7 µs
-    (numpy checks the 600 fields), so a caller per sample keeps it: ``held``, the view it made before,
-    is returned as it is while it is still a view of ``rec``."""
-    if held is not None and held.base is (rec if rec.base is None else rec.base):   # views share one owner
-        return held
+    (numpy checks the 600 fields): a caller per sample makes it again only when its ``rec`` is another
+    object (:class:`PlainOf`)."""
     return rec.view(dtype=CONTROLLER_DTYPE, type=np.ndarray)
+
+
+class PlainOf:
+    """:func:`as_plain` of a record array, made again only when the array is another object."""
+
+    def __init__(self) -> None:
+        self._of: np.ndarray | None = None
+        self._view: np.ndarray | None = None
+
+    def __call__(self, rec: np.ndarray) -> np.ndarray:
+        if rec is not self._of or self._view is None:
+            self._of, self._view = rec, as_plain(rec)
+        return self._view
 
 
 def _generated(name: str, src: list[str], scope: dict):

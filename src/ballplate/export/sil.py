@@ -138,8 +138,7 @@ class PyController(RigController):
 
     def step(self, x, y, thx, thy, xr, yr):
         """(V_x, V_y, θref_x, θref_y): one sample of the law itself."""
-        self.plain = law.as_plain(self.rec, self.plain)
-        return law.controller_step_held(self.memory, self.plain, x, y, thx, thy, xr, yr,
+        return law.controller_step_held(self.memory, self.plain(self.rec), x, y, thx, thy, xr, yr,
                                         law.NO_FEEDFORWARD)   # the C has none
 
 

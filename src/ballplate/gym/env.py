@@ -17,6 +17,7 @@ from . import kernel as kn
 from .config import EnvConfig, build_config, draw_reset, reset_options
 
 if TYPE_CHECKING:
+    from ..params import Params
     from ..plants.multibody import MultibodyPlant
 
 STATUS = {kn.RUNNING: "running", kn.OFF_PLATE: "off the plate", kn.DIVERGED: "diverged",
@@ -145,7 +146,7 @@ class BallPlateEnv(gym.Env):
         # the kernel's arrays for one environment
         self._s = np.zeros((1, pc.NS))
         self._cs = np.zeros(1, law.STATE_DTYPE)
-        self._plain_crec: np.ndarray | None = None   # _crec for the MuJoCo path's calls (law.as_plain)
+        self._plain_crec = law.PlainOf()   # _crec for the MuJoCo path's calls
         self._meas = np.zeros((1, 4))
         self._est = np.zeros((1, 4))
         self._k = np.zeros(1, dtype=np.int64)
@@ -224,7 +225,7 @@ class BallPlateEnv(gym.Env):
         return float(self._k[0]) * self.cfg.sample_time
 
     @property
-    def params(self):
+    def params(self) -> Params:
         """The parameters of this episode (drawn at the reset when randomised)."""
         return self._params
 
@@ -288,7 +289,7 @@ class BallPlateEnv(gym.Env):
         (``drive``, ``new_reading``, ``status_of``, ``observe``, ``reward_of``), the plant in Python."""
         cfg, plant = self.cfg, self._plant
         assert plant is not None
-        crec = self._plain_crec = law.as_plain(self._crec, self._plain_crec)   # as numba takes it fastest
+        crec = self._plain_crec(self._crec)   # as numba takes it fastest (law.PlainOf)
         ts = cfg.sample_time
         lim = float(kn.action_limit_held(cfg.mode, crec))
         a0, a1 = float(np.clip(action[0], -lim, lim)), float(np.clip(action[1], -lim, lim))

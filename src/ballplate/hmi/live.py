@@ -4,7 +4,7 @@
 simulated time follows the wall clock. Everything a user may change goes through
 :meth:`LiveSim.control`, which validates the whole request first and changes nothing when any part
 is bad (:class:`~ballplate.errors.InputError` names the field). The browser page and the JSON API
-are thin layers over it (``ballplate.hmi.app``).
+are thin layers over it (``ballplate.hmi.page``, ``ballplate.hmi.app``).
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ Datasheet presets are kept in the datasheet's own units (oz-in, V/KRPM, g·cm²,
 
 The whole set, its defaults, limits and file are in :mod:`~ballplate.params.core`; the sections are
 declared in :mod:`~ballplate.params.sections` (the mechanism, the motor, the driver, the contact, the MPC) and :mod:`~ballplate.params.sensing` (the touch panel, the camera, its detector
-and calibration, the estimator); :mod:`~ballplate.params.checks` validates them and reads and writes
-the TOML.
+and calibration, the estimator); :mod:`~ballplate.params.checks` validates them and reads a small
+text file and its TOML.
 """
 
 from .checks import (

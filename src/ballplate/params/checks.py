@@ -1,5 +1,6 @@
 """The parameters at the door: every field checked (type, finite, range, choice), the geometry and the
-sections' consistency checked, TOML read (small, UTF-8, valid) and written back commented."""
+sections' consistency checked, a small UTF-8 text file read and its TOML parsed (``params.core`` loads
+the parameters and writes them back commented)."""
 
 from __future__ import annotations
 

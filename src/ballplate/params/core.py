@@ -35,7 +35,6 @@ class Params:
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Params":
         """A copy with some fields replaced (same validation as the TOML loader)."""
-        from .checks import apply_overrides  # the loader's validation, which needs these classes
         return apply_overrides(self, overrides, source="overrides")
 
 

@@ -436,6 +436,3 @@ def measure_state(mb, idx, xpos, xmat):
     if mb[5] > 0.5:
         return rx, ry, px, py
     return px, py, px, py
-
-
-# --- video ----------------------------------------------------------------------------------------

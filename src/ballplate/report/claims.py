@@ -61,7 +61,7 @@ def _design_rows(ctx):
 
 
 def _motor_rows(ctx):
-    """The motor's identification and validation (eq. 23, Fig. 25, Fig. 26)."""
+    """The motor's inputs (Table II), its identification (eq. 23, Fig. 25) and validation (Fig. 27, 28)."""
     v = ctx.motor_validation
     m = ctx.models["motor"]
     e = v["extras"]

@@ -64,8 +64,6 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
                   controller=check_controller_name(controller, "--controller"), video_quality=video_quality,
                   tick=lambda: bar.update(1))
     t0 = time.perf_counter()
-    if any(fn is step_hmi for _, fn in steps):
-        start_hmi(ctx)   # its photograph takes the page's own real time: it runs beside the other steps
     settings = {"out": ctx.out, "params": ctx.params, "quick": quick, "controller": ctx.controller,
                 "video_quality": video_quality}
     try:
@@ -102,6 +100,7 @@ def reproduce(out: str | Path = "ballplate-report", *, params: Params | None = N
 def _run_steps(ctx: Context, steps, bar, detached: dict) -> None:
     """Each step in order, guarded: a failing step is recorded and the rest go on. A detached step
     (``steps.DETACHED``, running in a worker since the start) is waited for at its place."""
+    photograph = any(fn is step_hmi for _, fn in steps)
     for name, fn in steps:
         bar.set_postfix_str(name[:40])
         try:
@@ -112,6 +111,11 @@ def _run_steps(ctx: Context, steps, bar, detached: dict) -> None:
         except Exception as exc:  # report it, go on with the rest
             ctx.failures.append((name, "".join(traceback.format_exception_only(type(exc), exc)).strip()))
         bar.update(1)
+        if photograph and fn is step_tests_nonlinear and "hmi" not in ctx.started:
+            # the HMI's photograph takes the page's own real time: it runs beside the steps after the tests,
+            # whose runs have compiled (and cached) the kernels its server loads; begun earlier, on a fresh
+            # install, its server would compile them beside everything else within its minute to start
+            start_hmi(ctx)
 
 
 def _relative(f, out: Path) -> str:

@@ -369,18 +369,29 @@ HMI_UNAVAILABLE = 3   # hmi.screenshot's exit status when there is no browser to
 
 
 def start_hmi(ctx: Context) -> None:
-    """Begin :func:`step_hmi`'s photograph in the background (``reproduce`` does, before the first
-    step): most of its 10 s is the page's own real time (a second before the step, three after it),
-    which the other steps fill instead of waiting for."""
+    """Begin :func:`step_hmi`'s photograph in the background (``reproduce`` does, after the tests): most
+    of its 10 s is the page's own real time (a second before the step, three after it), which the other
+    steps fill instead of waiting for."""
     import os
     import subprocess
     import sys
+    import tempfile
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
     # a session of its own: a Ctrl-C at the terminal reaches reproduce alone, which then stops this
-    # process with its server and browser (stop_started), instead of leaving them running
-    ctx.started["hmi"] = subprocess.Popen([sys.executable, "-m", "ballplate.hmi.screenshot",
-                                           str(ctx.out / "fig23_hmi.png")], stdout=subprocess.PIPE,
-                                          stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    # process with its server and browser (stop_started), instead of leaving them running; its output
+    # into files, not pipes: nothing reads it until the step, and the browser's driver writes there too
+    out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    proc = subprocess.Popen([sys.executable, "-m", "ballplate.hmi.screenshot", str(ctx.out / "fig23_hmi.png")],
+                            stdout=out, stderr=err, text=True, env=env, start_new_session=True)
+    proc.output = (out, err)   # type: ignore[attr-defined]
+    ctx.started["hmi"] = proc
+
+
+def _read_all(f) -> str:
+    f.seek(0)
+    text = f.read()
+    f.close()
+    return text
 
 
 def step_hmi(ctx: Context):
@@ -394,11 +405,12 @@ def step_hmi(ctx: Context):
         start_hmi(ctx)
     proc = ctx.started["hmi"]
     try:
-        stdout, stderr = proc.communicate(timeout=300)
+        proc.wait(timeout=300)
     except subprocess.TimeoutExpired:
         stop_started(ctx)
         raise RuntimeError("the HMI's photograph took over 300 s") from None
     del ctx.started["hmi"]
+    stdout, stderr = (_read_all(f) for f in proc.output)
     if proc.returncode == HMI_UNAVAILABLE:
         ctx.hmi = {"screenshot": None, "note": stderr.strip().removeprefix("no screenshot: ") or "no browser"}
         return

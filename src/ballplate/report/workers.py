@@ -34,7 +34,7 @@ def workers(n: int):
                                initializer=ignore_interrupt)
     try:
         yield pool
-    except BaseException:
+    except (KeyboardInterrupt, SystemExit):   # another error lets the running jobs finish, as before
         for worker in list((getattr(pool, "_processes", None) or {}).values()):
             worker.terminate()
         raise
@@ -52,16 +52,24 @@ RESULT_FIELDS = tuple(f.name for f in fields(Context)
 
 def run_detached(step, settings: dict) -> dict:
     """Worker: ``step`` (a step function of ``report.steps``) on a context of ``settings``; returns what it
-    set (:func:`merge_into`)."""
+    set (:func:`merge_into`), and under ``"error"`` what it raised, if it did (what it had set before
+    is kept, as when a step runs in the main process)."""
+    import traceback
     ctx = Context(**settings)
-    step(ctx)
-    return {f: getattr(ctx, f) for f in RESULT_FIELDS}
+    error = None
+    try:
+        step(ctx)
+    except Exception as exc:
+        error = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    return {**{f: getattr(ctx, f) for f in RESULT_FIELDS}, "error": error}
 
 
 def merge_into(ctx: Context, found: dict) -> None:
     """A detached step's results into ``ctx``: its figures, captions and side runs added, its fields set."""
+    found = dict(found)
+    error = found.pop("error", None)
     for f, v in found.items():
-        if v is None or v == {} or v == []:   # a field this step did not set
+        if v is None or (isinstance(v, (dict, list)) and not v):   # a field this step did not set
             continue
         cur = getattr(ctx, f)
         if isinstance(cur, dict) and isinstance(v, dict):
@@ -70,6 +78,8 @@ def merge_into(ctx: Context, found: dict) -> None:
             cur.extend(v)
         else:
             setattr(ctx, f, v)
+    if error is not None:
+        raise RuntimeError(error)   # recorded as this step's failure, its results kept
 
 
 def stop_started(ctx: Context) -> None:
@@ -83,5 +93,5 @@ def stop_started(ctx: Context) -> None:
                 os.killpg(proc.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        proc.communicate()
+        proc.wait()
     ctx.started.clear()

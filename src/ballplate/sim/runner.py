@@ -201,11 +201,11 @@ class RigController:
     driver (``loop.control``; the law alone is ``control.LawStepper``): the controller of :func:`closed_loop` in ``simulate``; with the reference
     table's feedforward rows (``ref_t``, ``ref_ff``: :func:`_feedforward`) when given."""
 
-    def __init__(self, rec, ref_t=None, ref_ff=None):
+    def __init__(self, rec, ref_t=None, ref_ff=None) -> None:
         self.rec = rec
         self.memory = law.new_memory()
         self.cs = self.memory[0]   # the same memory, as a record
-        self.plain: np.ndarray | None = None   # rec as numba takes it fastest (law.as_plain)
+        self.plain = law.PlainOf()   # rec as numba takes it fastest
         self.ts = float(rec[0]["sample_time"])
         self.ref_t = ref_t
         self.ref_ff = ref_ff
@@ -218,8 +218,7 @@ class RigController:
         ff = law.NO_FEEDFORWARD
         if self.ref_ff is not None:
             ff = self.ref_ff[max(int(loop.ref_index(k * self.ts, self.ref_t)), 0)]
-        self.plain = law.as_plain(self.rec, self.plain)
-        return loop.control_held(k, self.memory, self.plain, x, y, thx, thy, xr, yr, ff)
+        return loop.control_held(k, self.memory, self.plain(self.rec), x, y, thx, thy, xr, yr, ff)
 
 
 def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, record_every: int = 1,

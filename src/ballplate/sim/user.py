@@ -144,4 +144,4 @@ class UserControl:
         if not (math.isfinite(vx) and math.isfinite(vy)):
             raise InputError(f"controller: {self.name}.step returned ({vx}, {vy}) at sample {k}; expected finite volts")
         vx, vy = (min(max(v, -self.vmax), self.vmax) for v in (vx, vy))   # the supply
-        return hardware.drive(self.c, vx, vy)
+        return hardware.drive_held(self._plain, vx, vy)
