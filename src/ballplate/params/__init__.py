@@ -22,6 +22,7 @@ from .checks import (
     read_text_file,
     refuse_rendered,
     refuse_servo,
+    refuse_three_arm,
     section_names,
     short_text,
     validate,
@@ -30,6 +31,7 @@ from .core import SECTIONS, Limits, Params, default_params, limits, load_params,
 from .numbers import number_field
 from .sections import (
     ACTUATOR_KINDS,
+    MECHANISM_KINDS,
     MPC_MAX_CONSTRAINT_HORIZON,
     MPC_MAX_HORIZON,
     Actuator,
@@ -39,6 +41,7 @@ from .sections import (
     Environment,
     IdentifiedMotor,
     Linkage,
+    Mechanism,
     Motor,
     Mpc,
     Platform,
@@ -59,10 +62,10 @@ from .sensing import (
 )
 
 __all__ = [
-    "ACTUATOR_KINDS", "Actuator", "servo_preset", "CAMERA_MAX_LATENCY", "CAMERA_MODES", "ESTIMATOR_KINDS", "MAX_INPUT_BYTES", "MPC_MAX_CONSTRAINT_HORIZON",
+    "ACTUATOR_KINDS", "Actuator", "MECHANISM_KINDS", "Mechanism", "servo_preset", "CAMERA_MAX_LATENCY", "CAMERA_MODES", "ESTIMATOR_KINDS", "MAX_INPUT_BYTES", "MPC_MAX_CONSTRAINT_HORIZON",
     "MPC_MAX_HORIZON", "PIVOT_HEIGHT", "SECTIONS", "SENSOR_FRAMES", "Ball", "Calibration", "Camera", "Contact",
     "Detector", "Driver", "Environment", "Estimator", "IdentifiedMotor", "Limits", "Linkage", "Motor", "Mpc",
     "Params", "Platform", "Sensor", "apply_overrides", "check_number", "default_params", "is_number_field",
-    "limits", "load_params", "motor_preset", "number_field", "params_toml", "parse_toml", "read_text_file", "refuse_rendered", "refuse_servo",
+    "limits", "load_params", "motor_preset", "number_field", "params_toml", "parse_toml", "read_text_file", "refuse_rendered", "refuse_servo", "refuse_three_arm",
     "section_names", "short_text", "validate",
 ]

@@ -120,7 +120,23 @@ def validate(p: Params) -> Params:
         if servo_only:
             raise InputError(f"actuator.{servo_only[0]}: describes an RC servo, and actuator.kind is dc-motor; "
                              "set kind = \"rc-servo\" (or a preset) or leave it out")
-    if ac.kind == "rc-servo" and ac.travel < p.linkage.max_motor_angle:
+    me = p.mechanism
+    if me.kind == "ujoint":
+        arm_only = [f.name for f in fields(me) if f.name != "kind" and getattr(me, f.name) != f.default]
+        if arm_only:
+            raise InputError(f"mechanism.{arm_only[0]}: describes the three-arm plate, and mechanism.kind is ujoint; "
+                             "set kind = \"three-arm\" or leave it out")
+    else:
+        if ac.kind != "rc-servo":
+            raise InputError("mechanism.kind: the three-arm plate runs RC servos; give [actuator] preset (one of "
+                             f"{', '.join(SERVO_PRESETS)}) or kind = \"rc-servo\" with the servo's [motor] values")
+        if me.arm_length >= me.attach_radius:
+            raise InputError(f"mechanism.arm_length: must be shorter than mechanism.attach_radius ({me.attach_radius:g} m: "
+                             f"the shafts sit attach_radius - arm_length out), got {me.arm_length:g} m")
+        if me.attach_radius > p.platform.side / 2:
+            raise InputError(f"mechanism.attach_radius: the pushrods' joints must lie under the plate (radius "
+                             f"{p.platform.side / 2:g} m, platform.side / 2), got {me.attach_radius:g} m")
+    if ac.kind == "rc-servo" and me.kind == "ujoint" and ac.travel < p.linkage.max_motor_angle:
         raise InputError(f"actuator.travel: must reach linkage.max_motor_angle ({p.linkage.max_motor_angle:g} rad), "
                          f"the outer loop's limit on the servo's command, got {ac.travel:g} rad")
     if ac.kind == "rc-servo" and ac.dead_band / 2.0 >= ac.proportional_band:
@@ -185,6 +201,13 @@ def refuse_servo(p: Params, where: str, why: str = "") -> None:
         raise InputError(f"actuator.kind: {where} does not run an rc-servo rig{' (' + why + ')' if why else ''}; "
                          "an rc-servo rig runs `simulate`, `sweep`, the HMI and batch_simulate with the pid or "
                          "lqr controller (`tune`: pid) on the nonlinear and multibody plants")
+
+
+def refuse_three_arm(p: Params, where: str) -> None:
+    """A one-line refusal where a path does not run the three-arm plate yet (``[mechanism] kind = "three-arm"``)."""
+    if p.mechanism.kind == "three-arm":
+        raise InputError(f"mechanism.kind: {where} does not run the three-arm plate yet; it runs `simulate` with the "
+                         "pid controller on the nonlinear and multibody plants")
 
 
 def apply_overrides(base: Params, data: dict[str, Any], source: str) -> Params:

@@ -19,6 +19,7 @@ from .sections import (
     Environment,
     IdentifiedMotor,
     Linkage,
+    Mechanism,
     Motor,
     Mpc,
     Platform,
@@ -40,6 +41,7 @@ class Params:
     environment: Environment
     sensor: Sensor
     actuator: Actuator = field(default_factory=Actuator)
+    mechanism: Mechanism = field(default_factory=Mechanism)
     driver: Driver = field(default_factory=Driver)
     camera: Camera = field(default_factory=Camera)
     contact: Contact = field(default_factory=Contact)
@@ -71,6 +73,7 @@ def default_params() -> Params:
         environment=Environment(gravity=9.80665),
         sensor=Sensor(frame="world"),
         actuator=Actuator(),
+        mechanism=Mechanism(),
         driver=Driver(),
         camera=Camera(),
         contact=Contact(),

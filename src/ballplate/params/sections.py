@@ -101,6 +101,31 @@ class Actuator:
                          minimum=0.01, maximum=math.pi, default=math.radians(60.0))
 
 
+MECHANISM_KINDS = ("ujoint", "three-arm")
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """What tilts the plate: the paper's universal joint with two couplers ([platform], [linkage]), or a
+    three-arm plate (Project Moab's layout, ``models.three_arm``): a central joint, three servo arms at
+    120 deg under the plate, a pushrod from each arm's tip to the plate's rim. The fields below
+    describe the three-arm plate (its plate is a disc of diameter ``platform.side``); the universal
+    joint ignores them."""
+    kind: str = field(default="ujoint", metadata={"unit": "", "choices": MECHANISM_KINDS, "doc": (
+        "ujoint: the paper's universal joint and two couplers; three-arm: three servo arms and pushrods "
+        "(the plate a disc of diameter platform.side)")})
+    attach_radius: float = _num("m", "R: the pushrods' joints on the plate, from its centre (the arms' shafts "
+                                "sit R - arm_length out)", minimum=0.005, maximum=1.0, default=0.05)
+    arm_length: float = _num("m", "a: servo shaft to the pushrod's joint (level at a level plate)",
+                             minimum=0.002, maximum=0.5, default=0.035)
+    rod_length: float = _num("m", "l: the pushrod, joint to joint (vertical at a level plate)",
+                             minimum=0.002, maximum=1.0, default=0.06)
+    arm_mass: float = _num("kg", "one arm (a thin rod); the pushrods are massless", minimum=1e-06,
+                           maximum=10.0, default=0.005)
+    max_tilt: float = _num("rad", "limit on the outer loop's output, the plate's tilt about each axis "
+                           "(Project Moab: 22 deg)", minimum=0.005, maximum=1.0, default=0.383972435438753)
+
+
 @dataclass(frozen=True)
 class IdentifiedMotor:
     """The paper's identified first-order motor model K/(s + p), eq. (23)/(24)."""
