@@ -11,7 +11,7 @@
 from .base import Measurement, Plant
 from .compiled import MAX_SUBSTEP
 from .compiled_plant import LinearPlant, NonlinearPlant
-from .registry import BATCH_PLANTS, PLANTS, check_plant_name, make_plant
+from .registry import BATCH_PLANTS, PLANTS, check_plant_name, make_plant, recording_multibody_plant
 
 __all__ = ["BATCH_PLANTS", "PLANTS", "MAX_SUBSTEP", "Measurement", "Plant", "LinearPlant", "NonlinearPlant",
-           "check_plant_name", "make_plant"]
+           "check_plant_name", "make_plant", "recording_multibody_plant"]

@@ -11,11 +11,13 @@ from ..params import Params
 @dataclass(frozen=True)
 class Measurement:
     """What the controller may see, SI: the ball position as the sensor reports it (``Params.sensor``)
-    and the motor angles."""
+    and the motor angles (on the three-arm plate, ``plants.three_arm``: the plate's tilts α, β, and its
+    arms' angles in ``angles``)."""
     x: float
     y: float
     theta_x: float
     theta_y: float
+    angles: tuple[float, ...] = ()   # every actuator's angle, rad, where a plant has more than two
 
 
 @runtime_checkable

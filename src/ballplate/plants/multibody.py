@@ -164,6 +164,15 @@ def build_mjcf(p: Params | None = None, *, lock_motors: tuple[float, float] | No
 </mujoco>"""
 
 
+def whole_steps(dt: float, h: float) -> int:
+    """MuJoCo steps of ``h`` s in a sample of ``dt`` s; a ``dt`` that is not a whole number of them is refused."""
+    n = int(round(dt / h))
+    if n < 1 or abs(n * h - dt) > 1e-9 * max(1.0, dt):
+        raise InputError(f"sample_time: the multibody plant steps {h * 1e3:g} ms at a time; give a whole "
+                         f"multiple of {h:g} s, got {dt:g} s")
+    return n
+
+
 @dataclass
 class _Ids:
     motor_x: int
@@ -280,12 +289,7 @@ class MultibodyPlant:
 
     def steps_per_sample(self, dt: float) -> int:
         """MuJoCo steps in ``dt`` s; a ``dt`` that is not a whole number of them is refused."""
-        h = self.model.opt.timestep
-        n = int(round(dt / h))
-        if n < 1 or abs(n * h - dt) > 1e-9 * max(1.0, dt):
-            raise InputError(f"sample_time: the multibody plant steps {h * 1e3:g} ms at a time; give a whole "
-                             f"multiple of {h:g} s, got {dt:g} s")
-        return n
+        return whole_steps(dt, self.model.opt.timestep)
 
     def motor_volts(self, commands) -> tuple[float, float]:
         """The motors' voltages now for these inputs (V): the inputs, or an RC servo's drive for these angle

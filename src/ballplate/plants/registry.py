@@ -15,11 +15,17 @@ def _linear(p):
 
 
 def _nonlinear(p):
+    if p.mechanism.kind == "three-arm":
+        from .three_arm import ThreeArmPlant
+        return ThreeArmPlant(p)
     from .compiled_plant import NonlinearPlant
     return NonlinearPlant(p)
 
 
 def _multibody(p):
+    if p.mechanism.kind == "three-arm":
+        from .multibody_three_arm import ThreeArmMultibodyPlant
+        return ThreeArmMultibodyPlant(p)
     from .multibody import MultibodyPlant
     return MultibodyPlant(p)
 
@@ -34,6 +40,15 @@ PLANTS = {
 BATCH_PLANTS = ("linear", "nonlinear")
 #: plants the HMI runs in real time (the linear plant has no plate edge, voltage limit or mechanism to show)
 LIVE_PLANTS = ("nonlinear", "multibody")
+
+
+def recording_multibody_plant(p: Params, fps: float):
+    """The multibody plant of ``p``'s mechanism, keeping ``fps`` snapshots a second for a video."""
+    if p.mechanism.kind == "three-arm":
+        from .multibody_three_arm import ThreeArmMultibodyPlant
+        return ThreeArmMultibodyPlant(p, capture_fps=fps)
+    from .multibody import MultibodyPlant
+    return MultibodyPlant(p, capture_fps=fps)
 
 
 def check_plant_name(name, where: str = "--plant", allowed=None) -> str:
