@@ -74,8 +74,8 @@ def _cmd_simulate(args) -> int:
             raise InputError("--video: expected a file name ending in .mp4, e.g. run.mp4")
         if vp.is_dir():
             raise InputError(f"--video: {args.video!r} is a folder; give a file name ending in .mp4")
-        from ..plants.multibody import MultibodyPlant
-        plant = video_plant = MultibodyPlant(p, capture_fps=30.0)
+        from ..plants import recording_multibody_plant
+        plant = video_plant = recording_multibody_plant(p, 30.0)
     from ..sim.controllers import check_controller_name, has_pid_gains, refuse_pid_gains
     from ..sim.user import is_python_spec, load_user_controller
     if args.controller_params is not None and not is_python_spec(args.controller):

@@ -38,6 +38,7 @@ from ..params import (
     load_params,
     refuse_rendered,
     refuse_servo,
+    refuse_three_arm,
     short_text,
 )
 from ..plants import BATCH_PLANTS, check_plant_name
@@ -103,6 +104,7 @@ def params_option(value: Any) -> Params:
     """``params=``, checked (:func:`_params_option`); a rendered camera is refused (no scene here)."""
     p = _params_option(value)
     refuse_rendered(p, "the Gymnasium environment")
+    refuse_three_arm(p, "the Gymnasium environment")
     return p
 
 

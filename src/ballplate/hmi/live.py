@@ -20,7 +20,7 @@ import numpy as np
 from ..control import ControllerOptions, LawStepper
 from ..design import Gains
 from ..errors import InputError
-from ..params import Params, default_params, limits
+from ..params import Params, default_params, limits, refuse_three_arm
 from ..plants import make_plant
 from ..plants.registry import LIVE_PLANTS
 from ..sim.controllers import check_controller_name, design_controller, has_pid_gains, refuse_pid_gains
@@ -72,6 +72,7 @@ class LiveSim:
                  y_ref: float = 0.0, gains: Gains | None = None, disturbances: bool = False,
                  controller: str = "paper"):
         self.params = params or default_params()
+        refuse_three_arm(self.params, "the HMI")
         if plant not in LIVE_PLANTS:
             raise InputError(f"--plant: must be one of {', '.join(LIVE_PLANTS)}, got {plant!r}")
         self._lock = threading.RLock()

@@ -160,6 +160,8 @@ def _paper(p: Params, options: ControllerOptions) -> ControllerDesign:
 
 
 def _pid(p: Params, options: ControllerOptions) -> ControllerDesign:
+    if p.mechanism.kind == "three-arm":
+        return _pid_three_arm(p)
     if p.actuator.kind == "rc-servo":
         return _pid_servo(p)
     k, pole, fit = loaded_motor_tf(p)
@@ -190,6 +192,32 @@ def _pid_servo(p: Params) -> ControllerDesign:
                                                  f"{PID_OUTER_SPEC.settling_time:g} s on the ideal inner loop",
                                    "command": f"theta_ref, sent at {p.actuator.frame_rate:g} Hz (control.servo_signal)"},
                             outer_rate_limit=PID_OUTER_RATE_LIMIT)
+
+
+THREE_ARM_TILT_RATE = math.radians(300.0)   # rad/s: Project Moab's plate (15 deg in 3/60 s)
+
+
+def _pid_three_arm(p: Params) -> ControllerDesign:
+    """``pid`` on the three-arm plate: the outer loop of ``pid``'s specification placed on the ball's own
+    model ẍ = -(g/(1 + k))·α (``models.three_arm``: the ball on the tilted plate, the tilt the input),
+    its output the plate's tilt reference, within ``mechanism.max_tilt`` and Moab's 300 deg/s; the
+    servos' commands are that tilt's inverse kinematics (``control.arm_mixer``), each servo's own loop
+    the inner loop. The law's inner PID is not what drives the motors here."""
+    b = p.environment.gravity / (1.0 + p.ball.inertia_factor)
+    outer = design_loop(ct.tf([-b], [1.0, 0.0, 0.0]), PID_OUTER_SPEC).gains
+    servo_kp = p.motor.supply_voltage / p.actuator.proportional_band
+    lim = p.mechanism.max_tilt
+    return ControllerDesign("pid", "cascade", CascadeGains(outer, Gains(servo_kp, 0.0, 0.0)), 0.0,
+                            notes={"plant": f"ball on the plate: -{b:.4g}/s^2 per rad of tilt (g/(1 + k), k = "
+                                            f"{p.ball.inertia_factor:.4g})",
+                                   "outer_spec": f"Mp {PID_OUTER_SPEC.overshoot_pct:g} %, ts "
+                                                 f"{PID_OUTER_SPEC.settling_time:g} s on an ideal tilt",
+                                   "command": f"the plate's tilt (within {math.degrees(lim):g} deg) -> three arm "
+                                              f"angles (inverse kinematics), sent at {p.actuator.frame_rate:g} Hz"},
+                            outer_rate_limit=THREE_ARM_TILT_RATE,
+                            # the law's θ_ref is the tilt here; its frames carry the tilt, unrounded (the
+                            # arms' commands are rounded to the pulse step: control.arm_mixer)
+                            fields={"max_motor_angle": lim, "hw_servo_step": 0.0, "hw_servo_travel": lim})
 
 
 def _mpc(p: Params, options: ControllerOptions, noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
@@ -256,6 +284,9 @@ def _lqr_servo(p: Params, weights: LqrWeights, noise: KalmanNoise) -> Controller
 
 def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights(),
          noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
+    if p.mechanism.kind == "three-arm":
+        raise InputError("mechanism.kind: the lqr controller is not designed for the three-arm plate yet; "
+                         "use --controller pid")
     if p.actuator.kind == "rc-servo":
         return _lqr_servo(p, weights, noise)
     axes, fields = _lqr_axes([axis_model(p, axis=a) for a in ("x", "y")], options.sample_time, weights, noise)

@@ -22,7 +22,7 @@ from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
 from ..models.constants import plant_records
-from ..params import Params, default_params, refuse_rendered, refuse_servo
+from ..params import Params, default_params, refuse_rendered, refuse_servo, refuse_three_arm
 from ..plants import BATCH_PLANTS, Plant, check_plant_name, make_plant
 from ..plants import compiled as pc
 from ..plants.compiled_plant import CompiledPlant
@@ -43,6 +43,9 @@ class SimResult:
     controller: str = "paper"
     params: Params | None = None  # the run's parameters (None: the defaults), for its physical limits
     frames: list | None = None    # a rendered camera's frames: t, true x, y, read x, y (NaN: none), pixel u, v
+    #: a plant of more than two actuators (the three-arm plate): per record row, t, then each actuator's
+    #: angle (rad), command (rad) and drive (V): columns of :data:`ARM_COLUMNS`
+    actuators: np.ndarray | None = None
 
     def col(self, name: str) -> np.ndarray:
         """One column of the record (``sim.loop.COLUMNS``), SI."""
@@ -76,6 +79,7 @@ class SimResult:
                    header=",".join(f"{c}_{u}" for c, u in zip(loop.COLUMNS, loop.UNITS)))
 
 
+ARM_COLUMNS = ("t", "arm_1", "arm_2", "arm_3", "command_1", "command_2", "command_3", "volt_1", "volt_2", "volt_3")
 MAX_SAMPLES = 20_000_000          # a run's controller samples (5.5 h simulated at 1 ms)
 MAX_RECORD_BYTES = 2 * 1024**3    # the time series a run may keep in memory
 
@@ -128,6 +132,8 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     if duration is not None:
         sc = replace(sc, duration=float(duration))
     plant = plant or sc.plant
+    if initial_state is None:
+        initial_state = sc.start_state()
     plant_obj: Plant = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
     if not (getattr(plant_obj, "kind", None) == "multibody" or isinstance(plant_obj, CompiledPlant)):
@@ -186,6 +192,13 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
                                                     record_every, camera=cam)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p, None if cam is None else cam.log)
     rig = RigController(crec, ref_t, ref_ff)
+    if getattr(plant_obj, "n_actuators", 2) == 3:   # the three-arm plate: the law's tilt through its kinematics
+        refuse_rendered(p, "the three-arm plate")
+        from ..control.arm_mixer import ArmMixer
+        three = ThreeArmRig(rig, ArmMixer(p, ts))
+        data, fell_at, fell_pos = closed_loop(sc, plant_obj, three, m0, ts, n_steps, record_every, progress)
+        return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p,
+                         actuators=np.array(three.rows).reshape(-1, len(ARM_COLUMNS)))
     if not rendered:
         data, fell_at, fell_pos = closed_loop(sc, plant_obj, rig, m0, ts, n_steps, record_every, progress)
         return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p)
@@ -222,6 +235,29 @@ class RigController:
         return loop.control_held(k, self.memory, self.plain(self.rec), x, y, thx, thy, xr, yr, ff)
 
 
+class ThreeArmRig:
+    """The compiled law on the three-arm plate: the law (``RigController``, through the simulated sensors)
+    asks for the plate's tilt, latched per RC frame; the mixer (``control.arm_mixer``) turns each frame's
+    tilt into the three servos' commands. Keeps, per recorded sample, the arms' angles, commands and
+    drives (``rows``, :data:`ARM_COLUMNS`)."""
+
+    def __init__(self, rig: RigController, mixer) -> None:
+        self.rig, self.mixer = rig, mixer
+        self.rows: list[tuple] = []
+
+    def reset(self, x, y, thx, thy) -> None:
+        self.rig.reset(x, y, thx, thy)
+        self.mixer.reset()
+        self.rows = []
+
+    def control(self, k, x, y, thx, thy, xr, yr):
+        tx, ty = self.rig.control(k, x, y, thx, thy, xr, yr)
+        return self.mixer.commands(k, tx, ty)
+
+    def keep_sample(self, t, plant_obj, commands) -> None:
+        self.rows.append((t, *plant_obj.arm_angles(), *commands, *plant_obj.motor_volts(commands)))
+
+
 def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, record_every: int = 1,
                 progress=None):
     """The generic loop: any ``plants.Plant`` started at measurement ``m0``, any controller with
@@ -236,26 +272,28 @@ def closed_loop(sc: Scenario, plant_obj, ctrl, m0, ts: float, n_steps: int, reco
     show_ref = getattr(plant_obj, "set_reference", None)  # lets a recording plant mark the reference
     # what the motors get, where a plant tells (an RC servo's drive for the commands); else the commands
     volts_of = getattr(plant_obj, "motor_volts", None)
+    keep = getattr(ctrl, "keep_sample", None)   # a controller that keeps more per recorded sample (ThreeArmRig)
     rows = []
     fell_at = fell_pos = None
     for k in range(n_steps + 1):
         t = k * ts
         xr, yr = loop.reference_at(t, ref_t, ref_x, ref_y)
         fx, fy = loop.push_at(t, pushes)
-        vx, vy = ctrl.control(k, m.x, m.y, m.theta_x, m.theta_y, xr, yr)
-        vx, vy = float(vx), float(vy)
+        u = tuple(float(v) for v in ctrl.control(k, m.x, m.y, m.theta_x, m.theta_y, xr, yr))
         if show_ref is not None:
             show_ref(xr, yr)
         if k % record_every == 0:
             ax, ay = plant_obj.platform_angles()
-            fn = plant_obj.normal_force((vx, vy), (fx, fy), ts)
-            ex, ey = (vx, vy) if volts_of is None else volts_of((vx, vy))
+            fn = plant_obj.normal_force(u, (fx, fy), ts)
+            ex, ey = (u if volts_of is None else volts_of(u))[:2]
             rows.append((t, m.x, m.y, xr, yr, m.theta_x, m.theta_y, ax, ay, ex, ey, fx, fy, fn, plant_obj.gap()))
+            if keep is not None:
+                keep(t, plant_obj, u)
         if not plant_obj.ball_on_plate():
             fell_at, fell_pos = t, plant_obj.plate_position()
             break
         if k < n_steps:
-            m = plant_obj.step((vx, vy), (fx, fy), ts)
+            m = plant_obj.step(u, (fx, fy), ts)
         if progress is not None and k % 500 == 0:
             progress(k / n_steps)
     return np.array(rows, dtype=float).reshape(-1, len(loop.COLUMNS)), fell_at, fell_pos
@@ -344,6 +382,7 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
     plant = plant or scenario.plant
     check_plant_name(plant, "plant", BATCH_PLANTS)
     for q in [p, *(param_sets or [])]:
+        refuse_three_arm(q, "batch_simulate")
         refuse_rendered(q, "the batch")
         if plant == "linear":
             refuse_servo(q, "the linear plant", "its motor is the identified C23 of eq. (23)")

@@ -16,6 +16,9 @@ A scenario file is TOML, SI units::
     duration = 0.1             # s
     fx = 0.0                   # N
     fy = -0.05                 # N
+    [start]                    # where the ball is placed at rest (default the centre)
+    x = 0.055                  # m
+    y = 0.055                  # m
     [gains]                    # outer PID gains; omit for the §IV-E design
     kp = 16.49
     ki = 0.0
@@ -29,7 +32,8 @@ Only these keys are read; any other is refused in one line naming it and the all
 ``plant`` nonlinear, ``duration`` 25 s, a push's ``duration`` 0.1 s, ``[gains]`` the design's,
 ``[controller]`` the paper's cascade with its options' defaults.
 
-Built in: ``test1`` ... ``test6`` of §V, and the paths ``circle``, ``figure8``, ``square``
+Built in: ``test1`` ... ``test6`` of §V, the paths ``circle``, ``figure8``, ``square``, and
+``centre`` (Project Moab's "centre the ball", for the three-arm plate: ``examples/moab.toml``)
 (``ballplate scenarios`` lists them).
 """
 
@@ -53,6 +57,7 @@ BUILTIN = tuple(f"test{i}" for i in range(1, 7))   # the paper's tests (§V)
 PUSHED = BUILTIN[:3]                # tests 1-3: the design gains, with finger pushes (§V)
 SETTLING = tuple(n for n in BUILTIN if n != "test5")   # all but test 5, which its gains leave at the verge (Fig. 33)
 PATHS = ("circle", "figure8", "square")              # built-in paths to follow (sim.paths)
+RIGS = ("centre", "moab-test1")                                  # built-in scenarios of other rigs (the three-arm plate's)
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,11 @@ class Scenario:
     options: ControllerOptions = field(default_factory=ControllerOptions)   # the [controller] table but its name
     controller_name: str = "paper"   # sim.controllers.CONTROLLERS
     path: Path | None = None          # a moving reference (then ``references`` holds its start only)
+    start: tuple[float, float] = (0.0, 0.0)   # m: the ball placed at rest there, plate axes
+
+    def start_state(self) -> dict | None:
+        """The plants' ``reset`` state of :attr:`start` (None at the centre)."""
+        return None if self.start == (0.0, 0.0) else {"x": self.start[0], "y": self.start[1]}
 
     def ref_arrays(self, sample_time: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ref_t, ref_x, ref_y): the steps, or a path sampled once per controller sample
@@ -102,7 +112,8 @@ class Scenario:
 
 #: the keys a scenario file may hold, by table (what the module's docstring documents; a test checks
 #: that it names each)
-KEYS = {"": {"name", "description", "duration", "plant", "reference", "push", "gains", "controller"},
+KEYS = {"": {"name", "description", "duration", "plant", "reference", "push", "gains", "controller", "start"},
+        "start": {"x", "y"},
         "reference": {"t", "x", "y"}, "push": {"t", "duration", "fx", "fy"}, "gains": {"kp", "ki", "kd"},
         "controller": {"name", "derivative", "filter_n", "outer_filter_n", "sample_time", "saturate", "feedforward"}}
 _TOP = KEYS[""]
@@ -154,6 +165,17 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
                          unit="m (on the plate)")
         references.append((t, x, y))
     references.sort(key=lambda r: r[0])
+    start = (0.0, 0.0)
+    if "start" in d:
+        _table_keys(f"{source}.start", d["start"], KEYS["start"])
+        sx, sy = (check_number(f"{source}.start.{k}", d["start"].get(k, 0.0), positive=False, minimum=-lim.reference,
+                               maximum=lim.reference, unit="m (on the plate)") for k in ("x", "y"))
+        start = (sx, sy)
+    if params is not None and params.mechanism.kind == "three-arm":   # a disc: the reach is a radius
+        for w, (x, y) in [(f"{source}.start", start)] + [(f"{source}.reference[{i}]", r[1:]) for i, r in enumerate(references)]:
+            if np.hypot(x, y) > lim.reference:
+                raise InputError(f"{w}: must lie within {lim.reference:g} m of the centre (the round plate, less the "
+                                 f"ball's radius), got {np.hypot(x, y):.4g} m")
     pushes = []
     raw_pushes = d.get("push", [])
     if not isinstance(raw_pushes, list):
@@ -185,19 +207,20 @@ def scenario_from_dict(d: dict, source: str = "scenario", params=None, base_dir:
         opts = ControllerOptions(**copts)
     except InputError as exc:
         raise InputError(f"{source}.controller.{exc}") from None
-    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts, cname, path)
+    return Scenario(name, str(desc), duration, tuple(references), tuple(pushes), gains, plant, opts, cname, path,
+                    start)
 
 
 def load_scenario(name_or_path: str, params: Params | None = None) -> Scenario:
     """A built-in scenario by name (``test1``...``test6``) or a TOML file by path."""
-    if name_or_path in BUILTIN + PATHS:
+    if name_or_path in BUILTIN + PATHS + RIGS:
         text = resources.files("ballplate.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")
         source = name_or_path
         base = None
     else:
         path = FilePath(name_or_path)
         if not path.suffix == ".toml" and not path.exists():
-            raise InputError(f"scenario: unknown scenario {name_or_path!r}; built in: {', '.join(BUILTIN + PATHS)}, "
+            raise InputError(f"scenario: unknown scenario {name_or_path!r}; built in: {', '.join(BUILTIN + PATHS + RIGS)}, "
                              "or give a .toml file")
         text = read_text_file(path, "scenario")
         source = path.stem
@@ -206,6 +229,6 @@ def load_scenario(name_or_path: str, params: Params | None = None) -> Scenario:
 
 
 def list_scenarios() -> list[Scenario]:
-    """The paper's tests, then the built-in paths."""
-    return [load_scenario(n) for n in BUILTIN + PATHS]
+    """The paper's tests, the built-in paths, then the other rigs' scenarios."""
+    return [load_scenario(n) for n in BUILTIN + PATHS + RIGS]
 

@@ -52,8 +52,12 @@ def run_metrics(res: SimResult) -> dict:
     for axis in ("x", "y"):
         pos, ref = res.col(axis), res.col(f"{axis}_ref")
         r = float(ref[sel][-1]) if sel.any() else float(ref[0])
+        # the step is from where the ball starts (the scenario's [start]; the centre by default) to r
+        s0 = sc.start["xy".index(axis)]
+        step = r - s0
         if sel.sum() >= 2:
-            info = step_info(t[sel], pos[sel], y_final=r, settling_threshold=settling_band(r) / abs(r) if r else 0.02)
+            info = step_info(t[sel], pos[sel] - s0, y_final=step,
+                             settling_threshold=settling_band(step) / abs(step) if step else 0.02)
         else:   # a push (or a new reference) at the very start leaves no step to measure
             info = {k: None for k in ("rise_time", "settling_time", "overshoot", "undershoot", "peak_time")}
         final = float(pos[sel][-1]) if sel.any() else math.nan
@@ -94,8 +98,10 @@ def run_metrics(res: SimResult) -> dict:
     verdicts = [oscillation_verdict(t, e, t_from, band) for e in (ex, ey)]
     on_plate = res.fell_at is None
     diverged = res.fell_position is not None and not all(map(math.isfinite, res.fell_position))
-    fa = fold_angle(res.params or default_params())
-    fold = folded(res, fa)
+    pp = res.params or default_params()
+    three = res.actuators is not None   # the three-arm plate: its limits are the arms' (no U-joint linkage)
+    fa = math.nan if three else fold_angle(pp)
+    fold = None if three else folded(res, fa)
     stable = on_plate and fold is None and all(v["stable"] for v in verdicts)
     kinds = [v["kind"] for v in verdicts]
     track = None
@@ -116,10 +122,12 @@ def run_metrics(res: SimResult) -> dict:
         "stability": stability,
         "axes": axes, "disturbances": dist,
         "max_tilt_deg": math.degrees(float(np.max(np.abs(res.cols("alpha_x", "alpha_y"))))) if len(t) else math.nan,
-        "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.cols("theta_x", "theta_y"))))),
-        "fold_angle_deg": math.degrees(fa),
+        "max_motor_angle_deg": math.degrees(float(np.max(np.abs(res.actuators[:, 1:4] if res.actuators is not None
+                                                                else res.cols("theta_x", "theta_y"))))),
+        "fold_angle_deg": None if three else math.degrees(fa),
         "linkage_folded_at_s": fold["t_s"] if fold else None,
         "max_voltage_v": float(np.max(np.abs(res.cols("volt_x", "volt_y")))),
+        **(_arm_limits(res, pp) if three else {}),
         "controller": res.controller,
         "gains": ({"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())}
                   if res.gains is not None else None),
@@ -152,6 +160,19 @@ def run_metrics(res: SimResult) -> dict:
 @functools.lru_cache(maxsize=4096)
 def toggle_angle(g: LinkageGeometry) -> float:
     return g.toggle_angle()
+
+
+def _arm_limits(res: SimResult, p: Params) -> dict:
+    """The three-arm plate's arms over the run: their largest angle and rate (from the record's samples),
+    and the first time one reached the servo's travel (an actuator's limit: every path reports it)."""
+    arms = res.actuators
+    assert arms is not None
+    t, th = arms[:, 0], arms[:, 1:4]
+    rate = np.abs(np.diff(th, axis=0)) / np.diff(t)[:, None] if len(t) > 1 else np.zeros((0, 3))
+    at = np.flatnonzero(np.any(np.abs(th) >= p.actuator.travel * (1 - 1e-9), axis=1))
+    return {"max_arm_rate_deg_s": math.degrees(float(rate.max())) if rate.size else 0.0,
+            "arm_travel_deg": math.degrees(p.actuator.travel),
+            "arm_travel_reached_at_s": float(t[at[0]]) if at.size else None}
 
 
 def fold_angle(p: Params) -> float:
