@@ -56,6 +56,7 @@ nav:
   - How-to:
       - Your own platform's parameters: how-to/parameters.md
       - A hobby rig with RC servos: how-to/servo.md
+      - A three-arm plate (Project Moab): how-to/three-arm.md
       - A scenario of your own: how-to/scenario.md
       - Identify your motor from a CSV: how-to/identify.md
       - Tune the gains: how-to/tune.md

@@ -1,0 +1,234 @@
+"""The three-arm plate (``[mechanism] kind = "three-arm"``, ``examples/moab.toml``): its derivation and
+the code generated from it, its kinematics, energy, the compiled plant against MuJoCo, pid on it, and
+the paths that refuse it in one line."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ballplate import simulate
+from ballplate.control.arm_mixer import ArmMixer
+from ballplate.errors import InputError
+from ballplate.models.three_arm_kinematics import forward_kinematics, inverse_kinematics
+from ballplate.models.three_arm_record import AZIMUTHS, three_arm_record
+from ballplate.params import load_params, params_toml
+from ballplate.plants import make_plant
+from ballplate.plants.three_arm import S_AIR, S_GAP, ThreeArmPlant, mechanical_energy, plant_step
+from ballplate.sim.scenario import load_scenario
+
+MOAB = Path(__file__).resolve().parents[1] / "examples" / "moab.toml"
+
+
+@pytest.fixture(scope="module")
+def moab():
+    return load_params(MOAB)
+
+
+def _rods(p, al, be, th):
+    """Each pushrod's length (m) from the geometry alone (no derivation): the arm's tip and the plate's
+    joint placed by rotation matrices, as the MJCF nests them."""
+    me = p.mechanism
+    ca, sa, cb, sb = math.cos(al), math.sin(al), math.cos(be), math.sin(be)
+    rot = np.array([[ca, 0.0, -sa], [0.0, 1.0, 0.0], [sa, 0.0, ca]]) @ np.array([[1.0, 0.0, 0.0], [0.0, cb, -sb],
+                                                                                  [0.0, sb, cb]])
+    out = []
+    for phi, t in zip(AZIMUTHS, th):
+        e = np.array([math.cos(math.radians(phi)), math.sin(math.radians(phi)), 0.0])
+        tip = (me.attach_radius - me.arm_length) * e - me.rod_length * np.array([0, 0, 1.0]) \
+            + me.arm_length * (math.cos(t) * e + math.sin(t) * np.array([0, 0, 1.0]))
+        out.append(np.linalg.norm(rot @ (me.attach_radius * e) - tip))
+    return np.array(out)
+
+
+def test_inverse_kinematics_closes_the_rods_and_forward_kinematics_inverts_it(moab):
+    """Over the tilt box the outer loop may command (22 deg each axis, sampled), the generated inverse
+    kinematics puts every rod at its length (checked by plain geometry), and the forward kinematics
+    returns the tilt: round trip <= 1e-9 rad (measured 5e-15)."""
+    rec = three_arm_record(moab)[0]
+    lim = moab.mechanism.max_tilt
+    rng = np.random.default_rng(3)
+    tilts = np.vstack([rng.uniform(-lim, lim, (1500, 2)), [[lim, lim], [-lim, lim], [lim, -lim], [-lim, -lim]]])
+    worst_rod = worst_trip = 0.0
+    for al, be in tilts:
+        th = inverse_kinematics(al, be, rec)
+        worst_rod = max(worst_rod, np.abs(_rods(moab, al, be, th) - moab.mechanism.rod_length).max())
+        a2, b2, res = forward_kinematics(*th, rec)
+        worst_trip = max(worst_trip, abs(a2 - al), abs(b2 - be))
+    assert worst_rod < 1e-12
+    assert worst_trip < 1e-9
+    # the small-angle limit: θ_i = (R/a)(α cos φ_i + β sin φ_i)
+    th = inverse_kinematics(1e-5, -2e-5, rec)
+    k = moab.mechanism.attach_radius / moab.mechanism.arm_length
+    want = [k * (1e-5 * math.cos(math.radians(f)) - 2e-5 * math.sin(math.radians(f))) for f in AZIMUTHS]
+    assert np.allclose(th, want, rtol=1e-3, atol=0)
+
+
+def test_the_unpowered_mechanism_keeps_its_energy_rolling_and_in_flight_and_loses_it_landing(moab):
+    """With no motor torque (K_t = 0, no damping) the rolling and the flying mechanism conserve the
+    derivation's energy under RK4 at 1 ms (drift measured 1e-17 J of 2.5e-3 J); a plastic landing (the
+    ball dropped 5 mm onto a swinging plate) loses energy and never gains it."""
+    rec = ThreeArmPlant(moab).record.copy()
+    rec["torque_constant"], rec["viscous_damping"] = 0.0, 0.0
+    s = np.zeros(17)
+    s[0], s[2], s[4], s[6], s[5], s[1] = 0.05, -0.03, 0.05, -0.05, 0.3, 0.1
+    e0 = mechanical_energy(s, rec)
+    for _ in range(300):
+        plant_step(s, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1, rec)
+        assert abs(mechanical_energy(s, rec) - e0) < 1e-12 * max(1.0, abs(e0))
+    assert abs(s[4] - 0.05) > 0.01          # it moved: the plate swung, the ball rolled
+    s = np.zeros(17)
+    s[0], s[S_GAP], s[S_AIR], s[4], s[5] = 0.03, 0.005, 1.0, 0.02, 0.1
+    energies, air = [], []
+    for _ in range(300):
+        plant_step(s, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1, rec)
+        energies.append(mechanical_energy(s, rec))
+        air.append(s[S_AIR])
+    landed = int(np.flatnonzero(np.diff(air) < 0)[0])
+    before, after = np.array(energies[:landed]), np.array(energies[landed + 2:])
+    assert np.ptp(before) < 1e-12 and np.ptp(after) < 1e-12
+    assert after[0] < before[0] - 1e-6     # the landing took energy (plastic)
+
+
+@pytest.mark.slow
+def test_the_generated_code_is_the_derivation():
+    """``models/eom_three_arm.py`` is what the generator writes today, and its equations are the
+    derivation's at random states (a dense solve of the lambdified mass matrix), rolling and flying."""
+    from ballplate.models import eom_three_arm as eom
+    from ballplate.models.codegen_three_arm import GENERATED, generate_source
+    from ballplate.models.three_arm import derive, lambdified
+    dv, fv = derive(), derive(phase="flight")
+    assert GENERATED.read_text() == generate_source(dv, fv)
+    p = load_params(MOAB)
+    rec = three_arm_record(p)[0]
+    f = lambdified(dv)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        al, be = rng.uniform(-0.3, 0.3, 2)
+        th = inverse_kinematics(al, be, rec)
+        st = dict(al=al, be=be, x=rng.uniform(-.05, .05), y=rng.uniform(-.05, .05), th_1=th[0], th_2=th[1],
+                  th_3=th[2], u_al=rng.normal(), u_be=rng.normal(), v_x=0.1 * rng.normal(), v_y=0.1 * rng.normal(),
+                  w_1=0.0, w_2=0.0, w_3=0.0)
+        assert np.abs(f["closure"](st, rec)).max() < 1e-15
+        w = f["dependent_speeds"](st, rec)
+        st.update(w_1=w[0], w_2=w[1], w_3=w[2])
+        inp = dict(F_x=0.01, F_y=-0.02, tau_1=0.1, tau_2=-0.05, tau_3=0.02)
+        tr = [math.sin(al), math.cos(al), math.sin(be), math.cos(be)] + [g(t) for t in th for g in (math.sin, math.cos)]
+        assert np.allclose(eom.arm_rates(*tr, st["u_al"], st["u_be"], rec), w, rtol=1e-12, atol=1e-14)
+        acc = eom.accelerations(*tr, st["x"], st["y"], st["u_al"], st["u_be"], st["v_x"], st["v_y"], *w,
+                                *inp.values(), rec)
+        assert np.allclose(acc, f["accelerations"](st, inp, rec), rtol=1e-10, atol=1e-10)
+    ff = {"accelerations": None}
+    import sympy as sm
+    s = fv.symbols
+    from ballplate.models.three_arm import INPUT_NAMES, P_NAMES, STATE_ARGS
+    args = [s[n] for n in STATE_ARGS + ("z", "v_z") + INPUT_NAMES + P_NAMES]
+    fm, fr = sm.lambdify(args, fv.mass_matrix), sm.lambdify(args, fv.forcing)
+    vals = [st[n] for n in STATE_ARGS] + [0.031, -0.2] + list(inp.values()) + [float(rec[n]) for n in P_NAMES]
+    ff["accelerations"] = np.linalg.solve(np.asarray(fm(*vals), float), np.asarray(fr(*vals), float).ravel())
+    got = eom.flight_accelerations(*tr, st["x"], st["y"], 0.031, st["u_al"], st["u_be"], st["v_x"], st["v_y"], -0.2,
+                                   *w, *inp.values(), rec)
+    assert np.allclose(got, ff["accelerations"], rtol=1e-10, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def step_runs(moab):
+    sc = load_scenario("moab-test1", moab)
+    return {plant: simulate(sc, plant=plant, params=moab) for plant in ("nonlinear", "multibody")}
+
+
+def test_pid_keeps_the_ball_on_the_three_arm_plate_through_the_pushes_on_both_plants(step_runs):
+    """The paper's test 1 scaled to the round plate (a 50 mm diagonal step, three pushes of 0.31 times
+    the ball's weight): settled, recovered from every push, kept on the plate, on the compiled plant and
+    in MuJoCo (measured: settling 2.58-2.64 s, overshoot 4.1-4.6 %, push peaks 7.5-8.1 mm)."""
+    for r in step_runs.values():
+        m = r.metrics()
+        assert m["ball_on_plate"] and m["stable"], m["stability"]
+        for axis in "xy":
+            assert m["axes"][axis]["settling_time_s"] < 3.5
+            assert m["axes"][axis]["overshoot_pct"] < 10.0
+        assert all(d["recovery_time_s"] is not None and d["peak_deviation_mm"] < 15.0 for d in m["disturbances"])
+        assert m["max_tilt_deg"] <= 22.0 + 1.0     # the tilt limit, overshot only by the servos' own lag
+        assert m["arm_travel_reached_at_s"] is None
+        assert r.actuators is not None and r.actuators.shape[1] == 10
+
+
+def test_the_compiled_three_arm_plant_follows_mujoco_over_the_whole_run(step_runs):
+    """Compiled vs MuJoCo on the 50 mm step with pushes, every sample of the 25 s, the ball's hops
+    included (both plants hop on the pushes, 2.0-2.3 mm high): measured 0.66 mm (x) and 0.35 mm (y)."""
+    a, b = step_runs["nonlinear"].data, step_runs["multibody"].data
+    assert len(a) == len(b)
+    dev = np.hypot(a[:, 1] - b[:, 1], a[:, 2] - b[:, 2])
+    assert dev.max() < 1.0e-3
+    ma, mb = step_runs["nonlinear"].metrics(), step_runs["multibody"].metrics()
+    assert ma["hops"] >= 1 and mb["hops"] >= 1       # both plants let the ball fly
+    assert abs(ma["max_hop_height_mm"] - mb["max_hop_height_mm"]) < 1.0
+
+
+def test_the_mixer_sends_each_frames_tilt_as_rounded_arm_commands_within_the_travel(moab):
+    """The tilt goes to the arms through the inverse kinematics once per RC frame (20 ms), each command
+    rounded to the pulse step and held within the servo's travel."""
+    mx = ArmMixer(moab, 1e-3)
+    rec = three_arm_record(moab)[0]
+    step = moab.actuator.command_step
+    first = mx.commands(0, 0.1, -0.05)
+    assert np.allclose(first, inverse_kinematics(0.1, -0.05, rec), atol=step / 2 + 1e-12)
+    assert all(abs(c / step - round(c / step)) < 1e-9 for c in first)
+    assert mx.commands(19, 0.0, 0.0) == first          # the same frame: held
+    assert mx.commands(20, 0.0, 0.0) == (0.0, 0.0, 0.0)
+    far = mx.commands(40, 2.0, 0.0)                    # past the rods' reach: the last commands stay
+    assert far == (0.0, 0.0, 0.0)
+
+
+def test_refusals_on_the_three_arm_plate_are_one_line(run_cli, moab, tmp_path):
+    bad = {
+        '[mechanism]\nkind = "three-arm"\n': "mechanism.kind: the three-arm plate runs RC servos",
+        '[mechanism]\narm_length = 0.02\n': "mechanism.arm_length: describes the three-arm plate",
+        '[actuator]\npreset = "MG996R"\n[mechanism]\nkind = "three-arm"\narm_length = 0.06\n':
+            "mechanism.arm_length: must be shorter than mechanism.attach_radius",
+        '[actuator]\npreset = "MG996R"\n[mechanism]\nkind = "three-arm"\narm_length = 0.012\n':
+            "mechanism.rod_length: the pushrods cannot close",
+        '[actuator]\npreset = "MG996R"\ntravel = 0.45\n[mechanism]\nkind = "three-arm"\n':
+            "actuator.travel: the arms need",
+    }
+    for i, (text, msg) in enumerate(bad.items()):
+        f = tmp_path / f"bad{i}.toml"
+        f.write_text(text)
+        code, out, err = run_cli("simulate", "centre", "--params", str(f), "--duration", "0.1")
+        assert code == 2 and msg in err and "Traceback" not in err, (text, err)
+        assert len(err.strip().splitlines()) == 1
+    for args, msg in ((("--controller", "lqr"), "lqr controller is not designed for the three-arm plate"),
+                      (("--controller", "paper"), "does not run an rc-servo rig"),
+                      (("--plant", "linear"), "does not run an rc-servo rig")):
+        code, out, err = run_cli("simulate", "centre", "--params", str(MOAB), "--duration", "0.1", *args)
+        assert code == 2 and msg in err and "Traceback" not in err, (args, err)
+    f = tmp_path / "far.toml"
+    f.write_text('duration = 1.0\n[start]\nx = 0.08\ny = 0.08\n[[reference]]\nt = 0.0\nx = 0.0\ny = 0.0\n'
+                 '[controller]\nname = "pid"\n')
+    code, out, err = run_cli("simulate", str(f), "--params", str(MOAB))
+    assert code == 2 and "start: must lie within 0.0925 m of the centre" in err
+
+
+def test_the_written_parameters_of_the_moab_rig_read_back(moab, tmp_path):
+    f = tmp_path / "all.toml"
+    f.write_text(params_toml(moab))
+    assert load_params(f) == moab
+    assert 'kind = "three-arm"' in f.read_text()
+    assert isinstance(make_plant("nonlinear", moab), ThreeArmPlant)
+
+
+def test_the_paths_that_do_not_run_the_three_arm_plate_yet_say_so(moab, run_cli, tmp_path):
+    from ballplate import batch_simulate
+    from ballplate.gym.config import params_option
+    from ballplate.hmi.live import LiveSim
+    sc = load_scenario("moab-test1", moab)
+    for call in (lambda: batch_simulate(sc, params=moab, controller="pid"), lambda: params_option(moab),
+                 lambda: LiveSim(moab, controller="pid")):
+        with pytest.raises(InputError, match="mechanism.kind: .* does not run the three-arm plate yet"):
+            call()
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f'scenario = "moab-test1"\nruns = 4\ncontroller = "pid"\nparams = "{MOAB}"\n'
+                    '[vary]\n"ball.mass" = { dist = "uniform", low = 0.0025, high = 0.003 }\n')
+    code, out, err = run_cli("sweep", str(spec), "--out", str(tmp_path / "sw"))
+    assert code == 2 and "three-arm" in err and not (tmp_path / "sw" / "parts").exists(), err
