@@ -221,10 +221,8 @@ def test_the_written_parameters_of_the_moab_rig_read_back(moab, tmp_path):
 def test_the_paths_that_do_not_run_the_three_arm_plate_yet_say_so(moab, run_cli, tmp_path):
     from ballplate import batch_simulate
     from ballplate.gym.config import params_option
-    from ballplate.hmi.live import LiveSim
     sc = load_scenario("moab-test1", moab)
-    for call in (lambda: batch_simulate(sc, params=moab, controller="pid"), lambda: params_option(moab),
-                 lambda: LiveSim(moab, controller="pid")):
+    for call in (lambda: batch_simulate(sc, params=moab, controller="pid"), lambda: params_option(moab)):
         with pytest.raises(InputError, match="mechanism.kind: .* does not run the three-arm plate yet"):
             call()
     spec = tmp_path / "sweep.toml"
@@ -232,3 +230,50 @@ def test_the_paths_that_do_not_run_the_three_arm_plate_yet_say_so(moab, run_cli,
                     '[vary]\n"ball.mass" = { dist = "uniform", low = 0.0025, high = 0.003 }\n')
     code, out, err = run_cli("sweep", str(spec), "--out", str(tmp_path / "sw"))
     assert code == 2 and "three-arm" in err and not (tmp_path / "sw" / "parts").exists(), err
+
+
+@pytest.mark.parametrize("plant", ["nonlinear", "multibody"])
+def test_the_hmi_runs_the_three_arm_plate_and_keeps_references_on_the_round_plate(moab, plant):
+    """The HMI's simulation on the three-arm plate holds the ball at a reference off the centre (its
+    commands: each frame's tilt through the kinematics to three servos); a reference or a path off the
+    round plate, or lqr, is refused and changes nothing."""
+    from ballplate.hmi.live import LiveSim
+    sim = LiveSim(moab, plant=plant, controller="pid", x_ref=0.03, y_ref=-0.02)
+    sim.step(3000)
+    assert sim.on_plate and math.hypot(sim.m.x - 0.03, sim.m.y + 0.02) < 1.5e-3
+    assert len(sim.inputs) == 3
+    for body, msg in (({"x_ref": 0.08, "y_ref": 0.08}, "x_ref: on the round plate"),
+                      ({"path": {"kind": "square", "size": 0.16, "period": 8.0}}, "path: on the round plate"),
+                      ({"controller": "lqr"}, "lqr controller is not designed for the three-arm plate")):
+        with pytest.raises(InputError, match=msg):
+            sim.control(body)
+    assert sim._x_ref == 0.03 and sim.state()["controller"] == "pid"
+
+
+def test_the_hmi_page_draws_the_three_arm_plate_moving(tmp_path):
+    """The page in Debian's chromium on the three-arm rig: the 3-D scene is there, a reference typed in the
+    API moves the ball to it, and the picture changes (arms, rods and plate drawn from the kinematics)."""
+    import hmi_web
+    pw = pytest.importorskip("playwright.sync_api")
+    proc, url = hmi_web.start_server("--params", str(MOAB))
+    try:
+        with pw.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=hmi_web.CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            page.goto(url + "/")
+            scene = page.get_by_test_id("scene")
+            scene.wait_for()
+            page.wait_for_timeout(1500)
+            before = scene.screenshot()
+            import httpx
+            httpx.post(url + "/api/control", json={"x_ref": 0.04, "y_ref": 0.03}, timeout=10)
+            hmi_web.wait_for(lambda: math.hypot(httpx.get(url + "/api/state").json()["x"] - 0.04,
+                                                httpx.get(url + "/api/state").json()["y"] - 0.03) < 3e-3, 30)
+            page.wait_for_timeout(500)
+            after = scene.screenshot(path=str(tmp_path / "three_arm_hmi.png"))
+            browser.close()
+        assert before != after
+        state = httpx.get(url + "/api/state").json()
+        assert state["ball_on_plate"] and state["controller"] == "pid"
+    finally:
+        proc.terminate()

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control import ControllerOptions, LawStepper
+from ..control.arm_mixer import ArmMixer
 from ..design import Gains
 from ..errors import InputError
-from ..params import Params, default_params, limits, refuse_three_arm
+from ..params import Params, default_params, limits
 from ..plants import make_plant
 from ..plants.registry import LIVE_PLANTS
 from ..sim.controllers import check_controller_name, design_controller, has_pid_gains, refuse_pid_gains
@@ -72,7 +73,6 @@ class LiveSim:
                  y_ref: float = 0.0, gains: Gains | None = None, disturbances: bool = False,
                  controller: str = "paper"):
         self.params = params or default_params()
-        refuse_three_arm(self.params, "the HMI")
         if plant not in LIVE_PLANTS:
             raise InputError(f"--plant: must be one of {', '.join(LIVE_PLANTS)}, got {plant!r}")
         self._lock = threading.RLock()
@@ -106,8 +106,10 @@ class LiveSim:
         self.ctrl.reset(self.m)
         self.t = 0.0
         self.u = np.zeros(4)          # the law's output: V_x, V_y, θref_x, θref_y
-        self.inputs = (0.0, 0.0)      # what the plant gets: the voltages, or RC servos' commands
-        self.volts = (0.0, 0.0)       # what the motors get (on servos their drive: plant.motor_volts)
+        # the three-arm plate: the law's tilt, each RC frame's through the kinematics to three servos
+        self._mixer = ArmMixer(self.params, STEP) if self.params.mechanism.kind == "three-arm" else None
+        self.inputs: tuple = (0.0, 0.0) if self._mixer is None else (0.0, 0.0, 0.0)   # what the plant gets
+        self.volts: tuple = (0.0, 0.0)   # what the motors get (on servos their drive: plant.motor_volts)
         # an RC servo's drive comes in pulses of a few ms after each command frame (20 ms) and is off in
         # between: a sample of it every 20 ms would show the rest between pulses, so its history holds the
         # mean over each history interval (the DC motors' voltage is smooth: their history samples it)
@@ -155,7 +157,7 @@ class LiveSim:
 
     def _record(self) -> None:
         ax, ay = self.plant.platform_angles()
-        vx, vy = self.volts
+        vx, vy = self.volts[:2]
         if self._servos and self._volt_n:
             vx, vy = (float(v) for v in self._volt_sum / self._volt_n)
             self._volt_sum[:], self._volt_n = 0.0, 0
@@ -193,9 +195,11 @@ class LiveSim:
                 if self._k % every == 0:   # a design of its own sample time (the LQR on servos) runs at it
                     self.u = self.ctrl.step(self.m, self._x_ref, self._y_ref, ff)
                     self.inputs = self.ctrl.plant_inputs(self._k // every, self.u)
+                    if self._mixer is not None:
+                        self.inputs = self._mixer.commands(self._k, *self.inputs)
                 self.volts = self._volts_of(self.inputs) if self._volts_of else self.inputs
                 if self._servos:
-                    self._volt_sum += self.volts
+                    self._volt_sum += self.volts[:2]   # the scope shows two (on the three-arm plate: arms 1, 2)
                     self._volt_n += 1
                 self.m = self.plant.step(self.inputs, (fx, fy), STEP)
                 self.t += STEP
@@ -359,6 +363,17 @@ class LiveSim:
             out["path"] = self._validate_path(body["path"], half)
             if "x_ref" in out or "y_ref" in out:
                 raise InputError("path: give a path or x_ref/y_ref, not both")
+        if self.params.mechanism.kind == "three-arm":   # a round plate: the reach is a radius
+            nx, ny = out.get("x_ref", self._x_ref), out.get("y_ref", self._y_ref)
+            if math.hypot(nx, ny) > half:
+                key = "x_ref" if "x_ref" in out else "y_ref"
+                raise InputError(f"{key}: on the round plate the reference must lie within {half:g} m of the centre, "
+                                 f"got {math.hypot(nx, ny):.4g} m")
+            path = out.get("path", (None, None))[0]
+            if path is not None and path.period is not None:
+                px, py, *_ = path.sample(np.linspace(0.0, path.ramp + path.period, 400))
+                if float(np.max(np.hypot(px, py))) > half:
+                    raise InputError(f"path: on the round plate the path must stay within {half:g} m of the centre")
         return out
 
     @staticmethod

@@ -314,13 +314,22 @@ class Page:
 
     def _scene(self) -> None:
         from .mechanism import EXAGGERATION, MechanismView
+        from .three_arm_view import ThreeArmView
         ui = self.ui
         scene = _testid(ui.scene(width=300, height=270, grid=False, background_color="#f4f6fa",
                                  fps=round(1 / SCENE_S)), "scene")
         _label(scene, "3-D view of the mechanism").props('role="img"')
-        self.view = MechanismView(scene, self.p)
-        # from the +x, -y side and above, like the multibody videos: both links and couplers show
-        scene.move_camera(x=150, y=-165, z=125, look_at_x=15, look_at_y=10, look_at_z=58)
+        self.view: MechanismView | ThreeArmView
+        if self.p.mechanism.kind == "three-arm":
+            self.view = ThreeArmView(scene, self.p)
+        else:
+            self.view = MechanismView(scene, self.p)
+        # from the +x, -y side and above, like the multibody videos: both links and couplers show (the
+        # three-arm plate, wider and with its arms under it, from farther and lower)
+        if self.p.mechanism.kind == "three-arm":
+            scene.move_camera(x=210, y=-230, z=120, look_at_x=0, look_at_y=0, look_at_z=60)
+        else:
+            scene.move_camera(x=150, y=-165, z=125, look_at_x=15, look_at_y=10, look_at_z=58)
         self.x5 = _testid(self.c["switch"](f"tilt x{EXAGGERATION:g}", value=False), "tilt-x5")
         self.exaggeration = EXAGGERATION
         _label(self.x5, f"exaggerate the tilt {EXAGGERATION:g} times")
