@@ -132,16 +132,18 @@ def test_the_generated_code_is_the_derivation():
     assert np.allclose(got, ff["accelerations"], rtol=1e-10, atol=1e-10)
 
 
-@pytest.fixture(scope="module")
-def step_runs(moab):
+@pytest.fixture(scope="module", params=["pid", "lqr"])
+def step_runs(moab, request):
     sc = load_scenario("moab-test1", moab)
-    return {plant: simulate(sc, plant=plant, params=moab) for plant in ("nonlinear", "multibody")}
+    return {plant: simulate(sc, plant=plant, params=moab, controller=request.param)
+            for plant in ("nonlinear", "multibody")}
 
 
-def test_pid_keeps_the_ball_on_the_three_arm_plate_through_the_pushes_on_both_plants(step_runs):
+def test_pid_and_lqr_keep_the_ball_on_the_three_arm_plate_through_the_pushes_on_both_plants(step_runs):
     """The paper's test 1 scaled to the round plate (a 50 mm diagonal step, three pushes of 0.31 times
     the ball's weight): settled, recovered from every push, kept on the plate, on the compiled plant and
-    in MuJoCo (measured: settling 2.58-2.64 s, overshoot 4.1-4.6 %, push peaks 7.5-8.1 mm)."""
+    in MuJoCo (measured: pid settling 2.58-2.64 s, overshoot 4.1-4.6 %, push peaks 7.5-8.1 mm; lqr, at
+    the RC frame's 20 ms, 2.0 s, 0.2 %, 10-11 mm)."""
     for r in step_runs.values():
         m = r.metrics()
         assert m["ball_on_plate"] and m["stable"], m["stability"]
@@ -156,7 +158,8 @@ def test_pid_keeps_the_ball_on_the_three_arm_plate_through_the_pushes_on_both_pl
 
 def test_the_compiled_three_arm_plant_follows_mujoco_over_the_whole_run(step_runs):
     """Compiled vs MuJoCo on the 50 mm step with pushes, every sample of the 25 s, the ball's hops
-    included (both plants hop on the pushes, 2.0-2.3 mm high): measured 0.66 mm (x) and 0.35 mm (y)."""
+    included (both plants hop on the pushes): measured 0.66 mm (x) and 0.35 mm (y) under pid (hops
+    2.0-2.3 mm high), 0.36 and 0.40 mm under lqr (0.1-0.3 mm)."""
     a, b = step_runs["nonlinear"].data, step_runs["multibody"].data
     assert len(a) == len(b)
     dev = np.hypot(a[:, 1] - b[:, 1], a[:, 2] - b[:, 2])
@@ -164,6 +167,8 @@ def test_the_compiled_three_arm_plant_follows_mujoco_over_the_whole_run(step_run
     ma, mb = step_runs["nonlinear"].metrics(), step_runs["multibody"].metrics()
     assert ma["hops"] >= 1 and mb["hops"] >= 1       # both plants let the ball fly
     assert abs(ma["max_hop_height_mm"] - mb["max_hop_height_mm"]) < 1.0
+    if step_runs["nonlinear"].controller == "lqr":   # per axis, as the issue's 0.5 mm (radially 0.54 mm)
+        assert np.abs(a[:, 1:3] - b[:, 1:3]).max() < 0.5e-3
 
 
 def test_the_mixer_sends_each_frames_tilt_as_rounded_arm_commands_within_the_travel(moab):
@@ -198,7 +203,7 @@ def test_refusals_on_the_three_arm_plate_are_one_line(run_cli, moab, tmp_path):
         code, out, err = run_cli("simulate", "centre", "--params", str(f), "--duration", "0.1")
         assert code == 2 and msg in err and "Traceback" not in err, (text, err)
         assert len(err.strip().splitlines()) == 1
-    for args, msg in ((("--controller", "lqr"), "lqr controller is not designed for the three-arm plate"),
+    for args, msg in ((("--controller", "mpc"), "does not run an rc-servo rig"),
                       (("--controller", "paper"), "does not run an rc-servo rig"),
                       (("--plant", "linear"), "does not run an rc-servo rig")):
         code, out, err = run_cli("simulate", "centre", "--params", str(MOAB), "--duration", "0.1", *args)
@@ -235,8 +240,8 @@ def test_the_paths_that_do_not_run_the_three_arm_plate_yet_say_so(moab, run_cli,
 @pytest.mark.parametrize("plant", ["nonlinear", "multibody"])
 def test_the_hmi_runs_the_three_arm_plate_and_keeps_references_on_the_round_plate(moab, plant):
     """The HMI's simulation on the three-arm plate holds the ball at a reference off the centre (its
-    commands: each frame's tilt through the kinematics to three servos); a reference or a path off the
-    round plate, or lqr, is refused and changes nothing."""
+    commands: each frame's tilt through the kinematics to three servos), under pid and then lqr; a
+    reference or a path off the round plate, or mpc, is refused and changes nothing."""
     from ballplate.hmi.live import LiveSim
     sim = LiveSim(moab, plant=plant, controller="pid", x_ref=0.03, y_ref=-0.02)
     sim.step(3000)
@@ -244,10 +249,14 @@ def test_the_hmi_runs_the_three_arm_plate_and_keeps_references_on_the_round_plat
     assert len(sim.inputs) == 3
     for body, msg in (({"x_ref": 0.08, "y_ref": 0.08}, "x_ref: on the round plate"),
                       ({"path": {"kind": "square", "size": 0.16, "period": 8.0}}, "path: on the round plate"),
-                      ({"controller": "lqr"}, "lqr controller is not designed for the three-arm plate")):
+                      ({"controller": "mpc"}, "mpc controller")):
         with pytest.raises(InputError, match=msg):
             sim.control(body)
     assert sim._x_ref == 0.03 and sim.state()["controller"] == "pid"
+    sim.control({"controller": "lqr", "x_ref": -0.02, "y_ref": 0.01})
+    assert sim._every() == 20
+    sim.step(3000)
+    assert sim.on_plate and math.hypot(sim.m.x + 0.02, sim.m.y - 0.01) < 1.5e-3
 
 
 def test_the_hmi_page_draws_the_three_arm_plate_moving(tmp_path):

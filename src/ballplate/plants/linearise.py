@@ -79,3 +79,65 @@ def coupled_axis_plant(p: Params | None = None, *, sensor: str | None = None, ax
     """:func:`axis_model` with the voltage as its only input (what a loop analysis needs)."""
     full = axis_model(p, axis=axis, sensor=sensor)
     return ct.ss(full.A, full.B[:, :1], full.C, full.D[:, :1])
+
+
+def three_arm_axis_model(p: Params, *, axis: str = "x") -> ct.StateSpace:
+    """One axis of the three-arm plate (``plants.three_arm``) linearised at rest, level, the ball at the
+    centre, with the three servos' own loops closed (``models.servo`` without its dead band and supply
+    limit) on the commands of the linearised mixer (``control.arm_mixer``: θ_cmd = J (α_cmd, β_cmd), J the
+    inverse kinematics' Jacobian at level). States (x, ẋ, α, α̇, i_axis), i_axis the armature currents'
+    pattern that tilts this axis (J's column, unit length: at level the axes, and the currents' common
+    mode, decouple to first order); inputs (the tilt command, rad; F_push, N; a torque on the servos'
+    shafts in the axis' pattern, N·m); outputs (x_meas, ẋ_meas, α, α̇), as :func:`axis_model`."""
+    from ..models.three_arm_kinematics import inverse_kinematics
+    from ..models.three_arm_record import three_arm_record
+    from . import three_arm as ta
+    rec = three_arm_record(p)[0]
+    ax = 0 if axis == "x" else 1
+    h = 1e-6
+    jac = np.zeros((3, 2))
+    for j in range(2):
+        d = [0.0, 0.0]
+        d[j] = h
+        jac[:, j] = (np.array(inverse_kinematics(d[0], d[1], rec)) - np.array(inverse_kinematics(-d[0], -d[1], rec))) / (2 * h)
+    pattern = jac[:, ax] / np.linalg.norm(jac[:, ax])
+    k_s = p.motor.supply_voltage / p.actuator.proportional_band
+    pos = (0, 1, 4, 5) if axis == "x" else (2, 3, 6, 7)   # x, ẋ, α, α̇ (or y, ẏ, β, β̇) in the plant's state
+
+    def full(z, u):
+        s = np.zeros(ta.NS)
+        s[list(pos)] = z[:4]
+        s[8:11] = z[4] * pattern
+        cmd = np.zeros(2)
+        cmd[ax] = u[0]
+        th = np.array(inverse_kinematics(s[4], s[6], rec))
+        v = k_s * (jac @ cmd - th)
+        f = [0.0, 0.0]
+        f[ax] = u[1]
+        d = np.array(ta._rates(s, v[0], v[1], v[2], f[0], f[1], rec))
+        return np.concatenate([d[list(pos)], [pattern @ d[8:11]]])
+
+    def meas(z):
+        s = np.zeros(ta.NS)
+        s[list(pos)] = z[:4]
+        return ta.measure(s, rec)[ax]
+
+    a, cx = np.zeros((5, 5)), np.zeros(5)
+    for j in range(5):
+        e = np.zeros(5)
+        e[j] = STEP
+        a[:, j] = (full(e, np.zeros(3)) - full(-e, np.zeros(3))) / (2 * STEP)
+        cx[j] = (meas(e) - meas(-e)) / (2 * STEP)
+    b = np.zeros((5, 3))
+    for j, du in enumerate((1e-4, 1e-4)):
+        u = np.zeros(3)
+        u[j] = du
+        b[:, j] = (full(np.zeros(5), u) - full(np.zeros(5), -u)) / (2 * du)
+    # a torque on the servos' shafts in this axis' pattern (N·m, as axis_model's shaft torque: the Kalman
+    # filter's disturbance input) acts on the mechanism as K_t times a current does, and not on the circuits
+    b[:4, 2] = a[:4, 4] / p.motor.torque_constant
+    cm = np.zeros((4, 5))
+    cm[0] = cx
+    cm[1, 1], cm[1, 3] = cx[0], cx[2]
+    cm[2, 2] = cm[3, 3] = 1.0
+    return ct.ss(a, b, cm, np.zeros((4, 3)))

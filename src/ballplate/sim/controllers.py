@@ -31,7 +31,7 @@ from ..design import mpc as mpc_design
 from ..design.mpc import design_mpc_axis, mpc_limits
 from ..errors import InputError
 from ..params import Params, refuse_servo, short_text
-from ..plants.linearise import axis_model, servo_axis_model
+from ..plants.linearise import axis_model, servo_axis_model, three_arm_axis_model
 from .identify import loaded_motor_tf
 
 # The inner spec of `pid`: Coulomb friction is a dead zone of V_f = R·T_f/K_t (0.43 V here) in the
@@ -120,7 +120,8 @@ class ControllerDesign:
             rec[name] = v
         if self.servo_command:
             rec["hw_servo"] = hardware.SERVO_FROM_OUTPUT
-            rec["max_voltage"] = p.linkage.max_motor_angle   # the law's output limit: here a command, rad
+            # the law's output limit: here a command, rad (on the three-arm plate the tilt's)
+            rec["max_voltage"] = p.mechanism.max_tilt if p.mechanism.kind == "three-arm" else p.linkage.max_motor_angle
         return rec
 
     def with_outer_gains(self, g: Gains) -> "ControllerDesign":
@@ -272,11 +273,18 @@ def _lqr_servo(p: Params, weights: LqrWeights, noise: KalmanNoise) -> Controller
     if ts > 0.05:
         raise InputError(f"actuator.frame_rate: the lqr controller samples once per RC frame, at most 0.05 s; "
                          f"give 20 Hz or more, got {p.actuator.frame_rate:g} Hz")
-    w = replace(weights, voltage=p.linkage.max_motor_angle)
-    axes, fields = _lqr_axes([servo_axis_model(p, axis=a) for a in ("x", "y")], ts, w, noise)
+    three = p.mechanism.kind == "three-arm"
+    w = replace(weights, voltage=p.mechanism.max_tilt if three else p.linkage.max_motor_angle)
+    axis_of = three_arm_axis_model if three else servo_axis_model
+    axes, fields = _lqr_axes([axis_of(p, axis=a) for a in ("x", "y")], ts, w, noise)
+    if three:   # its output is the plate's tilt, sent unrounded per frame: the mixer rounds the arms'
+        fields.update({"hw_servo_step": 0.0, "hw_servo_travel": p.mechanism.max_tilt})
     return ControllerDesign("lqr", "lqr", None, 0.0, tuple(axes), fields=fields, sample_time=ts, servo_command=True,
-                            notes={"model": "the derived mechanism linearised at the centre with each RC servo's own "
-                                            "loop closed (plants.linearise.servo_axis_model); input: the command",
+                            notes={"model": ("the three-arm plate linearised at the centre with the servos' loops closed "
+                                             "on the linearised mixer (plants.linearise.three_arm_axis_model); input: "
+                                             "the tilt command") if three else
+                                            ("the derived mechanism linearised at the centre with each RC servo's own "
+                                             "loop closed (plants.linearise.servo_axis_model); input: the command"),
                                    "sample_time_s": ts,
                                    "weights": {k: getattr(w, k) for k in w.__dataclass_fields__},
                                    "kalman_noise": {k: getattr(noise, k) for k in noise.__dataclass_fields__}})
@@ -284,9 +292,6 @@ def _lqr_servo(p: Params, weights: LqrWeights, noise: KalmanNoise) -> Controller
 
 def _lqr(p: Params, options: ControllerOptions, weights: LqrWeights = LqrWeights(),
          noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
-    if p.mechanism.kind == "three-arm":
-        raise InputError("mechanism.kind: the lqr controller is not designed for the three-arm plate yet; "
-                         "use --controller pid")
     if p.actuator.kind == "rc-servo":
         return _lqr_servo(p, weights, noise)
     axes, fields = _lqr_axes([axis_model(p, axis=a) for a in ("x", "y")], options.sample_time, weights, noise)
