@@ -116,7 +116,7 @@ def _cmd_simulate(args) -> int:
     else:
         print_metrics(m)
         if args.out:
-            extra = ", frames.csv, detection.png" if res.frames else ""
+            extra = (", frames.csv, detection.png" if res.frames else "") + (", arms.csv" if res.actuators is not None else "")
             print(f"  wrote {args.out}/timeseries.csv, metrics.json, position.png, motor.png, voltage.png, path.png{extra}")
         if args.video:
             also = f" and {Path(args.video).with_name(Path(args.video).stem + '_camera.mp4')}" if rendered else ""

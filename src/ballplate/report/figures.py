@@ -54,7 +54,9 @@ def position_figure(res, path: Path, title: str | None = None) -> Path:
 
 
 def motor_figure(res, path: Path) -> Path:
-    """Motor angles and platform tilts (degrees)."""
+    """Motor angles and platform tilts (degrees); on the three-arm plate its arms' angles and commands."""
+    if res.actuators is not None:
+        return _arms_figure(res, path)
     t = res.t
     fig, ax = plt.subplots(figsize=(8, 3.2))
     for axis, c in (("x", "tab:blue"), ("y", "tab:green")):
@@ -69,11 +71,37 @@ def motor_figure(res, path: Path) -> Path:
     return _save(fig, path)
 
 
+ARM_COLOURS = ("tab:blue", "tab:green", "tab:purple")
+
+
+def _arms_figure(res, path: Path) -> Path:
+    """The three-arm plate: each arm's angle and the command its servo holds, and the plate's tilts (deg)."""
+    a = res.actuators
+    fig, (top, low) = plt.subplots(2, 1, figsize=(8, 4.6), sharex=True)
+    for i, c in enumerate(ARM_COLOURS):
+        top.plot(a[:, 0], np.degrees(a[:, 1 + i]), color=c, lw=1.1, label=f"arm {i + 1}")
+        top.step(a[:, 0], np.degrees(a[:, 4 + i]), color=c, lw=0.7, ls=":", where="post", label=f"command {i + 1}")
+    for axis, c in (("x", "tab:red"), ("y", "tab:orange")):
+        low.plot(res.t, np.degrees(res.col(f"alpha_{axis}")), color=c, lw=1.0, label=f"plate α{axis}")
+    for ax in (top, low):
+        _mark_pushes(ax, res)
+        ax.set_ylabel("angle [deg]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=6)
+    low.set_xlabel("time [s]")
+    top.set_title(f"{res.scenario.name}: the servos' arms (their commands dotted) and the plate's tilt", fontsize=10)
+    return _save(fig, path)
+
+
 def voltage_figure(res, path: Path) -> Path:
     t = res.t
     fig, ax = plt.subplots(figsize=(8, 3.0))
-    ax.plot(t, res.col("volt_x"), lw=1, label="V_x")
-    ax.plot(t, res.col("volt_y"), lw=1, label="V_y")
+    if res.actuators is not None:   # the three-arm plate: each servo's drive
+        for i, c in enumerate(ARM_COLOURS):
+            ax.plot(res.actuators[:, 0], res.actuators[:, 7 + i], lw=0.8, color=c, label=f"V_{i + 1}")
+    else:
+        ax.plot(t, res.col("volt_x"), lw=1, label="V_x")
+        ax.plot(t, res.col("volt_y"), lw=1, label="V_y")
     _mark_pushes(ax, res)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("motor voltage [V]")
@@ -83,9 +111,13 @@ def voltage_figure(res, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _plate_axes(ax, half_mm: float, title: str, legend_size: int, title_size: int) -> None:
-    """A top view of the plate: its outline (half side ``half_mm``), equal axes in mm, a legend."""
-    ax.add_patch(plt.Rectangle((-half_mm, -half_mm), 2 * half_mm, 2 * half_mm, fill=False, lw=1.4))
+def _plate_axes(ax, half_mm: float, title: str, legend_size: int, title_size: int, round_plate: bool = False) -> None:
+    """A top view of the plate: its outline (half side ``half_mm``; a disc of that radius on the
+    three-arm plate), equal axes in mm, a legend."""
+    if round_plate:
+        ax.add_patch(plt.Circle((0.0, 0.0), half_mm, fill=False, lw=1.4))
+    else:
+        ax.add_patch(plt.Rectangle((-half_mm, -half_mm), 2 * half_mm, 2 * half_mm, fill=False, lw=1.4))
     ax.set_xlim(-half_mm * 1.05, half_mm * 1.05)
     ax.set_ylim(-half_mm * 1.05, half_mm * 1.05)
     ax.set_aspect("equal")
@@ -121,7 +153,7 @@ def path_figure(res, path: Path, side: float = 0.2) -> Path:
         refs = np.unique(np.c_[xr, yr], axis=0)
         ax.plot(refs[:, 0], refs[:, 1], "x", color="tab:red", ms=10, mew=2, label="reference")
     ax.plot(x[0], y[0], "o", color="k", label="start")
-    _plate_axes(ax, h, f"{res.scenario.name}: path on the plate (top view)", 8, 10)
+    _plate_axes(ax, h, f"{res.scenario.name}: path on the plate (top view)", 8, 10, round_plate=res.actuators is not None)
     if track:
         err = np.hypot(x - xr, y - yr)
         ae.plot(t, err, lw=1, color="tab:blue")
@@ -186,7 +218,8 @@ def test_figure(res, path: Path, title: str) -> Path:
 
 def simulation_figures(res, out: Path) -> list[Path]:
     return [position_figure(res, out / "position.png"), motor_figure(res, out / "motor.png"),
-            voltage_figure(res, out / "voltage.png"), path_figure(res, out / "path.png")]
+            voltage_figure(res, out / "voltage.png"),
+            path_figure(res, out / "path.png", side=res.params.platform.side if res.params is not None else 0.2)]
 
 
 def plant_validation_figure(v: dict, path: Path) -> Path:
@@ -355,6 +388,12 @@ def write_outputs(res: SimResult, out: Path, metrics: dict | None = None, record
     metrics = metrics or res.metrics()
     (out / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
     files = [out / "timeseries.csv", out / "metrics.json", *simulation_figures(res, out)]
+    if res.actuators is not None:   # the three-arm plate: each arm's angle, command and drive
+        from ..sim.runner import ARM_COLUMNS
+        units = ("s",) + ("rad",) * 6 + ("V",) * 3
+        np.savetxt(out / "arms.csv", res.actuators[::record_every], delimiter=",", fmt="%.7g", comments="",
+                   header=",".join(f"{c}_{u}" for c, u in zip(ARM_COLUMNS, units)))
+        files.append(out / "arms.csv")
     if res.frames:
         np.savetxt(out / "frames.csv", np.asarray(res.frames, dtype=float), delimiter=",", fmt="%.7g", comments="",
                    header="t_s,true_x_m,true_y_m,read_x_m,read_y_m,u_px,v_px")
