@@ -265,3 +265,12 @@ def test_the_report_runs_the_mechanism_on_rc_servos(run):
     assert all(r["sample_time_s"] == pytest.approx(0.02) for r in s["rows"] if r["controller"] == "lqr")
     assert "A hobby rig: the mechanism on MG996R servos" in (out / "report.html").read_text()
     assert_png(out / "servo_test1.png")
+    # the three-arm plate (Project Moab): pid and lqr, both plants, kept, within 1 mm per axis
+    t = s["three_arm"]
+    assert {(r["controller"], r["plant"]) for r in t["rows"]} == {(c, pl) for c in ("pid", "lqr")
+                                                                   for pl in ("nonlinear", "multibody")}
+    for r in t["rows"]:
+        assert r["ball_on_plate"] and max(r["plants_max_deviation_mm"]) < 1.0
+        assert 0.0 < r["max_tilt_deg"] < 23.0 and r["max_arm_rate_deg_s"] > 0.0
+    assert "The three-arm plate: Project Moab" in (out / "report.html").read_text()
+    assert_png(out / "three_arm_moab.png")

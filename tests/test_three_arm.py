@@ -215,6 +215,12 @@ def test_refusals_on_the_three_arm_plate_are_one_line(run_cli, moab, tmp_path):
     assert code == 2 and "start: must lie within 0.0925 m of the centre" in err
 
 
+def test_the_moab_preset_is_the_example_file(moab):
+    """``params.presets.MOAB`` (what the report runs without the repository's files) is examples/moab.toml."""
+    from ballplate.params.presets import moab_params
+    assert moab_params() == moab
+
+
 def test_the_written_parameters_of_the_moab_rig_read_back(moab, tmp_path):
     f = tmp_path / "all.toml"
     f.write_text(params_toml(moab))

@@ -123,7 +123,7 @@ class Mechanism:
     arm_mass: float = _num("kg", "one arm (a thin rod); the pushrods are massless", minimum=1e-06,
                            maximum=10.0, default=0.005)
     max_tilt: float = _num("rad", "limit on the outer loop's output, the plate's tilt about each axis "
-                           "(Project Moab: 22 deg)", minimum=0.005, maximum=1.0, default=0.383972435438753)
+                           "(Project Moab: 22 deg)", minimum=0.005, maximum=1.0, default=0.3839724354387525)
 
 
 @dataclass(frozen=True)
