@@ -215,6 +215,13 @@ def test_refusals_on_the_three_arm_plate_are_one_line(run_cli, moab, tmp_path):
     assert code == 2 and "start: must lie within 0.0925 m of the centre" in err
 
 
+def test_the_controllers_listing_describes_the_three_arm_rig(run_cli):
+    code, out, err = run_cli("controllers", "--params", str(MOAB))
+    assert code == 0 and "Traceback" not in err, err
+    assert "three RC servos' own loops" in out and "three_arm_axis_model" in out
+    assert "runs `simulate` and the HMI" in out and "batch_simulate" not in out
+
+
 def test_the_moab_preset_is_the_example_file(moab):
     """``params.presets.MOAB`` (what the report runs without the repository's files) is examples/moab.toml."""
     from ballplate.params.presets import moab_params

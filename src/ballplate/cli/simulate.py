@@ -16,7 +16,8 @@ def _cmd_scenarios(args) -> int:
         refs = sc.path.describe() if sc.path is not None else ", ".join(
             f"({x * 1e3:g}, {y * 1e3:g}) mm from {t:g} s" for t, x, y in sc.references)
         g = "design gains" if sc.gains is None else f"outer gains {sc.gains.kp:g}, {sc.gains.ki:g}, {sc.gains.kd:g}"
-        print(f"{sc.name:7s} {refs}; {len(sc.pushes)} pushes; {g}; {sc.duration:g} s")
+        start = "" if sc.start == (0.0, 0.0) else f"the ball placed at ({sc.start[0] * 1e3:g}, {sc.start[1] * 1e3:g}) mm; "
+        print(f"{sc.name:7s} {start}{refs}; {len(sc.pushes)} pushes; {g}; {sc.duration:g} s")
         import textwrap
         print(textwrap.fill(sc.description, width=100, initial_indent=" " * 8, subsequent_indent=" " * 8))
     return 0
@@ -131,7 +132,8 @@ def register(sub) -> None:
                         description="Run a scenario in closed loop and print its step and push metrics "
                                     "(SI inside; mm, degrees at the edges).")
     sp.add_argument("scenario", metavar="SCENARIO|FILE",
-                    help="test1..test6, the paths circle, figure8, square, or a scenario TOML file")
+                    help="test1..test6, the paths circle, figure8, square, the three-arm plate's centre and moab-test1, "
+                         "or a scenario TOML file")
     sp.add_argument("--params", metavar="FILE", help="parameter overrides (TOML, any subset of `ballplate params`)")
     from ..plants.registry import PLANTS
     sp.add_argument("--plant", choices=tuple(PLANTS),

@@ -198,9 +198,12 @@ def refuse_rendered(p: Params, where: str) -> None:
 def refuse_servo(p: Params, where: str, why: str = "") -> None:
     """A one-line refusal where a path does not run RC servos yet (``[actuator] kind = "rc-servo"``)."""
     if p.actuator.kind == "rc-servo":
+        runs = ("`simulate` and the HMI with the pid or lqr controller on the nonlinear and multibody plants (the "
+                "three-arm plate)" if p.mechanism.kind == "three-arm" else
+                "`simulate`, `sweep`, the HMI and batch_simulate with the pid or lqr controller (`tune`: pid) on the "
+                "nonlinear and multibody plants")
         raise InputError(f"actuator.kind: {where} does not run an rc-servo rig{' (' + why + ')' if why else ''}; "
-                         "an rc-servo rig runs `simulate`, `sweep`, the HMI and batch_simulate with the pid or "
-                         "lqr controller (`tune`: pid) on the nonlinear and multibody plants")
+                         f"an rc-servo rig runs {runs}")
 
 
 def refuse_three_arm(p: Params, where: str) -> None:

@@ -34,8 +34,8 @@ from ..params import PIVOT_HEIGHT, Params
 from .base import Measurement
 from .multibody import CONTACT, RIGID_IMP, TIMESTEP, mujoco, whole_steps
 
-ARM_RADIUS = 0.002     # m, the arms' capsules as drawn (their inertia is the parameters')
-ROD_WIDTH = 0.0012     # m, the pushrods as drawn
+ARM_RADIUS = 0.003     # m, the arms' capsules as drawn (their inertia is the parameters')
+ROD_WIDTH = 0.002      # m, the pushrods as drawn
 
 
 def build_mjcf(p: Params, *, timestep: float = TIMESTEP) -> str:

@@ -211,6 +211,9 @@ def _pid_three_arm(p: Params) -> ControllerDesign:
     return ControllerDesign("pid", "cascade", CascadeGains(outer, Gains(servo_kp, 0.0, 0.0)), 0.0,
                             notes={"plant": f"ball on the plate: -{b:.4g}/s^2 per rad of tilt (g/(1 + k), k = "
                                             f"{p.ball.inertia_factor:.4g})",
+                                   "inner_plant": f"the three RC servos' own loops ({p.motor.name}): {servo_kp:.4g} V/rad "
+                                                  "each, inside the plant (models.servo); the outer loop's output is "
+                                                  "the plate's tilt",
                                    "outer_spec": f"Mp {PID_OUTER_SPEC.overshoot_pct:g} %, ts "
                                                  f"{PID_OUTER_SPEC.settling_time:g} s on an ideal tilt",
                                    "command": f"the plate's tilt (within {math.degrees(lim):g} deg) -> three arm "

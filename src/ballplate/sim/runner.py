@@ -43,8 +43,8 @@ class SimResult:
     controller: str = "paper"
     params: Params | None = None  # the run's parameters (None: the defaults), for its physical limits
     frames: list | None = None    # a rendered camera's frames: t, true x, y, read x, y (NaN: none), pixel u, v
-    #: a plant of more than two actuators (the three-arm plate): per record row, t, then each actuator's
-    #: angle (rad), command (rad) and drive (V): columns of :data:`ARM_COLUMNS`
+    #: a plant of more than two actuators (the three-arm plate): per record row, t, then the actuators'
+    #: angles (rad), then their commands (rad), then their drives (V): columns of :data:`ARM_COLUMNS`
     actuators: np.ndarray | None = None
 
     def col(self, name: str) -> np.ndarray:

@@ -65,7 +65,7 @@ def run_metrics(res: SimResult) -> dict:
         # a step that entered its band too close to the window's end was not seen to stay there
         settled = entered is not None and bool(settled_in_window(entered, win_end))
         axes[axis] = {
-            "reference_mm": r * 1e3, "final_mm": final * 1e3,
+            "start_mm": s0 * 1e3, "reference_mm": r * 1e3, "final_mm": final * 1e3,
             "rise_time_s": nan_none(info["rise_time"]),
             "settling_time_s": entered if settled else None,
             "settled": settled,
