@@ -13,7 +13,11 @@ from .args import float_arg
 
 def _cmd_params(args) -> int:
     from ..params import load_params, params_toml
-    sys.stdout.write(params_toml(load_params(args.params)))
+    p = load_params(args.params)
+    if args.preset == "moab":   # a whole rig: Project Moab's three-arm plate (params.presets.MOAB)
+        from ..params.presets import moab_params
+        p = moab_params(p)
+    sys.stdout.write(params_toml(p))
     return 0
 
 
@@ -219,6 +223,8 @@ def register_params(sub) -> None:
     """``params`` and ``design``: the first commands of the help."""
     sp = sub.add_parser("params", help="print the complete parameter file (TOML, SI units, commented)")
     sp.add_argument("--params", metavar="FILE", help="TOML file overriding any subset of the defaults")
+    sp.add_argument("--preset", choices=["moab"], help="a whole rig over those: moab, Project Moab's three-arm plate "
+                                                       "and ping-pong ball (examples/moab.toml)")
     sp.set_defaults(func=_cmd_params)
 
     sp = sub.add_parser("design", help="cascade PID gains by pole placement (§IV-E)")
