@@ -50,15 +50,21 @@ def _arm_speeds(t, s, p):
     return eom.arm_rates(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], s[5], s[7], p)
 
 
+@nb.njit(cache=True, fastmath=FAST, inline="always")
+def _rolling_accelerations(t, s, w1, w2, w3, fx, fy, p):
+    """The rolling mechanism's u̇ (``eom_three_arm.accelerations``) under the arms' torques K_t·i - b·w."""
+    kt, b = p.torque_constant, p.viscous_damping
+    return eom.accelerations(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], s[0], s[2], s[5], s[7],
+                             s[1], s[3], w1, w2, w3, fx, fy, kt * s[8] - b * w1, kt * s[9] - b * w2,
+                             kt * s[10] - b * w3, p)
+
+
 @nb.njit(cache=True, fastmath=FAST)
 def _rates(s, v1, v2, v3, fx, fy, p):
     """ds/dt (11 rows) of the rolling mechanism and the three armature circuits (eq. 8, per servo motor)."""
     t = _trig(s[4], s[6], p)
     w1, w2, w3 = _arm_speeds(t, s, p)
-    kt, b = p.torque_constant, p.viscous_damping
-    a = eom.accelerations(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], s[0], s[2], s[5], s[7],
-                          s[1], s[3], w1, w2, w3, fx, fy, kt * s[8] - b * w1, kt * s[9] - b * w2,
-                          kt * s[10] - b * w3, p)
+    a = _rolling_accelerations(t, s, w1, w2, w3, fx, fy, p)
     r, kb, il = p.resistance, p.back_emf_constant, p.inv_inductance
     return (s[1], a[2], s[3], a[3], s[5], a[0], s[7], a[1],
             (v1 - r * s[8] - kb * w1) * il, (v2 - r * s[9] - kb * w2) * il, (v3 - r * s[10] - kb * w3) * il)
@@ -106,10 +112,7 @@ def rolling_normal_force(s, v1, v2, v3, fx, fy, p):
     """The plate's normal force on the rolling ball (N) at state ``s`` (< 0: it would lift off)."""
     t = _trig(s[4], s[6], p)
     w1, w2, w3 = _arm_speeds(t, s, p)
-    kt, b = p.torque_constant, p.viscous_damping
-    a = eom.accelerations(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], s[0], s[2], s[5], s[7],
-                          s[1], s[3], w1, w2, w3, fx, fy, kt * s[8] - b * w1, kt * s[9] - b * w2,
-                          kt * s[10] - b * w3, p)
+    a = _rolling_accelerations(t, s, w1, w2, w3, fx, fy, p)
     return eom.normal_force(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], s[0], s[2], s[5], s[7],
                             s[1], s[3], w1, w2, w3, a[0], a[1], a[2], a[3], a[4], a[5], a[6], p)
 
