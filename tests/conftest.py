@@ -9,14 +9,36 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")
 import hmi_web  # noqa: E402  (tests/: the HMI tests' helpers)
 import pytest
 
+#: commands run in a subprocess even by ``run_cli``: a refusal of ``hmi`` that regressed would serve
+#: forever inside the test's process, where no timeout can stop it
+_IN_A_PROCESS = frozenset({"hmi"})
+
+
+def _first_compile_note(line: str) -> bool:
+    # a subprocess with a warm cache never writes it; in this process it depends on what ran before
+    return line.startswith("ballplate: compiling")
+
 
 @pytest.fixture
-def run_cli():
-    """Run the installed CLI in a subprocess: (returncode, stdout, stderr)."""
-    def run(*args, timeout=120):
-        r = subprocess.run([sys.executable, "-m", "ballplate.cli", *args], capture_output=True, text=True,
-                           timeout=timeout)
-        return r.returncode, r.stdout, r.stderr
+def run_cli(capsys):
+    """The CLI: (returncode, stdout, stderr). In this process (``ballplate.cli.main``), since a subprocess
+    costs ~9 s of imports on a slow 2-core machine and ~45 tests call it; in a subprocess (the installed
+    CLI, ``python -m ballplate.cli``) when ``timeout`` is given (a call that could block: a FIFO) or the
+    command is in :data:`_IN_A_PROCESS`."""
+    def run(*args, timeout=None):
+        if timeout is not None or (args and args[0] in _IN_A_PROCESS):
+            r = subprocess.run([sys.executable, "-m", "ballplate.cli", *args], capture_output=True, text=True,
+                               timeout=timeout or 120)
+            return r.returncode, r.stdout, r.stderr
+        from ballplate.cli import main
+        capsys.readouterr()          # what the test printed before is not the command's
+        try:
+            rc = main(list(args))
+        except SystemExit as exc:    # argparse: --help, --version, a usage error
+            rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        out, err = capsys.readouterr()
+        err = "".join(ln for ln in err.splitlines(keepends=True) if not _first_compile_note(ln))
+        return rc, out, err
     return run
 
 

@@ -13,6 +13,23 @@ import httpx
 import pytest
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+
+#: how long a request or a condition may take before a test gives up, s. A wait ends as soon as its
+#: condition holds, so patience costs nothing on a quick machine; on a slow, loaded one (2 cores shared
+#: with numba compiling beside the server and chromium) a server answer took over httpx's default 5 s
+PATIENCE_S = float(os.environ.get("BALLPLATE_TEST_PATIENCE_S", "60"))
+
+
+def get(url, **kw):
+    """``httpx.get`` with the tests' patience."""
+    kw.setdefault("timeout", PATIENCE_S)
+    return httpx.get(url, **kw)
+
+
+def post(url, **kw):
+    """``httpx.post`` with the tests' patience."""
+    kw.setdefault("timeout", PATIENCE_S)
+    return httpx.post(url, **kw)
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 
 
@@ -53,7 +70,9 @@ def stop_server(proc):
 
 
 def wait_for(pred, timeout=15.0, every=0.25):
-    deadline = time.time() + timeout
+    """``pred()`` once it is truthy, polled every ``every`` s; after ``timeout`` s (at least the
+    tests' patience, :data:`PATIENCE_S`) its last value."""
+    deadline = time.time() + max(timeout, PATIENCE_S)
     while time.time() < deadline:
         v = pred()
         if v:
@@ -63,4 +82,4 @@ def wait_for(pred, timeout=15.0, every=0.25):
 
 
 def state_of(server):
-    return httpx.get(server + "/api/state", timeout=30).json()
+    return get(server + "/api/state").json()

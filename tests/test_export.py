@@ -288,14 +288,14 @@ def test_hil_frames_agree_between_python_and_c(exports):
     assert hil.unpack_volt(frame)[0] == hil.BAD_SIZE
 
 
-def _hil(export_dir, *args, duration, on_silence="hold", sc=None):
+def _hil(export_dir, *args, duration, on_silence="hold", sc=None, lockstep=False):
     exe = hil_c.build_host_controller(export_dir, export_dir)
     proc, port = hil_c.start_host_controller(exe, "--idle-exit", "1", *args)
     try:
         from ballplate.plants import make_plant
         sc = sc or load_scenario("test1")
         return hil.run_hil(("127.0.0.1", port), sc, make_plant("nonlinear"), duration=duration,
-                           on_silence=on_silence)
+                           on_silence=on_silence, lockstep=lockstep)
     finally:
         proc.kill()
         proc.wait()
@@ -311,13 +311,15 @@ def test_hil_over_loopback_udp_balances_the_ball(exports):
     assert abs(data[-1, 1] - 0.05) < 5e-3 and abs(data[-1, 2] - 0.05) < 5e-3, data[-1, :3]
 
 
-def test_hil_runs_the_exported_mpc_in_real_time_within_its_limits(exports):
-    # a push at 1.5 s (0.1 N) presses the limit: the board's QP, solved every 1 ms sample, keeps it
+def test_hil_runs_the_exported_mpc_over_the_wire_within_its_limits(exports):
+    # a push at 1.0 s (0.1 N) presses the limit: the board's QP, solved every 1 ms sample, keeps it.
+    # In lockstep (each answer waited for): whether this machine keeps 1 kHz beside the other tests is
+    # timing, measured by `ballplate check --hil-seconds`, not asserted here
     d, _ = exports["mpc", "double"]
     sc = replace(_with_push(load_scenario("test1")), pushes=(Push(1.0, 0.1, 0.1, 0.0),))
-    data, fell_at, _, stats = _hil(d, duration=3.0, sc=sc)
+    data, fell_at, _, stats = _hil(d, duration=3.0, sc=sc, lockstep=True)
     assert fell_at is None and stats.samples == 3001 and stats.corrupt == 0
-    assert stats.missing < 0.25 * stats.samples, stats.as_dict()
+    assert stats.missing == 0 and stats.late == 0, stats.as_dict()
     assert np.degrees(np.max(np.abs(data[:, 5:7]))) <= 40.0
     assert np.degrees(np.max(np.abs(data[:, 5]))) > 37.0        # it was pressed
 

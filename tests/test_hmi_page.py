@@ -7,10 +7,11 @@ import re
 import time
 from pathlib import Path
 
-import httpx
 import numpy as np
 import pytest
-from hmi_web import ARTIFACTS, start_server, state_of, stop_server, wait_for
+from hmi_web import ARTIFACTS, PATIENCE_S, start_server, state_of, stop_server, wait_for
+from hmi_web import get as http_get
+from hmi_web import post as http_post
 
 from ballplate.hmi.scope import SCOPE_PIXELS
 from ballplate.params import limits
@@ -18,7 +19,7 @@ from ballplate.params import limits
 
 @pytest.mark.slow
 def test_page_knob_moves_the_ball(server, browser):
-    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
+    http_post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     for tid in ("x-ref", "y-ref", "kp", "ki", "kd", "disturbances", "push", "plant", "scope", "scene"):
@@ -26,13 +27,13 @@ def test_page_knob_moves_the_ball(server, browser):
     # turn the x-reference knob: a click at 9 o'clock sets three quarters of its range
     box = page.get_by_test_id("x-ref").bounding_box()
     page.mouse.click(box["x"] + 0.12 * box["width"], box["y"] + 0.5 * box["height"])
-    x_ref = wait_for(lambda: (lambda v: v if abs(v) > 0.01 else None)(httpx.get(server + "/api/state").json()["x_ref"]), 5)
+    x_ref = wait_for(lambda: (lambda v: v if abs(v) > 0.01 else None)(http_get(server + "/api/state").json()["x_ref"]), 5)
     assert x_ref is not None and 0.02 < x_ref < 0.09
     # the ball gets there and stays (the step settles in about 4 s), in the state and on the page's scope
-    t_set = httpx.get(server + "/api/state").json()["t"]
+    t_set = http_get(server + "/api/state").json()["t"]
 
     def settled():
-        s = httpx.get(server + "/api/state").json()
+        s = http_get(server + "/api/state").json()
         return s["t"] - t_set > 6.0 and abs(s["x"] - x_ref) < 2e-3
     assert wait_for(settled, 15)
     last = page.evaluate("""() => {
@@ -47,10 +48,10 @@ def test_page_knob_moves_the_ball(server, browser):
     # the disturbance switch perturbs it
     page.get_by_test_id("disturbances").click()
     # (behaviour, not latency: that is `ballplate bench --hmi-browsers`; a loaded machine needs seconds)
-    assert wait_for(lambda: httpx.get(server + "/api/state").json()["disturbances"], 10)
-    assert wait_for(lambda: abs(httpx.get(server + "/api/state").json()["x"] - x_ref) > 2e-3, 8)
+    assert wait_for(lambda: http_get(server + "/api/state").json()["disturbances"], 10)
+    assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x"] - x_ref) > 2e-3, 8)
     page.get_by_test_id("disturbances").click()
-    assert wait_for(lambda: not httpx.get(server + "/api/state").json()["disturbances"], 10)
+    assert wait_for(lambda: not http_get(server + "/api/state").json()["disturbances"], 10)
     # a bad body from the page's origin is refused too
     r = page.request.post(server + "/api/control", data=json.dumps({"y_ref": 5}),
                           headers={"content-type": "application/json"})
@@ -63,7 +64,7 @@ def test_two_tabs_see_the_same_simulation(server, browser):
     a, b = browser.new_page(), browser.new_page()
     a.goto(server + "/")
     b.goto(server + "/")
-    httpx.post(server + "/api/control", json={"y_ref": -0.03})
+    http_post(server + "/api/control", json={"y_ref": -0.03})
     for page in (a, b):   # each page shows it within a few refreshes (seconds on a loaded machine)
         assert wait_for(lambda: "-30" in page.get_by_test_id("y-ref").inner_text(), 10)
     a.close()
@@ -74,13 +75,13 @@ def test_two_tabs_see_the_same_simulation(server, browser):
 def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
-    httpx.post(server + "/api/control", json={"reset": True})
-    httpx.post(server + "/api/control", json={"push": {"fx": 2.0, "fy": 0.0}})
-    page.get_by_text("THE BALL LEFT THE PLATE").wait_for(timeout=8000)
-    assert not httpx.get(server + "/api/state").json()["ball_on_plate"]
+    http_post(server + "/api/control", json={"reset": True})
+    http_post(server + "/api/control", json={"push": {"fx": 2.0, "fy": 0.0}})
+    page.get_by_text("THE BALL LEFT THE PLATE").wait_for(timeout=PATIENCE_S * 1000)
+    assert not http_get(server + "/api/state").json()["ball_on_plate"]
     page.get_by_test_id("reset").click()
-    assert wait_for(lambda: httpx.get(server + "/api/state").json()["ball_on_plate"], 10)
-    page.get_by_text("t = ").wait_for(timeout=3000)
+    assert wait_for(lambda: http_get(server + "/api/state").json()["ball_on_plate"], 10)
+    page.get_by_text("t = ").wait_for(timeout=PATIENCE_S * 1000)
     page.close()
 
 
@@ -89,25 +90,25 @@ def test_opening_the_page_changes_nothing(server, browser):
     # gains at the API's limit: the page's knobs span the same range, so loading it rewrites nothing
     from ballplate.params import limits
     top = limits().max_gain
-    httpx.post(server + "/api/control", json={"reset": True, "kp": top, "ki": top, "kd": top, "pause": True})
+    http_post(server + "/api/control", json={"reset": True, "kp": top, "ki": top, "kd": top, "pause": True})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     page.wait_for_timeout(1500)
-    s = httpx.get(server + "/api/state").json()
+    s = http_get(server + "/api/state").json()
     assert (s["kp"], s["ki"], s["kd"]) == (top, top, top)
     # gains between the knobs' 0.01 steps are not rounded by a page that shows them
-    httpx.post(server + "/api/control", json={"kp": 16.4831, "kd": 7.8314})
+    http_post(server + "/api/control", json={"kp": 16.4831, "kd": 7.8314})
     page.wait_for_timeout(1500)
-    s = httpx.get(server + "/api/state").json()
+    s = http_get(server + "/api/state").json()
     assert (s["kp"], s["kd"]) == (16.4831, 7.8314)
     # a typed value arrives exactly
     field = page.get_by_test_id("kd-value")
     field.click()
     field.fill("0.6")
     field.press("Enter")
-    assert wait_for(lambda: httpx.get(server + "/api/state").json()["kd"] == 0.6, 5)
+    assert wait_for(lambda: http_get(server + "/api/state").json()["kd"] == 0.6, 5)
     page.close()
-    httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831, "pause": False})
+    http_post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831, "pause": False})
 
 
 @pytest.mark.slow
@@ -115,7 +116,7 @@ def test_another_origin_cannot_drive_it(server, browser):
     # a page served from another origin tries what a browser lets any page do without asking
     import http.server
     import threading
-    before = httpx.get(server + "/api/state").json()
+    before = http_get(server + "/api/state").json()
     html = f"""<!doctype html><script>
       const body = JSON.stringify({{x_ref: 0.07, kp: 40}});
       fetch("{server}/api/control", {{method: "POST", mode: "no-cors", body: body,
@@ -144,7 +145,7 @@ def test_another_origin_cannot_drive_it(server, browser):
         page.close()
     finally:
         evil.shutdown()
-    after = httpx.get(server + "/api/state").json()
+    after = http_get(server + "/api/state").json()
     assert after["x_ref"] == before["x_ref"] and after["kp"] == before["kp"]
 
 
@@ -152,7 +153,7 @@ def test_another_origin_cannot_drive_it(server, browser):
 def test_a_typed_gain_arrives_with_three_pages_open(server, browser):
     # three tabs of one browser share its CPU; before the page paced itself they fell behind, lost
     # their sockets and reloaded, and what was typed into one of them never arrived
-    httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831})
+    http_post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831})
     pages = [browser.new_page(viewport={"width": 1400, "height": 900}) for _ in range(3)]
     for page in pages:
         page.goto(server + "/")
@@ -172,7 +173,7 @@ def test_a_typed_gain_arrives_with_three_pages_open(server, browser):
 
 @pytest.mark.slow
 def test_a_burst_of_keys_on_a_knob_loses_none(server, browser):
-    httpx.post(server + "/api/control", json={"reset": True, "kp": 12.0, "x_ref": 0.0})
+    http_post(server + "/api/control", json={"reset": True, "kp": 12.0, "x_ref": 0.0})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     for tid, key, step in (("kp", "kp", 0.01), ("x-ref", "x_ref", 1e-3)):
@@ -187,7 +188,7 @@ def test_a_burst_of_keys_on_a_knob_loses_none(server, browser):
         page.wait_for_timeout(700)       # and nothing comes back to undo some of it
         assert state_of(server)[key] == pytest.approx(start + 40 * step, abs=1e-9)
     page.close()
-    httpx.post(server + "/api/control", json={"reset": True, "kp": 16.483, "x_ref": 0.0})
+    http_post(server + "/api/control", json={"reset": True, "kp": 16.483, "x_ref": 0.0})
 
 
 SCOPE_JS = """() => {
@@ -201,7 +202,7 @@ SCOPE_JS = """() => {
 
 @pytest.mark.slow
 def test_scopes_freeze_and_span_30_s(server, browser):
-    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.02})
+    http_post(server + "/api/control", json={"reset": True, "x_ref": 0.02})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     assert wait_for(lambda: (page.evaluate(SCOPE_JS)["last"] or 0) > 1.0, 10)
@@ -250,7 +251,7 @@ def test_every_control_is_named_and_fits_360_px(server, browser):
     # the tilt x5 view says what it does
     x5 = page.get_by_test_id("tilt-x5")
     x5.click()
-    page.get_by_text("only approximately attach").wait_for(timeout=3000)
+    page.get_by_text("only approximately attach").wait_for(timeout=PATIENCE_S * 1000)
     page.close()
 
 
@@ -259,31 +260,31 @@ def test_the_page_follows_the_named_controller(server, browser):
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     try:
-        assert httpx.post(server + "/api/control", json={"controller": "lqr"}).status_code == 200
+        assert http_post(server + "/api/control", json={"controller": "lqr"}).status_code == 200
         # the select's shown value, from its field (NiceGUI 4 puts the test id on the inner input)
         shown = "e => (e.closest('.q-field') || e).innerText"
         assert wait_for(lambda: "lqr" in page.get_by_test_id("controller").evaluate(shown), 10)
         # the LQR has no PID gains: the page disables them, and the API refuses them
         assert wait_for(lambda: page.get_by_test_id("kp-value").is_disabled(), 10)
-        assert httpx.post(server + "/api/control", json={"kp": 20.0}).status_code == 422
+        assert http_post(server + "/api/control", json={"kp": 20.0}).status_code == 422
         # ... and only the MPC has limits
         assert page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled()
-        assert httpx.post(server + "/api/control", json={"controller": "mpc"}).status_code == 200
+        assert http_post(server + "/api/control", json={"controller": "mpc"}).status_code == 200
         assert wait_for(lambda: not page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled(), 10)
         field = page.get_by_test_id("mpc-tilt-limit-deg-value")
         field.fill("8")
         field.press("Enter")
-        assert wait_for(lambda: httpx.get(server + "/api/state").json()["mpc_tilt_limit_deg"] == 8.0, 10)
-        httpx.post(server + "/api/control", json={"controller": "paper"})
+        assert wait_for(lambda: http_get(server + "/api/state").json()["mpc_tilt_limit_deg"] == 8.0, 10)
+        http_post(server + "/api/control", json={"controller": "paper"})
         assert wait_for(lambda: not page.get_by_test_id("kp-value").is_disabled(), 10)
     finally:
-        httpx.post(server + "/api/control", json={"controller": "paper"})
+        http_post(server + "/api/control", json={"controller": "paper"})
         page.close()
 
 
 @pytest.mark.slow
 def test_a_path_chosen_on_the_page_is_followed(server, browser):
-    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
+    http_post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     try:
@@ -293,17 +294,17 @@ def test_a_path_chosen_on_the_page_is_followed(server, browser):
         page.get_by_test_id("path-period").press("Tab")
         page.get_by_test_id("path").click()
         page.get_by_role("option", name="figure-8").click()
-        st = wait_for(lambda: (lambda s: s if s["path"] else None)(httpx.get(server + "/api/state").json()), 10)
+        st = wait_for(lambda: (lambda s: s if s["path"] else None)(http_get(server + "/api/state").json()), 10)
         assert st["path"] == {"kind": "figure8", "size": 0.03, "period": 5.0}
         # the reference moves, and the page says it follows a path
-        assert wait_for(lambda: abs(httpx.get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
+        assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
         assert wait_for(lambda: "following the path" in page.locator("body").inner_text(), 10)
         # a path set through the API shows on the page's select
-        httpx.post(server + "/api/control", json={"path": {"kind": "circle", "size": 0.03, "period": 5.0}})
+        http_post(server + "/api/control", json={"path": {"kind": "circle", "size": 0.03, "period": 5.0}})
         shown = "e => (e.closest('.q-field') || e).innerText"
         assert wait_for(lambda: "circle" in page.get_by_test_id("path").evaluate(shown), 10)
     finally:
-        httpx.post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
+        http_post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
         page.close()
 
 
@@ -316,7 +317,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
         page = browser.new_page()
         page.goto(url + "/")
         page.wait_for_selector('[data-testid="kp"]')
-        before = httpx.get(url + "/api/state").json()
+        before = http_get(url + "/api/state").json()
         emit = """([tid, v]) => {
             const el = document.querySelector(`[data-testid="${tid}"]`);
             getElement(el.id.replace(/^[^0-9]+/, "")).$emit("update:modelValue", v); }"""
@@ -327,7 +328,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
             for bad in ("abc", [1, 2], {"a": 1}, None, "NaN"):
                 page.evaluate(emit, [tid, bad])
         time.sleep(1.5)
-        after = httpx.get(url + "/api/state").json()
+        after = http_get(url + "/api/state").json()
         for k in ("kp", "ki", "kd", "x_ref", "y_ref", "disturbances", "plant", "controller"):
             assert after[k] == before[k], k
         # values a browser's component turns into legal ones itself (a knob clamps 1e300 to its end):
@@ -336,10 +337,10 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
             for odd in ("abc", [1, 2], {"a": 1}, None, "NaN", 1e300, -1e300, "1e999", True, -5):
                 page.evaluate(emit, [tid, odd])
         time.sleep(1.5)
-        s = httpx.get(url + "/api/state").json()
+        s = http_get(url + "/api/state").json()
         assert 0.0 <= s["kp"] <= limits().max_gain and abs(s["x_ref"]) <= limits().reference
         page.evaluate(emit, ["kp", 20])            # the same path with a value a knob can take
-        assert wait_for(lambda: httpx.get(url + "/api/state").json()["kp"] == 20.0, 5)
+        assert wait_for(lambda: http_get(url + "/api/state").json()["kp"] == 20.0, 5)
         # the draw pad's mouse events, with coordinates no pad sends: a stroke of them draws nothing
         mouse = """([tid, a]) => { const el = document.querySelector(`[data-testid="${tid}"]`);
             getElement(el.id.replace(/^[^0-9]+/, "")).$emit("mouse", a); }"""
@@ -347,7 +348,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
             page.evaluate(mouse, ["path-pad", {"mouse_event_type": "mousemove" if x not in (80, 81) else
                                                ("mousedown" if x == 80 else "mouseup"), "image_x": x, "image_y": y}])
         time.sleep(1.0)
-        assert httpx.get(url + "/api/state").json()["path"] is None
+        assert http_get(url + "/api/state").json()["path"] is None
         page.close()
         log = Path(proc.log_path).read_text()
         assert "Traceback" not in log and "Error" not in log, log[-2000:]
@@ -357,7 +358,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
 
 @pytest.mark.slow
 def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
-    httpx.post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
+    http_post(server + "/api/control", json={"reset": True, "x_ref": 0.0, "y_ref": 0.0, "disturbances": False})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
     try:
@@ -373,7 +374,7 @@ def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
             a = 2 * math.pi * i / 60
             page.mouse.move(cx + r * math.cos(a) + 1.5 * math.sin(9 * a), cy - 0.5 * r * math.sin(a))
         page.mouse.up()
-        st = wait_for(lambda: (lambda s: s if s["path"] else None)(httpx.get(server + "/api/state").json()), 10)
+        st = wait_for(lambda: (lambda s: s if s["path"] else None)(http_get(server + "/api/state").json()), 10)
         assert st["path"]["kind"] == "drawn" and st["path"]["period"] == 5.0
         pts = np.array(st["path"]["points"])
         side = 0.2                              # the pad is the plate: 0.2 m across
@@ -386,7 +387,7 @@ def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
         assert wait_for(lambda: "polygon" in pad.inner_html(), 10)
         shown = "e => (e.closest('.q-field') || e).innerText"
         assert wait_for(lambda: "drawn" in page.get_by_test_id("path").evaluate(shown), 10)
-        assert wait_for(lambda: abs(httpx.get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
+        assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
         assert wait_for(lambda: "following the path" in page.locator("body").inner_text(), 10)
         # a stroke too small for a loop is refused, said on the page, and the path stays
         page.mouse.move(cx, cy)
@@ -396,7 +397,7 @@ def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
         page.mouse.move(cx + 4, cy + 4)
         page.mouse.up()
         assert wait_for(lambda: "draw a loop of at least" in page.locator("body").inner_text(), 10)
-        assert httpx.get(server + "/api/state").json()["path"]["points"] == st["path"]["points"]
+        assert http_get(server + "/api/state").json()["path"]["points"] == st["path"]["points"]
     finally:
-        httpx.post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
+        http_post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
         page.close()

@@ -96,13 +96,15 @@ def _cmd_hil(args) -> int:
     else:
         link = UdpLink((host, port), bind)
     data, fell_at, fell_pos, stats = run_hil(link, sc, plant, sample_time=args.sample_time,
-                                             duration=args.duration, on_silence=args.on_silence)
+                                             duration=args.duration, on_silence=args.on_silence,
+                                             lockstep=args.lockstep)
     from dataclasses import replace
     res = SimResult(replace(sc, duration=args.duration or sc.duration), args.plant, data, fell_at, fell_pos, None,
                     ControllerOptions(sample_time=args.sample_time), f"external over {link}")
     m = run_metrics(res)
     m["hil"] = h = stats.as_dict()
     h["link"] = str(link)
+    h["lockstep"] = args.lockstep
     if timing is not None:
         h["serial"] = timing
     if args.json:
@@ -113,7 +115,8 @@ def _cmd_hil(args) -> int:
         print_metrics(m)
         print(f"  HIL at {h['rate_hz']:g} Hz, {h['samples']} samples: missing {h['missing_frames']} "
               f"({h['missed_frame_rate'] * 100:.3f} %), late {h['late_frames']}, corrupt {h['corrupt_frames']}; "
-              f"period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/{h['period_us']['max']:.0f} us")
+              f"period p50/p99/max {h['period_us']['p50']:.0f}/{h['period_us']['p99']:.0f}/{h['period_us']['max']:.0f} us"
+              + (" (lockstep: each frame waited for, not real time)" if args.lockstep else ""))
     if h["samples"] and h["missing_frames"] + h["late_frames"] >= h["samples"]:
         # no voltage frame ever arrived in time: the run says nothing about a controller
         sys.stderr.write(f"ballplate: no controller answered over {link} in time ({h['samples']} samples); "
@@ -175,6 +178,9 @@ def register(sub) -> None:
                     help="must be the exported controller's (default 0.001)")
     sp.add_argument("--on-silence", choices=("hold", "zero"), default="hold",
                     help="a missing voltage frame: hold the last voltage (default) or apply 0 V")
+    sp.add_argument("--lockstep", action="store_true",
+                    help="no clock: wait for each answer (a host that cannot keep the rate, a debugger on the board); "
+                         "the run is then not real time")
     sp.add_argument("--params", metavar="FILE")
     sp.add_argument("--json", action="store_true", help="the run's metrics plus the frame counts and timing")
     sp.set_defaults(func=_cmd_hil)

@@ -155,6 +155,9 @@ class HilStats:
                                 "max": float(self.send_lag.max()) * 1e6 if len(self.send_lag) else None}}
 
 
+#: how long a lockstep frame waits for its answer before it counts as missing
+LOCKSTEP_WAIT_S = 2.0
+
 SPIN_S = 3e-4   # the last stretch before a sample is spun, not slept: sleep overshoots by ~60 µs
 
 
@@ -207,13 +210,18 @@ class UdpLink:
 
 def run_hil(link, scenario, plant, *, sample_time: float = 1e-3,
             duration: float | None = None, on_silence: str = "hold", deadline: float = 0.8,
-            bind: tuple[str, int] = ("127.0.0.1", 0)):
+            bind: tuple[str, int] = ("127.0.0.1", 0), lockstep: bool = False):
     """Run ``plant`` (a ``plants.Plant``) in real time against the controller behind ``link``: a
     :class:`UdpLink`, a ``hil_serial.SerialLink``, or a (host, port) tuple for UDP from ``bind``.
     The bridge closes the link when it is done.
 
     References and pushes from ``scenario`` at t = k·T_s, as ``sim.loop.sample``. Returns
     (rows of ``sim.loop.COLUMNS``, fell_at, fell_position, :class:`HilStats`).
+
+    ``lockstep``: no clock; each frame waits up to :data:`LOCKSTEP_WAIT_S` for its answer, so a host
+    that cannot keep the sample rate (a loaded machine, a debugger on the board) still runs the loop
+    the controller would close in real time; its periods and lags then measure the link, not a
+    schedule, and a missing frame is one the controller never answered.
     """
     from ..params import refuse_servo
     from ..sim import loop
@@ -245,7 +253,9 @@ def run_hil(link, scenario, plant, *, sample_time: float = 1e-3,
     try:
         for k in range(n + 1):
             target = t0 + k * ts
-            if time.perf_counter() - target > ts:
+            if lockstep:
+                target = time.perf_counter()
+            elif time.perf_counter() - target > ts:
                 # a whole period behind (the machine stalled): start the schedule again from now
                 # rather than send a burst of catch-up frames
                 overruns += 1
@@ -261,7 +271,7 @@ def run_hil(link, scenario, plant, *, sample_time: float = 1e-3,
             periods[k] = sent - last_send if last_send is not None else math.nan
             last_send = sent
             got = None
-            end = sent + deadline * ts
+            end = sent + (LOCKSTEP_WAIT_S if lockstep else deadline * ts)
             while got is None:
                 left = end - time.perf_counter()
                 if left <= 0 or not select.select([link], [], [], left)[0]:
