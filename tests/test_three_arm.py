@@ -196,6 +196,10 @@ def test_refusals_on_the_three_arm_plate_are_one_line(run_cli, moab, tmp_path):
             "mechanism.rod_length: the pushrods cannot close",
         '[actuator]\npreset = "MG996R"\ntravel = 0.45\n[mechanism]\nkind = "three-arm"\n':
             "actuator.travel: the arms need",
+        '[actuator]\npreset = "MG996R"\n[mechanism]\nkind = "three-arm"\n[linkage]\ncoupler = 0.04\n':
+            "linkage.coupler: describes the universal joint's couplers, and mechanism.kind is three-arm",
+        '[actuator]\npreset = "MG996R"\n[mechanism]\nkind = "three-arm"\n[platform]\nlever_arm = 0.09\n':
+            "platform.lever_arm: describes the universal joint's couplers",
     }
     for i, (text, msg) in enumerate(bad.items()):
         f = tmp_path / f"bad{i}.toml"
@@ -233,6 +237,9 @@ def test_the_written_parameters_of_the_moab_rig_read_back(moab, tmp_path):
     f.write_text(params_toml(moab))
     assert load_params(f) == moab
     assert 'kind = "three-arm"' in f.read_text()
+    # what the plate does not use is not written as a setting (and is refused if given: the refusals' test)
+    assert "\n[linkage]" not in f.read_text() and "lever_arm" not in f.read_text()
+    assert "round plate's diameter" in f.read_text()
     assert isinstance(make_plant("nonlinear", moab), ThreeArmPlant)
 
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..datasheet import MOTOR_PRESETS, SERVO_PRESETS
 from ..errors import InputError
-from .sections import SERVO_MOTOR_NAMES, motor_preset, servo_preset
+from .sections import SERVO_MOTOR_NAMES, Linkage, motor_preset, servo_preset
 
 if TYPE_CHECKING:
     from .core import Params
@@ -270,7 +270,23 @@ def apply_overrides(base: Params, data: dict[str, Any], source: str) -> Params:
         if sname == "motor" and changed and (current.name in MOTOR_PRESETS or current.name in SERVO_MOTOR_NAMES):
             new = replace(new, name=f"{current.name} (modified)")
         sections[sname] = new
-    return validate(replace(base, **sections))
+    out = validate(replace(base, **sections))
+    if out.mechanism.kind == "three-arm":
+        _refuse_ujoint_values(out, base)
+    return out
+
+
+#: what describes the paper's universal joint and nothing of the three-arm plate (whose arms and rods
+#: are [mechanism]'s): a value of these changed on that plate would be silently ignored
+UJOINT_ONLY = (("platform", "lever_arm"), *(("linkage", f.name) for f in fields(Linkage)))
+
+
+def _refuse_ujoint_values(p: Params, base: Params) -> None:
+    for sname, key in UJOINT_ONLY:
+        if getattr(getattr(p, sname), key) != getattr(getattr(base, sname), key):
+            raise InputError(f"{sname}.{key}: describes the universal joint's couplers, and mechanism.kind is "
+                             "three-arm (its arms and pushrods are [mechanism] arm_length, rod_length, "
+                             f"attach_radius); leave {sname}.{key} out")
 
 
 MAX_INPUT_BYTES = 1_000_000   # a params or scenario file is a few kB

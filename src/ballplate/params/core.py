@@ -126,8 +126,14 @@ def params_toml(p: Params | None = None) -> str:
     servo = _servo_of(p)
     sources = servo_sources(servo) if servo else {}
     preset = dict(zip(("actuator", "motor"), servo_preset(servo))) if servo else {}
+    three_arm = p.mechanism.kind == "three-arm"
     for sname in SECTIONS:
         sec = getattr(p, sname)
+        if three_arm and sname == "linkage":
+            # refused if changed (params.checks.UJOINT_ONLY): written, it would read as a setting
+            out += ["# [linkage]: the universal joint's driving links and couplers, not on the three-arm plate "
+                    "(its arms and pushrods are [mechanism])", ""]
+            continue
         out.append(f"[{sname}]")
         if sname == "motor":
             out.append(f"# preset = \"{PAPER_MOTOR}\"  # load a datasheet winding first; allowed: "
@@ -149,6 +155,11 @@ def params_toml(p: Params | None = None) -> str:
                 continue
             if f.name == "name":
                 out.append(f"# this motor: {sec.name}")
+                continue
+            if three_arm and (sname, f.name) == ("platform", "lever_arm"):
+                continue
+            if three_arm and (sname, f.name) == ("platform", "side"):
+                out.append(f"side = {sec.side!r}  # [m] the round plate's diameter (mechanism.kind = \"three-arm\")")
                 continue
             v = getattr(sec, f.name)
             src = sources.get(f.name, "") if sname in ("motor", "actuator") else ""
