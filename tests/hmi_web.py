@@ -69,10 +69,10 @@ def stop_server(proc):
     Path(proc.log_path).unlink()   # kept only when something went wrong
 
 
-def wait_for(pred, timeout=15.0, every=0.25):
-    """``pred()`` once it is truthy, polled every ``every`` s; after ``timeout`` s (at least the
-    tests' patience, :data:`PATIENCE_S`) its last value."""
-    deadline = time.time() + max(timeout, PATIENCE_S)
+def wait_for(pred, timeout=None, every=0.25):
+    """``pred()`` once it is truthy, polled every ``every`` s; after ``timeout`` s (default, and at
+    least, the tests' patience :data:`PATIENCE_S`) its last value."""
+    deadline = time.time() + max(timeout or 0.0, PATIENCE_S)
     while time.time() < deadline:
         v = pred()
         if v:

@@ -27,7 +27,7 @@ def test_page_knob_moves_the_ball(server, browser):
     # turn the x-reference knob: a click at 9 o'clock sets three quarters of its range
     box = page.get_by_test_id("x-ref").bounding_box()
     page.mouse.click(box["x"] + 0.12 * box["width"], box["y"] + 0.5 * box["height"])
-    x_ref = wait_for(lambda: (lambda v: v if abs(v) > 0.01 else None)(http_get(server + "/api/state").json()["x_ref"]), 5)
+    x_ref = wait_for(lambda: (lambda v: v if abs(v) > 0.01 else None)(http_get(server + "/api/state").json()["x_ref"]))
     assert x_ref is not None and 0.02 < x_ref < 0.09
     # the ball gets there and stays (the step settles in about 4 s), in the state and on the page's scope
     t_set = http_get(server + "/api/state").json()["t"]
@@ -35,7 +35,7 @@ def test_page_knob_moves_the_ball(server, browser):
     def settled():
         s = http_get(server + "/api/state").json()
         return s["t"] - t_set > 6.0 and abs(s["x"] - x_ref) < 2e-3
-    assert wait_for(settled, 15)
+    assert wait_for(settled)
     last = page.evaluate("""() => {
         const el = document.querySelector('[data-testid="scope"] .nicegui-echart');
         const chart = getElement(el.id.replace(/^[^0-9]+/, "")).chart;   // NiceGUI's handle on the ECharts instance
@@ -48,10 +48,10 @@ def test_page_knob_moves_the_ball(server, browser):
     # the disturbance switch perturbs it
     page.get_by_test_id("disturbances").click()
     # (behaviour, not latency: that is `ballplate bench --hmi-browsers`; a loaded machine needs seconds)
-    assert wait_for(lambda: http_get(server + "/api/state").json()["disturbances"], 10)
-    assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x"] - x_ref) > 2e-3, 8)
+    assert wait_for(lambda: http_get(server + "/api/state").json()["disturbances"])
+    assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x"] - x_ref) > 2e-3)
     page.get_by_test_id("disturbances").click()
-    assert wait_for(lambda: not http_get(server + "/api/state").json()["disturbances"], 10)
+    assert wait_for(lambda: not http_get(server + "/api/state").json()["disturbances"])
     # a bad body from the page's origin is refused too
     r = page.request.post(server + "/api/control", data=json.dumps({"y_ref": 5}),
                           headers={"content-type": "application/json"})
@@ -66,7 +66,7 @@ def test_two_tabs_see_the_same_simulation(server, browser):
     b.goto(server + "/")
     http_post(server + "/api/control", json={"y_ref": -0.03})
     for page in (a, b):   # each page shows it within a few refreshes (seconds on a loaded machine)
-        assert wait_for(lambda: "-30" in page.get_by_test_id("y-ref").inner_text(), 10)
+        assert wait_for(lambda: "-30" in page.get_by_test_id("y-ref").inner_text())
     a.close()
     b.close()
 
@@ -80,7 +80,7 @@ def test_page_shows_the_fall_and_reset_brings_the_ball_back(server, browser):
     page.get_by_text("THE BALL LEFT THE PLATE").wait_for(timeout=PATIENCE_S * 1000)
     assert not http_get(server + "/api/state").json()["ball_on_plate"]
     page.get_by_test_id("reset").click()
-    assert wait_for(lambda: http_get(server + "/api/state").json()["ball_on_plate"], 10)
+    assert wait_for(lambda: http_get(server + "/api/state").json()["ball_on_plate"])
     page.get_by_text("t = ").wait_for(timeout=PATIENCE_S * 1000)
     page.close()
 
@@ -106,7 +106,7 @@ def test_opening_the_page_changes_nothing(server, browser):
     field.click()
     field.fill("0.6")
     field.press("Enter")
-    assert wait_for(lambda: http_get(server + "/api/state").json()["kd"] == 0.6, 5)
+    assert wait_for(lambda: http_get(server + "/api/state").json()["kd"] == 0.6)
     page.close()
     http_post(server + "/api/control", json={"reset": True, "kp": 16.483, "ki": 17.898, "kd": 7.831, "pause": False})
 
@@ -162,10 +162,10 @@ def test_a_typed_gain_arrives_with_three_pages_open(server, browser):
         field.click()
         field.fill(str(value))
         field.press(key)
-        assert wait_for(lambda: state_of(server)["kp"] == value, 10), (value, state_of(server)["kp"])
+        assert wait_for(lambda: state_of(server)["kp"] == value), (value, state_of(server)["kp"])
         for page in (pages[0], pages[2]):   # the other pages show it, to their fields' three decimals
             shown = wait_for(lambda: (lambda v: v if abs(float(v or "nan") - value) < 5e-4 else None)(
-                page.get_by_test_id("kp-value").input_value()), 10)
+                page.get_by_test_id("kp-value").input_value()))
             assert shown, (value, page.get_by_test_id("kp-value").input_value())
     for page in pages:
         page.close()
@@ -179,11 +179,11 @@ def test_a_burst_of_keys_on_a_knob_loses_none(server, browser):
     for tid, key, step in (("kp", "kp", 0.01), ("x-ref", "x_ref", 1e-3)):
         knob = page.get_by_test_id(tid)
         start = state_of(server)[key]
-        assert wait_for(lambda: abs(float(knob.inner_text()) * (1e-3 if key == "x_ref" else 1.0) - start) < 1e-9, 10)
+        assert wait_for(lambda: abs(float(knob.inner_text()) * (1e-3 if key == "x_ref" else 1.0) - start) < 1e-9)
         knob.focus()
         for _ in range(40):
             page.keyboard.press("ArrowUp")
-        assert wait_for(lambda: state_of(server)[key] == pytest.approx(start + 40 * step, abs=1e-9), 5), \
+        assert wait_for(lambda: state_of(server)[key] == pytest.approx(start + 40 * step, abs=1e-9)), \
             (tid, start, state_of(server)[key])
         page.wait_for_timeout(700)       # and nothing comes back to undo some of it
         assert state_of(server)[key] == pytest.approx(start + 40 * step, abs=1e-9)
@@ -205,7 +205,7 @@ def test_scopes_freeze_and_span_30_s(server, browser):
     http_post(server + "/api/control", json={"reset": True, "x_ref": 0.02})
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(server + "/")
-    assert wait_for(lambda: (page.evaluate(SCOPE_JS)["last"] or 0) > 1.0, 10)
+    assert wait_for(lambda: (page.evaluate(SCOPE_JS)["last"] or 0) > 1.0)
     page.get_by_test_id("scope-freeze").click()
     page.wait_for_timeout(500)                       # what was on the way has arrived
     before, t0 = page.evaluate(SCOPE_JS), state_of(server)["t"]
@@ -216,10 +216,10 @@ def test_scopes_freeze_and_span_30_s(server, browser):
     page.evaluate("""() => { window.fills = []; const append = window.ballplateAppend;
                              window.ballplateAppend = p => { fills.push(p.reset); return append(p); }; }""")
     page.get_by_test_id("scope-freeze").click()
-    assert wait_for(lambda: page.evaluate(SCOPE_JS)["last"] > state_of(server)["t"] - 0.5, 5)
+    assert wait_for(lambda: page.evaluate(SCOPE_JS)["last"] > state_of(server)["t"] - 0.5)
     assert page.evaluate("() => fills")[0] is True
     page.get_by_test_id("scope-span").get_by_text("30 s").click()
-    assert wait_for(lambda: (lambda s: abs(s["max"] - s["min"] - 30.0) < 1e-9)(page.evaluate(SCOPE_JS)), 5)
+    assert wait_for(lambda: (lambda s: abs(s["max"] - s["min"] - 30.0) < 1e-9)(page.evaluate(SCOPE_JS)))
     s = page.evaluate(SCOPE_JS)
     assert s["max"] == pytest.approx(s["last"], abs=1e-9) and s["first"] >= s["max"] - 30.0
     assert s["n"] <= SCOPE_PIXELS + 1                 # no more samples than the scope has pixels
@@ -263,20 +263,20 @@ def test_the_page_follows_the_named_controller(server, browser):
         assert http_post(server + "/api/control", json={"controller": "lqr"}).status_code == 200
         # the select's shown value, from its field (NiceGUI 4 puts the test id on the inner input)
         shown = "e => (e.closest('.q-field') || e).innerText"
-        assert wait_for(lambda: "lqr" in page.get_by_test_id("controller").evaluate(shown), 10)
+        assert wait_for(lambda: "lqr" in page.get_by_test_id("controller").evaluate(shown))
         # the LQR has no PID gains: the page disables them, and the API refuses them
-        assert wait_for(lambda: page.get_by_test_id("kp-value").is_disabled(), 10)
+        assert wait_for(lambda: page.get_by_test_id("kp-value").is_disabled())
         assert http_post(server + "/api/control", json={"kp": 20.0}).status_code == 422
         # ... and only the MPC has limits
         assert page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled()
         assert http_post(server + "/api/control", json={"controller": "mpc"}).status_code == 200
-        assert wait_for(lambda: not page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled(), 10)
+        assert wait_for(lambda: not page.get_by_test_id("mpc-motor-angle-limit-deg-value").is_disabled())
         field = page.get_by_test_id("mpc-tilt-limit-deg-value")
         field.fill("8")
         field.press("Enter")
-        assert wait_for(lambda: http_get(server + "/api/state").json()["mpc_tilt_limit_deg"] == 8.0, 10)
+        assert wait_for(lambda: http_get(server + "/api/state").json()["mpc_tilt_limit_deg"] == 8.0)
         http_post(server + "/api/control", json={"controller": "paper"})
-        assert wait_for(lambda: not page.get_by_test_id("kp-value").is_disabled(), 10)
+        assert wait_for(lambda: not page.get_by_test_id("kp-value").is_disabled())
     finally:
         http_post(server + "/api/control", json={"controller": "paper"})
         page.close()
@@ -294,15 +294,15 @@ def test_a_path_chosen_on_the_page_is_followed(server, browser):
         page.get_by_test_id("path-period").press("Tab")
         page.get_by_test_id("path").click()
         page.get_by_role("option", name="figure-8").click()
-        st = wait_for(lambda: (lambda s: s if s["path"] else None)(http_get(server + "/api/state").json()), 10)
+        st = wait_for(lambda: (lambda s: s if s["path"] else None)(http_get(server + "/api/state").json()))
         assert st["path"] == {"kind": "figure8", "size": 0.03, "period": 5.0}
         # the reference moves, and the page says it follows a path
-        assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
-        assert wait_for(lambda: "following the path" in page.locator("body").inner_text(), 10)
+        assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x_ref"]) > 0.01)
+        assert wait_for(lambda: "following the path" in page.locator("body").inner_text())
         # a path set through the API shows on the page's select
         http_post(server + "/api/control", json={"path": {"kind": "circle", "size": 0.03, "period": 5.0}})
         shown = "e => (e.closest('.q-field') || e).innerText"
-        assert wait_for(lambda: "circle" in page.get_by_test_id("path").evaluate(shown), 10)
+        assert wait_for(lambda: "circle" in page.get_by_test_id("path").evaluate(shown))
     finally:
         http_post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path
         page.close()
@@ -340,7 +340,7 @@ def test_crafted_control_events_change_nothing_and_raise_nothing(browser):
         s = http_get(url + "/api/state").json()
         assert 0.0 <= s["kp"] <= limits().max_gain and abs(s["x_ref"]) <= limits().reference
         page.evaluate(emit, ["kp", 20])            # the same path with a value a knob can take
-        assert wait_for(lambda: http_get(url + "/api/state").json()["kp"] == 20.0, 5)
+        assert wait_for(lambda: http_get(url + "/api/state").json()["kp"] == 20.0)
         # the draw pad's mouse events, with coordinates no pad sends: a stroke of them draws nothing
         mouse = """([tid, a]) => { const el = document.querySelector(`[data-testid="${tid}"]`);
             getElement(el.id.replace(/^[^0-9]+/, "")).$emit("mouse", a); }"""
@@ -374,7 +374,7 @@ def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
             a = 2 * math.pi * i / 60
             page.mouse.move(cx + r * math.cos(a) + 1.5 * math.sin(9 * a), cy - 0.5 * r * math.sin(a))
         page.mouse.up()
-        st = wait_for(lambda: (lambda s: s if s["path"] else None)(http_get(server + "/api/state").json()), 10)
+        st = wait_for(lambda: (lambda s: s if s["path"] else None)(http_get(server + "/api/state").json()))
         assert st["path"]["kind"] == "drawn" and st["path"]["period"] == 5.0
         pts = np.array(st["path"]["points"])
         side = 0.2                              # the pad is the plate: 0.2 m across
@@ -384,11 +384,11 @@ def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
         assert np.max(np.abs(pts[:, 1])) == pytest.approx(half_w / 2, rel=0.15)
         assert np.all(pts[:, 1] <= np.max(np.abs(pts[:, 1])) + 1e-9)
         # the pad shows the loop being followed, the select says "drawn", and the ball follows it
-        assert wait_for(lambda: "polygon" in pad.inner_html(), 10)
+        assert wait_for(lambda: "polygon" in pad.inner_html())
         shown = "e => (e.closest('.q-field') || e).innerText"
-        assert wait_for(lambda: "drawn" in page.get_by_test_id("path").evaluate(shown), 10)
-        assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x_ref"]) > 0.01, 10)
-        assert wait_for(lambda: "following the path" in page.locator("body").inner_text(), 10)
+        assert wait_for(lambda: "drawn" in page.get_by_test_id("path").evaluate(shown))
+        assert wait_for(lambda: abs(http_get(server + "/api/state").json()["x_ref"]) > 0.01)
+        assert wait_for(lambda: "following the path" in page.locator("body").inner_text())
         # a stroke too small for a loop is refused, said on the page, and the path stays
         page.mouse.move(cx, cy)
         page.mouse.down()
@@ -396,7 +396,7 @@ def test_a_loop_drawn_on_the_pad_is_followed(server, browser):
         page.mouse.move(cx + 1, cy + 3)
         page.mouse.move(cx + 4, cy + 4)
         page.mouse.up()
-        assert wait_for(lambda: "draw a loop of at least" in page.locator("body").inner_text(), 10)
+        assert wait_for(lambda: "draw a loop of at least" in page.locator("body").inner_text())
         assert http_get(server + "/api/state").json()["path"]["points"] == st["path"]["points"]
     finally:
         http_post(server + "/api/control", json={"x_ref": 0.0, "y_ref": 0.0})   # ends the path

@@ -294,15 +294,14 @@ def test_the_hmi_page_draws_the_three_arm_plate_moving(tmp_path):
             scene.wait_for()
             page.wait_for_timeout(1500)
             before = scene.screenshot()
-            import httpx
-            httpx.post(url + "/api/control", json={"x_ref": 0.04, "y_ref": 0.03}, timeout=10)
-            hmi_web.wait_for(lambda: math.hypot(httpx.get(url + "/api/state").json()["x"] - 0.04,
-                                                httpx.get(url + "/api/state").json()["y"] - 0.03) < 3e-3, 30)
+            hmi_web.post(url + "/api/control", json={"x_ref": 0.04, "y_ref": 0.03})
+            hmi_web.wait_for(lambda: (lambda s: math.hypot(s["x"] - 0.04, s["y"] - 0.03) < 3e-3)(
+                hmi_web.get(url + "/api/state").json()))
             page.wait_for_timeout(500)
             after = scene.screenshot(path=str(tmp_path / "three_arm_hmi.png"))
             browser.close()
         assert before != after
-        state = httpx.get(url + "/api/state").json()
+        state = hmi_web.get(url + "/api/state").json()
         assert state["ball_on_plate"] and state["controller"] == "pid"
     finally:
         proc.terminate()
