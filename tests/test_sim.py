@@ -469,3 +469,17 @@ def test_the_tuned_scenarios_hold_the_papers_printed_gains():
     for name, gains in paper.TUNED_GAINS.items():
         assert load_scenario(name).gains.as_tuple() == gains, name
     assert all(load_scenario(n).gains is None for n in ("test1", "test2", "test3"))   # the §IV-E design
+
+
+@pytest.mark.parametrize("state, plant, match", [
+    ({"z": 0.01}, "nonlinear", "initial_state: the nonlinear plant takes x, y, theta_x, theta_y, gap; got 'z'"),
+    ({"gap": 0.01}, "linear", "initial_state: the linear plant takes x, y, theta_x, theta_y; got 'gap'"),
+    ({"x": "0.01"}, "nonlinear", "initial_state.x: a finite number"),
+    ({"theta_x": float("nan")}, "nonlinear", "initial_state.theta_x: a finite number"),
+    ({"gap": -0.01}, "nonlinear", "initial_state.gap: .* 0 or more"),
+])
+def test_an_initial_state_the_plant_would_not_take_is_refused_naming_the_key(state, plant, match):
+    """A start the plant would silently not take (a key it does not read, a number that is none) is
+    refused in one line naming the key (it was ignored)."""
+    with pytest.raises(InputError, match=match):
+        simulate(load_scenario("test1"), plant=plant, initial_state=state, duration=0.01)

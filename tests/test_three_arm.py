@@ -1,6 +1,6 @@
 """The three-arm plate (``[mechanism] kind = "three-arm"``, ``examples/moab.toml``): its derivation and
-the code generated from it, its kinematics, energy, the compiled plant against MuJoCo, pid on it, and
-the paths that refuse it in one line."""
+the code generated from it, its kinematics, energy, the compiled plant against MuJoCo, pid on it, the
+batch and the sweep on it, and the paths that refuse it in one line."""
 
 import math
 from pathlib import Path
@@ -243,18 +243,69 @@ def test_the_written_parameters_of_the_moab_rig_read_back(moab, tmp_path):
     assert isinstance(make_plant("nonlinear", moab), ThreeArmPlant)
 
 
-def test_the_paths_that_do_not_run_the_three_arm_plate_yet_say_so(moab, run_cli, tmp_path):
-    from ballplate import batch_simulate
+def test_the_paths_that_do_not_run_the_three_arm_plate_yet_say_so(moab):
     from ballplate.gym.config import params_option
+    with pytest.raises(InputError, match="mechanism.kind: .* does not run the three-arm plate yet"):
+        params_option(moab)
+
+
+def _window_end(res, sc):
+    return np.searchsorted(res.t, sc.first_event_after_start) - 1
+
+
+def test_the_three_arm_batch_is_simulates_loop_compiled(moab):
+    """``batch_simulate`` on the three-arm plate (``sim.three_arm_loop``) against ``simulate``'s Python
+    loop, run by run: the design's gains, slower gains on a heavier ball, gains that lose the ball, and
+    lqr. The same samples in the same order: the window's end, the settling, the peaks, the push's
+    peak, the largest drive and arm angle, the hops and the fall agree to rounding."""
+    from ballplate import batch_simulate
+    from ballplate.design import Gains
+    from ballplate.sim.loop import SUMMARY
+    col = {k: i for i, k in enumerate(SUMMARY)}
     sc = load_scenario("moab-test1", moab)
-    for call in (lambda: batch_simulate(sc, params=moab, controller="pid"), lambda: params_option(moab)):
-        with pytest.raises(InputError, match="mechanism.kind: .* does not run the three-arm plate yet"):
-            call()
+    from ballplate.sim.controllers import design_controller
+    design = design_controller("pid", moab, sc.options).gains.outer.as_tuple()
+    gains = np.array([design, (6.0, 0.0, 2.0), (-4.0, 0.0, 0.0)])
+    heavy = moab.with_overrides({"ball": {"mass": 0.0035}})
+    sets = [moab, heavy, moab]
+    summary = batch_simulate(sc, gains, params=moab, param_sets=sets, controller="pid", duration=12.0)
+    lqr = batch_simulate(sc, params=moab, controller="lqr", duration=12.0)
+    runs = [simulate(sc, params=q, controller="pid", gains=Gains(*g), duration=12.0) for g, q in zip(gains, sets)]
+    runs.append(simulate(sc, params=moab, controller="lqr", duration=12.0))
+    assert runs[2].fell_at is not None and runs[0].fell_at is None   # the cases differ as meant
+    for row, res in zip([*summary, *lqr], runs):
+        m = res.metrics()
+        if res.fell_at is not None:
+            assert row[col["fell_at"]] == pytest.approx(res.fell_at, abs=1e-9)
+            continue
+        assert math.isnan(row[col["fell_at"]])
+        i = _window_end(res, sc)
+        assert row[col["x_window"]] == pytest.approx(res.col("x")[i], abs=1e-12)
+        assert row[col["y_window"]] == pytest.approx(res.col("y")[i], abs=1e-12)
+        for axis, k in (("x", "settling_x"), ("y", "settling_y")):
+            st = m["axes"][axis]["last_entered_band_s"]
+            assert (math.isnan(row[col[k]]) if st is None else row[col[k]] == pytest.approx(st, abs=1.5e-3))
+        assert row[col["peak_x"]] == pytest.approx(np.max(res.col("x")[:i + 1]), abs=1e-12)
+        assert row[col["max_voltage"]] == pytest.approx(m["max_voltage_v"], abs=1e-9)
+        assert math.degrees(row[col["max_motor_angle"]]) == pytest.approx(m["max_motor_angle_deg"], abs=1e-9)
+        assert row[col["hops"]] == m["hops"] and row[col["airtime"]] == pytest.approx(m["airtime_s"], abs=1e-9)
+        dev = np.hypot(res.col("x") - res.col("x_ref"), res.col("y") - res.col("y_ref"))[i + 1:]
+        assert row[col["push_peak"]] == pytest.approx(dev.max(), abs=1e-12)
+
+
+def test_a_sweep_runs_on_the_three_arm_plate_without_a_linkage_to_fold(run_cli, moab, tmp_path):
+    """``ballplate sweep`` on the three-arm plate: its runs are the batch's, and what it calls success
+    names no linkage (the plate has none)."""
+    import pyarrow.parquet as pq
     spec = tmp_path / "sweep.toml"
-    spec.write_text(f'scenario = "moab-test1"\nruns = 4\ncontroller = "pid"\nparams = "{MOAB}"\n'
+    spec.write_text(f'scenario = "moab-test1"\nruns = 4\ncontroller = "pid"\nparams = "{MOAB}"\nduration = 12.0\n'
                     '[vary]\n"ball.mass" = { dist = "uniform", low = 0.0025, high = 0.003 }\n')
     code, out, err = run_cli("sweep", str(spec), "--out", str(tmp_path / "sw"))
-    assert code == 2 and "three-arm" in err and not (tmp_path / "sw" / "parts").exists(), err
+    assert code == 0, err
+    t = pq.read_table(tmp_path / "sw" / "runs.parquet").to_pydict()
+    assert len(t["run"]) == 4 and not any(t["linkage_folded"]) and all(t["settled"]) and not any(t["fell"])
+    text = (tmp_path / "sw" / "summary.txt").read_text()
+    assert "success rate 100.00 %" in text and "linkage" not in text
 
 
 @pytest.mark.parametrize("plant", ["nonlinear", "multibody"])
@@ -305,3 +356,44 @@ def test_the_hmi_page_draws_the_three_arm_plate_moving(tmp_path):
         assert state["ball_on_plate"] and state["controller"] == "pid"
     finally:
         proc.terminate()
+
+
+def test_tune_searches_the_three_arm_plate_on_its_batch(moab):
+    """``tune`` on the three-arm plate: its search is the three-arm batch, its replay ``simulate``, and the
+    two agree on the tuned gains; no linkage term can fire on a plate without one, and the angle the
+    search penalises is the arms' travel (``params.limits``), not the universal joint's."""
+    from ballplate.tune import tune
+    sc = load_scenario("moab-test1", moab)
+    r = tune(sc, params=moab, controller="pid", popsize=2, generations=1, seed=3)
+    assert r.cost <= r.baseline_cost and r.cost_terms["linkage folded"] == 0.0
+    settle = max(r.metrics["axes"][a]["last_entered_band_s"] for a in "xy")
+    assert r.batch_settling_time_s == pytest.approx(settle, abs=1.5e-3)
+    travel = math.degrees(moab.actuator.travel) * 1.2
+    assert any(k == f"motor angle past {travel:.1f} deg" for k in r.cost_terms), r.cost_terms
+
+
+@pytest.mark.parametrize("scenario, controller, duration", [("moab-test1", "pid", 25.0), ("centre", "lqr", 6.0)])
+def test_simulate_on_the_three_arm_plate_runs_compiled_as_its_python_loop(moab, scenario, controller, duration):
+    """``simulate`` on the three-arm plate's compiled plant runs its loop compiled
+    (``sim.three_arm_loop.run_three_arm``); ``compiled=False`` runs the generic Python loop: every
+    recorded column, the arms' record and the hops agree to rounding over the whole run (``centre``:
+    the ball placed near the rim, flying at the start)."""
+    sc = load_scenario(scenario, moab)
+    fast = simulate(sc, params=moab, controller=controller, duration=duration)
+    slow = simulate(sc, params=moab, controller=controller, duration=duration, compiled=False)
+    assert fast.data.shape == slow.data.shape and fast.actuators.shape == slow.actuators.shape
+    assert np.abs(fast.data - slow.data).max() < 1e-12
+    assert np.abs(fast.actuators - slow.actuators).max() < 1e-12
+    assert (fast.fell_at is None) == (slow.fell_at is None)
+    m = fast.metrics()
+    assert m["hops"] == slow.metrics()["hops"] and (scenario != "centre" or m["max_hop_height_mm"] > 1.0)
+
+
+def test_a_tilted_start_is_refused_where_the_plant_cannot_take_it(moab):
+    """The three-arm MuJoCo plant starts level (its arms' closure is not assembled tilted): a tilted
+    ``initial_state`` is refused there in one line, and taken by the compiled plant."""
+    sc = load_scenario("moab-test1", moab)
+    with pytest.raises(InputError, match="initial_state: the multibody plant takes x, y, gap; got 'theta_x'"):
+        simulate(sc, plant="multibody", params=moab, initial_state={"theta_x": 0.05}, duration=0.01)
+    r = simulate(sc, params=moab, initial_state={"theta_x": 0.05}, duration=0.01)
+    assert r.col("theta_x")[0] == pytest.approx(0.05)

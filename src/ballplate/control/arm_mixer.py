@@ -11,37 +11,78 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from ..models.three_arm_kinematics import inverse_kinematics
 from ..models.three_arm_record import three_arm_record
 from ..params import Params
 
+#: a mixer's settings, per run (:func:`mixer_settings`): the RC frame rate (Hz), the command's step
+#: (rad; 0: none) and the servo's travel (rad)
+MIX_RATE, MIX_STEP, MIX_TRAVEL = range(3)
+#: a mixer's memory (:func:`new_hold`): the frame last latched, then the three commands it latched
+HOLD_FRAME = 0
+
+
+def mixer_settings(p: Params) -> np.ndarray:
+    """The mixer's settings of ``p`` (:data:`MIX_RATE` ...), SI."""
+    return np.array([p.actuator.frame_rate, p.actuator.command_step, p.actuator.travel])
+
+
+@nb.njit(cache=True)
+def new_hold():
+    """A mixer's memory before its first frame: no frame latched, the commands 0 (compiled: the batch's
+    runs make theirs)."""
+    hold = np.zeros(4)
+    hold[HOLD_FRAME] = -1.0
+    return hold
+
+
+# plain IEEE arithmetic (no fastmath): the frame's floor and the rounding to the command's step are
+# decisions, the same whoever calls (the Python loop's mixer, the compiled batch)
+@nb.njit(cache=True)
+def _command(th, step, travel):
+    th = min(max(th, -travel), travel)
+    return th if step <= 0.0 else step * math.floor(th / step + 0.5)
+
+
+@nb.njit(cache=True)
+def mix(k, ts, mx, tilt_x, tilt_y, rec, hold):
+    """The three servos' commands (rad) at sample ``k`` of ``ts`` s for the law's tilt (α, β), rad: a new
+    RC frame (``control.servo_signal``'s frames) latches the tilt's inverse kinematics, held within the
+    travel and rounded to the command's step, into ``hold`` (:func:`new_hold`); between frames, and past
+    the rods' reach (NaN angles), the last frame's commands stay. ``mx``: :func:`mixer_settings`; ``rec``:
+    a three-arm record."""
+    frame = math.floor(k * ts * mx[MIX_RATE] + 1e-9)
+    if frame != hold[HOLD_FRAME]:
+        hold[HOLD_FRAME] = frame
+        th1, th2, th3 = inverse_kinematics(tilt_x, tilt_y, rec)
+        if math.isfinite(th1) and math.isfinite(th2) and math.isfinite(th3):
+            step, travel = mx[MIX_STEP], mx[MIX_TRAVEL]
+            hold[1], hold[2], hold[3] = _command(th1, step, travel), _command(th2, step, travel), _command(th3, step, travel)
+    return hold[1], hold[2], hold[3]
+
+
+@nb.njit(cache=True)
+def mix_held(k, ts, mx, tilt_x, tilt_y, recs, hold):
+    """:func:`mix` on ``recs[0]`` (a plain array of one three-arm record): the call from Python, where
+    numba takes an array faster than a record."""
+    return mix(k, ts, mx, tilt_x, tilt_y, recs[0], hold)
+
 
 class ArmMixer:
-    """``commands(k, tilt_x, tilt_y)`` -> the three servos' commands (rad) at sample ``k`` of ``ts`` s."""
+    """``commands(k, tilt_x, tilt_y)`` -> the three servos' commands (rad) at sample ``k`` of ``ts`` s
+    (:func:`mix`, as the compiled batch runs it)."""
 
     def __init__(self, p: Params, ts: float):
-        self.record = three_arm_record(p)[0]
-        self.rate, self.ts = p.actuator.frame_rate, ts
-        self.step, self.travel = p.actuator.command_step, p.actuator.travel
-        self.frame = -1
-        self.hold = (0.0, 0.0, 0.0)
+        self.records = np.asarray(three_arm_record(p)).view(np.ndarray)
+        self.settings, self.ts = mixer_settings(p), float(ts)
+        self.hold = new_hold()
 
     def reset(self) -> None:
-        self.frame = -1
-        self.hold = (0.0, 0.0, 0.0)
-
-    def _command(self, th: float) -> float:
-        th = min(max(th, -self.travel), self.travel)
-        return th if self.step <= 0.0 else self.step * math.floor(th / self.step + 0.5)
+        self.hold = new_hold()
 
     def commands(self, k: int, tilt_x: float, tilt_y: float) -> tuple[float, float, float]:
-        frame = math.floor(k * self.ts * self.rate + 1e-9)   # control.servo_signal's frames
-        if frame != self.frame:
-            self.frame = frame
-            th = inverse_kinematics(float(tilt_x), float(tilt_y), self.record)
-            if not np.all(np.isfinite(th)):   # past the rods' reach: the last frame's commands stay
-                return self.hold
-            self.hold = (self._command(float(th[0])), self._command(float(th[1])), self._command(float(th[2])))
-        return self.hold
+        c = mix_held(int(k), self.ts, self.settings, float(tilt_x), float(tilt_y), self.records, self.hold)
+        return float(c[0]), float(c[1]), float(c[2])

@@ -480,6 +480,11 @@ def _faults_and_estimator(p) -> tuple[float, ...]:
 
 def _servo(p) -> tuple[float, ...]:
     a = p.actuator
+    if p.mechanism.kind == "three-arm":
+        # the law's frames carry the plate's tilt, unrounded, within the tilt the outer loop may ask; the
+        # arms' commands are rounded to the pulse step and held within the travel by the mixer
+        # (control.arm_mixer)
+        return (1.0, a.frame_rate, 0.0, p.mechanism.max_tilt)
     return (1.0 if a.kind == "rc-servo" else 0.0, a.frame_rate, a.command_step, a.travel)
 
 

@@ -209,8 +209,9 @@ def refuse_servo(p: Params, where: str, why: str = "") -> None:
 def refuse_three_arm(p: Params, where: str) -> None:
     """A one-line refusal where a path does not run the three-arm plate yet (``[mechanism] kind = "three-arm"``)."""
     if p.mechanism.kind == "three-arm":
-        raise InputError(f"mechanism.kind: {where} does not run the three-arm plate yet; it runs `simulate` and "
-                         "the HMI with the pid or lqr controller on the nonlinear and multibody plants")
+        raise InputError(f"mechanism.kind: {where} does not run the three-arm plate yet; it runs `simulate`, "
+                         "the batch, sweeps, tune and the HMI with the pid or lqr controller (the batch on the "
+                         "nonlinear plant)")
 
 
 def apply_overrides(base: Params, data: dict[str, Any], source: str) -> Params:

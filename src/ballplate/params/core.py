@@ -93,7 +93,7 @@ class Limits:
     push_duration: float  # s: one push
     max_gain: float       # outer PID gains K_P (rad/m), K_I (rad/(m·s)), K_D (rad·s/m)
     voltage: float        # V: the motor supply (the inner loop's limit)
-    motor_angle: float    # rad: the outer loop's limit on θ_ref
+    motor_angle: float    # rad: the outer loop's limit on θ_ref (the three-arm plate: its arms' travel)
     duration: float       # s: one run
 
 
@@ -105,7 +105,8 @@ def limits(p: "Params | None" = None) -> Limits:
     p = p or default_params()
     return Limits(reference=p.platform.side / 2 - p.ball.radius,
                   push_force=max(1.0, 10.0 * p.ball.mass * p.environment.gravity), push_duration=10.0, max_gain=200.0,
-                  voltage=p.motor.supply_voltage, motor_angle=p.linkage.max_motor_angle, duration=3600.0)
+                  voltage=p.motor.supply_voltage, duration=3600.0,
+                  motor_angle=p.actuator.travel if p.mechanism.kind == "three-arm" else p.linkage.max_motor_angle)
 
 
 def load_params(path: str | Path | None = None) -> Params:

@@ -32,6 +32,8 @@ class Plant(Protocol):
     timestep : the plant's own integration step (s) that a sample time must be a whole multiple
         of, or None when any sample time will do.
     params : the :class:`Params` it was built from.
+    reset_keys : optional, the keys of ``reset``'s ``state`` the plant reads; where a plant names them,
+        ``simulate`` refuses any other key (a start the plant would silently not take).
     """
 
     name: str

@@ -43,6 +43,11 @@ class CompiledPlant:
     def kind(self) -> str:
         return self.name
 
+    @property
+    def reset_keys(self) -> tuple[str, ...]:
+        """What :meth:`reset` reads: the linear plant keeps the ball on the plate (no ``gap``)."""
+        return ("x", "y", "theta_x", "theta_y") + (("gap",) if self.kind_code == NONLINEAR else ())
+
     def reset(self, state: dict | None = None):
         """Start from rest; ``state`` may set ``x``, ``y`` (m, plate axes), ``theta_x``, ``theta_y`` (rad),
         and ``gap`` (m: the ball held that high above the plate, let go at rest; nonlinear plant)."""

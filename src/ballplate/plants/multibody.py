@@ -239,6 +239,8 @@ class MultibodyPlant:
         self._next_frame = 0.0
 
     # --- plant interface ---------------------------------------------------------------------------
+    reset_keys = ("x", "y", "theta_x", "theta_y", "gap")
+
     def reset(self, state: dict | None = None) -> Measurement:
         """Level platform, ball at rest on it; ``state`` may set ``x``, ``y`` (m, plate frame),
         ``theta_x``, ``theta_y`` (rad: the linkage is assembled at those motor angles) and ``gap`` (m:

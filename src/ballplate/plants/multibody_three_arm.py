@@ -172,6 +172,9 @@ class ThreeArmMultibodyPlant:
         self.t = 0.0
         self._next_frame = 0.0
 
+    #: (a tilted start is not assembled here: the arms' closure in MuJoCo starts level)
+    reset_keys = ("x", "y", "gap")
+
     def reset(self, state: dict | None = None) -> Measurement:
         """Level plate, ball at rest on it at ``x``, ``y`` (m, plate axes) of ``state``, or held ``gap`` m
         above it and let go."""

@@ -320,9 +320,11 @@ class ThreeArmPlant:
         self.state = np.zeros(NS)
         self.t = 0.0
 
+    reset_keys = ("x", "y", "theta_x", "theta_y", "gap")
+
     def reset(self, state: dict | None = None) -> Measurement:
-        """The plate level and still, the ball at rest at ``x``, ``y`` (m, plate axes) of ``state``, or held
-        ``gap`` m above it and let go."""
+        """The plate still, the ball at rest at ``x``, ``y`` (m, plate axes) of ``state``, or held ``gap`` m
+        above it and let go; the plate level, or at the tilts ``theta_x``, ``theta_y`` (α, β, rad)."""
         state = state or {}
         self.state[:] = 0.0
         if float(state.get("gap", 0.0)) > 0.0:

@@ -219,9 +219,8 @@ def _pid_three_arm(p: Params) -> ControllerDesign:
                                    "command": f"the plate's tilt (within {math.degrees(lim):g} deg) -> three arm "
                                               f"angles (inverse kinematics), sent at {p.actuator.frame_rate:g} Hz"},
                             outer_rate_limit=THREE_ARM_TILT_RATE,
-                            # the law's θ_ref is the tilt here; its frames carry the tilt, unrounded (the
-                            # arms' commands are rounded to the pulse step: control.arm_mixer)
-                            fields={"max_motor_angle": lim, "hw_servo_step": 0.0, "hw_servo_travel": lim})
+                            # the law's θ_ref is the tilt here (its frames: control.hardware's servo fields)
+                            fields={"max_motor_angle": lim})
 
 
 def _mpc(p: Params, options: ControllerOptions, noise: KalmanNoise = KalmanNoise()) -> ControllerDesign:
@@ -280,8 +279,6 @@ def _lqr_servo(p: Params, weights: LqrWeights, noise: KalmanNoise) -> Controller
     w = replace(weights, voltage=p.mechanism.max_tilt if three else p.linkage.max_motor_angle)
     axis_of = three_arm_axis_model if three else servo_axis_model
     axes, fields = _lqr_axes([axis_of(p, axis=a) for a in ("x", "y")], ts, w, noise)
-    if three:   # its output is the plate's tilt, sent unrounded per frame: the mixer rounds the arms'
-        fields.update({"hw_servo_step": 0.0, "hw_servo_travel": p.mechanism.max_tilt})
     return ControllerDesign("lqr", "lqr", None, 0.0, tuple(axes), fields=fields, sample_time=ts, servo_command=True,
                             notes={"model": ("the three-arm plate linearised at the centre with the servos' loops closed "
                                              "on the linearised mixer (plants.linearise.three_arm_axis_model); input: "

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
@@ -22,7 +23,7 @@ from ..design import Gains
 from ..errors import InputError
 from ..jit import announce_compile
 from ..models.constants import plant_records
-from ..params import Params, default_params, refuse_rendered, refuse_servo, refuse_three_arm
+from ..params import Params, default_params, refuse_rendered, refuse_servo
 from ..plants import BATCH_PLANTS, Plant, check_plant_name, make_plant
 from ..plants import compiled as pc
 from ..plants.compiled_plant import CompiledPlant
@@ -100,6 +101,24 @@ def check_budget(duration: float, sample_time: float, record_every: int = 1, *, 
     return n
 
 
+def check_initial_state(state, plant_obj, pname: str) -> None:
+    """``simulate``'s ``initial_state``: None or a dict of finite numbers, each key one the plant's
+    ``reset`` reads (where the plant names them, ``reset_keys``), ``gap`` not below 0."""
+    if state is None:
+        return
+    if not isinstance(state, dict):
+        raise InputError(f"initial_state: expected a dict of numbers, got {type(state).__name__}")
+    keys = getattr(plant_obj, "reset_keys", None)
+    for k, v in state.items():
+        if keys is not None and k not in keys:
+            shown = repr(k) if len(repr(k)) <= 30 else repr(k)[:30] + "..."
+            raise InputError(f"initial_state: the {pname} plant takes {', '.join(keys)}; got {shown}")
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            raise InputError(f"initial_state.{k}: a finite number (SI: m, rad), got {type(v).__name__}")
+    if state.get("gap", 0.0) < 0.0:
+        raise InputError(f"initial_state.gap: the ball's height above the plate, m, 0 or more; got {state['gap']:g}")
+
+
 def _options_for(plant: str, opts: ControllerOptions) -> ControllerOptions:
     # the linear plant is exactly eq. (21)-(24) in the loop: nothing saturates there
     return replace(opts, saturate=False) if plant == "linear" else opts
@@ -136,6 +155,7 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
         initial_state = sc.start_state()
     plant_obj: Plant = make_plant(plant, p) if isinstance(plant, str) else plant
     pname = plant if isinstance(plant, str) else getattr(plant_obj, "name", type(plant_obj).__name__)
+    check_initial_state(initial_state, plant_obj, pname)
     if not (getattr(plant_obj, "kind", None) == "multibody" or isinstance(plant_obj, CompiledPlant)):
         refuse_rendered(p, f"the {pname} plant")
     if camera_video is not None and p.camera.mode != "rendered":
@@ -194,6 +214,10 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
     rig = RigController(crec, ref_t, ref_ff)
     if getattr(plant_obj, "n_actuators", 2) == 3:   # the three-arm plate: the law's tilt through its kinematics
         refuse_rendered(p, "the three-arm plate")
+        from ..plants.three_arm import ThreeArmPlant
+        if compiled and type(plant_obj) is ThreeArmPlant:
+            return _three_arm_compiled(sc, pname, plant_obj, crec, cg, opts, ctrl, p, ref_t, ref_x, ref_y, ref_ff,
+                                       pushes, n_steps, record_every)
         from ..control.arm_mixer import ArmMixer
         three = ThreeArmRig(rig, ArmMixer(p, ts))
         data, fell_at, fell_pos = closed_loop(sc, plant_obj, three, m0, ts, n_steps, record_every, progress)
@@ -208,6 +232,25 @@ def simulate(scenario: Scenario, *, plant: str | Plant | None = None, params: Pa
         data, fell_at, fell_pos = closed_loop(sc, plant_obj, CameraRig(rig, cam, plant_obj), m0, ts, n_steps,
                                               record_every, progress)
     return SimResult(sc, pname, data, fell_at, fell_pos, cg, opts, ctrl.name, p, cam.log)
+
+
+def _three_arm_compiled(sc, pname, plant_obj, crec, cg, opts, ctrl, p, ref_t, ref_x, ref_y, ref_ff, pushes, n_steps,
+                        record_every) -> SimResult:
+    """``simulate`` on the three-arm plate's compiled plant: ``sim.three_arm_loop.run_three_arm`` (the
+    generic loop's samples, compiled: the same record)."""
+    from ..control.arm_mixer import mixer_settings
+    from ..plants.compiled import substeps
+    from .three_arm_loop import run_three_arm
+    ts = opts.sample_time
+    n_rows = n_steps // record_every + 1
+    rec, arms = np.zeros((n_rows, len(loop.COLUMNS))), np.zeros((n_rows, len(ARM_COLUMNS)))
+    state = plant_obj.state.copy()
+    announce_compile([run_three_arm], "the three-arm plate's simulation kernels", "1 min")
+    rows, fell = run_three_arm(state, plant_obj.record, crec[0], mixer_settings(p), ref_t, ref_x, ref_y, ref_ff,
+                               pushes, n_steps, substeps(ts), record_every, rec, arms)
+    plant_obj.state[:] = state
+    fell_at, fell_pos = (None, None) if fell < 0 else (fell * ts, (float(state[0]), float(state[2])))
+    return SimResult(sc, pname, rec[:rows], fell_at, fell_pos, cg, opts, ctrl.name, p, actuators=arms[:rows])
 
 
 class RigController:
@@ -341,6 +384,19 @@ def _own_controller_settings(crec, controller: str, ctrl: ControllerDesign, p: P
 _NO_TRAJ = np.zeros((0, 0, 2))
 
 
+def _three_arm_records(ps: list[Params]) -> np.ndarray:
+    """The three-arm records of a batch's parameter sets, as a plain array (each geometry's reach checked
+    as the plant's own construction checks it)."""
+    from ..models.three_arm_record import three_arm_record
+    from ..plants.three_arm import check_reach
+    recs = []
+    for q in ps:
+        r = three_arm_record(q)
+        check_reach(q, r[0])
+        recs.append(np.asarray(r).view(np.ndarray))
+    return np.concatenate(recs)
+
+
 def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, plant: str | None = None,
                    params: Params | None = None, param_sets: list[Params] | None = None,
                    options: ControllerOptions | None = None, duration: float | None = None,
@@ -361,6 +417,10 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
         The inner loop keeps the design computed from ``params`` (the controller a user would build);
         a run's own ``[mpc]`` section (limits, horizon, weights) makes that run's MPC.
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
+    On the three-arm plate (``p.mechanism.kind``; every parameter set's the same) the runs are the
+    nonlinear plant's, one at a time (``sim.three_arm_loop``): ``simulate``'s loop, compiled; its
+    summary's ``max_voltage`` is the three servos' largest drive and ``max_motor_angle`` the arms'
+    largest angle.
     lockstep : the nonlinear plant's runs stepped ``plants.lanes.LANES`` at a time as SIMD code
         (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
         tested against). The two agree to rounding.
@@ -381,8 +441,11 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
     p = params or default_params()
     plant = plant or scenario.plant
     check_plant_name(plant, "plant", BATCH_PLANTS)
+    three = p.mechanism.kind == "three-arm"
     for q in [p, *(param_sets or [])]:
-        refuse_three_arm(q, "batch_simulate")
+        if (q.mechanism.kind == "three-arm") != three:   # the design is made from p: for its mechanism
+            raise InputError(f"param_sets: every run's mechanism.kind must be the design's ({p.mechanism.kind}), "
+                             f"got {q.mechanism.kind}")
         refuse_rendered(q, "the batch")
         if plant == "linear":
             refuse_servo(q, "the linear plant", "its motor is the identified C23 of eq. (23)")
@@ -402,7 +465,7 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
     g = np.atleast_2d(np.asarray(default if outer_gains is None else outer_gains, dtype=float))
     if g.ndim != 2 or g.shape[1] != 3 or not np.all(np.isfinite(g)):
         raise InputError("outer_gains: give finite (kp, ki, kd) rows")
-    prec = plant_records(param_sets or [p])
+    prec = _three_arm_records(param_sets or [p]) if three else plant_records(param_sets or [p])
     n = max(g.shape[0], prec.shape[0])
     for name, rows in (("outer_gains", g), ("param_sets", prec)):
         if rows.shape[0] not in (1, n):
@@ -428,15 +491,25 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
     from .tracking import window_start  # a path's tracking window, as run_metrics' (none for steps)
     t_track = window_start(sc.path, n_steps * opts.sample_time) if sc.path is not None else math.inf
     chunk = max(64, n // 40) if progress else n
-    # RC servos run one at a time (loop.run_batch): the lockstep kernels drive their motors by voltage only
-    lockstep = lockstep and not np.any(prec["servo"] > 0.0)
-    announce_compile([loop.run_batch_lanes if kind == pc.NONLINEAR and lockstep else loop.run_batch],
-                     "the batch kernels", "2 min")
+    if three:   # one run at a time (the lanes are the universal joint's); the mixers' settings per run
+        from ..control.arm_mixer import mixer_settings
+        from ..plants.three_arm import NS as NS_THREE
+        from .three_arm_loop import run_batch_three_arm
+        mix = np.array(np.broadcast_to(np.array([mixer_settings(q) for q in (param_sets or [p])]), (n, 3)))
+        announce_compile([run_batch_three_arm], "the three-arm plate's batch kernels", "1 min")
+    else:
+        # RC servos run one at a time (loop.run_batch): the lockstep kernels drive their motors by voltage only
+        lockstep = lockstep and not np.any(prec["servo"] > 0.0)
+        announce_compile([loop.run_batch_lanes if kind == pc.NONLINEAR and lockstep else loop.run_batch],
+                         "the batch kernels", "2 min")
     from tqdm import tqdm
     with tqdm(total=n, desc="batch", unit="run", disable=not progress) as bar:
         for i in range(0, n, chunk):
             j = min(n, i + chunk)
-            if kind == pc.NONLINEAR and lockstep:
+            if three:
+                run_batch_three_arm(np.zeros(NS_THREE), prec[i:j], crec[i:j], mix[i:j], ref_t, ref_x, ref_y, ref_ff,
+                                    sc.push_array(), n_steps, n_sub, 0.02, t_window, t_track, summary[i:j])
+            elif kind == pc.NONLINEAR and lockstep:
                 loop.run_batch_lanes(np.zeros(pc.NS), prec[i:j], crec[i:j], ref_t, ref_x, ref_y, ref_ff, sc.push_array(),
                                      n_steps, n_sub, 0.02, t_window, t_track, summary[i:j], _NO_TRAJ)
             else:

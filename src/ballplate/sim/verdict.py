@@ -126,7 +126,9 @@ def run_metrics(res: SimResult) -> dict:
                                                                 else res.cols("theta_x", "theta_y"))))),
         "fold_angle_deg": None if three else math.degrees(fa),
         "linkage_folded_at_s": fold["t_s"] if fold else None,
-        "max_voltage_v": float(np.max(np.abs(res.cols("volt_x", "volt_y")))),
+        # (the three-arm plate's three servos: their drives are the actuators' record's)
+        "max_voltage_v": float(np.max(np.abs(res.actuators[:, 7:10] if res.actuators is not None
+                                             else res.cols("volt_x", "volt_y")))),
         **(_arm_limits(res, pp) if three else {}),
         "controller": res.controller,
         "gains": ({"outer": list(res.gains.outer.as_tuple()), "inner": list(res.gains.inner.as_tuple())}
@@ -199,8 +201,9 @@ def folded_runs(summary: np.ndarray, params: list[Params]) -> np.ndarray:
     """Per batch row: did a motor reach the fold angle (the summary's largest |θ| against each run's
     :func:`fold_angle`)? ``params``: one per row, or one for all."""
     th = summary[:, loop.SUMMARY.index("max_motor_angle")]
-    fa = np.array([fold_angle(p) for p in params]) if len(params) > 1 else fold_angle(params[0])
-    return th >= fa
+    # the three-arm plate has no linkage to fold (its arms' limit is their travel): never
+    fa = np.array([fold_angle(p) if p.mechanism.kind != "three-arm" else math.inf for p in params])
+    return th >= (fa if len(params) > 1 else fa[0])
 
 
 RIPPLE_WINDOW = loop.RIPPLE_WINDOW  # s

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..design import Gains
 from ..errors import InputError
-from ..params import Params, refuse_servo, refuse_three_arm
+from ..params import Params, refuse_servo
 from ..sim import loop
 from ..sim.controllers import design_controller
 from ..sim.runner import batch_simulate, simulate
@@ -185,7 +185,6 @@ def run_sweep(spec: SweepSpec, out: Path, *, executor: str = "local", workers: i
     # what the runs would refuse (a controller or a plant this rig cannot run: an RC servo's), before
     # anything is written
     design_controller(spec.controller, spec.base, spec.scenario.options)
-    refuse_three_arm(spec.base, "the sweep")
     if spec.plant == "linear":
         refuse_servo(spec.base, "the linear plant", "its motor is the identified C23 of eq. (23)")
     parts = Path(out) / "parts"

@@ -72,15 +72,23 @@ def write_results(spec: SweepSpec, table, tmp: Path, out: Path, *, wall_s: float
         "push_peak_mm": _stats(cols["push_peak_mm"][ok]), "ball_ripple_mm": _stats(cols["ball_ripple_mm"][ok]),
         "tracking_rms_mm": _stats(cols["tracking_rms_mm"][ok]) if on_path else None,
         "worst": worst_rows, "wall_s": wall_s,
-        "success": ("the ball stays on the plate and no linkage folds (a motor past its toggle angle) over the "
-                    "path's whole tracking window (its last two laps)") if on_path else
-                   ("the ball stays on the plate, no linkage folds (a motor past its toggle angle), and the step "
-                    f"settles (2 % band, at least 1 mm) at least {SETTLE_MARGIN:g} s before its window ends"),
+        "mechanism": spec.base.mechanism.kind,
+        "success": _success_text(on_path, spec.base.mechanism.kind != "three-arm"),
     }
     (tmp / "summary.json").write_text(json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     (tmp / "summary.txt").write_text(summary_text(summary))
     _plots(spec, cols, ok, traj, tmp)
     return summary
+
+
+def _success_text(on_path: bool, linkage: bool) -> str:
+    """What a successful run is; ``linkage``: the rig has one that can fold (not the three-arm plate)."""
+    fold = "a motor past its toggle angle"
+    if on_path:
+        return ("the ball stays on the plate" + (f" and no linkage folds ({fold})" if linkage else "")
+                + " over the path's whole tracking window (its last two laps)")
+    return ("the ball stays on the plate" + (f", no linkage folds ({fold})," if linkage else "")
+            + f" and the step settles (2 % band, at least 1 mm) at least {SETTLE_MARGIN:g} s before its window ends")
 
 
 def success_by_value(x: np.ndarray, ok: np.ndarray, bins: int = 12) -> tuple[np.ndarray, np.ndarray]:
@@ -107,8 +115,9 @@ def summary_text(s: dict) -> str:
     on_path = s.get("tracking_rms_mm") is not None   # a sweep over a path: judged by its tracking
     lines = [f"sweep: {s['runs']} runs of {s['scenario']} on the {s['plant']} plant, controller {s['controller']}, "
              f"seed {s['seed']}",
-             f"success rate {100 * s['success_rate']:.2f} % ({s['fell']} fell, {s.get('linkage_folded', 0)} folded a "
-             f"linkage, {s['unsettled']} {'not tracked' if on_path else 'did not settle'}"
+             f"success rate {100 * s['success_rate']:.2f} % ({s['fell']} fell, "
+             + ("" if s.get("mechanism") == "three-arm" else f"{s.get('linkage_folded', 0)} folded a linkage, ")
+             + f"{s['unsettled']} {'not tracked' if on_path else 'did not settle'}"
              + (f", {s['settled_late']} of them only within the last "
                                                             f"{SETTLE_MARGIN:g} s of the window" if s.get('settled_late')
                                                             else "") + ")",
