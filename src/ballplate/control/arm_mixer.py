@@ -14,6 +14,7 @@ import math
 import numba as nb
 import numpy as np
 
+from .. import jit  # noqa: F401 - its kernel cache (stamped by what each kernel imports) before any njit
 from ..models.three_arm_kinematics import inverse_kinematics
 from ..models.three_arm_record import three_arm_record
 from ..params import Params

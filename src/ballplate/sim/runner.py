@@ -406,6 +406,11 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
     means here what it means to :func:`simulate`: its plant, its controller and its gains unless
     others are given.
 
+    On the three-arm plate (``p.mechanism.kind``; every parameter set's the same) the runs are the
+    nonlinear plant's, one at a time (``sim.three_arm_loop``): ``simulate``'s loop, compiled; its
+    summary's ``max_voltage`` is the three servos' largest drive and ``max_motor_angle`` the arms'
+    largest angle.
+
     Parameters
     ----------
     outer_gains : N x 3 (kp, ki, kd) or one row for all runs; None: the scenario's gains, else the
@@ -417,10 +422,6 @@ def batch_simulate(scenario: Scenario, outer_gains: ArrayLike | None = None, *, 
         The inner loop keeps the design computed from ``params`` (the controller a user would build);
         a run's own ``[mpc]`` section (limits, horizon, weights) makes that run's MPC.
     progress : show a progress bar (the runs go in chunks; the numbers are the same).
-    On the three-arm plate (``p.mechanism.kind``; every parameter set's the same) the runs are the
-    nonlinear plant's, one at a time (``sim.three_arm_loop``): ``simulate``'s loop, compiled; its
-    summary's ``max_voltage`` is the three servos' largest drive and ``max_motor_angle`` the arms'
-    largest angle.
     lockstep : the nonlinear plant's runs stepped ``plants.lanes.LANES`` at a time as SIMD code
         (``loop.run_batch_lanes``); False: one run at a time (``loop.run_batch``, the reference it is
         tested against). The two agree to rounding.
