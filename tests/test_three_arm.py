@@ -397,3 +397,30 @@ def test_a_tilted_start_is_refused_where_the_plant_cannot_take_it(moab):
         simulate(sc, plant="multibody", params=moab, initial_state={"theta_x": 0.05}, duration=0.01)
     r = simulate(sc, params=moab, initial_state={"theta_x": 0.05}, duration=0.01)
     assert r.col("theta_x")[0] == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_the_moab_tests_are_the_papers_scaled_to_the_round_plate(moab, n):
+    """``moab-test1..3`` are the paper's tests 1-3 (§V) on the round plate: each reference times 1/√2 (the
+    square plate's corner to the round plate's rim), each push at the paper's time, for its time, in its
+    direction, scaled from the paper's ball to the ping-pong ball by their weights."""
+    from ballplate.params import default_params
+    paper, sc = load_scenario(f"test{n}"), load_scenario(f"moab-test{n}", moab)
+    ours, theirs = np.array(sc.references, dtype=float), np.array(paper.references, dtype=float)
+    assert np.allclose(ours[:, 0], theirs[:, 0]) and np.allclose(ours[:, 1:], theirs[:, 1:] / math.sqrt(2), atol=1e-6)
+    scale = moab.ball.mass / default_params().ball.mass
+    assert len(sc.pushes) == len(paper.pushes) == 3
+    for a, b in zip(sc.pushes, paper.pushes):
+        assert (a.t, a.duration) == (b.t, b.duration)
+        assert np.allclose((a.fx, a.fy), (b.fx * scale, b.fy * scale), atol=5e-5)
+
+
+@pytest.mark.parametrize("name, controller", [("moab-test2", "pid"), ("moab-test2", "lqr"), ("moab-test3", "lqr")])
+def test_the_scaled_tests_2_and_3_settle_and_keep_the_ball_through_the_pushes(moab, name, controller):
+    """On the compiled plant (measured: test 2 pid settles in 2.7 s, lqr 2.1 s, push peaks 7-12 mm; test 3
+    lqr 2.2 s, 10 mm. Under pid, test 3's diagonal push at 18 s, 75 mm from the centre, loses the ball:
+    not asserted here, stated in the how-to)."""
+    m = simulate(load_scenario(name, moab), params=moab, controller=controller).metrics()
+    assert m["ball_on_plate"] and m["stable"], m["stability"]
+    assert all(d["recovery_time_s"] is not None and d["peak_deviation_mm"] < 15.0 for d in m["disturbances"])
+    assert all(m["axes"][a]["settling_time_s"] < 3.5 for a in "xy")

@@ -132,7 +132,7 @@ def register(sub) -> None:
                         description="Run a scenario in closed loop and print its step and push metrics "
                                     "(SI inside; mm, degrees at the edges).")
     sp.add_argument("scenario", metavar="SCENARIO|FILE",
-                    help="test1..test6, the paths circle, figure8, square, the three-arm plate's centre and moab-test1, "
+                    help="test1..test6, the paths circle, figure8, square, the three-arm plate's centre and moab-test1..3, "
                          "or a scenario TOML file")
     sp.add_argument("--params", metavar="FILE", help="parameter overrides (TOML, any subset of `ballplate params`)")
     from ..plants.registry import PLANTS

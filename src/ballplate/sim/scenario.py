@@ -57,7 +57,7 @@ BUILTIN = tuple(f"test{i}" for i in range(1, 7))   # the paper's tests (§V)
 PUSHED = BUILTIN[:3]                # tests 1-3: the design gains, with finger pushes (§V)
 SETTLING = tuple(n for n in BUILTIN if n != "test5")   # all but test 5, which its gains leave at the verge (Fig. 33)
 PATHS = ("circle", "figure8", "square")              # built-in paths to follow (sim.paths)
-RIGS = ("centre", "moab-test1")                                  # built-in scenarios of other rigs (the three-arm plate's)
+RIGS = ("centre", "moab-test1", "moab-test2", "moab-test3")        # built-in scenarios of other rigs (the three-arm plate's)
 
 
 @dataclass(frozen=True)
