@@ -63,6 +63,32 @@ def server():
     hmi_web.stop_server(proc)
 
 
+class PatientBrowser:
+    """The browser, each page it opens given the tests' patience (``hmi_web.PATIENCE_S``) for navigation
+    and actions instead of playwright's 30 s, and kept to be closed after its test (:func:`_pages_closed`)
+    whether the test passed or not: a page that a failed test left open keeps its socket, and a server
+    serving it on a loaded 2-core machine starves the module's next tests."""
+
+    def __init__(self, b) -> None:
+        self._b = b
+        self.pages: list = []
+
+    def new_page(self, **kw):
+        page = self._b.new_page(**kw)
+        page.set_default_timeout(hmi_web.PATIENCE_S * 1000.0)
+        self.pages.append(page)
+        return page
+
+    def close_pages(self) -> None:
+        for page in self.pages:
+            if not page.is_closed():
+                page.close()
+        self.pages = []
+
+    def __getattr__(self, name):
+        return getattr(self._b, name)
+
+
 @pytest.fixture(scope="module")
 def browser():
     if not os.path.exists(hmi_web.CHROMIUM):
@@ -72,5 +98,13 @@ def browser():
         b = p.chromium.launch(executable_path=hmi_web.CHROMIUM, args=[
             "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
             "--disable-sync", "--no-first-run"])
-        yield b
+        yield PatientBrowser(b)
         b.close()
+
+
+@pytest.fixture(autouse=True)
+def _pages_closed(request):
+    """After a test that used the browser, every page it opened is closed (:class:`PatientBrowser`)."""
+    yield
+    if "browser" in request.fixturenames:
+        request.getfixturevalue("browser").close_pages()

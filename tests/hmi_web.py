@@ -50,10 +50,12 @@ def start_server(*extra, params=None):
                             stdout=log, stderr=subprocess.STDOUT, text=True, env=env)
     proc.log_path = log.name
     url = f"http://127.0.0.1:{port}"
-    deadline = time.time() + 60
+    # up when it answers: on an empty kernel cache it compiles its simulation first (minutes on a loaded
+    # 2-core machine), which is not what these tests measure
+    deadline = time.time() + 4 * PATIENCE_S
     while time.time() < deadline:
         try:
-            httpx.get(url + "/api/state", timeout=1, params=params)
+            httpx.get(url + "/api/state", timeout=5, params=params)
             break
         except httpx.HTTPError:
             time.sleep(0.3)
